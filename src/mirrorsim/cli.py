@@ -1,0 +1,136 @@
+"""The ``mirrorsim`` command line: thin, it parses and calls.
+
+Each wing adds its own commands through a ``register(app)`` function in its ``cli``
+module (``mirrorsim.learn.cli``, ``mirrorsim.understand.cli``, ``mirrorsim.language.cli``);
+this module only wires them in and turns bad input into a message and exit code 2.
+"""
+
+from __future__ import annotations
+
+import importlib
+import os
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from pathlib import Path
+from typing import Annotated
+
+import typer
+from rich.console import Console
+
+from mirrorsim.io import InputError
+
+app = typer.Typer(
+    name="mirrorsim",
+    help="Bayesian human-robot interaction by motor simulation.",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+    add_completion=False,
+)
+err = Console(stderr=True)
+
+#: Wing modules that contribute commands; each has ``register(app: typer.Typer)``.
+WINGS = ("mirrorsim.learn.cli", "mirrorsim.understand.cli", "mirrorsim.language.cli")
+
+
+def _run_one(name: str, seed: int, out: str, quick: bool):
+    from mirrorsim import experiments
+
+    os.environ.setdefault("MIRRORSIM_PROGRESS", "0")
+    return experiments.run(name, seed=seed, out=Path(out), quick=quick)
+
+
+@app.command()
+def experiment(
+    name: Annotated[str, typer.Argument(help="Experiment name; `mirrorsim experiments` lists them.")],
+    quick: Annotated[bool, typer.Option(help="A small, fast version.")] = False,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out"),
+) -> None:
+    """Run one experiment: writes NAME.json and PNG plots under OUT/NAME."""
+    from mirrorsim import experiments
+
+    if name not in experiments.available():
+        raise InputError(
+            f"unknown experiment {name!r}; available: {', '.join(experiments.available())}",
+            field="NAME",
+        )
+    result = experiments.run(name, seed=seed, out=out / name, quick=quick)
+    for c in result.comparisons:
+        thesis = "" if c.thesis is None else f"  (thesis: {c.thesis})"
+        goal = "" if not c.goal else f"  goal {c.goal}: {'met' if c.met else 'NOT met'}"
+        typer.echo(f"{c.quantity}: {c.ours} {c.unit}{thesis}{goal}")
+    typer.echo(f"wrote {out / name / (name + '.json')} in {result.seconds:.1f} s")
+
+
+@app.command("experiments")
+def list_experiments() -> None:
+    """List the experiments and the thesis figure each reproduces."""
+    from mirrorsim import experiments
+
+    for name in experiments.available():
+        mod = experiments.load(name)
+        typer.echo(f"{name:22s} {mod.THESIS:22s} {mod.TITLE}")
+
+
+@app.command()
+def demo(
+    out: Annotated[Path, typer.Option(help="Report folder.")] = Path("mirrorsim-report"),
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    jobs: Annotated[int, typer.Option(help="Worker processes.")] = min(2, os.cpu_count() or 1),
+) -> None:
+    """Run the quick version of every experiment and write a report with the figures."""
+    from rich.progress import Progress
+
+    from mirrorsim import experiments
+    from mirrorsim.report import write_report
+
+    names = experiments.available()
+    start = time.perf_counter()
+    results, failures = {}, {}
+    with Progress(console=err, transient=True, disable=not err.is_terminal) as bar:
+        task = bar.add_task("experiments", total=len(names))
+        with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
+            futures = {pool.submit(_run_one, n, seed, str(out / n), True): n for n in names}
+            for fut in as_completed(futures):
+                n = futures[fut]
+                try:
+                    results[n] = fut.result()
+                    err.print(f"  {n}: done in {results[n].seconds:.1f} s")
+                except Exception as exc:  # one failed experiment must not hide the others
+                    failures[n] = f"{type(exc).__name__}: {exc}"
+                    err.print(f"  [red]{n}: failed: {failures[n]}[/red]")
+                bar.advance(task)
+    md, html_path = write_report(
+        [results[n] for n in names if n in results], failures, out, time.perf_counter() - start
+    )
+    typer.echo(f"report: {html_path.resolve()} (and {md.name})")
+    if failures:
+        raise typer.Exit(1)
+
+
+def _register_wings() -> None:
+    for mod_name in WINGS:
+        try:
+            mod = importlib.import_module(mod_name)
+        except ModuleNotFoundError as exc:
+            if exc.name == mod_name:
+                continue
+            raise
+        mod.register(app)
+
+
+_register_wings()
+
+
+def main() -> None:
+    """Entry point: run the app; bad input exits 2 with a one-line message."""
+    try:
+        app()
+    except InputError as exc:
+        err.print(f"[bold red]error:[/bold red] {exc}", highlight=False)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

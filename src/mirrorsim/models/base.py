@@ -1,0 +1,170 @@
+"""The protocol every forward model satisfies, and finite-difference Jacobians.
+
+A forward model (thesis Eq. 2.4) predicts the next state from the state, the command and
+its parameters, and an output function maps the state to what is observed (Eq. 2.2)::
+
+    x_t = f(x_{t-1}, u_{t-1}, w)        y_t = g(x_t)
+
+The learners of :mod:`mirrorsim.learn` linearise both, so a model supplies the Jacobians
+``J_x = df/dx``, ``J_u = df/du``, ``J_w = df/dw`` and ``J_g = dg/dx``. The parameters
+``w`` are always one flat vector, so that a Gaussian belief over them is a
+:class:`mirrorsim.gaussian.Moment` of dimension ``param_dim``.
+
+A user's own model plugs in by subclassing :class:`ForwardModelBase` and writing ``step``
+and ``output``: the Jacobians then default to central finite differences. Analytic
+Jacobians, where written, override them (and ``tests/`` checks that the two agree).
+"""
+
+from __future__ import annotations
+
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "ForwardModel",
+    "ForwardModelBase",
+    "numerical_jacobian",
+    "check_jacobians",
+]
+
+Array = NDArray[np.float64]
+
+
+@runtime_checkable
+class ForwardModel(Protocol):
+    """What the learners need of a forward model.
+
+    Attributes
+    ----------
+    state_dim, control_dim, param_dim, output_dim : int
+    """
+
+    state_dim: int
+    control_dim: int
+    param_dim: int
+    output_dim: int
+
+    def step(self, x: Array, u: Array, w: Array) -> Array:
+        """``f(x, u, w)``: the next state, shape (state_dim,)."""
+        ...
+
+    def output(self, x: Array) -> Array:
+        """``g(x)``: the output, shape (output_dim,)."""
+        ...
+
+    def jac_x(self, x: Array, u: Array, w: Array) -> Array:
+        """``df/dx``, shape (state_dim, state_dim)."""
+        ...
+
+    def jac_u(self, x: Array, u: Array, w: Array) -> Array:
+        """``df/du``, shape (state_dim, control_dim)."""
+        ...
+
+    def jac_w(self, x: Array, u: Array, w: Array) -> Array:
+        """``df/dw``, shape (state_dim, param_dim)."""
+        ...
+
+    def jac_g(self, x: Array) -> Array:
+        """``dg/dx``, shape (output_dim, state_dim)."""
+        ...
+
+
+def numerical_jacobian(fun, x: ArrayLike, *, eps: float = 1e-6) -> Array:
+    """Central-difference Jacobian of ``fun`` at ``x``.
+
+    Parameters
+    ----------
+    fun : callable, (n,) -> (m,)
+    x : array_like, shape (n,)
+    eps : float
+        Relative step; the step for component i is ``eps * max(1, |x_i|)``.
+
+    Returns
+    -------
+    ndarray, shape (m, n)
+    """
+    x = np.atleast_1d(np.asarray(x, dtype=float))
+    f0 = np.atleast_1d(np.asarray(fun(x), dtype=float))
+    J = np.empty((f0.shape[0], x.shape[0]))
+    for i in range(x.shape[0]):
+        h = eps * max(1.0, abs(x[i]))
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        J[:, i] = (np.atleast_1d(fun(xp)) - np.atleast_1d(fun(xm))) / (2.0 * h)
+    return J
+
+
+class ForwardModelBase:
+    """Base class for forward models: finite-difference Jacobians as the fallback.
+
+    Subclasses set the four dimensions and define :meth:`step` and :meth:`output`;
+    they override any Jacobian they can write analytically. By default the output is the
+    state itself (``g(x) = x``).
+    """
+
+    state_dim: int
+    control_dim: int
+    param_dim: int
+    output_dim: int
+
+    def step(self, x: Array, u: Array, w: Array) -> Array:
+        raise NotImplementedError
+
+    def output(self, x: Array) -> Array:
+        return np.asarray(x, dtype=float)
+
+    def jac_x(self, x: Array, u: Array, w: Array) -> Array:
+        return numerical_jacobian(lambda v: self.step(v, u, w), x)
+
+    def jac_u(self, x: Array, u: Array, w: Array) -> Array:
+        return numerical_jacobian(lambda v: self.step(x, v, w), u)
+
+    def jac_w(self, x: Array, u: Array, w: Array) -> Array:
+        return numerical_jacobian(lambda v: self.step(x, u, v), w)
+
+    def jac_g(self, x: Array) -> Array:
+        return numerical_jacobian(self.output, x)
+
+    def rollout(self, x0: ArrayLike, controls: ArrayLike, w: ArrayLike) -> Array:
+        """States ``x_1..x_T`` from ``x_0`` under ``controls`` (T, control_dim); shape (T, state_dim)."""
+        x = np.asarray(x0, dtype=float)
+        w = np.asarray(w, dtype=float)
+        us = np.asarray(controls, dtype=float).reshape(-1, self.control_dim)
+        out = np.empty((us.shape[0], self.state_dim))
+        for t, u in enumerate(us):
+            x = self.step(x, u, w)
+            out[t] = x
+        return out
+
+
+def check_jacobians(
+    model: ForwardModel, x: ArrayLike, u: ArrayLike, w: ArrayLike, *, rtol: float = 1e-5, atol: float = 1e-6
+) -> dict[str, float]:
+    """Compare a model's Jacobians with finite differences at one point.
+
+    Returns
+    -------
+    dict
+        The largest absolute difference for each of ``jac_x``, ``jac_u``, ``jac_w``,
+        ``jac_g``.
+
+    Raises
+    ------
+    AssertionError
+        If any analytic Jacobian differs from finite differences beyond the tolerances.
+    """
+    x, u, w = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (x, u, w))
+    pairs = {
+        "jac_x": (model.jac_x(x, u, w), numerical_jacobian(lambda v: model.step(v, u, w), x)),
+        "jac_u": (model.jac_u(x, u, w), numerical_jacobian(lambda v: model.step(x, v, w), u)),
+        "jac_w": (model.jac_w(x, u, w), numerical_jacobian(lambda v: model.step(x, u, v), w)),
+        "jac_g": (model.jac_g(x), numerical_jacobian(model.output, x)),
+    }
+    report = {}
+    for name, (analytic, numeric) in pairs.items():
+        np.testing.assert_allclose(analytic, numeric, rtol=rtol, atol=atol, err_msg=name)
+        report[name] = float(np.max(np.abs(analytic - numeric))) if analytic.size else 0.0
+    return report

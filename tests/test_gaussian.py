@@ -1,0 +1,207 @@
+"""Property tests of the Gaussian algebra: every identity of appendix A, and scipy.stats."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from numpy.testing import assert_allclose
+from scipy import stats
+
+from mirrorsim import gaussian as G
+
+RTOL = 1e-8
+ATOL = 1e-9
+
+
+def random_spd(rng: np.random.Generator, d: int, cond: float = 30.0) -> np.ndarray:
+    Q, _ = np.linalg.qr(rng.standard_normal((d, d)))
+    eig = np.exp(rng.uniform(0, np.log(cond), size=d))
+    return G.symmetrize(Q @ np.diag(eig) @ Q.T)
+
+
+def random_moment(rng, d):
+    return G.Moment(rng.standard_normal(d), random_spd(rng, d))
+
+
+seeds = st.integers(0, 2**31 - 1)
+dims = st.integers(1, 5)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seeds, dims)
+def test_logpdf_matches_scipy(seed, d):
+    rng = np.random.default_rng(seed)
+    g = random_moment(rng, d)
+    x = rng.standard_normal((7, d))
+    assert_allclose(G.logpdf(x, g.mean, g.cov), stats.multivariate_normal(g.mean, g.cov).logpdf(x).reshape(7), rtol=RTOL, atol=ATOL)
+    assert G.logpdf(x[0], g.mean, g.cov) == pytest.approx(stats.multivariate_normal(g.mean, g.cov).logpdf(x[0]), rel=1e-10)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seeds, dims)
+def test_symmetry_and_canonical_round_trip(seed, d):
+    """N(x|a,A) = N(a|x,A) (A.1); N(x|a,A) = N[x|A^-1 a, A^-1] (A.3, A.4)."""
+    rng = np.random.default_rng(seed)
+    g = random_moment(rng, d)
+    x = rng.standard_normal(d)
+    assert G.logpdf(x, g.mean, g.cov) == pytest.approx(G.logpdf(g.mean, x, g.cov), rel=1e-12)
+    c = G.to_canonical(g)
+    assert_allclose(c.prec @ g.mean, c.eta, rtol=1e-7, atol=1e-9)
+    assert G.canonical_logpdf(x, c) == pytest.approx(G.logpdf(x, g.mean, g.cov), rel=1e-8, abs=1e-8)
+    back = G.to_moment(c)
+    assert_allclose(back.mean, g.mean, rtol=1e-7, atol=1e-8)
+    assert_allclose(back.cov, g.cov, rtol=1e-7, atol=1e-8)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seeds, dims)
+def test_products_A5_A6_A7(seed, d):
+    rng = np.random.default_rng(seed)
+    p, q = random_moment(rng, d), random_moment(rng, d)
+    x = rng.standard_normal((5, d))
+    lhs = G.logpdf(x, p.mean, p.cov) + G.logpdf(x, q.mean, q.cov)
+    # A.6: N(x|a,A) N(x|b,B) = N[x|A^-1 a + B^-1 b, A^-1 + B^-1] N(a|b,A+B)
+    post, log_z = G.product_moment(p, q)
+    assert log_z == pytest.approx(G.logpdf(p.mean, q.mean, p.cov + q.cov), rel=1e-10)
+    assert_allclose(lhs, G.logpdf(x, post.mean, post.cov) + log_z, rtol=1e-7, atol=1e-7)
+    cp, cq = G.to_canonical(p), G.to_canonical(q)
+    prod = G.product(cp, cq)
+    assert_allclose(G.canonical_logpdf(x, prod) + log_z, lhs, rtol=1e-7, atol=1e-7)
+    # A.5: N[x|a,A] N[x|b,B] = N[x|a+b,A+B] N(A^-1 a | B^-1 b, A^-1 + B^-1)
+    const = G.logpdf(p.mean, q.mean, p.cov + q.cov)
+    assert_allclose(G.canonical_logpdf(x, cp) + G.canonical_logpdf(x, cq), G.canonical_logpdf(x, prod) + const, rtol=1e-7, atol=1e-7)
+    # A.7: N(x|a,A) N[x|b,B] = N[x|A^-1 a + b, A^-1 + B] N(a|B^-1 b, A + B^-1)
+    mixed = G.Canonical(cp.eta + cq.eta, cp.prec + cq.prec)
+    assert_allclose(G.logpdf(x, p.mean, p.cov) + G.canonical_logpdf(x, cq), G.canonical_logpdf(x, mixed) + G.logpdf(p.mean, q.mean, p.cov + q.cov), rtol=1e-7, atol=1e-7)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seeds, dims)
+def test_division_A11_inverts_product(seed, d):
+    rng = np.random.default_rng(seed)
+    cp, cq = G.to_canonical(random_moment(rng, d)), G.to_canonical(random_moment(rng, d))
+    back = G.divide(G.product(cp, cq), cq)
+    assert_allclose(back.eta, cp.eta, rtol=1e-9, atol=1e-9)
+    assert_allclose(back.prec, cp.prec, rtol=1e-9, atol=1e-9)
+    assert_allclose(G.product(G.Canonical.uniform(d), cp).prec, cp.prec)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seeds, dims)
+def test_linear_transforms_A8_A9_A10(seed, d):
+    rng = np.random.default_rng(seed)
+    g = random_moment(rng, d)
+    F = rng.standard_normal((d, d)) + 3 * np.eye(d)
+    f = rng.standard_normal(d)
+    x = rng.standard_normal((4, d))
+    y = x @ F.T + f
+    log_abs_det = np.linalg.slogdet(F)[1]
+    # A.8: N(Fx+f|a,A) = N(x | F^-1(a-f), F^-1 A F^-T) / |F|
+    Finv_mean = np.linalg.solve(F, g.mean - f)
+    Finv_cov = np.linalg.solve(F, np.linalg.solve(F, g.cov).T)
+    assert_allclose(G.logpdf(y, g.mean, g.cov), G.logpdf(x, Finv_mean, Finv_cov) - log_abs_det, rtol=1e-6, atol=1e-6)
+    # A.9: ... = N[x | F^T A^-1 (a-f), F^T A^-1 F] / |F|
+    c9 = G.Canonical(F.T @ G.psd_solve(g.cov, g.mean - f), F.T @ G.psd_solve(g.cov, F))
+    assert_allclose(G.logpdf(y, g.mean, g.cov), G.canonical_logpdf(x, c9) - log_abs_det, rtol=1e-6, atol=1e-6)
+    # A.10: N[Fx+f|a,A] = N[x | F^T(a - A f), F^T A F], up to the constant that depends on a, A
+    c = G.to_canonical(g)
+    c10 = G.Canonical(F.T @ (c.eta - c.prec @ f), F.T @ c.prec @ F)
+    diff = G.canonical_logpdf(y, c) - G.canonical_logpdf(x, c10)
+    assert_allclose(diff, diff[0], rtol=1e-6, atol=1e-6)  # same function of x up to a constant
+
+
+@settings(max_examples=30, deadline=None)
+@given(seeds, st.integers(2, 6))
+def test_marginal_and_condition_match_scipy_and_joint(seed, d):
+    rng = np.random.default_rng(seed)
+    g = random_moment(rng, d)
+    idx = [0, d - 1]
+    m = G.marginal(g, idx)
+    samples = stats.multivariate_normal(g.mean, g.cov).rvs(size=1, random_state=1)
+    assert_allclose(m.mean, g.mean[idx])
+    # p(x) = p(x_b) p(x_a | x_b)
+    b = [d - 1]
+    a = list(range(d - 1))
+    cond = G.condition(g, b, samples[b])
+    full = G.logpdf(samples, g.mean, g.cov)
+    parts = G.logpdf(samples[b], g.mean[b], g.cov[np.ix_(b, b)]) + G.logpdf(samples[a], cond.mean, cond.cov)
+    assert full == pytest.approx(parts, rel=1e-8, abs=1e-8)
+
+
+@settings(max_examples=30, deadline=None)
+@given(seeds, dims, st.integers(1, 4))
+def test_condition_linear_equals_joint_conditioning(seed, d, k):
+    rng = np.random.default_rng(seed)
+    prior = random_moment(rng, d)
+    H = rng.standard_normal((k, d))
+    b = rng.standard_normal(k)
+    R = random_spd(rng, k)
+    y = rng.standard_normal(k)
+    res = G.condition_linear(prior, H, b, R, y)
+    joint = G.joint_linear(prior, H, b, R)
+    ref = G.condition(joint, list(range(d, d + k)), y)
+    assert_allclose(res.posterior.mean, ref.mean, rtol=1e-7, atol=1e-8)
+    assert_allclose(res.posterior.cov, ref.cov, rtol=1e-7, atol=1e-8)
+    assert res.log_likelihood == pytest.approx(G.logpdf(y, H @ prior.mean + b, H @ prior.cov @ H.T + R), rel=1e-8)
+    # the same posterior from the canonical product of prior and likelihood message
+    lik = G.Canonical(H.T @ G.psd_solve(R, y - b), H.T @ G.psd_solve(R, H))
+    post = G.to_moment(G.product(G.to_canonical(prior), lik))
+    assert_allclose(post.mean, ref.mean, rtol=1e-6, atol=1e-7)
+
+
+@settings(max_examples=40, deadline=None)
+@given(seeds, dims)
+def test_kl_bhattacharyya_mahalanobis(seed, d):
+    rng = np.random.default_rng(seed)
+    p, q = random_moment(rng, d), random_moment(rng, d)
+    assert G.kl_divergence(p, p) == pytest.approx(0.0, abs=1e-9)
+    assert G.kl_divergence(p, q) >= -1e-12
+    # KL(p||q) = E_p[log p - log q], checked by quadrature-free Monte Carlo with many samples
+    xs = stats.multivariate_normal(p.mean, p.cov).rvs(size=200_000, random_state=seed % 1000).reshape(-1, d)
+    mc = np.mean(G.logpdf(xs, p.mean, p.cov) - G.logpdf(xs, q.mean, q.cov))
+    assert G.kl_divergence(p, q) == pytest.approx(mc, rel=0.05, abs=0.05)
+    db = G.bhattacharyya_distance(p, q)
+    assert db >= -1e-12 and G.bhattacharyya_distance(p, p) == pytest.approx(0.0, abs=1e-9)
+    assert db == pytest.approx(G.bhattacharyya_distance(q, p), rel=1e-9)
+    # D_B = -log ∫ sqrt(p q): the coefficient is a Gaussian integral, check by importance sampling
+    bc_mc = np.mean(np.exp(0.5 * (G.logpdf(xs, q.mean, q.cov) - G.logpdf(xs, p.mean, p.cov))))
+    assert np.exp(-db) == pytest.approx(bc_mc, rel=0.05, abs=0.01)
+    assert 0.0 <= G.bhattacharyya_error_bound(p, q) <= 0.5
+    x = rng.standard_normal(d)
+    ref = np.sqrt((x - p.mean) @ np.linalg.solve(p.cov, x - p.mean))
+    assert G.mahalanobis(x, p) == pytest.approx(ref, rel=1e-8)
+    from scipy.spatial.distance import mahalanobis as sp_maha
+    assert G.mahalanobis(x, p) == pytest.approx(sp_maha(x, p.mean, np.linalg.inv(p.cov)), rel=1e-7)
+
+
+def test_bhattacharyya_error_bound_bounds_bayes_error_1d():
+    p, q = G.Moment(np.array([0.0]), np.eye(1)), G.Moment(np.array([2.0]), np.eye(1))
+    bayes_error = stats.norm.cdf(-1.0)  # equal priors, threshold at 1
+    assert bayes_error <= G.bhattacharyya_error_bound(p, q)
+    assert G.bhattacharyya_distance(p, q) == pytest.approx(4.0 / 8.0)
+
+
+def test_moment_match_of_mixture():
+    rng = np.random.default_rng(3)
+    comps = [random_moment(rng, 2) for _ in range(3)]
+    w = np.array([0.2, 0.5, 0.3])
+    m = G.moment_match(w, comps)
+    k = rng.choice(3, size=300_000, p=w)
+    xs = np.stack([rng.multivariate_normal(comps[i].mean, comps[i].cov) for i in range(3)])
+    xs = np.concatenate([rng.multivariate_normal(comps[i].mean, comps[i].cov, size=(k == i).sum()) for i in range(3)])
+    assert_allclose(m.mean, xs.mean(0), atol=0.02)
+    assert_allclose(m.cov, np.cov(xs.T), atol=0.05)
+    with pytest.raises(ValueError):
+        G.moment_match([-1, 2, 0], comps)
+
+
+def test_cholesky_jitter_and_failure():
+    a = np.array([[1.0, 1.0], [1.0, 1.0 - 1e-17]])
+    L = G.cholesky(a)
+    assert np.all(np.isfinite(L))
+    with pytest.raises(np.linalg.LinAlgError):
+        G.cholesky(np.array([[1.0, 0.0], [0.0, -1.0]]))
+    with pytest.raises(np.linalg.LinAlgError):
+        G.to_moment(G.Canonical.uniform(2))
