@@ -30,7 +30,14 @@ app = typer.Typer(
 err = Console(stderr=True)
 
 #: Wing modules that contribute commands; each has ``register(app: typer.Typer)``.
-WINGS = ("mirrorsim.learn.cli", "mirrorsim.understand.cli", "mirrorsim.language.cli")
+#: The ``ground`` group is shared by the language modules (``mirrorsim.language.cli_group``).
+WINGS = (
+    "mirrorsim.learn.cli",
+    "mirrorsim.understand.cli_recognize",
+    "mirrorsim.understand.cli_repertoire",
+    "mirrorsim.language.cli_learning",
+    "mirrorsim.language.cli_use",
+)
 
 
 def _run_one(name: str, seed: int, out: str, quick: bool):
@@ -118,6 +125,10 @@ def _register_wings() -> None:
                 continue
             raise
         mod.register(app)
+    from mirrorsim.language.cli_group import ground
+
+    if ground.registered_commands:
+        app.add_typer(ground, name="ground")
 
 
 _register_wings()
