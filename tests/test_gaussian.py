@@ -35,8 +35,15 @@ def test_logpdf_matches_scipy(seed, d):
     rng = np.random.default_rng(seed)
     g = random_moment(rng, d)
     x = rng.standard_normal((7, d))
-    assert_allclose(G.logpdf(x, g.mean, g.cov), stats.multivariate_normal(g.mean, g.cov).logpdf(x).reshape(7), rtol=RTOL, atol=ATOL)
-    assert G.logpdf(x[0], g.mean, g.cov) == pytest.approx(stats.multivariate_normal(g.mean, g.cov).logpdf(x[0]), rel=1e-10)
+    assert_allclose(
+        G.logpdf(x, g.mean, g.cov),
+        stats.multivariate_normal(g.mean, g.cov).logpdf(x).reshape(7),
+        rtol=RTOL,
+        atol=ATOL,
+    )
+    assert G.logpdf(x[0], g.mean, g.cov) == pytest.approx(
+        stats.multivariate_normal(g.mean, g.cov).logpdf(x[0]), rel=1e-10
+    )
 
 
 @settings(max_examples=40, deadline=None)
@@ -71,10 +78,20 @@ def test_products_A5_A6_A7(seed, d):
     assert_allclose(G.canonical_logpdf(x, prod) + log_z, lhs, rtol=1e-7, atol=1e-7)
     # A.5: N[x|a,A] N[x|b,B] = N[x|a+b,A+B] N(A^-1 a | B^-1 b, A^-1 + B^-1)
     const = G.logpdf(p.mean, q.mean, p.cov + q.cov)
-    assert_allclose(G.canonical_logpdf(x, cp) + G.canonical_logpdf(x, cq), G.canonical_logpdf(x, prod) + const, rtol=1e-7, atol=1e-7)
+    assert_allclose(
+        G.canonical_logpdf(x, cp) + G.canonical_logpdf(x, cq),
+        G.canonical_logpdf(x, prod) + const,
+        rtol=1e-7,
+        atol=1e-7,
+    )
     # A.7: N(x|a,A) N[x|b,B] = N[x|A^-1 a + b, A^-1 + B] N(a|B^-1 b, A + B^-1)
     mixed = G.Canonical(cp.eta + cq.eta, cp.prec + cq.prec)
-    assert_allclose(G.logpdf(x, p.mean, p.cov) + G.canonical_logpdf(x, cq), G.canonical_logpdf(x, mixed) + G.logpdf(p.mean, q.mean, p.cov + q.cov), rtol=1e-7, atol=1e-7)
+    assert_allclose(
+        G.logpdf(x, p.mean, p.cov) + G.canonical_logpdf(x, cq),
+        G.canonical_logpdf(x, mixed) + G.logpdf(p.mean, q.mean, p.cov + q.cov),
+        rtol=1e-7,
+        atol=1e-7,
+    )
 
 
 @settings(max_examples=40, deadline=None)
@@ -101,10 +118,17 @@ def test_linear_transforms_A8_A9_A10(seed, d):
     # A.8: N(Fx+f|a,A) = N(x | F^-1(a-f), F^-1 A F^-T) / |F|
     Finv_mean = np.linalg.solve(F, g.mean - f)
     Finv_cov = np.linalg.solve(F, np.linalg.solve(F, g.cov).T)
-    assert_allclose(G.logpdf(y, g.mean, g.cov), G.logpdf(x, Finv_mean, Finv_cov) - log_abs_det, rtol=1e-6, atol=1e-6)
+    assert_allclose(
+        G.logpdf(y, g.mean, g.cov),
+        G.logpdf(x, Finv_mean, Finv_cov) - log_abs_det,
+        rtol=1e-6,
+        atol=1e-6,
+    )
     # A.9: ... = N[x | F^T A^-1 (a-f), F^T A^-1 F] / |F|
     c9 = G.Canonical(F.T @ G.psd_solve(g.cov, g.mean - f), F.T @ G.psd_solve(g.cov, F))
-    assert_allclose(G.logpdf(y, g.mean, g.cov), G.canonical_logpdf(x, c9) - log_abs_det, rtol=1e-6, atol=1e-6)
+    assert_allclose(
+        G.logpdf(y, g.mean, g.cov), G.canonical_logpdf(x, c9) - log_abs_det, rtol=1e-6, atol=1e-6
+    )
     # A.10: N[Fx+f|a,A] = N[x | F^T(a - A f), F^T A F], up to the constant that depends on a, A
     c = G.to_canonical(g)
     c10 = G.Canonical(F.T @ (c.eta - c.prec @ f), F.T @ c.prec @ F)
@@ -126,7 +150,9 @@ def test_marginal_and_condition_match_scipy_and_joint(seed, d):
     a = list(range(d - 1))
     cond = G.condition(g, b, samples[b])
     full = G.logpdf(samples, g.mean, g.cov)
-    parts = G.logpdf(samples[b], g.mean[b], g.cov[np.ix_(b, b)]) + G.logpdf(samples[a], cond.mean, cond.cov)
+    parts = G.logpdf(samples[b], g.mean[b], g.cov[np.ix_(b, b)]) + G.logpdf(
+        samples[a], cond.mean, cond.cov
+    )
     assert full == pytest.approx(parts, rel=1e-8, abs=1e-8)
 
 
@@ -144,7 +170,9 @@ def test_condition_linear_equals_joint_conditioning(seed, d, k):
     ref = G.condition(joint, list(range(d, d + k)), y)
     assert_allclose(res.posterior.mean, ref.mean, rtol=1e-7, atol=1e-8)
     assert_allclose(res.posterior.cov, ref.cov, rtol=1e-7, atol=1e-8)
-    assert res.log_likelihood == pytest.approx(G.logpdf(y, H @ prior.mean + b, H @ prior.cov @ H.T + R), rel=1e-8)
+    assert res.log_likelihood == pytest.approx(
+        G.logpdf(y, H @ prior.mean + b, H @ prior.cov @ H.T + R), rel=1e-8
+    )
     # the same posterior from the canonical product of prior and likelihood message
     lik = G.Canonical(H.T @ G.psd_solve(R, y - b), H.T @ G.psd_solve(R, H))
     post = G.to_moment(G.product(G.to_canonical(prior), lik))
@@ -159,7 +187,11 @@ def test_kl_bhattacharyya_mahalanobis(seed, d):
     assert G.kl_divergence(p, p) == pytest.approx(0.0, abs=1e-9)
     assert G.kl_divergence(p, q) >= -1e-12
     # KL(p||q) = E_p[log p - log q], checked by quadrature-free Monte Carlo with many samples
-    xs = stats.multivariate_normal(p.mean, p.cov).rvs(size=200_000, random_state=seed % 1000).reshape(-1, d)
+    xs = (
+        stats.multivariate_normal(p.mean, p.cov)
+        .rvs(size=200_000, random_state=seed % 1000)
+        .reshape(-1, d)
+    )
     mc = np.mean(G.logpdf(xs, p.mean, p.cov) - G.logpdf(xs, q.mean, q.cov))
     assert G.kl_divergence(p, q) == pytest.approx(mc, rel=0.05, abs=0.05)
     db = G.bhattacharyya_distance(p, q)
@@ -173,6 +205,7 @@ def test_kl_bhattacharyya_mahalanobis(seed, d):
     ref = np.sqrt((x - p.mean) @ np.linalg.solve(p.cov, x - p.mean))
     assert G.mahalanobis(x, p) == pytest.approx(ref, rel=1e-8)
     from scipy.spatial.distance import mahalanobis as sp_maha
+
     assert G.mahalanobis(x, p) == pytest.approx(sp_maha(x, p.mean, np.linalg.inv(p.cov)), rel=1e-7)
 
 
@@ -190,7 +223,12 @@ def test_moment_match_of_mixture():
     m = G.moment_match(w, comps)
     k = rng.choice(3, size=300_000, p=w)
     xs = np.stack([rng.multivariate_normal(comps[i].mean, comps[i].cov) for i in range(3)])
-    xs = np.concatenate([rng.multivariate_normal(comps[i].mean, comps[i].cov, size=(k == i).sum()) for i in range(3)])
+    xs = np.concatenate(
+        [
+            rng.multivariate_normal(comps[i].mean, comps[i].cov, size=(k == i).sum())
+            for i in range(3)
+        ]
+    )
     assert_allclose(m.mean, xs.mean(0), atol=0.02)
     assert_allclose(m.cov, np.cov(xs.T), atol=0.05)
     with pytest.raises(ValueError):

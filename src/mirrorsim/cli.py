@@ -49,7 +49,9 @@ def _run_one(name: str, seed: int, out: str, quick: bool):
 
 @app.command()
 def experiment(
-    name: Annotated[str, typer.Argument(help="Experiment name; `mirrorsim experiments` lists them.")],
+    name: Annotated[
+        str, typer.Argument(help="Experiment name; `mirrorsim experiments` lists them.")
+    ],
     quick: Annotated[bool, typer.Option(help="A small, fast version.")] = False,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out"),

@@ -267,9 +267,7 @@ def marginal(g: Moment, idx: Sequence[int] | slice | NDArray[np.int_]) -> Moment
     return Moment(g.mean[i].copy(), symmetrize(g.cov[np.ix_(i, i)]))
 
 
-def condition(
-    g: Moment, idx: Sequence[int] | slice | NDArray[np.int_], value: ArrayLike
-) -> Moment:
+def condition(g: Moment, idx: Sequence[int] | slice | NDArray[np.int_], value: ArrayLike) -> Moment:
     """Conditional of the other components given ``x[idx] = value``.
 
     ``p(x_a | x_b) = N(m_a + S_ab S_bb^-1 (x_b - m_b), S_aa - S_ab S_bb^-1 S_ba)``.
@@ -288,7 +286,9 @@ def condition(
 # --------------------------------------------------------------------------- linear maps
 
 
-def linear_map(g: Moment, F: ArrayLike, f: ArrayLike | None = None, noise: ArrayLike | None = None) -> Moment:
+def linear_map(
+    g: Moment, F: ArrayLike, f: ArrayLike | None = None, noise: ArrayLike | None = None
+) -> Moment:
     """Distribution of ``y = F x + f + v`` for ``x ~ g``, ``v ~ N(0, noise)``.
 
     Parameters
@@ -306,7 +306,9 @@ def linear_map(g: Moment, F: ArrayLike, f: ArrayLike | None = None, noise: Array
     return Moment(mean, symmetrize(cov))
 
 
-def joint_linear(g: Moment, F: ArrayLike, f: ArrayLike | None = None, noise: ArrayLike | None = None) -> Moment:
+def joint_linear(
+    g: Moment, F: ArrayLike, f: ArrayLike | None = None, noise: ArrayLike | None = None
+) -> Moment:
     """Joint Gaussian of ``(x, y)`` with ``y = F x + f + v``; the mean is ``[m, F m + f]``."""
     F = _mat(F)
     y = linear_map(g, F, f, noise)

@@ -136,7 +136,9 @@ def read_json(path: str | os.PathLike[str]) -> Any:
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
-        raise InputError(f"invalid JSON: {exc.msg} (column {exc.colno})", path=path, line=exc.lineno) from None
+        raise InputError(
+            f"invalid JSON: {exc.msg} (column {exc.colno})", path=path, line=exc.lineno
+        ) from None
 
 
 @dataclass(frozen=True)
@@ -201,7 +203,9 @@ def read_csv_table(
         try:
             header = next(reader)
         except StopIteration:
-            raise InputError("the file is empty; expected a header line", path=path, line=1) from None
+            raise InputError(
+                "the file is empty; expected a header line", path=path, line=1
+            ) from None
         header = [h.strip() for h in header]
         missing = [c for c in required if c not in header]
         if missing:
@@ -244,7 +248,11 @@ def read_csv_table(
     if not lines:
         raise InputError("no data rows after the header", path=path, line=2)
     cols = {
-        c: (np.asarray(v, dtype=object if c in text else float) if c in text else np.asarray(v, dtype=float))
+        c: (
+            np.asarray(v, dtype=object if c in text else float)
+            if c in text
+            else np.asarray(v, dtype=float)
+        )
         for c, v in values.items()
     }
     return CsvTable(path, cols, np.asarray(lines, dtype=int))

@@ -64,8 +64,14 @@ def write_report(
                     "<tr>"
                     + "".join(
                         f"<td>{html.escape(x)}</td>"
-                        for x in (c.quantity, _fmt(c.ours) + unit, _fmt(c.thesis), c.goal,
-                                  _met(c.met).replace("*", ""), c.note)
+                        for x in (
+                            c.quantity,
+                            _fmt(c.ours) + unit,
+                            _fmt(c.thesis),
+                            c.goal,
+                            _met(c.met).replace("*", ""),
+                            c.note,
+                        )
                     )
                     + "</tr>"
                 )

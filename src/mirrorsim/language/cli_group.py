@@ -6,4 +6,6 @@ commands to :data:`ground` in their ``register`` functions.
 
 import typer
 
-ground = typer.Typer(help="Grounded language: corpora, perception, lexicon learning and use.", no_args_is_help=True)
+ground = typer.Typer(
+    help="Grounded language: corpora, perception, lexicon learning and use.", no_args_is_help=True
+)

@@ -141,7 +141,13 @@ class ForwardModelBase:
 
 
 def check_jacobians(
-    model: ForwardModel, x: ArrayLike, u: ArrayLike, w: ArrayLike, *, rtol: float = 1e-5, atol: float = 1e-6
+    model: ForwardModel,
+    x: ArrayLike,
+    u: ArrayLike,
+    w: ArrayLike,
+    *,
+    rtol: float = 1e-5,
+    atol: float = 1e-6,
 ) -> dict[str, float]:
     """Compare a model's Jacobians with finite differences at one point.
 
