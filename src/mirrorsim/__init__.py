@@ -1,6 +1,6 @@
 """mirrorsim: Bayesian human-robot interaction by motor simulation.
 
-One set of internal models serves three purposes (Zambuto's thesis, "Bayesian approaches
+One set of internal models serves three purposes (Daniele Zambuto's thesis, "Bayesian approaches
 to human-robot interaction"):
 
 * :mod:`mirrorsim.learn` learns forward models by Bayesian inference (chapter 2);
