@@ -1,0 +1,744 @@
+"""The action-understanding particle filter (thesis 3.3.2, 3.5, 3.6.1).
+
+Each particle ``k`` is a hypothesis ``(x^k, i^k, w^k)``: a position, the index of the
+internal model that drives it and a log weight. One step of the filter is
+
+1. (switching="transition" only) each particle keeps its model with probability
+   ``stay_probability``, else draws a new one from ``p(i | c)``: the explicit transition
+   model ``p(i_t | i_{t-1})`` of 3.5;
+2. importance sampling, Eq. 3.9: ``u ~ p(u | x_{t-1}, i)`` through the inverse model and
+   ``x_t ~ p(x_t | x_{t-1}, u, i)`` through the forward model, drawn as their sum
+   ``x_t = x_{t-1} + dt psi_i(x_{t-1}) + e``, ``e ~ N(0, (dt^2 sigma_i^2 + sigma_f^2 dt/0.04) I)``,
+   which has exactly the distribution of the two draws;
+3. weights, Eq. 3.10, in log space: ``log w_t = log w_{t-1} + log N(z_t | x_t, sigma_o^2 I)``;
+4. the posterior over actions ``p(i_t | z_1:t) = sum_k w^k [i^k = i]`` (Monte Carlo
+   marginalisation, 3.3.1), the belief moments (Eq. 3.11) and the impoverishment measure
+   (Eq. 3.12-3.13, normalisation fixed: see :func:`kl_impoverishment`);
+5. resampling (systematic, stratified, residual or multinomial) when the effective
+   sample size falls below ``ess_fraction * N``;
+6. injection (3.5): with switching="kl", when the KL exceeds ``kl_threshold``, a fraction
+   ``inject_fraction`` of the particles is replaced by draws ``i ~ p(i | c)``,
+   ``x ~ N_x`` (the current belief); with switching="fixed", ``inject_rate`` of them every
+   step.
+
+The filter state is per particle (model index and position), so the cost of a step is
+O(particles), whatever the number of models: the prior decides which models get
+particles (3.6.1). Steps 2-3 run in one numba kernel, parallel over particles; the
+resampling is an O(N) merge, also compiled. When every particle's likelihood underflows
+(all log-likelihoods below ``underflow_loglik``) the filter recovers by re-drawing all
+particles from ``p(i | c)`` around the observation, so the posterior is never NaN.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+from numpy.typing import ArrayLike, NDArray
+
+from mirrorsim.gaussian import Moment
+from mirrorsim.understand.decision import Decision, Segment, decide, segment
+from mirrorsim.understand.repertoire import DT_REF, Repertoire
+
+__all__ = [
+    "RESAMPLING",
+    "SWITCHING",
+    "FilterConfig",
+    "FilterState",
+    "FilterStep",
+    "Recognition",
+    "ActionFilter",
+    "init_state",
+    "filter_step",
+    "recognize",
+    "resample_indices",
+    "weighted_moments",
+    "kl_impoverishment",
+    "effective_sample_size",
+    "gaussian_kl",
+    "model_posterior",
+]
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+RESAMPLING = ("systematic", "stratified", "residual", "multinomial")
+SWITCHING = ("kl", "fixed", "transition", "none")
+
+#: Floor added to the belief covariances in the KL (m^2): a cloud collapsed onto one point
+#: gives a large, finite divergence instead of a failed Cholesky factor.
+_COV_FLOOR = 1e-12
+
+
+class FilterConfig(NamedTuple):
+    """Settings of the particle filter.
+
+    Attributes
+    ----------
+    n_particles : int
+        ``N_s``; 500 in the thesis.
+    resampling : str
+        One of :data:`RESAMPLING`.
+    ess_fraction : float
+        Resample when the effective sample size is below ``ess_fraction * N`` (adaptive
+        resampling); 1.0 resamples every step, 0.0 never (unless injecting).
+    switching : str
+        One of :data:`SWITCHING`: KL-triggered injection (3.5), a fixed injection rate, an
+        explicit sticky transition model, or nothing.
+    kl_threshold : float
+        Injection is triggered when the KL of Eq. 3.13 exceeds it (switching="kl").
+    inject_fraction : float
+        Fraction of particles injected when triggered (switching="kl").
+    inject_rate : float
+        Fraction injected every step (switching="fixed").
+    stay_probability : float
+        ``p(i_t = i_{t-1})`` of the transition model (switching="transition"); a switch
+        draws the new model from ``p(i | c)``.
+    underflow_loglik : float
+        If every particle's log-likelihood (relative to the density's peak) is below this,
+        the likelihoods have underflowed (``exp(-745)`` is 0 in float64) and the filter
+        re-draws its particles.
+    dt : float
+        Frame interval used by :meth:`ActionFilter.update` when none is given [s].
+    """
+
+    n_particles: int = 500
+    resampling: str = "systematic"
+    ess_fraction: float = 0.5
+    switching: str = "kl"
+    kl_threshold: float = 2.0
+    inject_fraction: float = 0.1
+    inject_rate: float = 0.02
+    stay_probability: float = 0.98
+    underflow_loglik: float = -745.0
+    dt: float = DT_REF
+
+    def validate(self) -> FilterConfig:
+        """Return self, or raise ValueError naming the bad setting."""
+        if int(self.n_particles) != self.n_particles or self.n_particles < 1:
+            raise ValueError(f"n_particles must be an integer >= 1, found {self.n_particles}")
+        if self.resampling not in RESAMPLING:
+            raise ValueError(f"resampling must be one of {RESAMPLING}, found {self.resampling!r}")
+        if self.switching not in SWITCHING:
+            raise ValueError(f"switching must be one of {SWITCHING}, found {self.switching!r}")
+        for name in ("ess_fraction", "inject_fraction", "inject_rate", "stay_probability"):
+            v = getattr(self, name)
+            if not 0.0 <= v <= 1.0:
+                raise ValueError(f"{name} must lie in [0, 1], found {v}")
+        if not self.kl_threshold > 0 or not self.dt > 0:
+            raise ValueError("kl_threshold and dt must be > 0")
+        return self
+
+
+#: The default settings (500 particles, systematic, KL injection).
+DEFAULT_CONFIG = FilterConfig()
+
+
+class FilterState(NamedTuple):
+    """The particle set.
+
+    Attributes
+    ----------
+    x : ndarray, shape (N, d)
+        Positions.
+    model : ndarray of int64, shape (N,)
+        Internal-model index of each particle.
+    logw : ndarray, shape (N,)
+        Normalised log weights (``logsumexp(logw) = 0``).
+    """
+
+    x: Array
+    model: IntArray
+    logw: Array
+
+
+class FilterStep(NamedTuple):
+    """What one update reports.
+
+    Attributes
+    ----------
+    posterior : ndarray, shape (M,)
+        ``p(i_t | z_1:t)`` after weighting with ``z_t`` (before any injection).
+    mean : ndarray, shape (d,)
+        Weighted state mean ``mu_x`` (Eq. 3.11).
+    cov : ndarray, shape (d, d)
+        Weighted state covariance ``Sigma_x`` (Eq. 3.11).
+    ess : float
+        Effective sample size ``1 / sum w^2`` before resampling.
+    kl : float
+        Impoverishment measure, Eq. 3.13 (normalised; see :func:`kl_impoverishment`).
+    injected : int
+        Number of particles injected at the end of this step.
+    resampled : bool
+    underflow : bool
+        Every particle's likelihood had underflowed; the particles were re-drawn.
+    """
+
+    posterior: Array
+    mean: Array
+    cov: Array
+    ess: float
+    kl: float
+    injected: int
+    resampled: bool
+    underflow: bool
+
+
+# --------------------------------------------------------------------------- kernels
+
+
+@njit(cache=True, inline="always")
+def _one_particle(
+    k, x, model, noise, goal, gain, vmax, obst, kobs, rho, sig_i, sig_f, dt, z, inv_var_o, out, ll
+):  # pragma: no cover - compiled
+    """Eq. 3.9 + 3.10 for particle ``k``: its new position and log-likelihood (peak = 0)."""
+    d = x.shape[1]
+    m = model[k]
+    r2 = 0.0
+    for j in range(d):
+        diff = x[k, j] - obst[m, j]
+        r2 += diff * diff
+    bump = 0.0
+    if kobs[m] != 0.0:
+        bump = kobs[m] * np.exp(-r2 / (2.0 * rho[m] * rho[m])) / rho[m]
+    s2 = 0.0
+    for j in range(d):
+        a = gain[m] * (goal[m, j] - x[k, j]) + bump * (x[k, j] - obst[m, j])
+        out[k, j] = a
+        s2 += a * a
+    scale = 1.0
+    if s2 > vmax[m] * vmax[m]:
+        scale = vmax[m] / np.sqrt(s2)
+    std = np.sqrt(dt * dt * sig_i[m] * sig_i[m] + sig_f[m] * sig_f[m] * (dt / 0.04))
+    q = 0.0
+    for j in range(d):
+        v = x[k, j] + dt * scale * out[k, j] + std * noise[k, j]
+        out[k, j] = v
+        e = z[j] - v
+        q += e * e
+    ll[k] = -0.5 * q * inv_var_o
+
+
+@njit(parallel=True, fastmath=False, cache=True)
+def _predict_parallel(
+    x, model, noise, goal, gain, vmax, obst, kobs, rho, sig_i, sig_f, dt, z, inv_var_o
+):  # pragma: no cover - compiled
+    N, d = x.shape
+    out = np.empty((N, d))
+    ll = np.empty(N)
+    for k in prange(N):
+        _one_particle(
+            k,
+            x,
+            model,
+            noise,
+            goal,
+            gain,
+            vmax,
+            obst,
+            kobs,
+            rho,
+            sig_i,
+            sig_f,
+            dt,
+            z,
+            inv_var_o,
+            out,
+            ll,
+        )
+    return out, ll
+
+
+@njit(fastmath=False, cache=True)
+def _predict_serial(
+    x, model, noise, goal, gain, vmax, obst, kobs, rho, sig_i, sig_f, dt, z, inv_var_o
+):  # pragma: no cover - compiled
+    N, d = x.shape
+    out = np.empty((N, d))
+    ll = np.empty(N)
+    for k in range(N):
+        _one_particle(
+            k,
+            x,
+            model,
+            noise,
+            goal,
+            gain,
+            vmax,
+            obst,
+            kobs,
+            rho,
+            sig_i,
+            sig_f,
+            dt,
+            z,
+            inv_var_o,
+            out,
+            ll,
+        )
+    return out, ll
+
+
+#: Below this many particles the serial kernel is used: waking threads costs more than it
+#: saves (and a busy machine makes spinning threads much worse).
+PARALLEL_MIN_PARTICLES = 20_000
+
+
+@njit(cache=True)
+def _sorted_inverse_cdf(weights, u):  # pragma: no cover - compiled
+    """Indices ``idx[n] = min{k : cumsum(w)[k] > u[n]}`` for sorted ``u`` in [0, 1), O(N)."""
+    N = weights.shape[0]
+    n_out = u.shape[0]
+    idx = np.empty(n_out, dtype=np.int64)
+    total = 0.0
+    for k in range(N):
+        total += weights[k]
+    k = 0
+    c = weights[0] / total
+    for n in range(n_out):
+        while u[n] >= c and k < N - 1:
+            k += 1
+            c += weights[k] / total
+        idx[n] = k
+    return idx
+
+
+# --------------------------------------------------------------------------- pieces
+
+
+def resample_indices(weights: ArrayLike, n: int, method: str, rng: np.random.Generator) -> IntArray:
+    """Ancestor indices drawn according to ``weights`` (normalised here).
+
+    Parameters
+    ----------
+    weights : array_like, shape (N,)
+        Non-negative, positive sum.
+    n : int
+        Number of indices to draw.
+    method : str
+        ``"systematic"`` (one uniform, ``u_n = (U + n) / n``), ``"stratified"`` (one uniform
+        per stratum), ``"multinomial"`` (sorted i.i.d. uniforms) or ``"residual"``
+        (``floor(n w)`` copies, then multinomial on the residuals). All are unbiased:
+        ``E[count_k] = n w_k``.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    ndarray of int64, shape (n,), sorted
+    """
+    w = np.ascontiguousarray(weights, dtype=float)
+    if w.ndim != 1 or w.size == 0 or np.any(w < 0) or not np.isfinite(w).all() or w.sum() <= 0:
+        raise ValueError("weights must be a non-empty 1-D array, finite, >= 0, positive sum")
+    w = w / w.sum()
+    if method == "systematic":
+        u = (rng.random() + np.arange(n)) / n
+    elif method == "stratified":
+        u = (rng.random(n) + np.arange(n)) / n
+    elif method == "multinomial":
+        u = np.sort(rng.random(n))
+    elif method == "residual":
+        nw = n * w
+        counts = np.floor(nw).astype(np.int64)
+        rest = int(n - counts.sum())
+        if rest > 0:
+            resid = nw - counts
+            extra = _sorted_inverse_cdf(resid, np.sort(rng.random(rest)))
+            counts += np.bincount(extra, minlength=w.size)
+        return np.repeat(np.arange(w.size, dtype=np.int64), counts)
+    else:
+        raise ValueError(f"method must be one of {RESAMPLING}, found {method!r}")
+    return _sorted_inverse_cdf(w, u)
+
+
+def effective_sample_size(weights: ArrayLike) -> float:
+    """``1 / sum w^2`` of normalised weights."""
+    w = np.asarray(weights, dtype=float)
+    w = w / w.sum()
+    return float(1.0 / np.sum(w * w))
+
+
+def model_posterior(model: ArrayLike, weights: ArrayLike, n_models: int) -> Array:
+    """``p(i | z) = sum_k w_k [i_k = i]``, shape (n_models,), sums to 1."""
+    w = np.asarray(weights, dtype=float)
+    p = np.bincount(np.asarray(model, dtype=np.int64), weights=w, minlength=n_models)
+    return p / p.sum()
+
+
+def weighted_moments(x: ArrayLike, weights: ArrayLike) -> Moment:
+    """The belief ``N_x`` of Eq. 3.11.
+
+    ``mu = sum_k w_k x_k``, ``Sigma = sum_k w_k (x_k - mu)(x_k - mu)^T / (1 - sum_k w_k^2)``.
+    ERRATA Eq. 3.11: the normaliser ``N = 1 - sum w^2`` is CONFIRMED correct: it is the
+    unbiased weighted covariance with reliability weights (it reduces to ``1/(N_s - 1)``
+    for equal weights; tested against numpy.cov with ``aweights``). When one particle
+    carries all the weight the normaliser is 0 and the covariance is returned as zero.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, d)
+    weights : array_like, shape (N,), normalised here
+    """
+    x = np.asarray(x, dtype=float)
+    w = np.asarray(weights, dtype=float)
+    w = w / w.sum()
+    mu = w @ x
+    diff = x - mu
+    norm = 1.0 - float(np.sum(w * w))
+    cov = (diff * w[:, None]).T @ diff
+    cov = cov / norm if norm > 1e-12 else np.zeros_like(cov)
+    return Moment(mu, 0.5 * (cov + cov.T))
+
+
+def kl_impoverishment(x: ArrayLike, weights: ArrayLike, z: ArrayLike) -> float:
+    """Particle impoverishment measure of Eq. 3.11-3.13, with the normalisation fixed.
+
+    ``N_x = N(mu_x, Sigma_x)`` is the weighted belief (Eq. 3.11, :func:`weighted_moments`);
+    ``N_z = N(z, Sigma_z)`` with ``Sigma_z = (1/N_s) sum_k (x_k - z)(x_k - z)^T`` the spread
+    of the particles around the observation (Eq. 3.12); the measure is
+    ``KL(N_x || N_z) = [log(|Sigma_z|/|Sigma_x|) + tr(Sigma_z^-1 Sigma_x)
+    + (mu_z - mu_x)^T Sigma_z^-1 (mu_z - mu_x) - d] / 2`` (Eq. 3.13).
+
+    ERRATA, both CONFIRMED: Eq. 3.12 prints ``Sigma_z`` without the ``1/N_s``, which makes
+    it grow with the number of particles (a fixed threshold would change meaning with N_s);
+    and Eq. 3.13 subtracts ``N``, which must be the state dimension ``d`` (otherwise the KL
+    of a Gaussian with itself is not 0). With equal weights the fixed measure reduces to
+    ``0.5 log(1 + q) + O(1/N_s)``, ``q = (z - m)^T S^-1 (z - m)`` the Mahalanobis distance
+    of the observation from the cloud (mean m, covariance S): it is large exactly when the
+    observation falls outside the particles. Both identities are tested.
+
+    Parameters
+    ----------
+    x : array_like, shape (N, d)
+    weights : array_like, shape (N,)
+    z : array_like, shape (d,)
+
+    Returns
+    -------
+    float
+    """
+    x = np.asarray(x, dtype=float)
+    z = np.asarray(z, dtype=float)
+    bel = weighted_moments(x, weights)
+    dz = x - z
+    sz = dz.T @ dz / x.shape[0]
+    floor = _COV_FLOOR * np.eye(x.shape[1])
+    return gaussian_kl(Moment(bel.mean, bel.cov + floor), Moment(z, sz + floor))
+
+
+def gaussian_kl(p: Moment, q: Moment) -> float:
+    """``KL(p || q)`` for the small (d <= 3) covariances of the filter, numpy only.
+
+    The same formula as :func:`mirrorsim.gaussian.kl_divergence` (tested equal), written
+    with ``numpy.linalg`` because scipy's threaded triangular solve cost ~10 ms per call
+    for a 2x2 matrix on a loaded 2-core machine, against microseconds here.
+    """
+    Lq = np.linalg.cholesky(q.cov)
+    Lp = np.linalg.cholesky(p.cov)
+    A = np.linalg.solve(Lq, Lp)
+    r = np.linalg.solve(Lq, q.mean - p.mean)
+    ld = 2.0 * float(np.sum(np.log(np.diagonal(Lq))) - np.sum(np.log(np.diagonal(Lp))))
+    return 0.5 * (float(np.sum(A * A)) + float(r @ r) - p.mean.shape[0] + ld)
+
+
+def _draw_models(prior: Array, n: int, rng: np.random.Generator, *, systematic: bool) -> IntArray:
+    """``n`` model indices from ``p(i | c)``; systematic draws give counts within 1 of n p_i."""
+    if systematic:
+        idx = _sorted_inverse_cdf(prior, (rng.random() + np.arange(n)) / n)
+        return rng.permutation(idx)
+    return _sorted_inverse_cdf(prior, np.sort(rng.random(n)))[rng.permutation(n)]
+
+
+def _draw_gaussian(mean: Array, cov: Array, n: int, rng: np.random.Generator) -> Array:
+    d = mean.shape[0]
+    c = 0.5 * (cov + cov.T) + _COV_FLOOR * np.eye(d)
+    w, V = np.linalg.eigh(c)
+    root = V * np.sqrt(np.clip(w, 0.0, None))
+    return mean + rng.standard_normal((n, d)) @ root.T
+
+
+def init_state(rep: Repertoire, config: FilterConfig, rng: np.random.Generator) -> FilterState:
+    """Initialisation, Eq. 3.8: ``x_0 ~ N(start, start_std^2 I)``, ``i ~ p(i | c)``.
+
+    Models are allocated to particles by the prior with systematic sampling, so each model
+    gets ``N p_i`` particles to within one and a model of negligible prior gets none: the
+    cost never depends on the number of models (3.6.1).
+    """
+    config.validate()
+    N, d = int(config.n_particles), rep.dim
+    model = _draw_models(rep.prior, N, rng, systematic=True)
+    x = rep.start + rep.start_std * rng.standard_normal((N, d))
+    return FilterState(x, model, np.full(N, -math.log(N)))
+
+
+def _logsumexp(a: Array) -> float:
+    m = float(np.max(a))
+    if not math.isfinite(m):
+        return m
+    return m + math.log(float(np.sum(np.exp(a - m))))
+
+
+def filter_step(
+    rep: Repertoire,
+    config: FilterConfig,
+    state: FilterState,
+    z: ArrayLike,
+    dt: float,
+    rng: np.random.Generator,
+) -> tuple[FilterState, FilterStep]:
+    """One step of the filter (see the module docstring); pure: returns a new state.
+
+    Parameters
+    ----------
+    rep : Repertoire
+    config : FilterConfig
+    state : FilterState
+    z : array_like, shape (d,)
+        The observation ``z_t``.
+    dt : float
+        Time since the previous frame [s]; 0 conditions on ``z_t`` without moving.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (FilterState, FilterStep)
+    """
+    z = np.asarray(z, dtype=float).reshape(rep.dim)
+    if not np.all(np.isfinite(z)) or not (dt >= 0 and math.isfinite(dt)):
+        raise ValueError("z must be finite and dt finite and >= 0")
+    N, d = state.x.shape
+    M = rep.n_models
+    model = state.model
+    if config.switching == "transition" and dt > 0 and config.stay_probability < 1:
+        jump = np.flatnonzero(rng.random(N) >= config.stay_probability)
+        if jump.size:
+            model = model.copy()
+            model[jump] = _draw_models(rep.prior, jump.size, rng, systematic=False)
+    inv_var = 1.0 / (rep.sigma_o * rep.sigma_o)
+    if dt > 0:
+        noise = rng.standard_normal((N, d))
+        kernel = _predict_parallel if N >= PARALLEL_MIN_PARTICLES else _predict_serial
+        x, ll = kernel(
+            state.x,
+            model,
+            noise,
+            rep.goal,
+            rep.gain,
+            rep.max_speed,
+            rep.obstacle,
+            rep.obstacle_gain,
+            rep.obstacle_radius,
+            rep.sigma_i,
+            rep.sigma_f,
+            float(dt),
+            z,
+            inv_var,
+        )
+    else:
+        x = state.x
+        e = x - z
+        ll = -0.5 * inv_var * np.einsum("ij,ij->i", e, e)
+    underflow = not float(np.max(ll)) > config.underflow_loglik
+    if underflow:
+        # Every likelihood is 0 in float64: the particles have lost the hand. Recover by
+        # injecting all of them, models from p(i | c), positions around the observation
+        # (the belief itself is what failed).
+        model = _draw_models(rep.prior, N, rng, systematic=True)
+        x = z + rep.sigma_o * rng.standard_normal((N, d))
+        e = x - z
+        ll = -0.5 * inv_var * np.einsum("ij,ij->i", e, e)
+        logw = ll - _logsumexp(ll)
+    else:
+        logw = state.logw + ll
+        logw = logw - _logsumexp(logw)
+    w = np.exp(logw)
+    posterior = model_posterior(model, w, M)
+    bel = weighted_moments(x, w)
+    ess = float(1.0 / np.sum(w * w))
+    kl = kl_impoverishment(x, w, z)
+
+    n_inject = 0
+    if not underflow:
+        if config.switching == "kl" and kl > config.kl_threshold:
+            n_inject = int(round(config.inject_fraction * N))
+        elif config.switching == "fixed" and dt > 0:
+            # stochastic rounding keeps the expected rate exact for small N
+            n_inject = int(math.floor(config.inject_rate * N + rng.random()))
+    resampled = ess < config.ess_fraction * N or n_inject > 0
+    if resampled:
+        idx = resample_indices(w, N, config.resampling, rng)
+        x, model = x[idx], model[idx]
+        logw = np.full(N, -math.log(N))
+    if n_inject > 0:
+        slots = rng.choice(N, size=n_inject, replace=False)
+        x = x.copy() if x is state.x else x
+        model = model.copy() if model is state.model else model
+        model[slots] = _draw_models(rep.prior, n_inject, rng, systematic=True)
+        x[slots] = _draw_gaussian(bel.mean, bel.cov, n_inject, rng)
+    report = FilterStep(
+        posterior=posterior,
+        mean=bel.mean,
+        cov=bel.cov,
+        ess=ess,
+        kl=kl,
+        injected=N if underflow else n_inject,
+        resampled=bool(resampled),
+        underflow=bool(underflow),
+    )
+    return FilterState(x, model, logw), report
+
+
+class ActionFilter:
+    """Streaming action understanding for a perception loop.
+
+    Parameters
+    ----------
+    repertoire : Repertoire
+    config : FilterConfig
+    rng : numpy.random.Generator
+
+    Examples
+    --------
+    >>> pf = ActionFilter(rep, FilterConfig(), rng=np.random.default_rng(0))  # doctest: +SKIP
+    >>> step = pf.update(z_t, dt=0.04)  # doctest: +SKIP
+    >>> step.posterior  # p(i_t | z_1:t), shape (M,)  # doctest: +SKIP
+    """
+
+    def __init__(
+        self,
+        repertoire: Repertoire,
+        config: FilterConfig = DEFAULT_CONFIG,
+        *,
+        rng: np.random.Generator,
+    ) -> None:
+        self.repertoire = repertoire
+        self.config = config.validate()
+        self._rng = rng
+        self._state = init_state(repertoire, config, rng)
+        self._first = True
+
+    @property
+    def state(self) -> FilterState:
+        """The current particle set (a snapshot; the filter never changes it in place)."""
+        return self._state
+
+    def update(self, z: ArrayLike, dt: float | None = None) -> FilterStep:
+        """Assimilate the observation ``z_t`` (shape (d,)) taken ``dt`` s after the last one.
+
+        The first call conditions on ``z`` without moving (``dt = 0``); later calls default
+        to ``config.dt``.
+        """
+        if dt is None:
+            dt = 0.0 if self._first else self.config.dt
+        self._state, step = filter_step(
+            self.repertoire, self.config, self._state, z, float(dt), self._rng
+        )
+        self._first = False
+        return step
+
+
+class Recognition(NamedTuple):
+    """The filter run over a whole recording.
+
+    Attributes
+    ----------
+    labels : tuple of str, length M
+    t : ndarray, shape (T,)
+    posterior : ndarray, shape (T, M)
+    decision : Decision or None
+    segments : list of Segment
+    mean : ndarray, shape (T, d)
+    ess : ndarray, shape (T,)
+    kl : ndarray, shape (T,)
+    injected : ndarray of int, shape (T,)
+    snapshots : dict[int, FilterState]
+        Particle sets after the requested frames.
+    """
+
+    labels: tuple[str, ...]
+    t: Array
+    posterior: Array
+    decision: Decision | None
+    segments: list[Segment]
+    mean: Array
+    ess: Array
+    kl: Array
+    injected: NDArray[np.int64]
+    snapshots: dict[int, FilterState]
+
+    def to_json(self) -> dict:
+        """The RESULT.json document of ``mirrorsim recognize``."""
+        return {
+            "labels": list(self.labels),
+            "t": [float(v) for v in self.t],
+            "posterior": np.round(self.posterior, 6).tolist(),
+            "decision": None if self.decision is None else self.decision.to_json(),
+            "segments": [s.to_json() for s in self.segments],
+        }
+
+
+def recognize(
+    repertoire: Repertoire,
+    observations: ArrayLike,
+    t: ArrayLike,
+    config: FilterConfig = DEFAULT_CONFIG,
+    *,
+    rng: np.random.Generator,
+    threshold: float = 0.7,
+    hold: int = 5,
+    segment_threshold: float = 0.5,
+    snapshots: Sequence[int] = (),
+) -> Recognition:
+    """Run the filter over a recording and decide (3.4.1) and segment (3.5.2).
+
+    Parameters
+    ----------
+    repertoire : Repertoire
+    observations : array_like, shape (T, d)
+    t : array_like, shape (T,)
+        Strictly increasing times [s]; any frame rate.
+    config : FilterConfig
+    rng : numpy.random.Generator
+    threshold, hold : the decision rule (0.7, 5 frames in the thesis)
+    segment_threshold : threshold of the segmentation
+    snapshots : frame indices whose particle sets to keep
+
+    Returns
+    -------
+    Recognition
+    """
+    z = np.asarray(observations, dtype=float)
+    tt = np.asarray(t, dtype=float)
+    if z.ndim != 2 or z.shape[1] != repertoire.dim or tt.shape != (z.shape[0],):
+        raise ValueError(
+            f"observations must be (T, {repertoire.dim}) and t (T,), found {z.shape}, {tt.shape}"
+        )
+    if z.shape[0] == 0:
+        raise ValueError("empty recording")
+    if np.any(np.diff(tt) <= 0):
+        raise ValueError("t must be strictly increasing")
+    config = config.validate()
+    T, M = z.shape[0], repertoire.n_models
+    state = init_state(repertoire, config, rng)
+    post = np.empty((T, M))
+    mean = np.empty((T, repertoire.dim))
+    ess = np.empty(T)
+    kl = np.empty(T)
+    injected = np.zeros(T, dtype=np.int64)
+    keep = set(int(s) for s in snapshots)
+    snaps: dict[int, FilterState] = {}
+    for f in range(T):
+        dt = 0.0 if f == 0 else float(tt[f] - tt[f - 1])
+        state, step = filter_step(repertoire, config, state, z[f], dt, rng)
+        post[f] = step.posterior
+        mean[f] = step.mean
+        ess[f] = step.ess
+        kl[f] = step.kl
+        injected[f] = step.injected
+        if f in keep:
+            snaps[f] = state
+    dec = decide(post, tt, repertoire.labels, threshold=threshold, hold=hold)
+    segs = segment(post, tt, repertoire.labels, threshold=segment_threshold, hold=hold)
+    return Recognition(repertoire.labels, tt, post, dec, segs, mean, ess, kl, injected, snaps)
