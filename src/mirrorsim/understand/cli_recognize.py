@@ -1,0 +1,165 @@
+"""``mirrorsim recognize``: which of the observer's actions explains a recording (thesis 3.4).
+
+Heavy imports (numba, matplotlib) stay inside the command so ``mirrorsim --help`` is fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from mirrorsim.io import InputError
+
+__all__ = ["register", "recognize_command", "plot_recognition"]
+
+
+def plot_recognition(result, path: Path, *, threshold: float, max_lines: int = 10) -> Path:
+    """Plot the posterior over time with the decision marked; returns the PNG path.
+
+    Parameters
+    ----------
+    result : mirrorsim.understand.filter.Recognition
+    path : Path
+    threshold : float
+        Drawn as a dashed line.
+    max_lines : int
+        Only the models whose posterior peaks highest are drawn (all if fewer).
+    """
+    import numpy as np
+
+    from mirrorsim.experiments.plotting import new_figure, save_figure
+
+    post = result.posterior
+    order = np.argsort(-post.max(axis=0))[:max_lines]
+    fig, ax = new_figure(width=7.0, height=4.0)
+    for m in order:
+        ax.plot(result.t, post[:, m], label=result.labels[m], lw=1.6)
+    ax.axhline(threshold, color="0.4", ls="--", lw=1, label=f"threshold {threshold:g}")
+    if result.decision is not None:
+        d = result.decision
+        ax.axvline(d.t, color="k", lw=1.2)
+        ax.annotate(
+            f"decision: {d.label}\nt = {d.t:.2f} s (frame {d.frame})",
+            xy=(d.t, threshold),
+            xytext=(6, -40),
+            textcoords="offset points",
+            fontsize=8,
+        )
+    for s in result.segments:
+        ax.axvspan(s.start_t, s.end_t, color="0.9", zorder=0)
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("p(i_t | z_1:t)")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title("posterior over internal models")
+    ax.legend(fontsize=7, loc="center right")
+    return save_figure(fig, path)
+
+
+def _repertoire(scene_path: Path | None, repertoire_path: Path | None, dim: int, obs_path):
+    from mirrorsim.understand.io import read_scene
+    from mirrorsim.understand.repertoire import build_repertoire, context_prior, with_prior
+
+    scene = read_scene(scene_path) if scene_path is not None else None
+    if repertoire_path is not None:
+        from mirrorsim.understand.learned import load_repertoire
+
+        rep = load_repertoire(repertoire_path)
+        if scene is not None:
+            ids = {t.id for t in scene.targets}
+            fits = all(
+                (tg is None or tg in ids) and a in scene.actions
+                for tg, a in zip(rep.target, rep.action, strict=True)
+            )
+            if fits:  # the scene's context prior over the learned models
+                rep = with_prior(rep, context_prior(scene, rep.target, rep.action))
+            else:
+                typer.echo(
+                    "note: the learned models do not match the scene's targets/actions; "
+                    "using the learned prior",
+                    err=True,
+                )
+    else:
+        assert scene is not None
+        rep = build_repertoire(scene)
+    if rep.dim != dim:
+        raise InputError(
+            f"the recording has {dim} coordinates but the "
+            f"{'repertoire' if repertoire_path else 'scene'} has {rep.dim}",
+            path=obs_path,
+            line=1,
+        )
+    return rep
+
+
+def recognize_command(
+    scene: Annotated[
+        Path | None, typer.Option(help="SCENE.json: start, targets, actions, prior.")
+    ] = None,
+    observations: Annotated[
+        Path | None, typer.Option(help="OBS.csv with header t,x,y (optional z).")
+    ] = None,
+    particles: Annotated[int, typer.Option(help="Number of particles.")] = 500,
+    threshold: Annotated[float, typer.Option(help="Decision threshold (3.4.1).")] = 0.7,
+    hold: Annotated[int, typer.Option(help="Frames the posterior must stay above it.")] = 5,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    out: Annotated[Path | None, typer.Option(help="RESULT.json to write.")] = None,
+    plot: Annotated[Path | None, typer.Option(help="PNG plot of the posterior.")] = None,
+    repertoire: Annotated[
+        Path | None,
+        typer.Option(
+            help="REPERTOIRE.json from `mirrorsim repertoire learn` (replaces the scene's models)."
+        ),
+    ] = None,
+) -> None:
+    """Recognise the demonstrated action in a recording with the particle filter of 3.3."""
+    if observations is None:
+        raise InputError("missing option --observations OBS.csv", field="--observations")
+    if scene is None and repertoire is None:
+        raise InputError(
+            "give --scene SCENE.json (or --repertoire REPERTOIRE.json)", field="--scene"
+        )
+    if particles < 1:
+        raise InputError(f"expected an integer >= 1, found {particles}", field="--particles")
+    if not 0.0 < threshold < 1.0:
+        raise InputError(f"expected a value in (0, 1), found {threshold}", field="--threshold")
+    if hold < 1:
+        raise InputError(f"expected an integer >= 1, found {hold}", field="--hold")
+
+    import numpy as np
+
+    from mirrorsim.io import atomic_write_json
+    from mirrorsim.understand.filter import FilterConfig, recognize
+    from mirrorsim.understand.io import read_observations
+
+    obs = read_observations(observations)
+    rep = _repertoire(scene, repertoire, obs.z.shape[1], observations)
+    result = recognize(
+        rep,
+        obs.z,
+        obs.t,
+        FilterConfig(n_particles=particles),
+        rng=np.random.default_rng(seed),
+        threshold=threshold,
+        hold=hold,
+    )
+    doc = result.to_json()
+    if out is not None:
+        atomic_write_json(out, doc)
+    if plot is not None:
+        plot_recognition(result, plot, threshold=threshold)
+    if result.decision is None:
+        typer.echo(f"no decision (no model above {threshold:g} for {hold} frames)")
+    else:
+        d = result.decision
+        typer.echo(f"decision: {d.label} at t = {d.t:.3f} s (frame {d.frame})")
+    for s in result.segments:
+        typer.echo(f"  segment {s.label}: {s.start_t:.3f} .. {s.end_t:.3f} s")
+    if out is not None:
+        typer.echo(f"wrote {out}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``mirrorsim recognize`` to the application."""
+    app.command("recognize")(recognize_command)
