@@ -1,0 +1,440 @@
+"""Perception of table-top objects from a camera image (thesis Table 4.1).
+
+Pipeline (:func:`perceive`):
+
+1. **Table estimate.** The table's colour under uneven light is modelled per channel as a
+   quadratic polynomial in (x, y), fitted robustly (iteratively reweighted, outliers beyond
+   3 robust sigmas dropped) on an image downsampled to about 80 px wide. Objects are outliers,
+   so they do not bias the estimate as long as they cover less than about half the table.
+2. **Segmentation.** Per pixel the ratio to the table ``rho = I / B`` (free of the
+   illumination gain and gradient) with level ``m = mean(rho)``; the score
+   ``||rho - m|| + max(m - 1, 0) + max(shadow_level - m, 0)`` counts chromatic change,
+   brightening and strong darkening but not a mild uniform darkening (shadows); it is
+   thresholded at ``max(min_contrast, median + k * 1.4826 * MAD)``; an opening and a closing
+   remove grain and fill small holes; external contours (``CHAIN_APPROX_NONE``) smaller than
+   ``min_area`` are dropped and the rest filled.
+3. **Features per object.** Centroid and area from the filled contour's pixels (area as a
+   fraction of the image), bounding box, mean R, G, B of the mask eroded by 2 px, and the
+   deformable superellipse fitted to the contour by least squares (:func:`fit_superellipse`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+from mirrorsim.language.features import ObjectFeatures, Superellipse
+
+__all__ = [
+    "PerceptionParams",
+    "Segmentation",
+    "estimate_table",
+    "segment",
+    "fit_superellipse",
+    "superellipse_residuals",
+    "superellipse_points",
+    "perceive",
+]
+
+
+class PerceptionParams(NamedTuple):
+    """Settings of :func:`perceive`.
+
+    Attributes
+    ----------
+    min_contrast : float
+        Smallest relative colour difference to the table that counts as object.
+    mad_k : float
+        Threshold in robust standard deviations of the difference image above its median.
+    min_area : float
+        Smallest object, as a fraction of the image area.
+    work_width : int
+        Width of the downsampled image used for the table estimate.
+    fit_points : int
+        Contour points used by the superellipse fit.
+    shadow_level : float
+        A pixel darker than the table by a uniform factor above this (a shadow, a lighting
+        dip) is table; darker than this, object (so black objects are found).
+    """
+
+    min_contrast: float = 0.15
+    mad_k: float = 8.0
+    min_area: float = 4e-4
+    work_width: int = 80
+    fit_points: int = 64
+    shadow_level: float = 0.6
+
+
+class Segmentation(NamedTuple):
+    """Result of :func:`segment`: the table estimate, the mask and one contour per object."""
+
+    background: np.ndarray  # (H, W, 3) float, [0, 1]
+    mask: np.ndarray  # (H, W) uint8, 255 = object
+    contours: tuple[np.ndarray, ...]  # each (K, 2) int, pixels
+
+
+def _poly_design(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    return np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
+
+
+def estimate_table(image: np.ndarray, params: PerceptionParams | None = None) -> np.ndarray:
+    """Robust smooth estimate of the table colour under the scene's lighting.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, 3), uint8 or float in [0, 1]
+
+    Returns
+    -------
+    ndarray, shape (H, W, 3), float32 in [0, 1]
+    """
+    import cv2
+
+    p = PerceptionParams() if params is None else params
+    img = _as_float(image)
+    h, w = img.shape[:2]
+    sw = max(8, min(p.work_width, w))
+    sh = max(6, round(h * sw / w))
+    small = cv2.resize(img, (sw, sh), interpolation=cv2.INTER_AREA).reshape(-1, 3)
+    yy, xx = np.mgrid[0:sh, 0:sw]
+    design = _poly_design((xx.ravel() + 0.5) / sw - 0.5, (yy.ravel() + 0.5) / sh - 0.5)
+    keep = np.ones(len(small), bool)
+    # start from the pixels closest to the median colour (the table dominates)
+    med = np.median(small, axis=0)
+    dist = np.linalg.norm(small - med, axis=1)
+    keep = dist <= np.quantile(dist, 0.6)
+    coef = np.zeros((6, 3))
+    for _ in range(4):
+        d = design[keep]
+        coef = np.linalg.solve(d.T @ d + 1e-9 * np.eye(6), d.T @ small[keep])
+        res = np.linalg.norm(small - design @ coef, axis=1)
+        sig = 1.4826 * np.median(res[keep]) + 1e-4
+        keep = res < 3.0 * sig + 0.01
+    # the fitted field is a smooth quadratic: evaluate it coarsely and interpolate
+    low = (design @ coef).reshape(sh, sw, 3).astype(np.float32)
+    full = cv2.resize(low, (w, h), interpolation=cv2.INTER_LINEAR)
+    return np.clip(full, 1e-3, None).astype(np.float32)
+
+
+def _as_float(image: np.ndarray) -> np.ndarray:
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"expected an RGB image of shape (H, W, 3), found {img.shape}")
+    if img.dtype == np.uint8:
+        return img.astype(np.float32) / 255.0
+    return img.astype(np.float32)
+
+
+def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmentation:
+    """Separate the objects from the table (steps 1-2 of the module docstring)."""
+    import cv2
+
+    p = PerceptionParams() if params is None else params
+    img = _as_float(image)
+    h, w = img.shape[:2]
+    bg = estimate_table(img, p)
+    ratio = img / bg
+    level = ratio.mean(axis=2)
+    # chromatic change, brightening, and strong darkening count; a mild uniform darkening
+    # (a shadow, ratio ~ (k, k, k) with k > shadow_level) does not
+    chroma = np.sqrt(((ratio - level[..., None]) ** 2).sum(axis=2))
+    diff = chroma + np.maximum(level - 1.0, 0.0) + np.maximum(p.shadow_level - level, 0.0)
+    diff = cv2.GaussianBlur(diff, (3, 3), 0)
+    sub = diff[:: max(1, h // 120), :: max(1, w // 160)]
+    med = float(np.median(sub))
+    mad = float(np.median(np.abs(sub - med)))
+    thr = max(p.min_contrast, med + p.mad_k * 1.4826 * mad)
+    mask = (diff > thr).astype(np.uint8) * 255
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
+    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
+    min_px = p.min_area * h * w
+    kept = [c.reshape(-1, 2) for c in contours if cv2.contourArea(c) >= min_px and len(c) >= 8]
+    filled = np.zeros((h, w), np.uint8)
+    if kept:
+        cv2.drawContours(filled, [c.reshape(-1, 1, 2) for c in kept], -1, 255, thickness=cv2.FILLED)
+    # order objects by position (top to bottom, then left to right) for reproducibility
+    kept.sort(key=lambda c: (round(float(c[:, 1].mean()) / 20), float(c[:, 0].mean())))
+    return Segmentation(bg, filled, tuple(kept))
+
+
+# ---------------------------------------------------------------------------- superellipse
+
+
+@njit(cache=True)
+def _residuals_nb(
+    q: np.ndarray, pts: np.ndarray, lam: float
+) -> np.ndarray:  # pragma: no cover - compiled
+    cx, cy, th, ax, ay, eps, t, b = q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7]
+    c, s = np.cos(th), np.sin(th)
+    n = pts.shape[0]
+    out = np.empty(n + 2)
+    scale = np.sqrt(ax * ay)
+    for k in range(n):
+        dx, dy = pts[k, 0] - cx, pts[k, 1] - cy
+        x = c * dx + s * dy
+        y = -s * dx + c * dy
+        y = y - b * x * x / ax  # undo bending y -> y + b x^2 / ax
+        g = max(1.0 + t * y / ay, 0.02)  # undo tapering x -> x (1 + t y / ay)
+        x = x / g
+        lx = np.log(abs(x) / ax + 1e-12) * (2.0 / eps)
+        ly = np.log(abs(y) / ay + 1e-12) * (2.0 / eps)
+        m = max(lx, ly)
+        logf = m + np.log(np.exp(lx - m) + np.exp(ly - m))
+        # times g: the canonical-frame residual seen back in the tapered frame, so that the
+        # points near a triangle's apex (g -> 0) do not dominate the fit
+        out[k] = scale * (np.exp(0.5 * eps * logf) - 1.0) * g
+    out[n] = lam * scale * t
+    out[n + 1] = lam * scale * b
+    return out
+
+
+@njit(cache=True)
+def _solve_spd(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """Cholesky solve of a small symmetric positive definite system."""
+    n = m.shape[0]
+    low = np.zeros((n, n))
+    for i in range(n):
+        for j in range(i + 1):
+            acc = m[i, j]
+            for k in range(j):
+                acc -= low[i, k] * low[j, k]
+            if i == j:
+                low[i, i] = np.sqrt(max(acc, 1e-300))
+            else:
+                low[i, j] = acc / low[j, j]
+    y = np.empty(n)
+    for i in range(n):
+        acc = rhs[i]
+        for k in range(i):
+            acc -= low[i, k] * y[k]
+        y[i] = acc / low[i, i]
+    x = np.empty(n)
+    for i in range(n - 1, -1, -1):
+        acc = y[i]
+        for k in range(i + 1, n):
+            acc -= low[k, i] * x[k]
+        x[i] = acc / low[i, i]
+    return x
+
+
+@njit(cache=True)
+def _lm_nb(
+    q0: np.ndarray, pts: np.ndarray, lam: float, lo: np.ndarray, hi: np.ndarray, max_iter: int
+) -> tuple[np.ndarray, float]:  # pragma: no cover - compiled
+    """Levenberg-Marquardt with Marquardt scaling, forward-difference Jacobian, steps
+    projected on the bounds; returns (q, sum of squared residuals)."""
+    npar = q0.shape[0]
+    q = np.minimum(np.maximum(q0, lo), hi)
+    r = _residuals_nb(q, pts, lam)
+    cost = (r * r).sum()
+    mu = 1e-3
+    jac = np.empty((r.shape[0], npar))
+    for _ in range(max_iter):
+        for j in range(npar):
+            h = 1e-6 * max(1.0, abs(q[j]))
+            qh = q.copy()
+            qh[j] += h
+            jac[:, j] = (_residuals_nb(qh, pts, lam) - r) / h
+        a = np.zeros((npar, npar))
+        g = np.zeros(npar)
+        for k in range(r.shape[0]):  # explicit loops: no BLAS threads for an 8 x 8 system
+            for i in range(npar):
+                g[i] += jac[k, i] * r[k]
+                for j in range(i, npar):
+                    a[i, j] += jac[k, i] * jac[k, j]
+        for i in range(npar):
+            for j in range(i):
+                a[i, j] = a[j, i]
+        improved = False
+        for _ in range(12):
+            m = a.copy()
+            for j in range(npar):
+                m[j, j] += mu * (a[j, j] + 1e-9)
+            step = _solve_spd(m, -g)
+            qn = np.minimum(np.maximum(q + step, lo), hi)
+            rn = _residuals_nb(qn, pts, lam)
+            cn = (rn * rn).sum()
+            if cn < cost:
+                done = cost - cn < 1e-6 * (cost + 1e-12)
+                q, r, cost = qn, rn, cn
+                mu = max(mu / 3.0, 1e-12)
+                improved = True
+                break
+            mu *= 4.0
+        if not improved or done:
+            break
+    return q, cost
+
+
+def superellipse_residuals(
+    q: np.ndarray, pts: np.ndarray, deform_penalty: float = 0.0
+) -> np.ndarray:
+    """Residuals of contour points to a deformable superellipse.
+
+    Parameters
+    ----------
+    q : ndarray, shape (8,)
+        (cx, cy, angle, ax, ay, eps, t, b), see :class:`Superellipse`.
+    pts : ndarray, shape (K, 2)
+    deform_penalty : float
+        Weight of the two penalty residuals on t and b.
+
+    Returns
+    -------
+    ndarray, shape (K + 2,)
+        First K: ``sqrt(ax ay) (F^(eps/2) - 1) g`` with
+        ``F = |x/ax|^(2/eps) + |y/ay|^(2/eps)`` in the canonical (untapered, unbent) frame and
+        ``g = 1 + t y / ay`` the local taper factor: about the radial distance to the curve,
+        in pixels (the 2-D form of the Solina-Bajcsy superquadric cost). Last two:
+        ``deform_penalty * sqrt(ax ay) * (t, b)``, a weak prior toward no deformation, which
+        removes the first-order degeneracy of tapering against bending on near-circles
+        (both move a circle's boundary radially by ``a cos^2(phi) sin(phi)``).
+    """
+    return _residuals_nb(
+        np.ascontiguousarray(q, dtype=np.float64),
+        np.ascontiguousarray(pts, dtype=np.float64),
+        float(deform_penalty),
+    )
+
+
+def superellipse_points(sup: Superellipse, n: int = 200) -> np.ndarray:
+    """Points on a deformable superellipse, shape (n, 2), pixels (for drawing and tests)."""
+    th = np.linspace(0, 2 * np.pi, n, endpoint=False)
+    c, s = np.cos(th), np.sin(th)
+    x = sup.ax * np.sign(c) * np.abs(c) ** sup.eps
+    y = sup.ay * np.sign(s) * np.abs(s) ** sup.eps
+    x = x * (1.0 + sup.t * y / sup.ay)
+    y = y + sup.b * x * x / sup.ax
+    ca, sa = np.cos(sup.angle), np.sin(sup.angle)
+    return np.c_[ca * x - sa * y, sa * x + ca * y] + np.asarray(sup.center, float)
+
+
+def _subsample(pts: np.ndarray, n: int) -> np.ndarray:
+    if len(pts) <= n:
+        return pts.astype(float)
+    idx = np.linspace(0, len(pts), n, endpoint=False).astype(int)
+    return pts[idx].astype(float)
+
+
+def fit_superellipse(
+    points: np.ndarray, n_points: int = 64, deform_penalty: float = 0.3
+) -> Superellipse:
+    """Least-squares fit of a deformable superellipse to an outline (Table 4.1 shape).
+
+    Parameters
+    ----------
+    points : ndarray, shape (K, 2)
+        Boundary points in pixels, in order around the outline (K >= 8).
+    n_points : int
+        Points used (evenly subsampled along the outline).
+    deform_penalty : float
+        Weak prior toward no tapering and no bending (see :func:`superellipse_residuals`).
+
+    Returns
+    -------
+    Superellipse
+        ``rms`` is the root mean square residual over sqrt(ax ay).
+
+    Notes
+    -----
+    A compiled Levenberg-Marquardt (bounded by projection: eps in [0.1, 1.2], t and b in
+    [-1, 1]; about 50 microseconds a start, against about 40 ms for
+    ``scipy.optimize.least_squares`` on the same residuals, which the tests use as the
+    oracle) from three starts, keeping the best: the ellipse of the second
+    moments; the same rotated by 45 degrees and squarer (a square's moments are isotropic,
+    so its axes are not found from them); and a tapered start whose frame y axis points from
+    the centroid to the farthest outline point (a triangle's apex). eps is capped at 1.2 so
+    that a square is always a rotated square (eps ~ 0.1) and never an equivalent diamond
+    (eps ~ 2), which keeps the ``squareness`` feature single-valued.
+    """
+    pts = _subsample(np.asarray(points, float).reshape(-1, 2), n_points)
+    if len(pts) < 8:
+        raise ValueError(f"expected at least 8 outline points, found {len(pts)}")
+    c = pts.mean(axis=0)
+    cov = np.cov((pts - c).T)
+    evals, evecs = np.linalg.eigh(cov)
+    # boundary points of an ellipse with semi-axes a: variance a^2 / 2 along each axis
+    semi = np.sqrt(np.maximum(2.0 * evals, 1.0))
+    th0 = float(np.arctan2(evecs[1, 1], evecs[0, 1]))  # major axis
+    dist = np.hypot(*(pts - c).T)
+    far = pts[np.argmax(dist)] - c
+    th_apex = float(np.arctan2(far[1], far[0])) - np.pi / 2  # frame y along the apex
+    r = float(dist.mean())
+    starts = [
+        np.array([c[0], c[1], th0, semi[1], semi[0], 1.0, 0.0, 0.0]),
+        np.array([c[0], c[1], th0 + np.pi / 4, 0.85 * semi[1], 0.85 * semi[0], 0.4, 0.0, 0.0]),
+        np.array([c[0], c[1], th_apex, 0.9 * r, 0.75 * r, 0.3, -0.9, 0.0]),
+    ]
+    big = 20.0 * float(max(semi[1], 1.0))
+    lo = np.array([-np.inf, -np.inf, -np.inf, 0.5, 0.5, 0.1, -1.0, -1.0])
+    hi = np.array([np.inf, np.inf, np.inf, big, big, 1.2, 1.0, 1.0])
+    best_q, best_cost = starts[0], np.inf
+    for q0 in starts:
+        q, cost = _lm_nb(
+            np.clip(q0, lo, hi), np.ascontiguousarray(pts), float(deform_penalty), lo, hi, 100
+        )
+        if cost < best_cost:
+            best_q, best_cost = q, cost
+    q = best_q
+    fun = superellipse_residuals(q, pts, deform_penalty)
+    rms = float(np.sqrt(np.mean(fun[:-2] ** 2)) / np.sqrt(q[3] * q[4]))
+    ang = float(np.mod(q[2] + np.pi, 2 * np.pi) - np.pi)
+    return Superellipse(
+        np.array(q[:2]), ang, float(q[3]), float(q[4]), float(q[5]), float(q[6]), float(q[7]), rms
+    )
+
+
+def perceive(
+    image: np.ndarray, params: PerceptionParams | None = None
+) -> tuple[ObjectFeatures, ...]:
+    """Objects and their Table 4.1 features from an RGB image.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, 3), uint8 (or float in [0, 1])
+    params : PerceptionParams, optional
+
+    Returns
+    -------
+    tuple of ObjectFeatures
+        Ordered top to bottom, then left to right; empty if nothing stands out of the table.
+    """
+    import cv2
+
+    p = PerceptionParams() if params is None else params
+    img = _as_float(image)
+    h, w = img.shape[:2]
+    seg = segment(img, p)
+    out = []
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    for cnt in seg.contours:
+        x0, y0 = cnt.min(axis=0)
+        x1, y1 = cnt.max(axis=0) + 1
+        m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+        cv2.drawContours(m, [cnt.reshape(-1, 1, 2) - [x0, y0]], -1, 255, thickness=cv2.FILLED)
+        ys, xs = np.nonzero(m)
+        area = float(len(xs))
+        centroid = [xs.mean() + x0 + 0.5, ys.mean() + y0 + 0.5]
+        inner = cv2.erode(m, k) if area > 200 else m
+        sel = inner > 0
+        if not sel.any():
+            sel = m > 0
+        colour = img[y0:y1, x0:x1][sel].mean(axis=0)
+        sup = fit_superellipse(cnt.astype(float) + 0.5, p.fit_points)
+        out.append(
+            ObjectFeatures(
+                centroid,
+                [x0, y0, x1, y1],
+                {
+                    "colour": np.clip(colour, 0, 1),
+                    "shape": sup.shape_vector(),
+                    "size": [area / (h * w)],
+                },
+                sup,
+            )
+        )
+    return tuple(out)

@@ -1,0 +1,197 @@
+"""A top-down camera over a table: draws flat coloured shapes as a noisy RGB image.
+
+The renderer knows only polygons and colours (``sim`` does not import the language wing); the
+scenes of coloured shapes live in :mod:`mirrorsim.language.scene`. The image model is
+
+    I(x, y) = clip( L(x, y) * (table_texture(x, y) or shape colour) + noise )
+
+with a smooth illumination field ``L`` (global gain, a linear gradient, vignetting), a
+table texture (low-frequency blotches plus wood-like grain), soft contact shadows and
+Gaussian sensor noise, quantised to 8 bits. Shapes are drawn with anti-aliased OpenCV
+polygons on a 4x supersampled canvas, so edges are sub-pixel accurate.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = ["RenderParams", "render", "sample_render_params", "write_png", "read_png"]
+
+
+class RenderParams(NamedTuple):
+    """Camera and lighting of one image.
+
+    Attributes
+    ----------
+    width, height : int
+        Image size in pixels.
+    table_rgb : tuple of 3 float
+        Mean table colour in [0, 1].
+    gain : float
+        Global illumination gain (1 = nominal).
+    gradient : tuple of 2 float
+        Relative illumination change per image width along x and per image height along y.
+    vignetting : float
+        Relative darkening at the image corners.
+    texture : float
+        Amplitude of the table texture (relative).
+    noise : float
+        Standard deviation of the sensor noise, in [0, 1] intensity units.
+    shadow : float
+        Darkening of the soft shadow each shape casts (0 = none).
+    supersample : int
+        Supersampling factor for the drawing.
+    """
+
+    width: int = 640
+    height: int = 480
+    table_rgb: tuple[float, float, float] = (0.78, 0.74, 0.66)
+    gain: float = 1.0
+    gradient: tuple[float, float] = (0.0, 0.0)
+    vignetting: float = 0.1
+    texture: float = 0.04
+    noise: float = 0.01
+    shadow: float = 0.15
+    supersample: int = 4
+
+
+def sample_render_params(
+    rng: np.random.Generator, width: int = 640, height: int = 480, variation: float = 1.0
+) -> RenderParams:
+    """Random but plausible lighting, table and noise (``variation`` scales the spread)."""
+    v = float(variation)
+    base = np.array([0.78, 0.74, 0.66]) + v * rng.uniform(-0.06, 0.06, 3)
+    return RenderParams(
+        width=width,
+        height=height,
+        table_rgb=tuple(np.clip(base, 0.3, 0.95).tolist()),
+        gain=float(1.0 + v * rng.uniform(-0.15, 0.1)),
+        gradient=tuple((v * rng.uniform(-0.25, 0.25, 2)).tolist()),
+        vignetting=float(v * rng.uniform(0.0, 0.2)),
+        texture=float(v * rng.uniform(0.01, 0.06)),
+        noise=float(v * rng.uniform(0.004, 0.02)),
+        shadow=float(v * rng.uniform(0.0, 0.25)),
+    )
+
+
+def _smooth_noise(rng: np.random.Generator, h: int, w: int, cell: int) -> np.ndarray:
+    import cv2
+
+    small = rng.standard_normal((max(2, h // cell + 2), max(2, w // cell + 2))).astype(np.float32)
+    big = cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
+    return big / (big.std() + 1e-9)
+
+
+def _blend_polygon(canvas: np.ndarray, poly: np.ndarray, value: np.ndarray, ss: int) -> None:
+    """Paint ``value`` into ``canvas`` (H, W, C) over ``poly`` with exact-ish coverage: the
+    polygon is drawn on an ``ss``-times supersampled crop of its bounding box only."""
+    import cv2
+
+    h, w = canvas.shape[:2]
+    x0 = max(int(np.floor(poly[:, 0].min())) - 1, 0)
+    y0 = max(int(np.floor(poly[:, 1].min())) - 1, 0)
+    x1 = min(int(np.ceil(poly[:, 0].max())) + 2, w)
+    y1 = min(int(np.ceil(poly[:, 1].max())) + 2, h)
+    if x1 <= x0 or y1 <= y0:
+        return
+    shift = 4  # fixed-point bits for sub-pixel vertices
+    m = np.zeros(((y1 - y0) * ss, (x1 - x0) * ss), np.uint8)
+    pts = np.round((poly - [x0, y0]) * ss * (1 << shift)).astype(np.int32)
+    cv2.fillPoly(m, [pts], 255, lineType=cv2.LINE_AA, shift=shift)
+    cov = (
+        cv2.resize(m, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA).astype(np.float32)[
+            ..., None
+        ]
+        / 255
+    )
+    roi = canvas[y0:y1, x0:x1]
+    roi *= 1 - cov
+    roi += cov * value[None, None, :]
+
+
+def render(
+    polygons: Sequence[np.ndarray],
+    colours: Sequence[Sequence[float]],
+    params: RenderParams,
+    rng: np.random.Generator,
+) -> np.ndarray:
+    """Draw filled polygons on a textured, unevenly lit table.
+
+    Parameters
+    ----------
+    polygons : sequence of ndarray, shape (K_i, 2)
+        Outlines in image pixels (x right, y down), drawn in order (later on top).
+    colours : sequence of (R, G, B) in [0, 1]
+        Reflectance of each shape.
+    params : RenderParams
+    rng : numpy.random.Generator
+        For the texture and the sensor noise.
+
+    Returns
+    -------
+    ndarray, shape (height, width, 3), uint8
+        RGB image.
+    """
+    import cv2
+
+    if len(polygons) != len(colours):
+        raise ValueError(
+            f"expected one colour per polygon, found {len(colours)} for {len(polygons)}"
+        )
+    h, w, ss = int(params.height), int(params.width), int(params.supersample)
+    # reflectance: table with texture, then shapes
+    table = np.asarray(params.table_rgb, np.float32)
+    blotch = _smooth_noise(rng, h, w, 48)
+    grain = _smooth_noise(rng, h, w, 3) * 0.5 + np.sin(
+        np.linspace(0, 40 * np.pi, h, dtype=np.float32)[:, None] + 3 * _smooth_noise(rng, h, w, 60)
+    )
+    tex = 1.0 + params.texture * (0.7 * blotch + 0.3 * grain)
+    refl = tex[..., None] * table[None, None, :]
+    shade = np.ones((h, w), np.float32)
+    if params.shadow > 0 and len(polygons):
+        smask = np.zeros((h, w), np.float32)
+        for poly in polygons:
+            _blend_polygon(
+                smask[..., None], np.asarray(poly, float) + [3.0, 4.0], np.ones(1, np.float32), ss
+            )
+        smask = cv2.GaussianBlur(smask, (0, 0), 4.0)
+        shade -= params.shadow * smask
+    refl = refl * shade[..., None]
+    for poly, col in zip(polygons, colours, strict=True):
+        _blend_polygon(refl, np.asarray(poly, float), np.asarray(col, np.float32), ss)
+    # illumination field
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    u, v = xx / w - 0.5, yy / h - 0.5
+    light = params.gain * (1.0 + params.gradient[0] * u + params.gradient[1] * v)
+    light = light * (1.0 - params.vignetting * 2.0 * (u**2 + v**2))
+    img = refl * light[..., None]
+    img = img + params.noise * rng.standard_normal(img.shape).astype(np.float32)
+    return np.clip(np.round(img * 255), 0, 255).astype(np.uint8)
+
+
+def write_png(path: str | Path, image: np.ndarray) -> None:
+    """Write an RGB uint8 image as PNG, atomically."""
+    import cv2
+
+    from mirrorsim.io import atomic_write
+
+    ok, buf = cv2.imencode(".png", cv2.cvtColor(np.ascontiguousarray(image), cv2.COLOR_RGB2BGR))
+    if not ok:
+        raise OSError(f"could not encode PNG for {path}")
+    with atomic_write(path, "wb") as fh:
+        fh.write(buf.tobytes())
+
+
+def read_png(path: str | Path) -> np.ndarray | None:
+    """Read an image file as RGB uint8 (None if it cannot be decoded)."""
+    import cv2
+
+    data = np.fromfile(str(path), dtype=np.uint8)
+    img = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    if img is None:
+        return None
+    return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
