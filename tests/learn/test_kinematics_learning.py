@@ -14,6 +14,7 @@ from mirrorsim.learn.kinematics import (
     fit_sequential,
     infer_joint_trajectory,
     map_update,
+    output_layer_update,
     rms_error,
 )
 from mirrorsim.models.base import numerical_jacobian
@@ -25,7 +26,7 @@ from mirrorsim.models.kinematics import (
     sample_configurations,
     within_limits,
 )
-from mirrorsim.models.network import NetworkModel, NetworkSpec, forward, init_weights
+from mirrorsim.models.network import NetworkModel, NetworkSpec, forward, init_weights, jac_weights
 
 RTOL = 1e-7
 ATOL = 1e-8
@@ -213,3 +214,31 @@ def test_inverse_validation():
         infer_joint_trajectory(fk, fk, np.zeros((3, 2)), np.zeros(2), THESIS_ARM)
     with pytest.raises(ValueError, match="joint_var"):
         InverseConfig(joint_var=-1.0)
+
+
+def test_output_layer_update_is_exact_least_squares(rng):
+    spec = NetworkSpec(3, (6,), 2)
+    Q, X = _data(rng)
+    w = init_weights(spec, rng)
+    w1 = output_layer_update(spec, w, Q, X, lam=0.0)
+    # from any starting output layer the block update lands on the same least-squares fit
+    w_other = w.copy()
+    w_other[3 * 6 + 6 :] = rng.normal(size=6 * 2 + 2)
+    assert_allclose(output_layer_update(spec, w_other, Q, X, lam=0.0), w1, rtol=1e-8, atol=1e-9)
+    # and a Gauss-Newton step restricted to those weights changes nothing more
+    k = 3 * 6 + 6
+    J = jac_weights(spec, w1, Q)[:, :, k:].reshape(-1, spec.n_params - k)
+    r = (X - forward(spec, w1, Q)).reshape(-1)
+    assert_allclose(J.T @ r, 0.0, atol=1e-8)
+    assert_allclose(w1[:k], w[:k])
+
+
+def test_separable_learner_reaches_a_small_error_in_few_iterations(rng):
+    spec = NetworkSpec(3, (30,), 2)
+    Q = sample_configurations(THESIS_ARM, 400, rng)
+    X = forward_kinematics(THESIS_ARM, Q)
+    w0 = init_weights(spec, rng)
+    sep = fit_forward_kinematics(spec, Q, X, w0, LearnerConfig(max_iter=8))
+    plain = fit_forward_kinematics(spec, Q, X, w0, LearnerConfig(max_iter=8, separable=False))
+    assert sep.rms[-1] < 1.0  # cm, from about 37
+    assert sep.rms[-1] < plain.rms[-1] / 3
