@@ -225,3 +225,43 @@ def test_bad_shapes_are_named(rng):
         single_slice_update(
             model, prior, np.zeros(2), [0.0], np.zeros(2), 0.1, 0.1, linearisation="x"
         )
+
+
+class _Wrapped(ForwardModelBase):
+    """Delegates to a LinearModel but is not one, so the generic loop runs."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.state_dim, self.control_dim = inner.state_dim, inner.control_dim
+        self.param_dim, self.output_dim = inner.param_dim, inner.output_dim
+
+    def step(self, x, u, w):
+        return self.inner.step(x, u, w)
+
+    def output(self, x):
+        return self.inner.output(x)
+
+    def jac_x(self, x, u, w):
+        return self.inner.jac_x(x, u, w)
+
+    def jac_w(self, x, u, w):
+        return self.inner.jac_w(x, u, w)
+
+    def jac_g(self, x):
+        return self.inner.jac_g(x)
+
+
+@pytest.mark.parametrize("state", ["filter", "output"])
+@pytest.mark.parametrize("linearisation", ["delta", "absolute"])
+def test_linear_fast_path_equals_generic_loop(rng, state, linearisation):
+    model = _random_linear(rng, 3, 2, 3)
+    s = model.param_dim
+    prior = Moment(rng.normal(size=s), _spd(rng, s, 0.5))
+    us, ys = rng.normal(size=(40, 2)), rng.normal(size=(40, 3))
+    C, Q = _spd(rng, 3, 0.1), _spd(rng, 3, 0.3)
+    kw = dict(state=state, linearisation=linearisation, x0_cov=0.01 * np.eye(3))
+    fast = learn_sequence(model, prior, us, ys, np.ones(3), C, Q, **kw)
+    slow = learn_sequence(_Wrapped(model), prior, us, ys, np.ones(3), C, Q, **kw)
+    assert_allclose(fast.means, slow.means, rtol=1e-7, atol=1e-9)
+    assert_allclose(fast.belief.cov, slow.belief.cov, rtol=1e-7, atol=1e-10)
+    assert_allclose(fast.states, slow.states, rtol=1e-7, atol=1e-9)

@@ -56,6 +56,7 @@ from mirrorsim.gaussian import (
     symmetrize,
 )
 from mirrorsim.models.base import ForwardModel
+from mirrorsim.models.linear import LinearModel
 
 __all__ = [
     "SliceLinearisation",
@@ -340,12 +341,18 @@ def learn_sequence(
         )
     Cm = _mat(C, (n, n), "C")
     Qm = _mat(Q, (p, p), "Q")
+    if state not in ("filter", "output"):
+        raise ValueError(f"state must be 'filter' or 'output', found {state!r}")
+    if linearisation not in ("delta", "absolute"):
+        raise ValueError(f"linearisation must be 'delta' or 'absolute', found {linearisation!r}")
     T = us.shape[0]
+    x = np.asarray(x0, dtype=float).reshape(n)
+    P = np.zeros((n, n)) if x0_cov is None else _mat(x0_cov, (n, n), "x0_cov")
+    if isinstance(model, LinearModel):
+        return _learn_sequence_linear(model, prior, us, ys, x, P, Cm, Qm, state, linearisation)
     belief = prior
     means = np.empty((T, prior.dim))
     states = np.empty((T + 1, n))
-    x = np.asarray(x0, dtype=float).reshape(n)
-    P = np.zeros((n, n)) if x0_cov is None else _mat(x0_cov, (n, n), "x0_cov")
     states[0] = x
     for t in range(T):
         Jx = np.asarray(model.jac_x(x, us[t], belief.mean), dtype=float)
@@ -367,13 +374,77 @@ def learn_sequence(
                 pred, Jg, model.output(pred.mean) - Jg @ pred.mean, Qm, ys[t]
             ).posterior
             x, P = post.mean, post.cov
-        elif state == "output":
+        else:
             Jg = np.asarray(model.jac_g(x), dtype=float)
             x = np.linalg.lstsq(Jg, ys[t] - model.output(x) + Jg @ x, rcond=None)[0]
-        else:
-            raise ValueError(f"state must be 'filter' or 'output', found {state!r}")
         states[t + 1] = x
     return SequenceResult(belief, means, states)
+
+
+def _learn_sequence_linear(
+    model: LinearModel,
+    prior: Moment,
+    us: Array,
+    ys: Array,
+    x: Array,
+    P: Array,
+    C: Array,
+    Q: Array,
+    state: str,
+    linearisation: str,
+) -> SequenceResult:
+    """:func:`learn_sequence` for a :class:`LinearModel`, without per-call overhead.
+
+    The same arithmetic as the generic loop (single_slice_update + an EKF step, which for a
+    linear model is a Kalman step), written with small dense solves; the test suite checks
+    that both paths agree.
+    """
+    T = us.shape[0]
+    n, s = model.state_dim, model.param_dim
+    Co = model.C_out
+    EA = model.EA.reshape(s, -1)
+    EB = model.EB.reshape(s, -1)
+    A0, B0 = model.A0, model.B0
+    m_ = B0.shape[1]
+    w, Pw = prior.mean.copy(), prior.cov.copy()
+    means = np.empty((T, s))
+    states = np.empty((T + 1, n))
+    states[0] = x
+    C_pred = C + 1e-12 * np.eye(n)
+    Co_pinv = np.linalg.pinv(Co) if state == "output" else None
+    for t in range(T):
+        u, y = us[t], ys[t]
+        A = A0 + (w @ EA).reshape(n, n)
+        B = B0 + (w @ EB).reshape(n, m_)
+        Jf = (model.EA @ x + model.EB @ u).T
+        x_hat = A @ x + B @ u
+        J = Co @ Jf
+        C_eff = C + A @ P @ A.T if state == "filter" else C
+        Aobs = Co @ C_eff @ Co.T + Q
+        y_hat = Co @ x_hat
+        b = y_hat - J @ w if linearisation == "delta" else y_hat
+        PJt = Pw @ J.T
+        S = J @ PJt + Aobs
+        gain = np.linalg.solve(S, PJt.T).T
+        w = w + gain @ (y - J @ w - b)
+        Pw = Pw - gain @ S @ gain.T
+        Pw = 0.5 * (Pw + Pw.T)
+        means[t] = w
+        if state == "filter":
+            A = A0 + (w @ EA).reshape(n, n)
+            B = B0 + (w @ EB).reshape(n, m_)
+            xm = A @ x + B @ u
+            Pp = A @ P @ A.T + C_pred
+            PCt = Pp @ Co.T
+            S2 = Co @ PCt + Q
+            K2 = np.linalg.solve(S2, PCt.T).T
+            x = xm + K2 @ (y - Co @ xm)
+            P = Pp - K2 @ S2 @ K2.T
+            P = 0.5 * (P + P.T)
+        else:
+            x = Co_pinv @ y
+        states[t + 1] = x
+    return SequenceResult(Moment(w, Pw), means, states)
 
 
 Learner = Callable[[ForwardModel, Moment, Array, Array, Array], Moment]
