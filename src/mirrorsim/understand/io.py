@@ -177,7 +177,9 @@ def scene_from_dict(data: Any, path: str | os.PathLike[str] | None = None) -> Sc
             field=sorted(unknown)[0],
         )
     if "start" not in data:
-        raise InputError("missing field; expected [x, y] or [x, y, z]", path=path, field="start")
+        raise InputError(
+            "missing field; expected a list of 2 or 3 numbers", path=path, field="start"
+        )
     start = _position(data["start"], path=path, field="start", dim=None)
     raw_targets = data.get("targets")
     if not isinstance(raw_targets, list):
