@@ -262,3 +262,24 @@ def test_bad_shapes_are_named(rng):
         plan_lq(np.eye(2), np.ones((2, 1)), np.zeros(2), np.zeros((3, 2)), 1.0, np.eye(2))
     with pytest.raises(ValueError, match="columns"):
         plan(msd_model(), mbk_to_params(1, 1, 1), np.zeros(2), np.zeros((3, 3)), 1.0, 1.0)
+
+
+def test_slice_controls_track_the_velocity_target_greedily():
+    from mirrorsim.learn.control import slice_controls
+    from mirrorsim.sim.msd import MassSpringDamper, simulate, sum_of_sinusoids
+
+    plant = MassSpringDamper(1.0, 2.0, 8.0)
+    traj = sum_of_sinusoids(300, plant.dt, np.random.default_rng(1))
+    model = msd_model(plant.dt)
+    us, xs = slice_controls(
+        model, plant.weights(), traj[0], traj[1:], 1e-8, np.diag([1e-2, 1e-4]), K=1e-4
+    )
+    sim = simulate(plant, us, traj[0])
+    assert_allclose(sim.states, xs, rtol=1e-10, atol=1e-12)
+    # The control reaches the plant's velocity only (B = [0, dt/M]): velocity is met, and
+    # each step's control is the single-slice MAP given the previous one.
+    assert np.mean((sim.states[1:, 1] - traj[1:, 1]) ** 2) < 1e-8
+    ss = single_slice_control(
+        model, plant.weights(), xs[5], us[4], traj[6], 1e-8, np.diag([1e-2, 1e-4]), K=1e-4
+    )
+    assert_allclose(us[5], ss.mean, rtol=RTOL, atol=ATOL)

@@ -85,3 +85,17 @@ def test_bad_input_is_named():
         distal_learning(
             msd_model(), prior, plant, traj[1:], n_trials=0, rng=np.random.default_rng(0)
         )
+
+
+def test_single_slice_planner_also_learns():
+    plant, traj, prior = _setup(0.0, T=150)
+    res = distal_learning(
+        msd_model(), prior, plant, traj[1:], n_trials=2, rng=np.random.default_rng(1),
+        x0=traj[0], task_cov=np.diag([1e-2, 1e-4]), learner_Q=1e-6, planner="slice",
+        progress=False,
+    )  # fmt: skip
+    assert_allclose(res.belief.mean, plant.weights(), rtol=1e-3)
+    with pytest.raises(ValueError, match="planner"):
+        distal_learning(
+            msd_model(), prior, plant, traj[1:], rng=np.random.default_rng(0), planner="x"
+        )

@@ -62,6 +62,7 @@ from mirrorsim.models.linear import LinearModel
 __all__ = [
     "ControlPosterior",
     "single_slice_control",
+    "slice_controls",
     "LQPlan",
     "plan_lq",
     "plan",
@@ -156,6 +157,53 @@ def single_slice_control(
     res = condition_linear(prior, J, y_hat - J @ u_prev, A, y_star)
     # res.gain = K^-1 J^T (J K^-1 J^T + A)^-1, the corrected Eq. 2.20; the mean is Eq. 2.19.
     return ControlPosterior(res.posterior.mean, res.posterior.cov, res.gain, y_hat)
+
+
+def slice_controls(
+    model: ForwardModel,
+    w: ArrayLike,
+    x0: ArrayLike,
+    y_star: ArrayLike,
+    C: ArrayLike,
+    Q: ArrayLike,
+    *,
+    K: ArrayLike = 1.0,
+    k: ArrayLike | None = None,
+    u_init: ArrayLike | None = None,
+) -> tuple[Array, Array]:
+    """Track ``y*_1 .. y*_T`` one step at a time with Eq. 2.19 (greedy, no look-ahead).
+
+    At each step the MAP control of :func:`single_slice_control` is taken, given the state
+    predicted by the model and the previous control, and the model is stepped with it.
+
+    Parameters
+    ----------
+    model, w, C, Q, K, k : see :func:`single_slice_control`.
+    x0 : array_like, shape (n,)
+    y_star : array_like, shape (T, p)
+    u_init : array_like, shape (m,), optional
+        The control before the first step (``u_{-1}``; zeros by default).
+
+    Returns
+    -------
+    controls : ndarray, shape (T, m)
+    states : ndarray, shape (T + 1, n)
+        The states predicted by the model.
+    """
+    y_star = np.atleast_2d(np.asarray(y_star, dtype=float))
+    T = y_star.shape[0]
+    n, m = model.state_dim, model.control_dim
+    x = np.asarray(x0, dtype=float).reshape(n)
+    u = np.zeros(m) if u_init is None else np.asarray(u_init, dtype=float).reshape(m)
+    us = np.empty((T, m))
+    xs = np.empty((T + 1, n))
+    xs[0] = x
+    for t in range(T):
+        u = single_slice_control(model, w, x, u, y_star[t], C, Q, K=K, k=k).mean
+        x = np.asarray(model.step(x, u, w), dtype=float)
+        us[t] = u
+        xs[t + 1] = x
+    return us, xs
 
 
 # --------------------------------------------------------------------------- horizon

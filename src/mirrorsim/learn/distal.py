@@ -19,13 +19,13 @@ with ``controls`` (T, m) = ``u_0 .. u_{T-1}``, ``outputs`` (T, p) = ``y_1 .. y_T
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import Any, NamedTuple
+from typing import Any, Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.gaussian import Moment
-from mirrorsim.learn.control import plan
+from mirrorsim.learn.control import plan, slice_controls
 from mirrorsim.learn.single_slice import Learner, slice_learner
 from mirrorsim.models.base import ForwardModel
 from mirrorsim.progress import track
@@ -112,6 +112,7 @@ def distal_learning(
     task_cov: ArrayLike = 1e-4,
     control_metric: ArrayLike = 1e-4,
     plan_cov: ArrayLike | None = None,
+    planner: Literal["horizon", "slice"] = "horizon",
     learner: Learner | None = None,
     learner_C: ArrayLike = 1e-6,
     learner_Q: ArrayLike = 0.1,
@@ -141,6 +142,10 @@ def distal_learning(
         Precision of the control prior (``K``).
     plan_cov : array_like, optional
         Process-noise covariance used by the planner (``C``; zero by default).
+    planner : {"horizon", "slice"}
+        ``"horizon"``: control by inference over the whole trial (:func:`plan`, AICO);
+        ``"slice"``: Eq. 2.19 step by step (:func:`slice_controls`, greedy), as 2.3.4
+        describes it; ``plan_cov`` (or 1e-8) is its ``C`` and ``task_cov`` its ``Q``.
     learner : callable, optional
         ``learner(model, w_belief, controls, outputs, x0) -> Moment``; by default
         :func:`slice_learner` with ``learner_C`` and ``learner_Q``.
@@ -172,12 +177,20 @@ def distal_learning(
     trials: list[Trial] = []
     steps = range(n_trials)
     iterator = track(steps, "distal learning") if progress else steps
+    if planner not in ("horizon", "slice"):
+        raise ValueError(f"planner must be 'horizon' or 'slice', found {planner!r}")
     for _ in iterator:
-        pl = plan(
-            model, belief.mean, x_init, desired, task_cov, control_metric, C=plan_cov,
-            marginals=False,
-        )  # fmt: skip
-        res = act(pl.controls, x_init, rng)
+        if planner == "horizon":
+            controls = plan(
+                model, belief.mean, x_init, desired, task_cov, control_metric, C=plan_cov,
+                marginals=False,
+            ).controls  # fmt: skip
+        else:
+            controls, _ = slice_controls(
+                model, belief.mean, x_init, desired, 1e-8 if plan_cov is None else plan_cov,
+                task_cov, K=control_metric,
+            )  # fmt: skip
+        res = act(controls, x_init, rng)
         outputs = np.asarray(res.outputs, dtype=float)
         if outputs.shape != (T + 1, p):
             raise ValueError(f"plant outputs must have shape {(T + 1, p)}, found {outputs.shape}")
@@ -192,9 +205,9 @@ def distal_learning(
             if true_out is None
             else np.mean(np.nan_to_num(true_out[1:] - desired) ** 2, axis=0)
         )
-        belief = learn(model, belief, pl.controls, outputs[1:], x_init)
+        belief = learn(model, belief, controls, outputs[1:], x_init)
         means.append(belief.mean)
         covs.append(belief.cov)
         mses.append(mse)
-        trials.append(Trial(belief, pl.controls, outputs, true_out, mse, mse_obs))
+        trials.append(Trial(belief, controls, outputs, true_out, mse, mse_obs))
     return DistalResult(np.array(means), np.array(covs), np.array(mses), trials)
