@@ -1,0 +1,150 @@
+"""The dialogue manager: commands, yes/no questions while pointing, acting, malformed lines."""
+
+from __future__ import annotations
+
+import io
+import json
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pytest
+
+from mirrorsim.language.attention import salience
+from mirrorsim.language.dialogue import (
+    Candidate,
+    DialogueState,
+    SceneLanguage,
+    Understanding,
+    parse_command,
+    respond,
+    run_jsonl,
+)
+
+WORDS = {"red", "blue", "yellow", "circle", "rectangle", "object", "one", "the"}
+
+
+@dataclass(frozen=True)
+class FakeLanguage:
+    """Objects are word sets; a description fits the objects that have all its content words."""
+
+    objects: tuple[frozenset[str], ...]
+    xy: tuple[tuple[float, float], ...]
+    held: tuple[int, ...] = ()
+
+    def understand(self, description, pointing=None):
+        words = description.split()
+        unknown = tuple(w for w in words if w not in WORDS)
+        if unknown:
+            return Understanding((), "", False, unknown)
+        content = {w for w in words if w not in {"object", "one", "the"}}
+        idx = [i for i, o in enumerate(self.objects) if content <= o and i not in self.held]
+        p = np.ones(len(idx))
+        if pointing is not None and idx:
+            p = salience(pointing, np.array([self.xy[i] for i in idx]))
+        cands = tuple(Candidate(i, float(q)) for i, q in zip(idx, p, strict=True))
+        return Understanding(cands, " , ".join(f"{w}(X)" for w in sorted(content)), len(idx) > 1)
+
+    def name(self, index):
+        o = self.objects[index]
+        colour = next(w for w in o if w in {"red", "blue", "yellow"})
+        shape = next(w for w in o if w in {"circle", "rectangle"})
+        return f"the {colour} {shape}"
+
+    def position(self, index):
+        return self.xy[index]
+
+    def after_action(self, verb, index):
+        return replace(self, held=(*self.held, index)) if verb == "grasp" else self
+
+
+@pytest.fixture
+def lang():
+    return FakeLanguage(
+        (
+            frozenset({"yellow", "rectangle"}),
+            frozenset({"blue", "circle"}),
+            frozenset({"red", "circle"}),
+        ),
+        ((100.0, 100.0), (200.0, 100.0), (300.0, 100.0)),
+    )
+
+
+def test_fake_language_satisfies_the_protocol(lang):
+    assert isinstance(lang, SceneLanguage)
+
+
+@pytest.mark.parametrize(
+    ("text", "verb", "rest"),
+    [
+        (
+            "NAO, grasp the object to the left of the blue one!",
+            "grasp",
+            "the object to the left of the blue one",
+        ),
+        ("Point at the green object", "point", "the green object"),
+        ("please pick up the red circle", "grasp", "the red circle"),
+        ("the red circle", None, "the red circle"),
+    ],
+)
+def test_parse_command(text, verb, rest):
+    assert parse_command(text) == (verb, rest)
+
+
+def test_unique_referent_is_acted_on_at_once(lang):
+    state, replies = respond(DialogueState(lang), {"say": "point at the yellow rectangle"})
+    assert replies == [{"act": "point", "target": [100.0, 100.0]}]
+    assert state.pending is None
+
+
+def test_ambiguous_command_asks_most_likely_first_then_acts(lang):
+    state = DialogueState(lang)
+    pointing = {"origin": [300.0, 400.0], "direction": [0.0, -1.0]}  # at the red circle
+    state, replies = respond(state, {"say": "grasp the circle", "pointing": pointing})
+    assert replies == [{"ask": "Is it the red circle?", "points_at": [300.0, 100.0]}]
+    state, replies = respond(state, {"answer": "no"})
+    assert replies == [{"act": "grasp", "target": [200.0, 100.0]}]  # one candidate left: sure
+    # acting updated the scene: the blue circle is held, so only the red one is a circle now
+    state, replies = respond(state, {"say": "point at the circle"})
+    assert replies == [{"act": "point", "target": [300.0, 100.0]}]
+
+
+def test_yes_answer_acts_on_the_asked_candidate(lang):
+    state, replies = respond(DialogueState(lang), {"say": "point at the circle"})
+    asked = replies[0]["points_at"]
+    state, replies = respond(state, {"answer": "yes"})
+    assert replies == [{"act": "point", "target": asked}]
+
+
+def test_unknown_words_and_nothing_fits(lang):
+    _, replies = respond(DialogueState(lang), {"say": "grasp the purple thing"})
+    assert replies == [{"say": "I do not know the words 'purple', 'thing'."}]
+    _, replies = respond(DialogueState(lang), {"say": "grasp the red rectangle"})
+    assert replies == [{"say": "Nothing here fits that description."}]
+    _, replies = respond(DialogueState(lang), {"say": "the red circle"})
+    assert "point at" in replies[0]["say"]
+
+
+def test_malformed_messages_get_errors_and_the_session_goes_on(lang):
+    lines = [
+        "not json",
+        json.dumps({"answer": "yes"}),
+        json.dumps({"say": 3}),
+        json.dumps({"say": "grasp the circle", "pointing": {"origin": [1, 2]}}),
+        "",
+        json.dumps({"say": "grasp the circle"}),
+        json.dumps({"answer": "maybe"}),
+        json.dumps({"answer": "yes"}),
+    ]
+    out = io.StringIO()
+    run_jsonl(lang, lines, lambda r: out.write(json.dumps(r) + "\n"))
+    replies = [json.loads(x) for x in out.getvalue().splitlines()]
+    assert [next(iter(r)) for r in replies] == [
+        "error",
+        "error",
+        "error",
+        "error",
+        "ask",
+        "error",
+        "act",
+    ]
+    assert "line 1" in replies[0]["error"]
