@@ -99,3 +99,19 @@ def test_single_slice_planner_also_learns():
         distal_learning(
             msd_model(), prior, plant, traj[1:], rng=np.random.default_rng(0), planner="x"
         )
+
+
+def test_fixed_learning_rate_resets_the_prior_each_trial():
+    plant, traj, prior = _setup(0.0, T=30)
+    seen = []
+
+    def learner(model, belief, controls, outputs, x0):
+        seen.append(belief.cov.copy())
+        return Moment(belief.mean, belief.cov * 1e-3)
+
+    distal_learning(
+        msd_model(), prior, plant, traj[1:], n_trials=3, rng=np.random.default_rng(0),
+        learner=learner, learning_rate=0.01, progress=False,
+    )  # fmt: skip
+    for cov in seen:
+        assert_allclose(cov, 0.01 * np.eye(3))

@@ -116,6 +116,7 @@ def distal_learning(
     learner: Learner | None = None,
     learner_C: ArrayLike = 1e-6,
     learner_Q: ArrayLike = 0.1,
+    learning_rate: ArrayLike | None = None,
     progress: bool = True,
 ) -> DistalResult:
     """Run Bayesian distal learning for ``n_trials`` trials.
@@ -151,6 +152,10 @@ def distal_learning(
         :func:`slice_learner` with ``learner_C`` and ``learner_Q``.
     learner_C, learner_Q : array_like
         Forward-model and output covariances of the default learner.
+    learning_rate : array_like, shape (s, s) or scalar, optional
+        If given, every trial starts from ``N(w | current mean, learning_rate)``: the fixed
+        learning-rate matrix ``H^-1`` of 2.6.1 (the thesis uses 0.01). By default the
+        posterior of one trial is the prior of the next (sequential Bayes).
     progress : bool
         Show a progress bar over trials.
 
@@ -205,6 +210,10 @@ def distal_learning(
             if true_out is None
             else np.mean(np.nan_to_num(true_out[1:] - desired) ** 2, axis=0)
         )
+        if learning_rate is not None:
+            s_dim = belief.dim
+            lr = np.asarray(learning_rate, dtype=float)
+            belief = Moment(belief.mean, lr * np.eye(s_dim) if lr.ndim == 0 else lr)
         belief = learn(model, belief, controls, outputs[1:], x_init)
         means.append(belief.mean)
         covs.append(belief.cov)
