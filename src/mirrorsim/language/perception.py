@@ -135,12 +135,19 @@ def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmen
     img = _as_float(image)
     h, w = img.shape[:2]
     bg = estimate_table(img, p)
-    ratio = img / bg
-    level = ratio.mean(axis=2)
+    # per-channel planes: numpy reductions over a last axis of length 3 are slow
+    r0, r1, r2 = (cv2.divide(a, b) for a, b in zip(cv2.split(img), cv2.split(bg), strict=True))
+    level = (r0 + r1 + r2) * np.float32(1.0 / 3.0)
     # chromatic change, brightening, and strong darkening count; a mild uniform darkening
     # (a shadow, ratio ~ (k, k, k) with k > shadow_level) does not
-    chroma = np.sqrt(((ratio - level[..., None]) ** 2).sum(axis=2))
-    diff = chroma + np.maximum(level - 1.0, 0.0) + np.maximum(p.shadow_level - level, 0.0)
+    chroma = cv2.sqrt(
+        cv2.multiply(r0 - level, r0 - level)
+        + cv2.multiply(r1 - level, r1 - level)
+        + cv2.multiply(r2 - level, r2 - level)
+    )
+    diff = (
+        chroma + np.maximum(level - 1.0, 0.0) + np.maximum(np.float32(p.shadow_level) - level, 0.0)
+    )
     diff = cv2.GaussianBlur(diff, (3, 3), 0)
     sub = diff[:: max(1, h // 120), :: max(1, w // 160)]
     med = float(np.median(sub))
@@ -224,16 +231,18 @@ def _solve_spd(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:  # pragma: no cove
 @njit(cache=True)
 def _lm_nb(
     q0: np.ndarray, pts: np.ndarray, lam: float, lo: np.ndarray, hi: np.ndarray, max_iter: int
-) -> tuple[np.ndarray, float]:  # pragma: no cover - compiled
+) -> tuple[np.ndarray, float, int]:  # pragma: no cover - compiled
     """Levenberg-Marquardt with Marquardt scaling, forward-difference Jacobian, steps
-    projected on the bounds; returns (q, sum of squared residuals)."""
+    projected on the bounds; returns (q, sum of squared residuals, iterations)."""
     npar = q0.shape[0]
     q = np.minimum(np.maximum(q0, lo), hi)
     r = _residuals_nb(q, pts, lam)
     cost = (r * r).sum()
     mu = 1e-3
     jac = np.empty((r.shape[0], npar))
+    n_iter = 0
     for _ in range(max_iter):
+        n_iter += 1
         for j in range(npar):
             h = 1e-6 * max(1.0, abs(q[j]))
             qh = q.copy()
@@ -259,7 +268,8 @@ def _lm_nb(
             rn = _residuals_nb(qn, pts, lam)
             cn = (rn * rn).sum()
             if cn < cost:
-                done = cost - cn < 1e-6 * (cost + 1e-12)
+                small_step = np.abs(qn - q).max() < 1e-7 * (1.0 + np.abs(q).max())
+                done = cost - cn < 1e-4 * (cost + 1e-12) or small_step
                 q, r, cost = qn, rn, cn
                 mu = max(mu / 3.0, 1e-12)
                 improved = True
@@ -267,7 +277,7 @@ def _lm_nb(
             mu *= 4.0
         if not improved or done:
             break
-    return q, cost
+    return q, cost, n_iter
 
 
 def superellipse_residuals(
@@ -374,7 +384,7 @@ def fit_superellipse(
     hi = np.array([np.inf, np.inf, np.inf, big, big, 1.2, 1.0, 1.0])
     best_q, best_cost = starts[0], np.inf
     for q0 in starts:
-        q, cost = _lm_nb(
+        q, cost, _ = _lm_nb(
             np.clip(q0, lo, hi), np.ascontiguousarray(pts), float(deform_penalty), lo, hi, 100
         )
         if cost < best_cost:

@@ -81,7 +81,7 @@ def sample_render_params(
 def _smooth_noise(rng: np.random.Generator, h: int, w: int, cell: int) -> np.ndarray:
     import cv2
 
-    small = rng.standard_normal((max(2, h // cell + 2), max(2, w // cell + 2))).astype(np.float32)
+    small = rng.standard_normal((max(2, h // cell + 2), max(2, w // cell + 2)), dtype=np.float32)
     big = cv2.resize(small, (w, h), interpolation=cv2.INTER_CUBIC)
     return big / (big.std() + 1e-9)
 
@@ -150,7 +150,7 @@ def render(
         np.linspace(0, 40 * np.pi, h, dtype=np.float32)[:, None] + 3 * _smooth_noise(rng, h, w, 60)
     )
     tex = 1.0 + params.texture * (0.7 * blotch + 0.3 * grain)
-    refl = tex[..., None] * table[None, None, :]
+    refl = tex.astype(np.float32)[..., None] * table[None, None, :]
     shade = np.ones((h, w), np.float32)
     if params.shadow > 0 and len(polygons):
         smask = np.zeros((h, w), np.float32)
@@ -163,14 +163,19 @@ def render(
     refl = refl * shade[..., None]
     for poly, col in zip(polygons, colours, strict=True):
         _blend_polygon(refl, np.asarray(poly, float), np.asarray(col, np.float32), ss)
-    # illumination field
-    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    u, v = xx / w - 0.5, yy / h - 0.5
-    light = params.gain * (1.0 + params.gradient[0] * u + params.gradient[1] * v)
-    light = light * (1.0 - params.vignetting * 2.0 * (u**2 + v**2))
+    # illumination field, separable in x and y
+    u = (np.arange(w, dtype=np.float32) + 0.5) / w - 0.5
+    v = (np.arange(h, dtype=np.float32) + 0.5) / h - 0.5
+    light = np.float32(params.gain) * (
+        1.0
+        + np.float32(params.gradient[0]) * u[None, :]
+        + np.float32(params.gradient[1]) * v[:, None]
+    )
+    light *= 1.0 - np.float32(2.0 * params.vignetting) * (u[None, :] ** 2 + v[:, None] ** 2)
     img = refl * light[..., None]
-    img = img + params.noise * rng.standard_normal(img.shape).astype(np.float32)
-    return np.clip(np.round(img * 255), 0, 255).astype(np.uint8)
+    img += np.float32(params.noise) * rng.standard_normal(img.shape, dtype=np.float32)
+    img *= 255.0
+    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
 
 
 def write_png(path: str | Path, image: np.ndarray) -> None:

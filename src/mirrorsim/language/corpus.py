@@ -1,0 +1,324 @@
+"""The JSON Lines corpus format: reading (line by line, skipping what cannot be used) and writing.
+
+One sample per line, a JSON object::
+
+    {"image": "img/0001.png", "utterance": "the red circle left of the blue square",
+     "pointing": {"origin": [x, y], "direction": [dx, dy]}}
+
+- ``image``: a PNG/JPEG path relative to the corpus file; the objects are perceived from it
+  (:func:`mirrorsim.language.perception.perceive`), once per distinct image.
+- ``objects`` (instead of ``image``, or beside it, then it wins): already measured objects,
+  each ``{"centroid": [x, y], "bbox": [x0, y0, x1, y1], "colour": [r, g, b],
+  "shape": [aspect, squareness, taper, bend], "size": [area fraction]}`` (``bbox`` optional);
+  ``image_size: [w, h]`` optional, to check the pointing against.
+- ``pointing`` (optional): hand position and direction on the table plane, image pixels,
+  x right, y down; the direction is normalised when read. Gives the salience by joint
+  attention (:mod:`mirrorsim.language.attention`).
+- ``salience`` (optional, instead of pointing): one non-negative number per object.
+- ``speaker`` (optional): who said it. ``target`` / ``landmark`` (optional, object indices,
+  only beside ``objects``): ground truth for evaluation.
+
+Lines that cannot be used are skipped with their 1-based line number and a reason whose
+kind comes before the first colon: ``bad JSON``, ``bad record``, ``missing utterance``,
+``no scene``, ``missing image``, ``unreadable image``, ``no objects found``, ``bad objects``,
+``bad pointing``, ``pointing outside the image``, ``bad salience``, ``salience too spread``,
+``points at no object``. Blank lines are ignored.
+
+Ground truth kept apart (the teacher's sidecar, ``truth.json``) can be merged by line with
+``truth=``: its ``lines`` map ``"<line>"`` to ``{"target_xy": [x, y], "landmark_xy": ...}``,
+matched to the nearest perceived object.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable, Mapping
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mirrorsim.io import InputError, atomic_write_text, read_json, to_jsonable
+from mirrorsim.language.attention import AttentionParams, attend
+from mirrorsim.language.features import Corpus, ObjectFeatures, Pointing, Sample, tokenize
+
+__all__ = ["read_corpus", "write_corpus", "sample_record", "require_samples", "nearest_object"]
+
+
+class _Skip(Exception):
+    pass
+
+
+def nearest_object(
+    objects: tuple[ObjectFeatures, ...], xy: Any, max_dist: float = 25.0
+) -> int | None:
+    """Index of the object whose centroid is nearest ``xy`` (None if farther than ``max_dist`` px)."""
+    if xy is None or not objects:
+        return None
+    c = np.array([o.centroid for o in objects])
+    d = np.hypot(*(c - np.asarray(xy, float)).T)
+    i = int(np.argmin(d))
+    return i if d[i] <= max_dist else None
+
+
+def _parse_pointing(rec: Mapping[str, Any]) -> Pointing | None:
+    p = rec.get("pointing")
+    if p is None:
+        return None
+    if not isinstance(p, Mapping) or "origin" not in p or "direction" not in p:
+        raise _Skip("bad pointing: expected {'origin': [x, y], 'direction': [dx, dy]}")
+    try:
+        return Pointing.make(p["origin"], p["direction"])
+    except (ValueError, TypeError) as exc:
+        raise _Skip(f"bad pointing: {exc}") from None
+
+
+def _parse_objects(items: Any) -> tuple[ObjectFeatures, ...]:
+    if not isinstance(items, list) or not items:
+        raise _Skip("bad objects: expected a non-empty list of objects")
+    out = []
+    for k, item in enumerate(items):
+        if not isinstance(item, Mapping):
+            raise _Skip(
+                f"bad objects: object {k}: expected a JSON object, found {type(item).__name__}"
+            )
+        try:
+            out.append(ObjectFeatures.from_json(item))
+        except KeyError as exc:
+            raise _Skip(f"bad objects: object {k}: missing field {exc.args[0]!r}") from None
+        except (ValueError, TypeError) as exc:
+            raise _Skip(f"bad objects: object {k}: {exc}") from None
+    return tuple(out)
+
+
+def _index(rec: Mapping[str, Any], key: str, n: int) -> int | None:
+    v = rec.get(key)
+    if v is None:
+        return None
+    if not isinstance(v, int) or not 0 <= v < n:
+        raise _Skip(f"bad record: '{key}' must be an object index in [0, {n}), found {v!r}")
+    return v
+
+
+def read_corpus(
+    path: str | Path,
+    *,
+    attention: AttentionParams | None = None,
+    discard_spread: bool = True,
+    perception=None,
+    truth: str | Path | Mapping[str, Any] | None = None,
+    progress: bool = False,
+) -> Corpus:
+    """Read a JSON Lines corpus, skipping (and recording) the lines that cannot be used.
+
+    Parameters
+    ----------
+    path : path of the ``.jsonl`` file
+    attention : AttentionParams, optional
+        Joint attention settings for lines with ``pointing``.
+    discard_spread : bool
+        Skip samples whose salience fails the spread test (thesis 4.3); if False they are
+        kept with their spread salience.
+    perception : PerceptionParams, optional
+    truth : path or mapping, optional
+        A teacher's sidecar whose ``lines`` give ``target_xy`` / ``landmark_xy`` per line.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    Corpus
+
+    Raises
+    ------
+    InputError
+        Only if the corpus file itself cannot be read (the per-line problems are skipped).
+    """
+    from mirrorsim.language.perception import perceive
+    from mirrorsim.sim.shapes_render import read_png
+
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError("corpus file not found", path=path) from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise InputError(f"cannot read the corpus: {exc}", path=path) from None
+    truth_lines: Mapping[str, Any] = {}
+    if truth is not None:
+        t = read_json(truth) if not isinstance(truth, Mapping) else truth
+        truth_lines = t.get("lines", {}) if isinstance(t, Mapping) else {}
+    att = AttentionParams() if attention is None else attention
+    cache: dict[Path, tuple[tuple[ObjectFeatures, ...] | None, tuple[int, int] | None]] = {}
+    samples: list[Sample] = []
+    skipped: list[tuple[int, str]] = []
+    lines = text.splitlines()
+    it: Iterable[tuple[int, str]] = enumerate(lines, start=1)
+    if progress:
+        from mirrorsim.progress import track
+
+        it = track(list(it), description=f"reading {path.name}")
+    for lineno, raw in it:
+        if not raw.strip():
+            continue
+        try:
+            samples.append(
+                _read_line(
+                    raw,
+                    lineno,
+                    path,
+                    att,
+                    discard_spread,
+                    perception,
+                    truth_lines,
+                    cache,
+                    perceive,
+                    read_png,
+                )
+            )
+        except _Skip as exc:
+            skipped.append((lineno, str(exc)))
+    return Corpus(tuple(samples), tuple(skipped), str(path))
+
+
+def _read_line(
+    raw, lineno, path, att, discard_spread, perception, truth_lines, cache, perceive, read_png
+) -> Sample:
+    try:
+        rec = json.loads(raw)
+    except json.JSONDecodeError as exc:
+        raise _Skip(f"bad JSON: {exc.msg} (column {exc.colno})") from None
+    if not isinstance(rec, dict):
+        raise _Skip(f"bad record: expected a JSON object, found {type(rec).__name__}")
+    utt = rec.get("utterance")
+    if not isinstance(utt, str) or not tokenize(utt):
+        raise _Skip("missing utterance: expected a non-empty string in 'utterance'")
+    pointing = _parse_pointing(rec)
+    image_rel = rec.get("image")
+    size = None
+    if "objects" in rec:
+        objects = _parse_objects(rec["objects"])
+        s = rec.get("image_size")
+        if s is not None:
+            if not (
+                isinstance(s, list) and len(s) == 2 and all(isinstance(v, (int, float)) for v in s)
+            ):
+                raise _Skip(f"bad record: 'image_size' must be [width, height], found {s!r}")
+            size = (float(s[0]), float(s[1]))
+    elif isinstance(image_rel, str) and image_rel:
+        img_path = (path.parent / image_rel).resolve()
+        if img_path not in cache:
+            if not img_path.is_file():
+                cache[img_path] = (None, None)
+            else:
+                img = read_png(img_path)
+                if img is None:
+                    cache[img_path] = ((), None)
+                else:
+                    cache[img_path] = (perceive(img, perception), (img.shape[1], img.shape[0]))
+        found, size = cache[img_path]
+        if found is None:
+            raise _Skip(f"missing image: {image_rel}")
+        if size is None:
+            raise _Skip(f"unreadable image: {image_rel} is not a PNG/JPEG image")
+        if not found:
+            raise _Skip(f"no objects found: {image_rel}")
+        objects = found
+    else:
+        raise _Skip("no scene: expected 'image' (a path) or 'objects' (measured features)")
+    if pointing is not None and size is not None:
+        x, y = pointing.origin
+        if not (0 <= x <= size[0] and 0 <= y <= size[1]):
+            raise _Skip(
+                f"pointing outside the image: origin ({x:g}, {y:g}) not in [0, {size[0]:g}] x [0, {size[1]:g}]"
+            )
+    n = len(objects)
+    sal = None
+    if "salience" in rec and rec["salience"] is not None:
+        try:
+            sal = np.asarray(rec["salience"], float)
+        except (TypeError, ValueError):
+            raise _Skip("bad salience: expected a list of numbers") from None
+        if sal.shape != (n,) or not np.all(np.isfinite(sal)) or np.any(sal < 0) or sal.sum() <= 0:
+            raise _Skip(
+                f"bad salience: expected {n} non-negative numbers (one per object), found {rec['salience']!r}"
+            )
+        sal = sal / sal.sum()
+    elif pointing is not None:
+        a = attend(pointing, objects, att)
+        if not a.focused and discard_spread:
+            raise _Skip(a.reason)
+        sal = a.salience
+    target = _index(rec, "target", n) if "objects" in rec else None
+    landmark = _index(rec, "landmark", n) if "objects" in rec else None
+    tl = truth_lines.get(str(lineno))
+    if isinstance(tl, Mapping):
+        if target is None:
+            target = nearest_object(objects, tl.get("target_xy"))
+        if landmark is None:
+            landmark = nearest_object(objects, tl.get("landmark_xy"))
+    speaker = rec.get("speaker")
+    return Sample(
+        utt,
+        tokenize(utt),
+        objects,
+        salience=sal,
+        pointing=pointing,
+        source=str(path),
+        line=lineno,
+        target=target,
+        landmark=landmark,
+        speaker=None if speaker is None else str(speaker),
+        image=image_rel if isinstance(image_rel, str) else None,
+    )
+
+
+def sample_record(
+    sample: Sample, *, image: str | None = None, with_truth: bool = False
+) -> dict[str, Any]:
+    """The JSON record of a sample (``image`` given: an image line, else an ``objects`` line)."""
+    rec: dict[str, Any] = {}
+    if image is not None:
+        rec["image"] = image
+    rec["utterance"] = sample.utterance
+    if sample.pointing is not None:
+        rec["pointing"] = {
+            "origin": sample.pointing.origin.tolist(),
+            "direction": sample.pointing.direction.tolist(),
+        }
+    elif sample.salience is not None:
+        rec["salience"] = sample.salience.tolist()
+    if image is None:
+        rec["objects"] = [o.to_json() for o in sample.objects]
+        if with_truth:
+            if sample.target is not None:
+                rec["target"] = sample.target
+            if sample.landmark is not None:
+                rec["landmark"] = sample.landmark
+    if sample.speaker is not None:
+        rec["speaker"] = sample.speaker
+    return rec
+
+
+def write_corpus(path: str | Path, records: Iterable[Mapping[str, Any] | Sample]) -> int:
+    """Write records (dicts or Samples) as JSON Lines, atomically; returns the count."""
+    out = []
+    for r in records:
+        rec = sample_record(r) if isinstance(r, Sample) else r
+        out.append(json.dumps(to_jsonable(rec), separators=(",", ":")))
+    atomic_write_text(path, "\n".join(out) + ("\n" if out else ""))
+    return len(out)
+
+
+def require_samples(corpus: Corpus) -> Corpus:
+    """Raise :class:`InputError` (exit code 2 on the CLI) if no sample could be read."""
+    if len(corpus) == 0:
+        reasons = (
+            ", ".join(f"{k}: {v}" for k, v in corpus.skip_reasons().items())
+            or "the file has no lines"
+        )
+        raise InputError(
+            f"no usable samples ({len(corpus.skipped)} lines skipped; {reasons})",
+            path=corpus.source,
+        )
+    return corpus
