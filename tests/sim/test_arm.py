@@ -87,3 +87,14 @@ def test_render_png(tmp_path, sim):
         pytest.skip(str(exc))
     assert image.shape == (120, 160, 3) and image.std() > 1.0
     assert (tmp_path / "arm.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_render_frames_shows_the_arm_moving(sim):
+    try:
+        frames = sim.render_frames(
+            [[0.0, 0.5, 0.5], [1.2, 0.5, 0.5]], [[10.0, 0.0], [0.0, 10.0]], width=96, height=96
+        )
+    except RenderUnavailable as exc:
+        pytest.skip(str(exc))
+    assert frames.shape == (2, 96, 96, 3) and frames.dtype == np.uint8
+    assert np.abs(frames[0].astype(int) - frames[1].astype(int)).sum() > 0

@@ -40,7 +40,7 @@ from numpy.typing import ArrayLike, NDArray  # noqa: E402
 
 from mirrorsim.models.kinematics import THESIS_ARM, PlanarChain  # noqa: E402
 
-__all__ = ["ArmSpec", "ArmSim", "RenderUnavailable", "build_mjcf"]
+__all__ = ["ArmSpec", "ArmSim", "RenderUnavailable", "build_mjcf", "write_png"]
 
 Array = NDArray[np.float64]
 
@@ -301,29 +301,67 @@ class ArmSim:
         RenderUnavailable
             If no OpenGL context is available.
         """
-        if q is not None:
-            self.set_configuration(q)
-        if target is not None:
-            t = np.asarray(target, dtype=float) * self.spec.metres_per_unit
-            self.data.mocap_pos[0, :2] = t
-            mujoco.mj_forward(self.model, self.data)
+        qs = None if q is None else np.asarray(q, dtype=float)[None, :]
+        ts = None if target is None else np.asarray(target, dtype=float)[None, :]
+        image = self.render_frames(qs, ts, width=width, height=height)[0]
+        if path is not None:
+            write_png(Path(path), image)
+        return image
+
+    def render_frames(
+        self,
+        qs: ArrayLike | None = None,
+        targets: ArrayLike | None = None,
+        *,
+        width: int = 480,
+        height: int = 480,
+    ) -> NDArray[np.uint8]:
+        """Render several configurations with one GL context (faster than repeated renders).
+
+        Parameters
+        ----------
+        qs : array_like, shape (K, n), optional
+            Configurations; ``None`` renders the current state once.
+        targets : array_like, shape (K, 2), optional
+            Target marker per frame, chain unit.
+
+        Returns
+        -------
+        ndarray, shape (K, height, width, 3), uint8
+
+        Raises
+        ------
+        RenderUnavailable
+            If no OpenGL context is available.
+        """
+        Q = None if qs is None else np.atleast_2d(np.asarray(qs, dtype=float))
+        k = 1 if Q is None else Q.shape[0]
+        Ts = None if targets is None else np.atleast_2d(np.asarray(targets, dtype=float))
+        if Ts is not None and Ts.shape != (k, 2):
+            raise ValueError(f"targets must have shape ({k}, 2), found {Ts.shape}")
         try:
             renderer = mujoco.Renderer(self.model, height, width)
         except Exception as exc:  # GL context creation fails in many ways
             raise RenderUnavailable(
                 f"offscreen rendering unavailable (MUJOCO_GL={os.environ.get('MUJOCO_GL')}): {exc}"
             ) from exc
+        frames = np.empty((k, height, width, 3), dtype=np.uint8)
         try:
-            renderer.update_scene(self.data, camera="top")
-            image = renderer.render().copy()
+            for i in range(k):
+                if Q is not None:
+                    self.set_configuration(Q[i])
+                if Ts is not None:
+                    self.data.mocap_pos[0, :2] = Ts[i] * self.spec.metres_per_unit
+                    mujoco.mj_forward(self.model, self.data)
+                renderer.update_scene(self.data, camera="top")
+                frames[i] = renderer.render()
         finally:
             renderer.close()
-        if path is not None:
-            _write_png(Path(path), image)
-        return image
+        return frames
 
 
-def _write_png(path: Path, image: NDArray[np.uint8]) -> None:
+def write_png(path: str | os.PathLike[str], image: NDArray[np.uint8]) -> None:
+    """Write an RGB image (H, W, 3) as PNG, atomically."""
     import cv2
 
     from mirrorsim.io import atomic_write
