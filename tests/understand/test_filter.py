@@ -25,7 +25,9 @@ from mirrorsim.understand.filter import (
     RESAMPLING,
     ActionFilter,
     FilterConfig,
+    _predict_parallel,
     _predict_serial,
+    _weigh,
     filter_step,
     gaussian_kl,
     init_state,
@@ -372,3 +374,55 @@ def test_config_validation():
 def test_model_posterior_sums_weights():
     p = model_posterior([0, 2, 2, 1], [0.1, 0.2, 0.3, 0.4], 4)
     assert_allclose(p, [0.1, 0.4, 0.5, 0.0])
+
+
+def test_serial_and_parallel_kernels_agree_bit_for_bit():
+    rep = build_repertoire({"start": [0, 0], "targets": [{"id": "a", "position": [0.2, 0.4]}]})
+    rng = np.random.default_rng(6)
+    N = 3000
+    args = (
+        rng.normal(0.1, 0.2, (N, 2)),
+        rng.integers(0, rep.n_models, N),
+        rng.standard_normal((N, 2)),
+        rep.goal,
+        rep.gain,
+        rep.max_speed,
+        rep.obstacle,
+        rep.obstacle_gain,
+        rep.obstacle_radius,
+        rep.sigma_i,
+        rep.sigma_f,
+        0.04,
+        np.array([0.1, 0.2]),
+        1.0 / rep.sigma_o**2,
+    )
+    for a, b in zip(_predict_serial(*args), _predict_parallel(*args), strict=True):
+        assert_allclose(a, b, rtol=0, atol=0)
+
+
+def test_fused_weighting_equals_the_reference_summaries():
+    rng = np.random.default_rng(10)
+    N, M = 500, 7
+    x = rng.normal([0.2, 0.3], 0.05, (N, 2))
+    model = rng.integers(0, M, N)
+    logw = np.log(rng.dirichlet(np.ones(N)))
+    ll = -0.5 * np.sum((x - [0.21, 0.28]) ** 2, axis=1) / 0.01**2
+    z = np.array([0.21, 0.28])
+    lw, w, post, mu, cov, sz, ess, mll = _weigh(logw, ll, x, model, z, M)
+    ref_w = np.exp(logw + ll - (logw + ll).max())
+    ref_w /= ref_w.sum()
+    assert_allclose(w, ref_w, rtol=1e-10)
+    assert_allclose(np.exp(lw), ref_w, rtol=1e-10)
+    assert_allclose(post, model_posterior(model, ref_w, M), rtol=1e-10)
+    ref = weighted_moments(x, ref_w)
+    assert_allclose(mu, ref.mean, rtol=1e-12)
+    assert_allclose(cov, ref.cov, rtol=1e-9)
+    assert_allclose(sz, (x - z).T @ (x - z) / N, rtol=1e-10)
+    assert_allclose(ess, 1 / np.sum(ref_w**2), rtol=1e-9)
+    assert mll == ll.max()
+    floor = 1e-12 * np.eye(2)
+    assert_allclose(
+        gaussian_kl(Moment(mu, cov + floor), Moment(z, sz + floor)),
+        kl_impoverishment(x, ref_w, z),
+        rtol=1e-8,
+    )

@@ -35,6 +35,7 @@ import math
 from collections.abc import Sequence
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
@@ -190,65 +191,48 @@ class FilterStep(NamedTuple):
 # --------------------------------------------------------------------------- kernels
 
 
-@njit(cache=True, inline="always")
-def _one_particle(
-    k, x, model, noise, goal, gain, vmax, obst, kobs, rho, sig_i, sig_f, dt, z, inv_var_o, out, ll
-):  # pragma: no cover - compiled
-    """Eq. 3.9 + 3.10 for particle ``k``: its new position and log-likelihood (peak = 0)."""
-    d = x.shape[1]
-    m = model[k]
-    r2 = 0.0
-    for j in range(d):
-        diff = x[k, j] - obst[m, j]
-        r2 += diff * diff
-    bump = 0.0
-    if kobs[m] != 0.0:
-        bump = kobs[m] * np.exp(-r2 / (2.0 * rho[m] * rho[m])) / rho[m]
-    s2 = 0.0
-    for j in range(d):
-        a = gain[m] * (goal[m, j] - x[k, j]) + bump * (x[k, j] - obst[m, j])
-        out[k, j] = a
-        s2 += a * a
-    scale = 1.0
-    if s2 > vmax[m] * vmax[m]:
-        scale = vmax[m] / np.sqrt(s2)
-    std = np.sqrt(dt * dt * sig_i[m] * sig_i[m] + sig_f[m] * sig_f[m] * (dt / 0.04))
-    q = 0.0
-    for j in range(d):
-        v = x[k, j] + dt * scale * out[k, j] + std * noise[k, j]
-        out[k, j] = v
-        e = z[j] - v
-        q += e * e
-    ll[k] = -0.5 * q * inv_var_o
+# The two kernels below are the same code, with prange and with range: a shared helper
+# inlined into the serial loop ran 6x slower, and numba's cache cannot hold one Python
+# function compiled twice. tests/understand/test_filter.py checks they agree bit for bit.
 
 
 @njit(parallel=True, fastmath=False, cache=True)
 def _predict_parallel(
     x, model, noise, goal, gain, vmax, obst, kobs, rho, sig_i, sig_f, dt, z, inv_var_o
 ):  # pragma: no cover - compiled
+    """Eq. 3.9 + 3.10 for all particles: new positions and log-likelihoods (peak = 0).
+
+    ``x_t = x + dt psi_i(x) + std_i e`` with ``std_i^2 = dt^2 sigma_i^2 + sigma_f^2 dt/0.04``
+    and ``e = noise[k]``; ``ll = -|z - x_t|^2 / (2 sigma_o^2)``.
+    """
     N, d = x.shape
     out = np.empty((N, d))
     ll = np.empty(N)
     for k in prange(N):
-        _one_particle(
-            k,
-            x,
-            model,
-            noise,
-            goal,
-            gain,
-            vmax,
-            obst,
-            kobs,
-            rho,
-            sig_i,
-            sig_f,
-            dt,
-            z,
-            inv_var_o,
-            out,
-            ll,
-        )
+        m = model[k]
+        r2 = 0.0
+        for j in range(d):
+            diff = x[k, j] - obst[m, j]
+            r2 += diff * diff
+        bump = 0.0
+        if kobs[m] != 0.0:
+            bump = kobs[m] * np.exp(-r2 / (2.0 * rho[m] * rho[m])) / rho[m]
+        s2 = 0.0
+        for j in range(d):
+            a = gain[m] * (goal[m, j] - x[k, j]) + bump * (x[k, j] - obst[m, j])
+            out[k, j] = a
+            s2 += a * a
+        scale = 1.0
+        if s2 > vmax[m] * vmax[m]:
+            scale = vmax[m] / np.sqrt(s2)
+        std = np.sqrt(dt * dt * sig_i[m] * sig_i[m] + sig_f[m] * sig_f[m] * (dt / 0.04))
+        q = 0.0
+        for j in range(d):
+            v = x[k, j] + dt * scale * out[k, j] + std * noise[k, j]
+            out[k, j] = v
+            e = z[j] - v
+            q += e * e
+        ll[k] = -0.5 * q * inv_var_o
     return out, ll
 
 
@@ -256,29 +240,35 @@ def _predict_parallel(
 def _predict_serial(
     x, model, noise, goal, gain, vmax, obst, kobs, rho, sig_i, sig_f, dt, z, inv_var_o
 ):  # pragma: no cover - compiled
+    """The serial twin of :func:`_predict_parallel` (for small particle sets)."""
     N, d = x.shape
     out = np.empty((N, d))
     ll = np.empty(N)
     for k in range(N):
-        _one_particle(
-            k,
-            x,
-            model,
-            noise,
-            goal,
-            gain,
-            vmax,
-            obst,
-            kobs,
-            rho,
-            sig_i,
-            sig_f,
-            dt,
-            z,
-            inv_var_o,
-            out,
-            ll,
-        )
+        m = model[k]
+        r2 = 0.0
+        for j in range(d):
+            diff = x[k, j] - obst[m, j]
+            r2 += diff * diff
+        bump = 0.0
+        if kobs[m] != 0.0:
+            bump = kobs[m] * np.exp(-r2 / (2.0 * rho[m] * rho[m])) / rho[m]
+        s2 = 0.0
+        for j in range(d):
+            a = gain[m] * (goal[m, j] - x[k, j]) + bump * (x[k, j] - obst[m, j])
+            out[k, j] = a
+            s2 += a * a
+        scale = 1.0
+        if s2 > vmax[m] * vmax[m]:
+            scale = vmax[m] / np.sqrt(s2)
+        std = np.sqrt(dt * dt * sig_i[m] * sig_i[m] + sig_f[m] * sig_f[m] * (dt / 0.04))
+        q = 0.0
+        for j in range(d):
+            v = x[k, j] + dt * scale * out[k, j] + std * noise[k, j]
+            out[k, j] = v
+            e = z[j] - v
+            q += e * e
+        ll[k] = -0.5 * q * inv_var_o
     return out, ll
 
 
@@ -304,6 +294,68 @@ def _sorted_inverse_cdf(weights, u):  # pragma: no cover - compiled
             c += weights[k] / total
         idx[n] = k
     return idx
+
+
+@njit(cache=True)
+def _weigh(logw_prev, ll, x, model, z, n_models):  # pragma: no cover - compiled
+    """Eq. 3.10 and the summaries of the weighted set, fused into three passes.
+
+    Returns the normalised log weights and weights, the posterior over models, the belief
+    moments of Eq. 3.11, the observation spread of Eq. 3.12 (normalised), the ESS and the
+    largest log-likelihood. Same results as :func:`model_posterior`,
+    :func:`weighted_moments` and the ``Sigma_z`` of :func:`kl_impoverishment` (tested).
+    """
+    N, d = x.shape
+    lw = np.empty(N)
+    mx = -np.inf
+    mll = -np.inf
+    for k in range(N):
+        lw[k] = logw_prev[k] + ll[k]
+        if lw[k] > mx:
+            mx = lw[k]
+        if ll[k] > mll:
+            mll = ll[k]
+    tot = 0.0
+    for k in range(N):
+        tot += np.exp(lw[k] - mx)
+    lse = mx + np.log(tot)
+    w = np.empty(N)
+    post = np.zeros(n_models)
+    mu = np.zeros(d)
+    sw2 = 0.0
+    for k in range(N):
+        lw[k] -= lse
+        wk = np.exp(lw[k])
+        w[k] = wk
+        sw2 += wk * wk
+        post[model[k]] += wk
+        for i in range(d):
+            mu[i] += wk * x[k, i]
+    ptot = 0.0
+    for m in range(n_models):
+        ptot += post[m]
+    for m in range(n_models):
+        post[m] /= ptot
+    cov = np.zeros((d, d))
+    sz = np.zeros((d, d))
+    for k in range(N):
+        wk = w[k]
+        for i in range(d):
+            ei = x[k, i] - mu[i]
+            fi = x[k, i] - z[i]
+            for j in range(i + 1):
+                cov[i, j] += wk * ei * (x[k, j] - mu[j])
+                sz[i, j] += fi * (x[k, j] - z[j])
+    norm = 1.0 - sw2
+    for i in range(d):
+        for j in range(i + 1):
+            c = cov[i, j] / norm if norm > 1e-12 else 0.0
+            cov[i, j] = c
+            cov[j, i] = c
+            q = sz[i, j] / N
+            sz[i, j] = q
+            sz[j, i] = q
+    return lw, w, post, mu, cov, sz, 1.0 / sw2, mll
 
 
 # --------------------------------------------------------------------------- pieces
@@ -519,7 +571,8 @@ def filter_step(
     inv_var = 1.0 / (rep.sigma_o * rep.sigma_o)
     if dt > 0:
         noise = rng.standard_normal((N, d))
-        kernel = _predict_parallel if N >= PARALLEL_MIN_PARTICLES else _predict_serial
+        parallel = N >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1
+        kernel = _predict_parallel if parallel else _predict_serial
         x, ll = kernel(
             state.x,
             model,
@@ -540,7 +593,8 @@ def filter_step(
         x = state.x
         e = x - z
         ll = -0.5 * inv_var * np.einsum("ij,ij->i", e, e)
-    underflow = not float(np.max(ll)) > config.underflow_loglik
+    lw, w, posterior, mu, cov, sz, ess, max_ll = _weigh(state.logw, ll, x, model, z, M)
+    underflow = not max_ll > config.underflow_loglik
     if underflow:
         # Every likelihood is 0 in float64: the particles have lost the hand. Recover by
         # injecting all of them, models from p(i | c), positions around the observation
@@ -549,15 +603,12 @@ def filter_step(
         x = z + rep.sigma_o * rng.standard_normal((N, d))
         e = x - z
         ll = -0.5 * inv_var * np.einsum("ij,ij->i", e, e)
-        logw = ll - _logsumexp(ll)
-    else:
-        logw = state.logw + ll
-        logw = logw - _logsumexp(logw)
-    w = np.exp(logw)
-    posterior = model_posterior(model, w, M)
-    bel = weighted_moments(x, w)
-    ess = float(1.0 / np.sum(w * w))
-    kl = kl_impoverishment(x, w, z)
+        flat = np.full(N, -math.log(N))
+        lw, w, posterior, mu, cov, sz, ess, max_ll = _weigh(flat, ll, x, model, z, M)
+    logw = lw
+    floor = _COV_FLOOR * np.eye(d)
+    bel = Moment(mu, cov)
+    kl = gaussian_kl(Moment(mu, cov + floor), Moment(z, sz + floor))
 
     n_inject = 0
     if not underflow:
