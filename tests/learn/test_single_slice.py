@@ -193,7 +193,7 @@ def test_learn_sequence_recovers_msd_weights_from_clean_data(rng):
     u = 5.0 * np.sin(np.arange(400) * 0.07) + rng.normal(size=400)
     sim = simulate(plant, u, np.array([0.2, 0.0]))
     prior = prior_from_learning_rate(mbk_to_params(1.0, 1.0, 1.0), 100.0)
-    for state in ("filter", "output"):
+    for state in ("joint", "filter", "output"):
         res = learn_sequence(
             model, prior, sim.controls, sim.outputs[1:], sim.states[0], 1e-8, 1e-8, state=state
         )
@@ -251,8 +251,16 @@ class _Wrapped(ForwardModelBase):
         return self.inner.jac_g(x)
 
 
-@pytest.mark.parametrize("state", ["filter", "output"])
-@pytest.mark.parametrize("linearisation", ["delta", "absolute"])
+@pytest.mark.parametrize(
+    "state, linearisation",
+    [
+        ("filter", "delta"),
+        ("filter", "absolute"),
+        ("output", "delta"),
+        ("output", "absolute"),
+        ("joint", "delta"),
+    ],
+)
 def test_linear_fast_path_equals_generic_loop(rng, state, linearisation):
     model = _random_linear(rng, 3, 2, 3)
     s = model.param_dim
@@ -265,3 +273,35 @@ def test_linear_fast_path_equals_generic_loop(rng, state, linearisation):
     assert_allclose(fast.means, slow.means, rtol=1e-7, atol=1e-9)
     assert_allclose(fast.belief.cov, slow.belief.cov, rtol=1e-7, atol=1e-10)
     assert_allclose(fast.states, slow.states, rtol=1e-7, atol=1e-9)
+
+
+def test_joint_slice_with_known_state_is_the_single_slice_update(rng):
+    model = _random_linear(rng, 3, 2, 2)
+    s = model.param_dim
+    prior = Moment(rng.normal(size=s), _spd(rng, s))
+    x, u, y = rng.normal(size=3), rng.normal(size=2), rng.normal(size=2)
+    C, Q = _spd(rng, 3, 0.3), _spd(rng, 2, 0.2)
+    ref = single_slice_update(model, prior, x, u, y, C, Q)
+    for m in (model, _Wrapped(model)):
+        joint = learn_sequence(m, prior, u[None], y[None], x, C, Q, state="joint")
+        assert_allclose(joint.belief.mean, ref.belief.mean, rtol=RTOL, atol=ATOL)
+        assert_allclose(joint.belief.cov, ref.belief.cov, rtol=RTOL, atol=ATOL)
+
+
+def test_joint_with_known_parameters_is_the_kalman_filter(rng):
+    model = _random_linear(rng, 3, 1, 2)
+    w = rng.normal(size=model.param_dim)
+    A, B, Co = model.A(w), model.B(w), model.C_out
+    A = A / max(1.0, np.max(np.abs(np.linalg.eigvals(A))))
+    model = LinearModel(A, B, np.zeros((0, 3, 3)), np.zeros((0, 3, 1)), Co)
+    prior = Moment(np.zeros(0), np.zeros((0, 0)))
+    us, ys = rng.normal(size=(25, 1)), rng.normal(size=(25, 2))
+    C, Q, x0, P0 = _spd(rng, 3, 0.2), _spd(rng, 2, 0.5), rng.normal(size=3), _spd(rng, 3, 0.1)
+    res = learn_sequence(model, prior, us, ys, x0, C, Q, state="joint", x0_cov=P0)
+    x, P = x0, P0
+    for t in range(25):  # a textbook Kalman filter
+        x, P = A @ x + B @ us[t], A @ P @ A.T + C
+        S = Co @ P @ Co.T + Q
+        K = P @ Co.T @ np.linalg.inv(S)
+        x, P = x + K @ (ys[t] - Co @ x), P - K @ S @ K.T
+        assert_allclose(res.states[t + 1], x, rtol=RTOL, atol=ATOL)

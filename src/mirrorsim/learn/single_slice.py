@@ -302,18 +302,30 @@ def learn_sequence(
     C: ArrayLike,
     Q: ArrayLike,
     *,
-    state: Literal["filter", "output"] = "filter",
+    state: Literal["joint", "filter", "output"] = "joint",
     x0_cov: ArrayLike | None = None,
     linearisation: Linearisation = "delta",
 ) -> SequenceResult:
     """Apply the single-slice update to every slice of a trial, in time order.
 
     The learner sees only controls and outputs (2.2), so the ``x_{t-1}`` of each slice is
-    estimated: ``state="filter"`` runs an extended Kalman filter on the state with the
-    current parameter mean (and adds its state uncertainty ``J_x P J_x^T`` to ``C``);
-    ``state="output"`` takes ``x_{t-1}`` as the least-squares inverse of the last output
-    (the naive, noise-biased choice). The belief after slice ``t`` is the prior of slice
-    ``t + 1`` (sequential Bayes).
+    not known. Three ways to handle it:
+
+    * ``state="joint"`` (default): keep a joint Gaussian over ``(x_{t-1}, w)`` and apply the
+      slice update to it: predict ``(x_t, w)`` through the linearised forward model (Eq. 2.7,
+      ``x_t ≈ f + J_x (x_{t-1} - x^) + J_w (w - w^)``), then condition on ``y_t`` (Eq. 2.8)
+      with :func:`~mirrorsim.gaussian.condition_linear`. It is the update of Eq. 2.10 with
+      the uncertain state integrated out instead of fixed, and keeps the correlation of
+      ``x`` and ``w`` that the state estimate inherits from earlier slices (a joint extended
+      Kalman filter). With ``x_{t-1}`` known exactly it is :func:`single_slice_update`
+      (tested).
+    * ``state="filter"``: a separate extended Kalman filter on the state with the current
+      parameter mean; each slice uses its mean as ``x_{t-1}`` and adds its uncertainty
+      ``J_x P J_x^T`` to ``C``, ignoring the correlation with ``w``.
+    * ``state="output"``: ``x_{t-1}`` is the least-squares inverse of the last output (the
+      naive choice, biased by the output noise: errors in variables).
+
+    The belief after slice ``t`` is the prior of slice ``t + 1`` (sequential Bayes).
 
     Parameters
     ----------
@@ -327,10 +339,11 @@ def learn_sequence(
         Initial state.
     C, Q : array_like
         Forward-model and output covariances.
-    state : {"filter", "output"}
+    state : {"joint", "filter", "output"}
     x0_cov : array_like, shape (n, n), optional
         Uncertainty of ``x0`` for the filter (zeros by default).
     linearisation : {"delta", "absolute"}
+        Only for ``"filter"`` and ``"output"``; ``"joint"`` uses the delta form.
     """
     n, m, p = model.state_dim, model.control_dim, model.output_dim
     us = np.asarray(controls, dtype=float).reshape(-1, m)
@@ -341,13 +354,17 @@ def learn_sequence(
         )
     Cm = _mat(C, (n, n), "C")
     Qm = _mat(Q, (p, p), "Q")
-    if state not in ("filter", "output"):
-        raise ValueError(f"state must be 'filter' or 'output', found {state!r}")
+    if state not in ("joint", "filter", "output"):
+        raise ValueError(f"state must be 'joint', 'filter' or 'output', found {state!r}")
     if linearisation not in ("delta", "absolute"):
         raise ValueError(f"linearisation must be 'delta' or 'absolute', found {linearisation!r}")
     T = us.shape[0]
     x = np.asarray(x0, dtype=float).reshape(n)
     P = np.zeros((n, n)) if x0_cov is None else _mat(x0_cov, (n, n), "x0_cov")
+    if state == "joint":
+        if isinstance(model, LinearModel):
+            return _joint_sequence_linear(model, prior, us, ys, x, P, Cm, Qm)
+        return _joint_sequence(model, prior, us, ys, x, P, Cm, Qm)
     if isinstance(model, LinearModel):
         return _learn_sequence_linear(model, prior, us, ys, x, P, Cm, Qm, state, linearisation)
     belief = prior
@@ -381,6 +398,95 @@ def learn_sequence(
     return SequenceResult(belief, means, states)
 
 
+def _joint_start(prior: Moment, x: Array, P: Array) -> Moment:
+    n, s = x.shape[0], prior.dim
+    cov = np.zeros((n + s, n + s))
+    cov[:n, :n] = P
+    cov[n:, n:] = prior.cov
+    return Moment(np.concatenate([x, prior.mean]), cov)
+
+
+def _joint_sequence(
+    model: ForwardModel,
+    prior: Moment,
+    us: Array,
+    ys: Array,
+    x: Array,
+    P: Array,
+    C: Array,
+    Q: Array,
+) -> SequenceResult:
+    """``state="joint"`` for any model: predict and condition the belief over ``(x, w)``."""
+    T = us.shape[0]
+    n, s = model.state_dim, prior.dim
+    z = _joint_start(prior, x, P)
+    noise = np.zeros((n + s, n + s))
+    noise[:n, :n] = C
+    means = np.empty((T, s))
+    states = np.empty((T + 1, n))
+    states[0] = x
+    for t in range(T):
+        xm, w = z.mean[:n], z.mean[n:]
+        F = np.eye(n + s)
+        F[:n, :n] = model.jac_x(xm, us[t], w)
+        F[:n, n:] = model.jac_w(xm, us[t], w)
+        mean_next = np.concatenate([model.step(xm, us[t], w), w])
+        pred = predict_linear(z, F, mean_next - F @ z.mean, noise)
+        x_hat = pred.mean[:n]
+        Jg = np.asarray(model.jac_g(x_hat), dtype=float)
+        H = np.hstack([Jg, np.zeros((Jg.shape[0], s))])
+        z = condition_linear(pred, H, model.output(x_hat) - Jg @ x_hat, Q, ys[t]).posterior
+        means[t] = z.mean[n:]
+        states[t + 1] = z.mean[:n]
+    belief = Moment(z.mean[n:], symmetrize(z.cov[n:, n:]))
+    return SequenceResult(belief, means, states)
+
+
+def _joint_sequence_linear(
+    model: LinearModel,
+    prior: Moment,
+    us: Array,
+    ys: Array,
+    x: Array,
+    P: Array,
+    C: Array,
+    Q: Array,
+) -> SequenceResult:
+    """:func:`_joint_sequence` for a :class:`LinearModel` with small dense solves (tested equal)."""
+    T = us.shape[0]
+    n, s = model.state_dim, model.param_dim
+    Co = model.C_out
+    A0, B0 = model.A0, model.B0
+    m_ = B0.shape[1]
+    EA = model.EA.reshape(s, n * n)
+    EB = model.EB.reshape(s, n * m_)
+    z0 = _joint_start(prior, x, P)
+    z, Pz = z0.mean.copy(), z0.cov
+    H = np.hstack([Co, np.zeros((Co.shape[0], s))])
+    F = np.eye(n + s)
+    means = np.empty((T, s))
+    states = np.empty((T + 1, n))
+    states[0] = x
+    for t in range(T):
+        xm, w, u = z[:n], z[n:], us[t]
+        A = A0 + (w @ EA).reshape(n, n)
+        B = B0 + (w @ EB).reshape(n, m_)
+        F[:n, :n] = A
+        F[:n, n:] = (model.EA @ xm + model.EB @ u).T
+        z = np.concatenate([A @ xm + B @ u, w])
+        Pz = F @ Pz @ F.T
+        Pz[:n, :n] += C
+        PHt = Pz @ H.T
+        S = H @ PHt + Q
+        gain = np.linalg.solve(S, PHt.T).T
+        z = z + gain @ (ys[t] - H @ z)
+        Pz = Pz - gain @ S @ gain.T
+        Pz = 0.5 * (Pz + Pz.T)
+        means[t] = z[n:]
+        states[t + 1] = z[:n]
+    return SequenceResult(Moment(z[n:], Pz[n:, n:].copy()), means, states)
+
+
 def _learn_sequence_linear(
     model: LinearModel,
     prior: Moment,
@@ -402,10 +508,10 @@ def _learn_sequence_linear(
     T = us.shape[0]
     n, s = model.state_dim, model.param_dim
     Co = model.C_out
-    EA = model.EA.reshape(s, -1)
-    EB = model.EB.reshape(s, -1)
     A0, B0 = model.A0, model.B0
     m_ = B0.shape[1]
+    EA = model.EA.reshape(s, n * n)
+    EB = model.EB.reshape(s, n * m_)
     w, Pw = prior.mean.copy(), prior.cov.copy()
     means = np.empty((T, s))
     states = np.empty((T + 1, n))
@@ -454,7 +560,7 @@ def slice_learner(
     C: ArrayLike,
     Q: ArrayLike,
     *,
-    state: Literal["filter", "output"] = "filter",
+    state: Literal["joint", "filter", "output"] = "joint",
     linearisation: Linearisation = "delta",
 ) -> Learner:
     """A learner ``(model, w_belief, controls, outputs, x0) -> new belief`` for distal learning.
