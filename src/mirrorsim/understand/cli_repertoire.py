@@ -1,0 +1,96 @@
+"""``mirrorsim repertoire``: learn a repertoire from labelled demonstrations, or simulate some.
+
+    mirrorsim repertoire demos --out DEMOS.csv [--scene SCENE.json] [--trials 5] [--seed 0]
+    mirrorsim repertoire learn --demos DEMOS.csv --out REPERTOIRE.json [--prior uniform]
+    mirrorsim recognize --repertoire REPERTOIRE.json --observations OBS.csv
+
+Heavy imports stay inside the commands so ``mirrorsim --help`` stays fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from mirrorsim.io import InputError
+
+__all__ = ["register", "repertoire_app"]
+
+repertoire_app = typer.Typer(
+    help="Learn goal-directed models from labelled demonstrations (thesis 1.2, 3.3).",
+    no_args_is_help=True,
+)
+
+
+@repertoire_app.command("learn")
+def learn_command(
+    demos: Annotated[Path, typer.Option(help="Labelled demonstrations: trial,label,t,x,y[,z].")],
+    out: Annotated[Path, typer.Option(help="REPERTOIRE.json to write.")],
+    prior: Annotated[
+        str, typer.Option(help="Prior over the models: uniform or counts.")
+    ] = "uniform",
+    refine: Annotated[
+        bool,
+        typer.Option(
+            help="Fit the full potential field (saturation, obstacle) after least squares."
+        ),
+    ] = True,
+) -> None:
+    """Fit goal, gain and noise of each label's model; write REPERTOIRE.json atomically."""
+    from mirrorsim.understand.learned import (
+        LearnConfig,
+        learn_repertoire,
+        read_demos,
+        save_repertoire,
+    )
+
+    if prior not in ("uniform", "counts"):
+        raise InputError(f"expected 'uniform' or 'counts', found {prior!r}", field="--prior")
+    data = read_demos(demos)
+    rep = learn_repertoire(data, LearnConfig(refine=refine, prior=prior))
+    save_repertoire(out, rep)
+    for m in rep.models:
+        goal = ", ".join(f"{v:+.3f}" for v in m.goal)
+        extra = "" if m.obstacle is None else "  obstacle"
+        typer.echo(
+            f"{m.label:32s} goal ({goal})  gain {m.gain:5.2f}/s  sigma_i {m.sigma_i:.3f} m/s  "
+            f"R2 {m.r2:5.2f}  [{m.n_trials} segments]{extra}"
+        )
+    typer.echo(f"sigma_o {rep.sigma_o * 1000:.1f} mm, dt {rep.dt * 1000:.0f} ms; wrote {out}")
+
+
+@repertoire_app.command("demos")
+def demos_command(
+    out: Annotated[Path, typer.Option(help="DEMOS.csv to write.")],
+    scene: Annotated[
+        Path | None, typer.Option(help="SCENE.json; default: the two cups of thesis Fig. 3.3.")
+    ] = None,
+    trials: Annotated[int, typer.Option(help="Demonstrations per approach action.")] = 5,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    retreat: Annotated[bool, typer.Option(help="Each trial: reach, stop, then down.")] = True,
+    scene_out: Annotated[
+        Path | None, typer.Option(help="Also write the scene as SCENE.json.")
+    ] = None,
+) -> None:
+    """Simulate labelled demonstrations by the human-like demonstrator (minimum-jerk reaches)."""
+    import numpy as np
+
+    from mirrorsim.io import atomic_write_json, read_json
+    from mirrorsim.sim.demonstrator import demonstrations, write_demos
+    from mirrorsim.sim.tabletop import scene_from_dict, thesis_scene
+
+    if trials < 1:
+        raise InputError(f"expected at least 1 trial, found {trials}", field="--trials")
+    sc = thesis_scene() if scene is None else scene_from_dict(read_json(scene), scene)
+    recs = demonstrations(sc, trials, np.random.default_rng(seed), with_retreat=retreat)
+    write_demos(out, recs)
+    if scene_out is not None:
+        atomic_write_json(scene_out, sc.to_dict())
+    typer.echo(f"wrote {len(recs)} trials ({sum(len(r.t) for r in recs)} frames) to {out}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add the ``repertoire`` group to the main app."""
+    app.add_typer(repertoire_app, name="repertoire")
