@@ -242,3 +242,48 @@ def test_separable_learner_reaches_a_small_error_in_few_iterations(rng):
     plain = fit_forward_kinematics(spec, Q, X, w0, LearnerConfig(max_iter=8, separable=False))
     assert sep.rms[-1] < 1.0  # cm, from about 37
     assert sep.rms[-1] < plain.rms[-1] / 3
+
+
+def test_errata_2_25_woodbury_form_of_the_kept_covariance(rng):
+    """ERRATA Eq. 2.25 CONFIRMED: with C = I and no output noise the kept covariance
+    (J^T J + H)^-1 equals H^-1 - H^-1 J^T (I + J H^-1 J^T)^-1 J H^-1 (plus sign, J throughout);
+    the printed minus sign inside the bracket gives a different matrix."""
+    Q, X = _data(rng, n=6)
+    w = init_weights(SMALL, rng)
+    lam = 0.7
+    upd = map_update(SMALL, w, Q, X, A=1.0, H=lam)
+    J = jac_weights(SMALL, w, Q).reshape(-1, SMALL.n_params)
+    Hi = np.eye(SMALL.n_params) / lam
+    I = np.eye(J.shape[0])
+    corrected = Hi - Hi @ J.T @ np.linalg.solve(I + J @ Hi @ J.T, J @ Hi)
+    printed = Hi - Hi @ J.T @ np.linalg.solve(I - J @ Hi @ J.T, J @ Hi)
+    cov = np.linalg.inv(upd.precision)
+    assert_allclose(cov, corrected, rtol=1e-7, atol=1e-10)
+    assert not np.allclose(cov, printed, rtol=1e-3)
+
+
+def test_errata_2_20_one_step_control_uses_the_inverse(rng):
+    """ERRATA Eq. 2.20 CONFIRMED: for one step with a linear g, the inferred q_1 is
+    u_MAP = q_0 + J# (y* - y^) with J# = K^-1 J^T (J K^-1 J^T + A)^-1 (Eq. 2.19, k = 0); the
+    printed J# without the inverse does not give the posterior mean."""
+    chain = PlanarChain((1.0, 1.0, 1.0), (-10.0,) * 3, (10.0,) * 3)
+    M = rng.normal(size=(2, 3))
+    c = rng.normal(size=2)
+    q0 = rng.normal(size=3)
+    target = rng.normal(size=(1, 2))
+    cfg = InverseConfig(joint_var=0.3, task_var=0.2, start_var=1e-12, damping=0.0, iterations=1)
+    res = infer_joint_trajectory(
+        lambda q: q @ M.T + c,
+        lambda q: np.broadcast_to(M, (q.shape[0], 2, 3)),
+        target,
+        q0,
+        chain,
+        cfg,
+    )
+    Kinv = (cfg.joint_var + cfg.start_var) * np.eye(3)
+    A = cfg.task_var * np.eye(2)
+    y_hat = M @ q0 + c
+    J_sharp = Kinv @ M.T @ np.linalg.inv(M @ Kinv @ M.T + A)
+    assert_allclose(res.q[0], q0 + J_sharp @ (target[0] - y_hat), rtol=1e-9, atol=1e-10)
+    printed = Kinv @ M.T @ (M @ Kinv @ M.T + A)
+    assert not np.allclose(res.q[0], q0 + printed @ (target[0] - y_hat), rtol=1e-3)
