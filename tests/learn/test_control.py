@@ -283,3 +283,68 @@ def test_slice_controls_track_the_velocity_target_greedily():
         model, plant.weights(), xs[5], us[4], traj[6], 1e-8, np.diag([1e-2, 1e-4]), K=1e-4
     )
     assert_allclose(us[5], ss.mean, rtol=RTOL, atol=ATOL)
+
+
+def _batch_random_walk(A, B, a, Cout, c, x0, y_star, Qs, K, u_prev, k):
+    """Least squares over all controls with the cost sum |u_t - u_{t-1} - k|^2_K."""
+    T, p = y_star.shape
+    n, m = B.shape
+    G = np.zeros((T * p, T * m))
+    h = np.zeros(T * p)
+    for t in range(1, T + 1):
+        x_free = np.linalg.matrix_power(A, t) @ x0
+        for s in range(t):
+            Ap = np.linalg.matrix_power(A, t - 1 - s)
+            G[(t - 1) * p : t * p, s * m : (s + 1) * m] = Cout @ Ap @ B
+            x_free = x_free + Ap @ a
+        h[(t - 1) * p : t * p] = Cout @ x_free + c
+    D = np.eye(T * m) - np.eye(T * m, k=-m)  # (D u)_t = u_t - u_{t-1}
+    d = np.tile(k, T)
+    d[:m] += u_prev
+    Rh = linalg.sqrtm(np.linalg.inv(Qs)).real
+    Kh = linalg.sqrtm(K).real
+    W, Wk = np.kron(np.eye(T), Rh), np.kron(np.eye(T), Kh)
+    lhs = np.vstack([W @ G, Wk @ D])
+    rhs = np.concatenate([W @ (y_star.ravel() - h), Wk @ d])
+    return np.linalg.lstsq(lhs, rhs, rcond=None)[0].reshape(T, m)
+
+
+@settings(max_examples=15, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), T=st.integers(1, 7))
+def test_random_walk_prior_over_horizon_equals_batch_solution(seed, T):
+    rng = np.random.default_rng(seed)
+    pr = _problem(rng, 3, 2, 2, T)
+    u_prev, k = rng.normal(size=2), 0.1 * rng.normal(size=2)
+    from mirrorsim.learn.control import plan_lq_random_walk
+
+    res = plan_lq_random_walk(
+        pr["A"], pr["B"], pr["x0"], pr["y_star"], pr["Qs"], pr["K"], u_prev=u_prev, k=k,
+        a=pr["a"], Cout=pr["Cout"], c=pr["c"],
+    )  # fmt: skip
+    ref = _batch_random_walk(
+        pr["A"], pr["B"], pr["a"], pr["Cout"], pr["c"], pr["x0"], pr["y_star"], pr["Qs"], pr["K"],
+        u_prev, k,
+    )  # fmt: skip
+    assert_allclose(res.controls, ref, rtol=RTOL, atol=ATOL)
+    assert_allclose(res.control_means, res.controls, rtol=1e-7, atol=1e-8)
+    assert res.states.shape == (T + 1, 3)
+
+
+def test_random_walk_horizon_of_one_is_eq_2_19(rng):
+    model = msd_model(0.01)
+    w = mbk_to_params(1.2, 0.8, 5.0)
+    x, y_star, u_prev, k = (
+        np.array([0.1, -0.2]),
+        np.array([0.15, 0.3]),
+        np.array([0.4]),
+        np.array([0.05]),
+    )
+    C, Q, K = 1e-3 * np.eye(2), np.diag([1e-2, 5e-2]), 0.5
+    ss = single_slice_control(model, w, x, u_prev, y_star, C, Q, K=K, k=k)
+    hz = plan(
+        model, w, x, y_star[None, :], Q, K, C=C, control_prior="random_walk", u_prev=u_prev, k=k
+    )
+    assert_allclose(hz.controls[0], ss.mean, rtol=RTOL, atol=ATOL)
+    assert_allclose(hz.control_covs[0], ss.cov, rtol=1e-7, atol=1e-10)
+    with pytest.raises(ValueError, match="control_prior"):
+        plan(model, w, x, y_star[None, :], Q, K, control_prior="x")

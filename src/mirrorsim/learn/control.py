@@ -49,7 +49,7 @@ linear model).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -65,6 +65,7 @@ __all__ = [
     "slice_controls",
     "LQPlan",
     "plan_lq",
+    "plan_lq_random_walk",
     "plan",
 ]
 
@@ -442,6 +443,87 @@ def plan_lq(
     return LQPlan(us, xs, ys, L, l, Gi, sm, sc, cm, cc, v, V, cost)
 
 
+def plan_lq_random_walk(
+    A: ArrayLike,
+    B: ArrayLike,
+    x0: ArrayLike,
+    y_star: ArrayLike,
+    Qs: ArrayLike,
+    K: ArrayLike,
+    *,
+    u_prev: ArrayLike | None = None,
+    k: ArrayLike | None = None,
+    a: ArrayLike | None = None,
+    Cout: ArrayLike | None = None,
+    c: ArrayLike | None = None,
+    C: ArrayLike | None = None,
+    marginals: bool = True,
+) -> LQPlan:
+    """:func:`plan_lq` with the random-walk control prior of Eq. 2.15 over the horizon.
+
+    The prior is ``N(u_t | u_{t-1} + k, K^-1)`` for ``t = 0..T-1`` with ``u_{-1} = u_prev``,
+    i.e. the cost ``sum_t |u_t - u_{t-1} - k|^2_K`` penalises changes of the control. It is
+    solved exactly by augmenting the state with the previous control,
+    ``z_t = [x_t, u_{t-1}]``, ``z_{t+1} = [[A, B], [0, I]] z_t + [B; I] du_t``,
+    ``du_t ~ N(k, K^-1)``.
+
+    Parameters
+    ----------
+    u_prev : array_like, shape (m,), optional
+        The control before the horizon (zeros by default).
+    k : array_like, shape (m,) or (T, m), optional
+        Drift of the random walk (zeros by default).
+    Other parameters as in :func:`plan_lq`.
+
+    Returns
+    -------
+    LQPlan
+        ``controls``, ``states``, ``outputs``, ``state_means/covs`` and
+        ``control_means/covs`` are those of ``x`` and ``u``; ``feedback``, ``offset``,
+        ``control_cov`` and the backward messages are in the augmented coordinates
+        (the law ``du_t = offset_t + feedback_t [x_t, u_{t-1}]``).
+    """
+    y_star = np.atleast_2d(np.asarray(y_star, dtype=float))
+    T, p = y_star.shape
+    x0 = np.atleast_1d(np.asarray(x0, dtype=float))
+    n = x0.shape[0]
+    Bq = np.asarray(B, dtype=float)
+    m = Bq.shape[-1]
+    As = _per_step(A, T, (n, n), "A")
+    Bs = _per_step(Bq, T, (n, m), "B")
+    av = _per_step(np.zeros(n) if a is None else a, T, (n,), "a")
+    Cs = _per_step(np.eye(n) if Cout is None else Cout, T, (p, n), "Cout")
+    u0 = np.zeros(m) if u_prev is None else np.asarray(u_prev, dtype=float).reshape(m)
+    Az = np.zeros((T, n + m, n + m))
+    Az[:, :n, :n] = As
+    Az[:, :n, n:] = Bs
+    Az[:, n:, n:] = np.eye(m)
+    Bz = np.concatenate([Bs, np.broadcast_to(np.eye(m), (T, m, m))], axis=1)
+    az = np.concatenate([av, np.zeros((T, m))], axis=1)
+    Cz = np.concatenate([Cs, np.zeros((T, p, m))], axis=2)
+    Cn = np.zeros((n + m, n + m))
+    Cn[:n, :n] = _sq(C, n, "C")
+    aug = plan_lq(
+        Az, Bz, np.concatenate([x0, u0]), y_star, Qs, K, a=az, Cout=Cz, c=c,
+        u_bar=np.zeros(m) if k is None else k, C=Cn, marginals=marginals,
+    )  # fmt: skip
+    return LQPlan(
+        aug.states[1:, n:],
+        aug.states[:, :n],
+        aug.outputs,
+        aug.feedback,
+        aug.offset,
+        aug.control_cov,
+        aug.state_means[:, :n],
+        aug.state_covs[:, :n, :n],
+        aug.state_means[1:, n:],
+        aug.state_covs[1:, n:, n:],
+        aug.backward_eta,
+        aug.backward_prec,
+        aug.cost,
+    )
+
+
 def plan(
     model: ForwardModel,
     w: ArrayLike,
@@ -456,6 +538,9 @@ def plan(
     n_iter: int = 1,
     tol: float = 1e-9,
     marginals: bool = True,
+    control_prior: Literal["independent", "random_walk"] = "independent",
+    u_prev: ArrayLike | None = None,
+    k: ArrayLike | None = None,
 ) -> LQPlan:
     """Control by inference over a horizon with a (linearised) forward model.
 
@@ -480,6 +565,11 @@ def plan(
     tol : float
     marginals : bool
         See :func:`plan_lq`.
+    control_prior : {"independent", "random_walk"}
+        ``N(u_t | u_bar_t, K^-1)`` (:func:`plan_lq`, LQR) or the random walk of Eq. 2.15,
+        ``N(u_t | u_{t-1} + k, K^-1)`` (:func:`plan_lq_random_walk`; ``u_bar`` unused).
+    u_prev, k : array_like, optional
+        The control before the horizon and the drift, for ``"random_walk"``.
     """
     w = np.atleast_1d(np.asarray(w, dtype=float))
     y_star = np.atleast_2d(np.asarray(y_star, dtype=float))
@@ -494,20 +584,24 @@ def plan(
         us = _per_step(u_bar, T, (m,), "u_bar").copy()
     else:
         us = np.zeros((T, m))
+    if control_prior not in ("independent", "random_walk"):
+        raise ValueError(
+            f"control_prior must be 'independent' or 'random_walk', found {control_prior!r}"
+        )
+
+    def solve(A: Array, B: Array, a: Array | None, Cout: Array, c: Array | None) -> LQPlan:
+        if control_prior == "random_walk":
+            return plan_lq_random_walk(
+                A, B, x0, y_star, Qs, K, u_prev=u_prev, k=k, a=a, Cout=Cout, c=c, C=C,
+                marginals=marginals,
+            )  # fmt: skip
+        return plan_lq(
+            A, B, x0, y_star, Qs, K, a=a, Cout=Cout, c=c, u_bar=u_bar, C=C, marginals=marginals
+        )
+
     if isinstance(model, LinearModel):
         # Exact in one pass: A, B and the output map do not depend on the trajectory.
-        return plan_lq(
-            model.A(w),
-            model.B(w),
-            x0,
-            y_star,
-            Qs,
-            K,
-            Cout=model.C_out,
-            u_bar=u_bar,
-            C=C,
-            marginals=marginals,
-        )
+        return solve(model.A(w), model.B(w), None, model.C_out, None)
     result: LQPlan | None = None
     for _ in range(max(1, n_iter)):
         xs = np.empty((T + 1, n))
@@ -525,9 +619,7 @@ def plan(
             av[t] = xs[t + 1] - As[t] @ x - Bs[t] @ u
             Cs[t] = model.jac_g(xs[t + 1])
             cv[t] = model.output(xs[t + 1]) - Cs[t] @ xs[t + 1]
-        result = plan_lq(
-            As, Bs, x0, y_star, Qs, K, a=av, Cout=Cs, c=cv, u_bar=u_bar, C=C, marginals=marginals
-        )
+        result = solve(As, Bs, av, Cs, cv)
         change = float(np.max(np.abs(result.controls - us))) if T else 0.0
         us = result.controls
         if change < tol:
