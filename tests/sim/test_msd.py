@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from scipy import signal
 
-from mirrorsim.models.linear import msd_model
+from mirrorsim.models.linear import mbk_to_params, msd_model, params_to_mbk
 from mirrorsim.sim.msd import (
     OBJECTS,
     MassSpringDamper,
@@ -106,3 +108,24 @@ def test_bad_input_is_named():
         make_object("nope")
     with pytest.raises(ValueError, match="controls"):
         simulate(MassSpringDamper(), np.zeros((3, 2)))
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    M=st.floats(0.1, 10.0),
+    B=st.floats(0.0, 10.0),
+    K=st.floats(0.0, 20.0),
+    dt=st.sampled_from([0.001, 0.01, 0.02]),
+    seed=st.integers(0, 2**31 - 1),
+)
+def test_plant_is_the_forward_model_for_any_mbk(M, B, K, dt, seed):
+    rng = np.random.default_rng(seed)
+    plant = MassSpringDamper(M, B, K, dt=dt)
+    u = rng.normal(size=(30, 1))
+    x0 = rng.normal(size=2)
+    sim = simulate(plant, u, x0)
+    w = mbk_to_params(M, B, K, dt)
+    assert_allclose(plant.weights(), w, rtol=1e-12)
+    assert_allclose(sim.states[1:], msd_model(dt).rollout(x0, u, w), rtol=1e-9, atol=1e-12)
+    mbk = params_to_mbk(w, dt)
+    assert_allclose([mbk.M, mbk.B, mbk.K], [M, B, K], rtol=1e-9, atol=1e-9)
