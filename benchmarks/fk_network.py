@@ -112,17 +112,15 @@ def scipy_lm(spec, w0, Q, X, max_nfev):
         state["njev"] += 1
         return jac_weights(spec, w, Q).reshape(-1, spec.n_params)
 
-    res = least_squares(
-        fun, w0, jac=jac, method="lm", max_nfev=max_nfev, xtol=1e-15, ftol=1e-15, gtol=1e-15
-    )
+    try:
+        least_squares(
+            fun, w0, jac=jac, method="lm", max_nfev=max_nfev, xtol=1e-15, ftol=1e-15, gtol=1e-15
+        )
+    except Reached:
+        pass
     elapsed = time.perf_counter() - start
-    final = float(np.sqrt(np.sum(res.fun**2) / n))
-    return (
-        state["hit"],
-        state["t_hit"] if state["t_hit"] is not None else elapsed,
-        min(final, state["best"]),
-        state["njev"],
-    )
+    t_hit = state["t_hit"] if state["t_hit"] is not None else elapsed
+    return state["hit"], t_hit, state["best"], state["njev"]
 
 
 def ours(spec, w0, Q, X, separable, max_iter):
