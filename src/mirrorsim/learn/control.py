@@ -434,9 +434,11 @@ def plan_lq(
             alpha = pred
         # q(x_{t+1}) ∝ alpha N[v_future, V_future], without inverting alpha.cov.
         P, mu = alpha.cov, alpha.mean
-        W = np.linalg.solve(I_n + P @ V_future[t + 1], I_n)
-        sm[t + 1] = W @ (mu + P @ v_future[t + 1])
-        sc[t + 1] = symmetrize(W @ P)
+        sol = np.linalg.solve(
+            I_n + P @ V_future[t + 1], np.column_stack([mu + P @ v_future[t + 1], P])
+        )
+        sm[t + 1] = sol[:, 0]
+        sc[t + 1] = symmetrize(sol[:, 1:])
     for t in range(T):
         cm[t] = l[t] + L[t] @ sm[t]
         cc[t] = symmetrize(L[t] @ sc[t] @ L[t].T + Gi[t])
