@@ -115,3 +115,19 @@ def test_fixed_learning_rate_resets_the_prior_each_trial():
     )  # fmt: skip
     for cov in seen:
         assert_allclose(cov, 0.01 * np.eye(3))
+
+
+def test_position_only_outputs_are_enough():
+    plant, traj, prior = _setup(0.0, T=200)
+    model = msd_model(C_out=[[1.0, 0.0]])
+
+    def act(u, x0, rng):
+        sim = simulate(plant, u, x0, rng)
+        return sim._replace(outputs=sim.outputs[:, :1])
+
+    res = distal_learning(
+        model, prior, act, traj[1:, :1], n_trials=3, rng=np.random.default_rng(0), x0=traj[0],
+        task_cov=1e-4, learner_Q=1e-6, progress=False,
+    )  # fmt: skip
+    assert_allclose(res.belief.mean, plant.weights(), rtol=1e-3)
+    assert res.mse.shape == (3, 1)
