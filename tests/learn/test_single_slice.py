@@ -305,3 +305,12 @@ def test_joint_with_known_parameters_is_the_kalman_filter(rng):
         K = P @ Co.T @ np.linalg.inv(S)
         x, P = x + K @ (ys[t] - Co @ x), P - K @ S @ K.T
         assert_allclose(res.states[t + 1], x, rtol=RTOL, atol=ATOL)
+
+
+def test_slice_inputs_are_checked():
+    model = msd_model()
+    prior = prior_from_learning_rate(np.array([0.0, 1.0, 0.01]), 1.0)
+    with pytest.raises(ValueError, match="y must have shape"):
+        single_slice_update(model, prior, np.zeros(2), [0.0], np.zeros(3), 0.1, 0.1)
+    with pytest.raises(ValueError, match="x_prev must be finite"):
+        single_slice_update(model, prior, [np.nan, 0.0], [0.0], np.zeros(2), 0.1, 0.1)

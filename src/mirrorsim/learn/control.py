@@ -83,6 +83,15 @@ def _sq(a: ArrayLike | None, d: int, name: str, default: float = 0.0) -> Array:
     return m
 
 
+def _check_vec(v: ArrayLike, d: int, name: str) -> Array:
+    a = np.atleast_1d(np.asarray(v, dtype=float))
+    if a.shape != (d,):
+        raise ValueError(f"{name} must have shape ({d},), found {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
 # --------------------------------------------------------------------------- single slice
 
 
@@ -141,10 +150,11 @@ def single_slice_control(
     k : array_like, shape (m,), optional
         Asymmetry of the control prior (zeros by default).
     """
-    w = np.atleast_1d(np.asarray(w, dtype=float))
-    x_prev = np.atleast_1d(np.asarray(x_prev, dtype=float))
-    u_prev = np.atleast_1d(np.asarray(u_prev, dtype=float))
     n, m, p = model.state_dim, model.control_dim, model.output_dim
+    w = _check_vec(w, model.param_dim, "w")
+    x_prev = _check_vec(x_prev, n, "x_prev")
+    u_prev = _check_vec(u_prev, m, "u_prev")
+    y_star = _check_vec(y_star, p, "y_star")
     Cm, Qm, Km = _sq(C, n, "C"), _sq(Q, p, "Q"), _sq(K, m, "K")
     kv = np.zeros(m) if k is None else np.atleast_1d(np.asarray(k, dtype=float))
     x_hat = np.asarray(model.step(x_prev, u_prev, w), dtype=float)  # Eq. 2.17

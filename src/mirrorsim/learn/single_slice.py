@@ -66,6 +66,7 @@ __all__ = [
     "single_slice_update_information",
     "prior_from_learning_rate",
     "SequenceResult",
+    "Learner",
     "learn_sequence",
     "slice_learner",
 ]
@@ -131,6 +132,15 @@ def _mat(a: ArrayLike, shape: tuple[int, int], name: str) -> Array:
     return m
 
 
+def _check_vec(v: ArrayLike, d: int, name: str) -> Array:
+    a = np.atleast_1d(np.asarray(v, dtype=float))
+    if a.shape != (d,):
+        raise ValueError(f"{name} must have shape ({d},), found {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name} must be finite")
+    return a
+
+
 def prior_from_learning_rate(w_hat: ArrayLike, H: ArrayLike) -> Moment:
     """The parameter prior ``N(w | w_hat, H^-1)`` of Eq. 2.9 (``H`` scalar or (s, s))."""
     w_hat = np.atleast_1d(np.asarray(w_hat, dtype=float))
@@ -165,10 +175,10 @@ def linearise_slice(
     output_at : {"previous", "predicted"}
         Where ``g`` is linearised: at ``x_{t-1}`` (the thesis) or at ``x_hat_t``.
     """
-    w_hat = np.atleast_1d(np.asarray(w_hat, dtype=float))
-    x_prev = np.atleast_1d(np.asarray(x_prev, dtype=float))
-    u_prev = np.atleast_1d(np.asarray(u_prev, dtype=float))
     n, p = model.state_dim, model.output_dim
+    w_hat = _check_vec(w_hat, model.param_dim, "w_hat")
+    x_prev = _check_vec(x_prev, n, "x_prev")
+    u_prev = _check_vec(u_prev, model.control_dim, "u_prev")
     Cm = _mat(C, (n, n), "C")
     Qm = _mat(Q, (p, p), "Q")
     x_hat = np.asarray(model.step(x_prev, u_prev, w_hat), dtype=float)
@@ -226,6 +236,7 @@ def single_slice_update(
     lin = linearise_slice(
         model, prior.mean, x_prev, u_prev, C, Q, linearisation=linearisation, output_at=output_at
     )
+    y = _check_vec(y, model.output_dim, "y")
     res = condition_linear(prior, lin.J, lin.b, lin.A, y)
     return SliceUpdate(res.posterior, res.gain, res.innovation, res.log_likelihood)
 
@@ -260,7 +271,7 @@ def single_slice_update_information(
     lin = linearise_slice(
         model, w_hat, x_prev, u_prev, C, Q, linearisation=linearisation, output_at=output_at
     )
-    y = np.atleast_1d(np.asarray(y, dtype=float))
+    y = _check_vec(y, model.output_dim, "y")
     LA = cholesky(lin.A)
     AiJ = linalg.cho_solve((LA, True), lin.J)  # A^-1 J
     P = symmetrize(lin.J.T @ AiJ + Hm)
