@@ -59,7 +59,7 @@ class PerceptionParams(NamedTuple):
         dip) is table; darker than this, object (so black objects are found).
     """
 
-    min_contrast: float = 0.15
+    min_contrast: float = 0.2
     mad_k: float = 8.0
     min_area: float = 4e-4
     work_width: int = 80
@@ -115,7 +115,9 @@ def estimate_table(image: np.ndarray, params: PerceptionParams | None = None) ->
     # the fitted field is a smooth quadratic: evaluate it coarsely and interpolate
     low = (design @ coef).reshape(sh, sw, 3).astype(np.float32)
     full = cv2.resize(low, (w, h), interpolation=cv2.INTER_LINEAR)
-    return np.clip(full, 1e-3, None).astype(np.float32)
+    # the camera saturates at 1: so must the model of the table, or clipped highlights
+    # would look like dark objects
+    return np.clip(full, 1e-3, 1.0).astype(np.float32)
 
 
 def _as_float(image: np.ndarray) -> np.ndarray:

@@ -65,12 +65,18 @@ def sample_render_params(
     """Random but plausible lighting, table and noise (``variation`` scales the spread)."""
     v = float(variation)
     base = np.array([0.78, 0.74, 0.66]) + v * rng.uniform(-0.06, 0.06, 3)
+    table = np.clip(base, 0.3, 0.95)
+    gradient = v * rng.uniform(-0.25, 0.25, 2)
+    gain = float(1.0 + v * rng.uniform(-0.15, 0.1))
+    # auto-exposure: the brightest corner of the table stays below saturation
+    peak = table.max() * gain * (1.0 + 0.5 * np.abs(gradient).sum()) * 1.08
+    gain = gain * min(1.0, 0.97 / peak)
     return RenderParams(
         width=width,
         height=height,
-        table_rgb=tuple(np.clip(base, 0.3, 0.95).tolist()),
-        gain=float(1.0 + v * rng.uniform(-0.15, 0.1)),
-        gradient=tuple((v * rng.uniform(-0.25, 0.25, 2)).tolist()),
+        table_rgb=tuple(table.tolist()),
+        gain=gain,
+        gradient=tuple(gradient.tolist()),
         vignetting=float(v * rng.uniform(0.0, 0.2)),
         texture=float(v * rng.uniform(0.01, 0.06)),
         noise=float(v * rng.uniform(0.004, 0.02)),
@@ -192,10 +198,15 @@ def write_png(path: str | Path, image: np.ndarray) -> None:
 
 
 def read_png(path: str | Path) -> np.ndarray | None:
-    """Read an image file as RGB uint8 (None if it cannot be decoded)."""
+    """Read an image file as RGB uint8 (None if it is missing or cannot be decoded)."""
     import cv2
 
-    data = np.fromfile(str(path), dtype=np.uint8)
+    try:
+        data = np.fromfile(str(path), dtype=np.uint8)
+    except OSError:
+        return None
+    if data.size == 0:
+        return None
     img = cv2.imdecode(data, cv2.IMREAD_COLOR)
     if img is None:
         return None

@@ -1,0 +1,195 @@
+"""The JSON Lines corpus: line-numbered skips, objects instead of images, round trips, CLI."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from numpy.testing import assert_allclose
+
+from mirrorsim.io import InputError
+from mirrorsim.language.corpus import read_corpus, require_samples, sample_record, write_corpus
+from mirrorsim.language.features import ObjectFeatures, Sample, tokenize
+from mirrorsim.language.scene import Scene, SceneObject, render_scene
+from mirrorsim.sim.shapes_render import write_png
+
+ATOL = 1e-9
+
+
+def _objects_json():
+    return [
+        {"centroid": [100, 100], "colour": [1, 0, 0], "shape": [1, 1, 0, 0], "size": [0.01]},
+        {"centroid": [300, 120], "bbox": [280, 100, 320, 140], "colour": [0, 0, 1], "shape": [1, 0.1, 0, 0],
+         "size": [0.02]},
+    ]  # fmt: skip
+
+
+def _scene_image(path, rng):
+    scene = Scene(
+        640,
+        480,
+        (
+            SceneObject(
+                "circle", "red", "large", np.array([200.0, 200.0]), 40.0, 0.0, (0.8, 0.1, 0.1)
+            ),
+            SceneObject(
+                "square", "blue", "small", np.array([450.0, 220.0]), 25.0, 0.3, (0.1, 0.2, 0.8)
+            ),
+        ),
+    )
+    write_png(path, render_scene(scene, rng))
+    return scene
+
+
+@pytest.fixture
+def corpus_dir(tmp_path, rng):
+    (tmp_path / "img").mkdir()
+    _scene_image(tmp_path / "img" / "a.png", rng)
+    blank = Scene(640, 480, ())
+    write_png(tmp_path / "img" / "blank.png", render_scene(blank, rng))
+    (tmp_path / "img" / "text.png").write_text("not an image")
+    good_pointing = {"origin": [200, 470], "direction": [0, -1]}
+    lines = [
+        json.dumps({"image": "img/a.png", "utterance": "the red circle", "pointing": good_pointing}),  # 1
+        "{not json",  # 2
+        json.dumps({"image": "img/missing.png", "utterance": "a thing"}),  # 3
+        json.dumps({"image": "img/text.png", "utterance": "a thing"}),  # 4
+        json.dumps({"image": "img/blank.png", "utterance": "nothing here"}),  # 5
+        json.dumps({"image": "img/a.png", "utterance": "red", "pointing": {"origin": [900, 10], "direction": [1, 0]}}),
+        "",  # 7: blank, ignored
+        json.dumps({"objects": _objects_json(), "utterance": "the blue square", "salience": [1, 3], "speaker": "A",
+                    "target": 1}),  # 8
+        json.dumps({"utterance": "no scene"}),  # 9
+        json.dumps({"image": "img/a.png", "utterance": "   "}),  # 10
+        json.dumps({"objects": [{"centroid": [1, 2], "colour": [1, 0]}], "utterance": "bad"}),  # 11
+        json.dumps({"image": "img/a.png", "utterance": "x", "pointing": {"origin": [1, 1], "direction": [0, 0]}}),
+        json.dumps([1, 2]),  # 13
+        json.dumps({"objects": _objects_json(), "utterance": "salience", "salience": [1]}),  # 14
+        json.dumps({"image": "img/a.png", "utterance": "the blue one", "pointing": {"origin": [450, 470],
+                                                                                      "direction": [0, -1]}}),  # 15
+    ]  # fmt: skip
+    (tmp_path / "corpus.jsonl").write_text("\n".join(lines) + "\n")
+    return tmp_path
+
+
+def test_reader_skips_each_bad_line_with_its_number(corpus_dir):
+    c = read_corpus(corpus_dir / "corpus.jsonl")
+    assert [s.line for s in c] == [1, 8, 15]
+    reasons = dict(c.skipped)
+    assert reasons[2].startswith("bad JSON")
+    assert reasons[3] == "missing image: img/missing.png"
+    assert reasons[4].startswith("unreadable image")
+    assert reasons[5] == "no objects found: img/blank.png"
+    assert reasons[6].startswith("pointing outside the image: origin (900, 10)")
+    assert reasons[9].startswith("no scene")
+    assert reasons[10].startswith("missing utterance")
+    assert reasons[11].startswith("bad objects: object 0")
+    assert reasons[12].startswith("bad pointing")
+    assert reasons[13].startswith("bad record")
+    assert reasons[14].startswith("bad salience")
+    assert 7 not in reasons
+    assert sum(c.skip_reasons().values()) == len(c.skipped) == 11
+
+
+def test_image_lines_are_perceived_and_attended(corpus_dir):
+    c = read_corpus(corpus_dir / "corpus.jsonl")
+    s1, s8, s15 = c.samples
+    assert s1.n_objects == 2 and s1.words == ("the", "red", "circle")
+    assert s1.salience.argmax() == int(np.argmin([abs(o.centroid[0] - 200) for o in s1.objects]))
+    assert s15.salience.argmax() != s1.salience.argmax()
+    assert s1.image == "img/a.png" and s1.line == 1 and s1.source.endswith("corpus.jsonl")
+    # the same image is perceived once: the object tuples are shared
+    assert s1.objects is s15.objects
+    # objects line: salience normalised, target and speaker kept
+    assert_allclose(s8.salience, [0.25, 0.75], atol=ATOL)
+    assert s8.target == 1 and s8.speaker == "A" and s8.pointing is None
+    assert_allclose(s8.objects[1].bbox, [280, 100, 320, 140])
+
+
+def test_spread_salience_is_discarded_or_kept(tmp_path):
+    objs = [
+        {"centroid": [100, 100], "colour": [1, 0, 0], "shape": [1, 1, 0, 0], "size": [0.01]},
+        {"centroid": [110, 100], "colour": [0, 1, 0], "shape": [1, 1, 0, 0], "size": [0.01]},
+        {"centroid": [120, 100], "colour": [0, 0, 1], "shape": [1, 1, 0, 0], "size": [0.01]},
+    ]
+    rec = {
+        "objects": objs,
+        "utterance": "one of these",
+        "pointing": {"origin": [110, 400], "direction": [0, -1]},
+    }
+    (tmp_path / "c.jsonl").write_text(json.dumps(rec) + "\n")
+    c = read_corpus(tmp_path / "c.jsonl")
+    assert len(c) == 0 and c.skipped[0][1].startswith("salience too spread")
+    kept = read_corpus(tmp_path / "c.jsonl", discard_spread=False)
+    assert len(kept) == 1 and kept.samples[0].salience.max() < 0.5
+
+
+def test_round_trip_objects_lines(tmp_path, rng):
+    objs = tuple(
+        ObjectFeatures(rng.uniform(0, 600, 2), [0, 0, 1, 1], {"colour": rng.uniform(0, 1, 3),
+                       "shape": rng.uniform(0, 1, 4), "size": [0.01]})
+        for _ in range(3)
+    )  # fmt: skip
+    samples = [
+        Sample(
+            "the red one",
+            tokenize("the red one"),
+            objs,
+            salience=np.array([0.7, 0.2, 0.1]),
+            target=0,
+        ),
+        Sample("a blue square", tokenize("a blue square"), objs),
+    ]
+    n = write_corpus(tmp_path / "rt.jsonl", [sample_record(s, with_truth=True) for s in samples])
+    assert n == 2
+    back = read_corpus(tmp_path / "rt.jsonl")
+    assert len(back) == 2 and not back.skipped
+    for a, b in zip(samples, back.samples, strict=True):
+        assert a.words == b.words and a.target == b.target
+        assert all(x.same_as(y, atol=1e-12) for x, y in zip(a.objects, b.objects, strict=True))
+    assert_allclose(back.samples[0].salience, [0.7, 0.2, 0.1])
+    assert back.samples[1].salience is None
+
+
+def test_truth_sidecar_sets_target_by_position(corpus_dir):
+    truth = {
+        "lines": {
+            "1": {"target_xy": [200, 200]},
+            "15": {"target_xy": [450, 220], "landmark_xy": [200, 200]},
+        }
+    }
+    c = read_corpus(corpus_dir / "corpus.jsonl", truth=truth)
+    s1, _, s15 = c.samples
+    assert_allclose(s1.objects[s1.target].centroid, [200, 200], atol=1.5)
+    assert_allclose(s15.objects[s15.target].centroid, [450, 220], atol=1.5)
+    assert s15.landmark == s1.target
+
+
+def test_empty_result_is_an_input_error(tmp_path):
+    (tmp_path / "bad.jsonl").write_text("{oops\n\n[]\n")
+    c = read_corpus(tmp_path / "bad.jsonl")
+    with pytest.raises(
+        InputError, match=r"no usable samples \(2 lines skipped; bad JSON: 1, bad record: 1\)"
+    ):
+        require_samples(c)
+    with pytest.raises(InputError, match="corpus file not found"):
+        read_corpus(tmp_path / "nope.jsonl")
+
+
+def test_cli_perceive_prints_objects_and_exits_2_on_bad_input(corpus_dir):
+    exe = [sys.executable, "-m", "mirrorsim.cli"]
+    ok = subprocess.run(
+        [*exe, "ground", "perceive", str(corpus_dir / "img" / "a.png")],
+        capture_output=True,
+        text=True,
+    )
+    assert ok.returncode == 0, ok.stderr
+    doc = json.loads(ok.stdout)
+    assert len(doc["objects"]) == 2 and len(doc["spatial"]) == 2
+    assert doc["channels"] == {"colour": 3, "shape": 4, "size": 1}
+    bad = subprocess.run([*exe, "ground", "perceive", str(corpus_dir / "img" / "text.png")], capture_output=True,
+                         text=True)  # fmt: skip
+    assert bad.returncode == 2 and "readable PNG" in " ".join(bad.stderr.split())
