@@ -131,3 +131,17 @@ def test_position_only_outputs_are_enough():
     )  # fmt: skip
     assert_allclose(res.belief.mean, plant.weights(), rtol=1e-3)
     assert res.mse.shape == (3, 1)
+
+
+def test_mse_ignores_steps_without_target():
+    plant, traj, prior = _setup(0.0, T=40)
+    desired = traj[1:].copy()
+    desired[::2, 1] = np.nan
+    res = distal_learning(
+        msd_model(), prior, plant, desired, n_trials=1, rng=np.random.default_rng(0),
+        x0=traj[0], task_cov=TASK, learner_Q=1e-6, progress=False,
+    )  # fmt: skip
+    tr = res.trials[0]
+    ok = ~np.isnan(desired[:, 1])
+    assert_allclose(tr.mse[1], np.mean((tr.true_outputs[1:, 1][ok] - desired[ok, 1]) ** 2))
+    assert_allclose(tr.mse[0], np.mean((tr.true_outputs[1:, 0] - desired[:, 0]) ** 2))

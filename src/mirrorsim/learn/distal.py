@@ -92,6 +92,14 @@ class DistalResult(NamedTuple):
         return Moment(self.means[-1], self.covs[-1])
 
 
+def _mse(y: Array, target: Array) -> Array:
+    """Mean squared error per component over the steps that have a target (NaN: none)."""
+    ok = ~np.isnan(target)
+    sq = np.where(ok, (y - np.nan_to_num(target)) ** 2, 0.0)
+    count = ok.sum(axis=0)
+    return np.where(count > 0, sq.sum(axis=0) / np.maximum(count, 1), np.nan)
+
+
 def _as_plant(plant: Plant | MassSpringDamper) -> Plant:
     if isinstance(plant, MassSpringDamper):
         return lambda u, x0, rng: simulate(plant, u, x0, rng)
@@ -202,14 +210,11 @@ def distal_learning(
         states = getattr(res, "states", None)
         true_out = None
         if states is not None:
-            true_out = np.array([model.output(x) for x in np.asarray(states, dtype=float)])
-        err_obs = np.nan_to_num(outputs[1:] - desired)
-        mse_obs = np.mean(err_obs**2, axis=0)
-        mse = (
-            mse_obs
-            if true_out is None
-            else np.mean(np.nan_to_num(true_out[1:] - desired) ** 2, axis=0)
-        )
+            states = np.asarray(states, dtype=float)
+            if states.ndim == 2 and states.shape[1] == n:
+                true_out = np.array([model.output(x) for x in states])
+        mse_obs = _mse(outputs[1:], desired)
+        mse = mse_obs if true_out is None else _mse(true_out[1:], desired)
         if learning_rate is not None:
             s_dim = belief.dim
             lr = np.asarray(learning_rate, dtype=float)
