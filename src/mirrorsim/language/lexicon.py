@@ -1,0 +1,776 @@
+"""The learned lexicon as one saved model, and the learner that builds it (thesis 4.3).
+
+:func:`learn_lexicon` runs the whole of 4.3 on a :class:`~mirrorsim.language.features.Corpus`:
+
+1. **Round 1** (all samples): multiple-instance learning per word and channel
+   (:mod:`~mirrorsim.language.mil`) and the Bhattacharyya bootstrap association
+   (:mod:`~mirrorsim.language.association`).
+2. **Simple or complex**: a sample is *complex* (it names two objects) when a grounded class
+   occurs twice in it, or when no single object fits all its grounded words (some word's
+   likelihood ratio is negative on the best-fitting, salience-weighted object). The thesis
+   learns the first phase from simple utterances only; its teacher labelled them, ours does
+   not tell the learner, so the learner decides.
+3. **Round 2** (simple samples): MIL and bootstrap again, the referent of each sample by the
+   fitting function, then the HMM of Fig. 4.5 trained by the modified Baum-Welch, which gives
+   each word its final class (Fig. 4.6 b).
+4. **Syntax**: the automaton over classes from the trained HMM (:mod:`~mirrorsim.language.syntax`).
+5. **Spatial terms**: complex samples are parsed into object phrases and a relation phrase;
+   the focal objects are found by the fitting function and the relation words learned over
+   ``(v_x, v_y)`` in phrase order (:mod:`~mirrorsim.language.spatial`).
+
+Features are standardised per channel for learning (every Bhattacharyya distance and
+Mahalanobis distance is invariant to it) and the Gaussians are stored in the corpus's units.
+
+The saved file is JSON ``{"format": "mirrorsim-lexicon", "version": 1, ...}`` written
+atomically; :meth:`Lexicon.load` reads it back and checks the format and version.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import Counter
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from mirrorsim.gaussian import Moment, bhattacharyya_error_bound
+from mirrorsim.io import InputError, atomic_write_json, read_json
+from mirrorsim.language.association import (
+    UNGROUNDED,
+    baum_welch,
+    bhattacharyya_matrix,
+    bootstrap_classes,
+    fitting_costs,
+    initial_hmm,
+    word_class_posteriors,
+)
+from mirrorsim.language.mil import (
+    MILFit,
+    PaddedBags,
+    concentrated,
+    fit_positive,
+    gaussian_logpdf_padded,
+    weighted_gaussian,
+)
+from mirrorsim.language.spatial import SPATIAL, SpatialTerm, ground_phrases, learn_spatial_terms
+from mirrorsim.language.syntax import UNKNOWN, Automaton, automaton_from_hmm, parse
+
+__all__ = [
+    "FORMAT",
+    "VERSION",
+    "LearnParams",
+    "LexicalItem",
+    "Lexicon",
+    "LearnReport",
+    "learn_lexicon",
+    "WordModels",
+    "fit_word_models",
+]
+
+FORMAT = "mirrorsim-lexicon"
+VERSION = 1
+_OOV = "<unk>"
+
+
+class LearnParams(NamedTuple):
+    """Hyperparameters of :func:`learn_lexicon`.
+
+    Attributes
+    ----------
+    min_count : int
+        Words seen fewer times are out of vocabulary.
+    threshold : float
+        Bhattacharyya distance below which a word is ungrounded (4.3.2).
+    spatial_threshold : float
+        The same for spatial words.
+    top_k, mass : int, float
+        A negative bag is used for the background when its ``top_k`` most salient objects
+        hold ``mass`` of the salience (4.3.1).
+    background_prior : float
+        ``pi^-`` of the well-defined Eq. 4.2.
+    reg_covar : float
+        Added to covariance diagonals, in standardised units.
+    max_iter, tol : int, float
+        EM (multiple-instance) iterations and tolerance.
+    hmm_iter : int
+        Baum-Welch iterations.
+    min_prob : float
+        Least probability of an automaton edge.
+    marker_share : float
+        A word whose occurrences are at least this share in complex samples marks the
+        samples it occurs in as complex (a relation marker such as "left" or "of").
+    candidate_ratio : float
+        In the HMM a channel state may emit a word only if the word's distance in that
+        channel is at least ``candidate_ratio * threshold`` (a word with no semantic
+        category in a channel cannot be explained by it); the ungrounded state may emit any.
+    two_rounds : bool
+        Decide simple / complex and relearn on the simple samples (False: one round on all).
+    """
+
+    min_count: int = 3
+    threshold: float = 0.3
+    spatial_threshold: float = 1.0
+    top_k: int = 2
+    mass: float = 0.8
+    background_prior: float = 0.5
+    reg_covar: float = 1e-3
+    max_iter: int = 50
+    tol: float = 1e-6
+    hmm_iter: int = 30
+    min_prob: float = 0.02
+    marker_share: float = 0.8
+    candidate_ratio: float = 0.5
+    two_rounds: bool = True
+
+
+@dataclass(frozen=True)
+class LexicalItem:
+    """A word and its semantic category (4.3): a Gaussian in one channel.
+
+    Attributes
+    ----------
+    word : str
+    channel : str
+        ``"colour"``, ``"shape"``, ``"size"`` (or another sensor's channel) or ``"spatial"``.
+    mean : ndarray, shape (d,)
+    cov : ndarray, shape (d, d)
+    background_mean, background_cov : ndarray
+        The word's background model in that channel.
+    distance : float
+        Bhattacharyya distance between the two.
+    error_bound : float
+    count : int
+        Occurrences in the training samples used.
+    """
+
+    word: str
+    channel: str
+    mean: np.ndarray
+    cov: np.ndarray
+    background_mean: np.ndarray
+    background_cov: np.ndarray
+    distance: float
+    error_bound: float
+    count: int
+
+    @property
+    def gaussian(self) -> Moment:
+        return Moment(np.asarray(self.mean, dtype=float), np.asarray(self.cov, dtype=float))
+
+    @property
+    def background(self) -> Moment:
+        return Moment(
+            np.asarray(self.background_mean, dtype=float),
+            np.asarray(self.background_cov, dtype=float),
+        )
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "word": self.word,
+            "channel": self.channel,
+            "mean": np.asarray(self.mean).tolist(),
+            "cov": np.asarray(self.cov).tolist(),
+            "background_mean": np.asarray(self.background_mean).tolist(),
+            "background_cov": np.asarray(self.background_cov).tolist(),
+            "distance": float(self.distance),
+            "error_bound": float(self.error_bound),
+            "count": int(self.count),
+        }
+
+    @classmethod
+    def from_json(cls, obj: Mapping[str, Any]) -> LexicalItem:
+        return cls(
+            str(obj["word"]),
+            str(obj["channel"]),
+            np.asarray(obj["mean"], dtype=float),
+            np.asarray(obj["cov"], dtype=float),
+            np.asarray(obj["background_mean"], dtype=float),
+            np.asarray(obj["background_cov"], dtype=float),
+            float(obj["distance"]),
+            float(obj["error_bound"]),
+            int(obj["count"]),
+        )
+
+
+@dataclass(frozen=True)
+class Lexicon:
+    """Everything learned from a corpus: lexical items, classes, syntax and spatial terms.
+
+    Attributes
+    ----------
+    channels : tuple of str
+        The object channels (semantic classes), in order.
+    items : Mapping[str, LexicalItem]
+        Grounded object words (colour, shape, size ...).
+    spatial : Mapping[str, SpatialTerm]
+        Grounded spatial words; their features are ``spatial_features(first, second)`` of
+        the objects of the first and second object phrase.
+    ungrounded : tuple of str
+        Words of the ungrounded class (function words).
+    automaton : Automaton
+        The syntax of object phrases over classes (4.3.3).
+    hmm : Mapping
+        ``classes``, ``vocabulary``, ``start``, ``trans`` (K, K + 1), ``emit`` (K, W).
+    association : Mapping
+        ``words``, ``classes``, ``before`` (W, K) normalised bootstrap scores, ``after``
+        (W, K) HMM class posteriors, ``distances`` (W, M), ``error_bounds`` (W, M).
+    spatial_distances : Mapping[str, float]
+        Distance of every relation word (grounded or not).
+    meta : Mapping
+        Corpus size, simple / complex counts, timings, parameters.
+    """
+
+    channels: tuple[str, ...]
+    items: Mapping[str, LexicalItem]
+    spatial: Mapping[str, SpatialTerm]
+    ungrounded: tuple[str, ...]
+    automaton: Automaton
+    hmm: Mapping[str, Any] = field(default_factory=dict)
+    association: Mapping[str, Any] = field(default_factory=dict)
+    spatial_distances: Mapping[str, float] = field(default_factory=dict)
+    meta: Mapping[str, Any] = field(default_factory=dict)
+
+    # -- queries ----------------------------------------------------------------------------
+    def word_class(self, word: str) -> str:
+        """``channel`` of a grounded word, ``"spatial"``, ``"ungrounded"`` or ``"unknown"``."""
+        if word in self.items:
+            return self.items[word].channel
+        if word in self.spatial:
+            return SPATIAL
+        if word in self.ungrounded:
+            return UNGROUNDED
+        return UNKNOWN
+
+    def object_classes(self) -> dict[str, str]:
+        """word -> class for the words of object phrases (the parser's lexicon)."""
+        out = {w: it.channel for w, it in self.items.items()}
+        out.update({w: UNGROUNDED for w in self.ungrounded})
+        return out
+
+    def categories(self) -> dict[str, list[str]]:
+        """channel -> the words grounded in it (semantic classes of 4.3), spatial included."""
+        out: dict[str, list[str]] = {c: [] for c in self.channels}
+        for w, it in sorted(self.items.items()):
+            out.setdefault(it.channel, []).append(w)
+        if self.spatial:
+            out[SPATIAL] = sorted(self.spatial)
+        return out
+
+    def parse(self, words: Sequence[str]):  # noqa: ANN201 - returns syntax.Parse
+        """Parse an utterance (tokens) into object phrases and a relation phrase."""
+        cls = self.object_classes()
+        return parse(words, [cls.get(w, UNKNOWN) for w in words], self.automaton)
+
+    # -- files ------------------------------------------------------------------------------
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "format": FORMAT,
+            "version": VERSION,
+            "channels": list(self.channels),
+            "items": {w: it.to_json() for w, it in sorted(self.items.items())},
+            "spatial": {w: t.to_json() for w, t in sorted(self.spatial.items())},
+            "ungrounded": list(self.ungrounded),
+            "automaton": self.automaton.to_json(),
+            "hmm": dict(self.hmm),
+            "association": dict(self.association),
+            "spatial_distances": dict(self.spatial_distances),
+            "meta": dict(self.meta),
+        }
+
+    @classmethod
+    def from_json(cls, obj: Mapping[str, Any], path: str | Path | None = None) -> Lexicon:
+        if not isinstance(obj, Mapping) or obj.get("format") != FORMAT:
+            found = obj.get("format") if isinstance(obj, Mapping) else type(obj).__name__
+            raise InputError(
+                f"not a lexicon: expected format {FORMAT!r}, found {found!r}",
+                path=path,
+                field="format",
+            )
+        if obj.get("version") != VERSION:
+            raise InputError(
+                f"expected lexicon version {VERSION}, found {obj.get('version')!r}",
+                path=path,
+                field="version",
+            )
+        try:
+            return cls(
+                tuple(obj["channels"]),
+                {w: LexicalItem.from_json(v) for w, v in obj["items"].items()},
+                {w: SpatialTerm.from_json(v) for w, v in obj["spatial"].items()},
+                tuple(obj["ungrounded"]),
+                Automaton.from_json(obj["automaton"]),
+                obj.get("hmm", {}),
+                obj.get("association", {}),
+                {k: float(v) for k, v in obj.get("spatial_distances", {}).items()},
+                obj.get("meta", {}),
+            )
+        except (KeyError, TypeError, ValueError) as exc:
+            raise InputError(f"malformed lexicon: {exc!r}", path=path) from None
+
+    def save(self, path: str | Path) -> Path:
+        """Write the lexicon atomically as JSON; returns the path."""
+        atomic_write_json(path, self.to_json())
+        return Path(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> Lexicon:
+        """Read a lexicon written by :meth:`save` (InputError if it is not one)."""
+        return cls.from_json(read_json(path), path=path)
+
+
+class LearnReport(NamedTuple):
+    """Diagnostics of :func:`learn_lexicon` that are not part of the model (for experiments).
+
+    Attributes
+    ----------
+    simple : ndarray of bool, shape (n_samples,)
+        The learner's decision per sample.
+    referents : ndarray of int, shape (n_samples,)
+        Referent chosen for each simple sample (-1 for complex ones).
+    isolation : Mapping[str, ndarray]
+        word -> argmax responsibility per positive bag, in its grounded channel (round 2),
+        with ``isolation_rows[word]`` the sample indices of those bags.
+    isolation_rows : Mapping[str, ndarray]
+    pairs : Mapping[int, tuple[int, int, int]]
+        sample index -> (first, second, target_phrase) of the grounded complex samples.
+    word_models : WordModels
+        The round-2 models.
+    """
+
+    simple: np.ndarray
+    referents: np.ndarray
+    isolation: Mapping[str, np.ndarray]
+    isolation_rows: Mapping[str, np.ndarray]
+    pairs: Mapping[int, tuple[int, int, int]]
+    word_models: WordModels
+
+
+class WordModels(NamedTuple):
+    """Per word and channel, the multiple-instance models (standardised units).
+
+    Attributes
+    ----------
+    words : tuple of str
+    channels : tuple of str
+    positive, background : dict word -> channel -> Moment
+    fits : dict word -> channel -> MILFit
+    rows : dict word -> ndarray of sample indices of its positive bags
+    distances : ndarray, shape (W, M)
+    counts : dict word -> int
+    """
+
+    words: tuple[str, ...]
+    channels: tuple[str, ...]
+    positive: dict[str, dict[str, Moment]]
+    background: dict[str, dict[str, Moment]]
+    fits: dict[str, dict[str, MILFit]]
+    rows: dict[str, np.ndarray]
+    distances: np.ndarray
+    counts: dict[str, int]
+
+
+class _Bank(NamedTuple):
+    """All samples' bags of one channel, padded once (standardised features)."""
+
+    x: np.ndarray  # (N, I, d)
+    mask: np.ndarray  # (N, I)
+    log_prior: np.ndarray  # (N, I)
+    prior: np.ndarray  # (N, I)
+
+
+def _banks(
+    samples: Sequence[Any], channels: Sequence[str]
+) -> tuple[dict[str, _Bank], dict[str, tuple[np.ndarray, np.ndarray]]]:
+    n = len(samples)
+    size = max(s.n_objects for s in samples)
+    prior = np.zeros((n, size))
+    mask = np.zeros((n, size), dtype=bool)
+    for i, s in enumerate(samples):
+        k = s.n_objects
+        mask[i, :k] = True
+        sal = np.full(k, 1.0 / k) if s.salience is None else np.asarray(s.salience, dtype=float)
+        tot = sal.sum()
+        prior[i, :k] = sal / tot if tot > 0 else 1.0 / k
+    with np.errstate(divide="ignore"):
+        log_prior = np.where(mask, np.log(prior), -np.inf)
+    banks, scalers = {}, {}
+    for c in channels:
+        d = len(np.atleast_1d(samples[0].objects[0][c]))
+        x = np.zeros((n, size, d))
+        for i, s in enumerate(samples):
+            x[i, : s.n_objects] = np.stack(
+                [np.atleast_1d(np.asarray(o[c], dtype=float)) for o in s.objects]
+            )
+        flat = x[mask]
+        mu = flat.mean(axis=0)
+        sd = flat.std(axis=0)
+        sd = np.where(sd > 1e-9, sd, 1.0)
+        x = np.where(mask[..., None], (x - mu) / sd, 0.0)
+        banks[c] = _Bank(x, mask, log_prior, prior)
+        scalers[c] = (mu, sd)
+    return banks, scalers
+
+
+def fit_word_models(
+    samples: Sequence[Any],
+    rows: np.ndarray,
+    banks: Mapping[str, _Bank],
+    params: LearnParams,
+    *,
+    progress: str | None = None,
+) -> WordModels:
+    """Multiple-instance models of every word and channel over the samples ``rows`` (4.3.1).
+
+    Positive bags: the samples of ``rows`` whose utterance holds the word; negative bags: the
+    others of ``rows`` with concentrated salience (:func:`~mirrorsim.language.mil.concentrated`),
+    instances weighted by salience.
+    """
+    channels = tuple(banks)
+    counts = Counter(w for r in rows for w in set(samples[r].words))
+    words = tuple(sorted(w for w, c in counts.items() if c >= params.min_count and c < len(rows)))
+    conc = np.array(
+        [
+            concentrated(
+                banks[channels[0]].prior[r][banks[channels[0]].mask[r]], params.top_k, params.mass
+            )
+            for r in rows
+        ]
+    )
+    word_sets = [set(samples[r].words) for r in rows]
+    it: Sequence[str] | Any = words
+    if progress:
+        from mirrorsim.progress import track
+
+        it = track(words, description=progress)
+    positive: dict[str, dict[str, Moment]] = {}
+    background: dict[str, dict[str, Moment]] = {}
+    fits: dict[str, dict[str, MILFit]] = {}
+    wrows: dict[str, np.ndarray] = {}
+    for w in it:
+        has = np.array([w in ws for ws in word_sets])
+        pos_rows = rows[has]
+        neg_sel = ~has & conc
+        if neg_sel.sum() < 2:
+            neg_sel = ~has
+        neg_rows = rows[neg_sel]
+        wrows[w] = pos_rows
+        positive[w], background[w], fits[w] = {}, {}, {}
+        for c, bank in banks.items():
+            nx = bank.x[neg_rows][bank.mask[neg_rows]]
+            nw = bank.prior[neg_rows][bank.mask[neg_rows]]
+            bg = weighted_gaussian(nx, nw, reg_covar=params.reg_covar)
+            padded = PaddedBags(bank.x[pos_rows], bank.mask[pos_rows], bank.log_prior[pos_rows])
+            fit = fit_positive(
+                padded,
+                bg,
+                background_prior=params.background_prior,
+                max_iter=params.max_iter,
+                tol=params.tol,
+                reg_covar=params.reg_covar,
+            )
+            positive[w][c] = fit.positive
+            background[w][c] = bg
+            fits[w][c] = fit
+    dist = (
+        bhattacharyya_matrix(positive, background, words, channels)
+        if words
+        else np.zeros((0, len(channels)))
+    )
+    return WordModels(
+        words, channels, positive, background, fits, wrows, dist, {w: counts[w] for w in words}
+    )
+
+
+def _log_ratio(x: np.ndarray, pos: Moment, bg: Moment) -> np.ndarray:
+    return gaussian_logpdf_padded(x, pos) - gaussian_logpdf_padded(x, bg)
+
+
+def _classify_complex(samples, banks, models: WordModels, classes: np.ndarray) -> np.ndarray:
+    """True where a sample names two objects (see the module docstring, step 2)."""
+    chan = models.channels
+    widx = {w: i for i, w in enumerate(models.words)}
+    out = np.zeros(len(samples), dtype=bool)
+    for n, s in enumerate(samples):
+        grounded = [
+            (w, chan[classes[widx[w]]])
+            for w in s.words
+            if w in widx and classes[widx[w]] < len(chan)
+        ]
+        cls = [c for _, c in grounded]
+        if len(set(cls)) < len(cls):
+            out[n] = True
+            continue
+        if not grounded:
+            continue
+        k = s.n_objects
+        ratios = np.stack(
+            [
+                _log_ratio(banks[c].x[n, :k], models.positive[w][c], models.background[w][c])
+                for w, c in grounded
+            ]
+        )
+        score = ratios.sum(axis=0) + banks[chan[0]].log_prior[n, :k]
+        best = int(np.argmax(score))
+        out[n] = bool(np.any(ratios[:, best] < 0))
+    return out
+
+
+def _spread_complex(
+    samples, complex_: np.ndarray, p: LearnParams, rounds: int = 3
+) -> tuple[np.ndarray, set[str]]:
+    """Relation markers: words said mostly in complex samples make their samples complex.
+
+    A word seen at least ``min_count`` times of which a share of at least
+    ``p.marker_share`` is in samples already judged complex (two objects) marks every
+    sample it occurs in as complex; repeated until nothing changes (at most ``rounds``).
+    """
+    sets = [set(s.words) for s in samples]
+    markers: set[str] = set()
+    for _ in range(rounds):
+        tot = Counter(w for ws in sets for w in ws)
+        cpx = Counter(w for ws, c in zip(sets, complex_) if c for w in ws)
+        markers = {w for w, n in tot.items() if n >= p.min_count and cpx[w] >= p.marker_share * n}
+        new = complex_ | np.array([bool(ws & markers) for ws in sets])
+        if np.array_equal(new, complex_):
+            break
+        complex_ = new
+    return complex_, markers
+
+
+def _to_units(g: Moment, scaler: tuple[np.ndarray, np.ndarray]) -> Moment:
+    mu, sd = scaler
+    return Moment(g.mean * sd + mu, g.cov * np.outer(sd, sd))
+
+
+def learn_lexicon(
+    corpus: Any,
+    params: LearnParams | None = None,
+    *,
+    progress: bool = False,
+    return_report: bool = False,
+) -> Lexicon | tuple[Lexicon, LearnReport]:
+    """Learn a lexicon from a corpus (thesis 4.3; steps in the module docstring).
+
+    Parameters
+    ----------
+    corpus : Corpus or sequence of Sample
+        Samples with ``words``, ``objects`` (feature mappings with every channel of the
+        first object), ``salience`` (or None) and, for spatial terms, centroids.
+    params : LearnParams, optional
+    progress : bool
+        Show progress bars.
+    return_report : bool
+        Also return the :class:`LearnReport` diagnostics.
+
+    Returns
+    -------
+    Lexicon, or (Lexicon, LearnReport)
+
+    Raises
+    ------
+    ValueError
+        With no samples, or no word seen ``min_count`` times.
+    """
+    from mirrorsim.language.features import CHANNELS, spatial_features
+
+    p = LearnParams() if params is None else params
+    samples = list(getattr(corpus, "samples", corpus))
+    samples = [s for s in samples if s.n_objects >= 1 and len(s.words) >= 1]
+    if not samples:
+        raise ValueError("no usable samples: every sample needs at least one word and one object")
+    t0 = time.perf_counter()
+    first = samples[0].objects[0]
+    channels = tuple(c for c in CHANNELS if c in first.channels) + tuple(
+        c for c in first.channels if c not in CHANNELS
+    )
+    banks, scalers = _banks(samples, channels)
+    all_rows = np.arange(len(samples))
+    models = fit_word_models(
+        samples, all_rows, banks, p, progress="lexicon: words (round 1)" if progress else None
+    )
+    if not models.words:
+        raise ValueError(
+            f"no word occurs in at least min_count={p.min_count} samples (and not in all of them)"
+        )
+    _, classes = bootstrap_classes(models.distances, p.threshold)
+    if p.two_rounds:
+        complex_ = _classify_complex(samples, banks, models, classes)
+        complex_, markers = _spread_complex(samples, complex_, p)
+        simple_rows = all_rows[~complex_]
+        if len(simple_rows) >= max(2 * p.min_count, 4):
+            models = fit_word_models(
+                samples,
+                simple_rows,
+                banks,
+                p,
+                progress="lexicon: words (round 2)" if progress else None,
+            )
+            _, classes = bootstrap_classes(models.distances, p.threshold)
+        else:
+            complex_ = np.zeros(len(samples), dtype=bool)
+            simple_rows = all_rows
+            markers = set()
+    else:
+        complex_ = np.zeros(len(samples), dtype=bool)
+        simple_rows = all_rows
+        markers = set()
+    words, chan = models.words, models.channels
+    k = len(chan) + 1
+    widx = {w: i for i, w in enumerate(words)}
+    scores, classes = bootstrap_classes(models.distances, p.threshold)
+
+    # Relation markers (words said mostly in complex samples) are unknown to the HMM and
+    # the parser of object phrases: they will be learned as spatial terms.
+    known = {w for w in words if w not in markers}
+    # Referent of each simple sample: the fitting function with the bootstrap items.
+    referents = np.full(len(samples), -1)
+    seqs, feats = [], []
+    oov = len(words)
+    for r in simple_rows:
+        s = samples[r]
+        items = [
+            (chan[classes[widx[w]]], models.positive[w][chan[classes[widx[w]]]])
+            for w in s.words
+            if w in widx and classes[widx[w]] < len(chan)
+        ]
+        nobj = s.n_objects
+        objs = [{c: banks[c].x[r, o] for c in chan} for o in range(nobj)]
+        ref = int(np.argmin(fitting_costs(items, objs, banks[chan[0]].prior[r, :nobj])))
+        referents[r] = ref
+        seq = np.array([widx[w] if w in known else oov for w in s.words], dtype=int)
+        lf = np.zeros((len(seq), k))
+        for t, w in enumerate(s.words):
+            if w in known:
+                for j, c in enumerate(chan):
+                    x = banks[c].x[r, ref][None]
+                    lf[t, j] = float(
+                        _log_ratio(x, models.positive[w][c], models.background[w][c])[0]
+                    )
+        seqs.append(seq)
+        feats.append(lf)
+    sc = np.vstack(
+        [scores, np.concatenate([np.zeros(len(chan)), [p.threshold]])[None]]
+    )  # OOV: ungrounded
+    hmm0 = initial_hmm(sc)
+    cand = np.ones((k, len(words) + 1), dtype=bool)
+    cand[: len(chan), : len(words)] = models.distances.T >= p.candidate_ratio * p.threshold
+    cand[: len(chan), len(words)] = False
+    bw = baum_welch(hmm0, seqs, feats, max_iter=p.hmm_iter, fixed_emission_mask=cand)
+    after = word_class_posteriors(bw.posteriors, seqs, len(words) + 1)
+    final = np.argmax(after[: len(words)], axis=1)
+    final = np.where([w in known for w in words], final, len(chan))
+
+    class_names = (*chan, UNGROUNDED)
+    items: dict[str, LexicalItem] = {}
+    ungrounded: list[str] = []
+    for i, w in enumerate(words):
+        j = int(final[i])
+        if j == len(chan):
+            ungrounded.append(w)
+            continue
+        c = chan[j]
+        pos = _to_units(models.positive[w][c], scalers[c])
+        bg = _to_units(models.background[w][c], scalers[c])
+        items[w] = LexicalItem(
+            w,
+            c,
+            pos.mean,
+            pos.cov,
+            bg.mean,
+            bg.cov,
+            float(models.distances[i, j]),
+            bhattacharyya_error_bound(models.positive[w][c], models.background[w][c]),
+            models.counts[w],
+        )
+    automaton = automaton_from_hmm(class_names, bw.params.start, bw.params.trans, p.min_prob)
+
+    # Spatial terms from the complex samples.
+    obj_cls = {w: it.channel for w, it in items.items() if w in known}
+    obj_cls.update({w: UNGROUNDED for w in ungrounded if w in known})
+    relations: list[tuple[str, ...]] = []
+    vfeat: list[np.ndarray] = []
+    pairs: dict[int, tuple[int, int, int]] = {}
+    for r in all_rows[complex_]:
+        s = samples[r]
+        if s.n_objects < 2:
+            continue
+        pr = parse(s.words, [obj_cls.get(w, UNKNOWN) for w in s.words], automaton)
+        if len(pr.objects) != 2 or not pr.relation:
+            continue
+        ph = [
+            [(items[w].channel, _std_item(items[w], scalers)) for w in ph.words if w in items]
+            for ph in pr.objects
+        ]
+        objs = [{c: banks[c].x[r, o] for c in chan} for o in range(s.n_objects)]
+        g = ground_phrases(ph[0], ph[1], objs, banks[chan[0]].prior[r, : s.n_objects])
+        if g is None:
+            continue
+        pairs[int(r)] = (g.first, g.second, g.target_phrase)
+        relations.append(pr.relation)
+        vfeat.append(
+            np.asarray(spatial_features(s.objects[g.first], s.objects[g.second]), dtype=float)
+        )
+    spatial: dict[str, SpatialTerm] = {}
+    sdist: dict[str, float] = {}
+    if relations:
+        spatial, sdist = learn_spatial_terms(
+            relations, np.array(vfeat), threshold=p.spatial_threshold, min_count=p.min_count
+        )
+
+    norm_before = scores / np.maximum(scores.sum(axis=1, keepdims=True), 1e-12)
+    iso: dict[str, np.ndarray] = {}
+    iso_rows: dict[str, np.ndarray] = {}
+    for w, it in items.items():
+        f = models.fits[w][it.channel]
+        iso[w] = np.argmax(f.responsibilities, axis=1)
+        iso_rows[w] = models.rows[w]
+    seconds = time.perf_counter() - t0
+    lex = Lexicon(
+        channels=chan,
+        items=items,
+        spatial=spatial,
+        ungrounded=tuple(sorted(ungrounded)),
+        automaton=automaton,
+        hmm={
+            "classes": list(class_names),
+            "vocabulary": [*words, _OOV],
+            "start": bw.params.start.tolist(),
+            "trans": bw.params.trans.tolist(),
+            "emit": bw.params.emit.tolist(),
+            "log_likelihood": bw.log_likelihood.tolist(),
+            "n_iter": bw.n_iter,
+            "converged": bw.converged,
+        },
+        association={
+            "words": list(words),
+            "classes": list(class_names),
+            "before": norm_before.tolist(),
+            "after": after[: len(words)].tolist(),
+            "distances": models.distances.tolist(),
+            "error_bounds": (0.5 * np.exp(-models.distances)).tolist(),
+        },
+        spatial_distances=sdist,
+        meta={
+            "n_samples": len(samples),
+            "n_simple": int(len(simple_rows)),
+            "n_complex": int(complex_.sum()),
+            "n_spatial_examples": len(relations),
+            "seconds": seconds,
+            "params": p._asdict(),
+            "scalers": {
+                c: {"mean": scalers[c][0].tolist(), "std": scalers[c][1].tolist()} for c in chan
+            },
+        },
+    )
+    if not return_report:
+        return lex
+    report = LearnReport(~complex_, referents, iso, iso_rows, pairs, models)
+    return lex, report
+
+
+def _std_item(item: LexicalItem, scalers: Mapping[str, tuple[np.ndarray, np.ndarray]]) -> Moment:
+    mu, sd = scalers[item.channel]
+    return Moment((np.asarray(item.mean) - mu) / sd, np.asarray(item.cov) / np.outer(sd, sd))

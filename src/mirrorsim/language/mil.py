@@ -1,0 +1,708 @@
+"""Semantic clustering as multiple-instance learning (thesis 4.3.1, Eq. 4.1-4.2).
+
+For one word and one feature channel the learner sees *bags*: the objects of each scene in
+which the word was said, each object an instance ``x_ni`` with a salience prior ``phi_ni``
+from joint attention. Two Gaussians are estimated:
+
+* the **background** ``theta^- = (mu^-, Sigma^-)`` from negative bags (scenes where the word
+  was not said), keeping only bags whose salience is concentrated on few objects, as the
+  thesis asks, and weighting each instance by its salience (:func:`fit_background`);
+* the **positive** category ``theta^+`` by EM over the hidden 1-of-I variable ``z`` that says
+  which instance of each positive bag is the word's referent (:func:`fit_positive`).
+
+ERRATA, Eq. 4.2 (confirmed): the printed factor ``1 - N(x_j | theta^-)`` is one minus a
+*density*; it can be negative (a density may exceed 1), so the "likelihood" is not one. We
+replace it by the posterior probability that ``x_j`` is *not* background,
+
+    q_j = pi^+ N(x_j | theta^+) / (pi^+ N(x_j | theta^+) + pi^- N(x_j | theta^-)),
+
+which lies in [0, 1] (``pi^- = background_prior``), so that
+
+    log p(x | z_j) = log N(x_j | theta^+) + log q_j + sum_{i != j} log N(x_i | theta^-).
+
+The Diverse-Density reading of the thesis is kept: an instance scores high when it is close
+to the positive concept, far from the background, and the *other* instances of its bag look
+like background.
+
+ERRATA, the mu^+ / Sigma^+ updates (confirmed): the thesis uses per bag only the instance of
+largest responsibility, weighted by that responsibility (``m_step="max"``, the default); the
+covariance needs the outer product ``(x - mu)(x - mu)^T`` (the printed form drops the
+transpose). ``m_step="soft"`` gives the ordinary EM update over all instances.
+
+Because the thesis's M-step is a weighted hard assignment, the tracked objective
+``sum_n log sum_j phi_nj p(x_n | z_j)`` is not guaranteed to rise at every step; EM stops when
+its relative change falls below ``tol`` (``converged``) or after ``max_iter`` iterations.
+
+:class:`MILGaussian` wraps the same EM as a scikit-learn style multiple-instance classifier
+(bags in, bag labels out) so that it can be benchmarked on MUSK1.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.linalg import solve_triangular
+from scipy.special import logsumexp
+
+from mirrorsim.gaussian import Moment, cholesky, symmetrize
+
+__all__ = [
+    "COVARIANCE_TYPES",
+    "MILFit",
+    "PaddedBags",
+    "pad_bags",
+    "concentrated",
+    "weighted_gaussian",
+    "fit_background",
+    "gaussian_logpdf_padded",
+    "bag_log_likelihoods",
+    "fit_positive",
+    "MILGaussian",
+    "read_musk1",
+]
+
+Array = NDArray[np.float64]
+
+COVARIANCE_TYPES = ("full", "diag", "shrunk", "spherical")
+
+
+class PaddedBags(NamedTuple):
+    """Bags of different sizes stacked into one padded array (for vectorised EM).
+
+    Attributes
+    ----------
+    x : ndarray, shape (n_bags, max_size, d)
+        Instances; padded slots hold zeros.
+    mask : ndarray of bool, shape (n_bags, max_size)
+        True where an instance exists.
+    log_prior : ndarray, shape (n_bags, max_size)
+        ``log phi_ni`` (the salience prior, normalised per bag); ``-inf`` on padding.
+    """
+
+    x: Array
+    mask: NDArray[np.bool_]
+    log_prior: Array
+
+
+class MILFit(NamedTuple):
+    """Result of :func:`fit_positive`.
+
+    Attributes
+    ----------
+    positive : Moment
+        The positive Gaussian ``theta^+``.
+    responsibilities : ndarray, shape (n_bags, max_size)
+        ``gamma(z_ni)`` of the last E-step (zeros on padding).
+    n_iter : int
+    converged : bool
+    objective : ndarray, shape (n_iter,)
+        ``sum_n log sum_j phi_nj p(x_n | z_j)`` after each E-step.
+    """
+
+    positive: Moment
+    responsibilities: Array
+    n_iter: int
+    converged: bool
+    objective: Array
+
+
+def pad_bags(bags: Sequence[ArrayLike], priors: Sequence[ArrayLike] | None = None) -> PaddedBags:
+    """Stack bags of instances (each (n_i, d)) with their priors (each (n_i,)).
+
+    Priors are normalised per bag; ``None`` means uniform. A bag with an all-zero prior
+    gets a uniform one.
+    """
+    arrs = [np.atleast_2d(np.asarray(b, dtype=float)) for b in bags]
+    if not arrs:
+        raise ValueError("expected at least one bag, found none")
+    d = arrs[0].shape[1]
+    for i, a in enumerate(arrs):
+        if a.ndim != 2 or a.shape[1] != d or a.shape[0] == 0:
+            raise ValueError(
+                f"bag {i}: expected a non-empty array of shape (n, {d}), found {a.shape}"
+            )
+    size = max(a.shape[0] for a in arrs)
+    n = len(arrs)
+    x = np.zeros((n, size, d))
+    mask = np.zeros((n, size), dtype=bool)
+    log_prior = np.full((n, size), -np.inf)
+    for i, a in enumerate(arrs):
+        k = a.shape[0]
+        x[i, :k] = a
+        mask[i, :k] = True
+        p = (
+            np.full(k, 1.0 / k)
+            if priors is None
+            else np.asarray(priors[i], dtype=float).reshape(-1)
+        )
+        if p.shape != (k,):
+            raise ValueError(f"bag {i}: expected a prior of shape ({k},), found {p.shape}")
+        if np.any(p < 0) or not np.all(np.isfinite(p)):
+            raise ValueError(f"bag {i}: expected a finite non-negative prior, found {p.tolist()}")
+        s = p.sum()
+        p = p / s if s > 0 else np.full(k, 1.0 / k)
+        with np.errstate(divide="ignore"):
+            log_prior[i, :k] = np.log(p)
+    return PaddedBags(x, mask, log_prior)
+
+
+def concentrated(salience: ArrayLike, top_k: int = 2, mass: float = 0.8) -> bool:
+    """Whether a bag's salience is concentrated on few objects (thesis 4.3.1, negative bags).
+
+    True when the ``top_k`` most salient objects carry at least ``mass`` of the salience.
+    """
+    s = np.sort(np.asarray(salience, dtype=float).reshape(-1))[::-1]
+    tot = s.sum()
+    if tot <= 0:
+        return False
+    return bool(s[:top_k].sum() / tot >= mass)
+
+
+def _regularise(cov: Array, covariance_type: str, reg_covar: float, shrinkage: float) -> Array:
+    d = cov.shape[0]
+    if covariance_type == "diag":
+        cov = np.diag(np.diagonal(cov))
+    elif covariance_type == "spherical":
+        cov = np.eye(d) * (np.trace(cov) / d)
+    elif covariance_type == "shrunk":
+        # Shrink toward the diagonal (a Ledoit-Wolf style target with a fixed intensity).
+        cov = (1.0 - shrinkage) * cov + shrinkage * np.diag(np.diagonal(cov))
+    return symmetrize(cov + reg_covar * np.eye(d))
+
+
+def weighted_gaussian(
+    x: ArrayLike,
+    weights: ArrayLike | None = None,
+    *,
+    covariance_type: str = "full",
+    reg_covar: float = 1e-6,
+    shrinkage: float = 0.1,
+) -> Moment:
+    """Weighted maximum-likelihood Gaussian (thesis 4.3.1, background and positive updates).
+
+    ``mu = sum_n w_n x_n / N``, ``Sigma = sum_n w_n (x_n - mu)(x_n - mu)^T / N + reg I``,
+    ``N = sum_n w_n``.
+
+    Parameters
+    ----------
+    x : array_like, shape (n, d)
+    weights : array_like, shape (n,), optional
+        Non-negative; uniform when omitted.
+    covariance_type : {"full", "diag", "shrunk", "spherical"}
+    reg_covar : float
+        Added to the diagonal so the covariance stays positive definite.
+    shrinkage : float
+        Intensity toward the diagonal for ``"shrunk"``.
+    """
+    xa = np.atleast_2d(np.asarray(x, dtype=float))
+    w = np.ones(len(xa)) if weights is None else np.asarray(weights, dtype=float).reshape(-1)
+    tot = float(w.sum())
+    if len(xa) == 0 or tot <= 0:
+        raise ValueError("weighted_gaussian: expected at least one instance with positive weight")
+    mu = w @ xa / tot
+    diff = xa - mu
+    cov = (w[:, None] * diff).T @ diff / tot  # ERRATA: the outer product needs the transpose.
+    return Moment(mu, _regularise(cov, covariance_type, reg_covar, shrinkage))
+
+
+def fit_background(
+    bags: Sequence[ArrayLike],
+    saliences: Sequence[ArrayLike] | None = None,
+    *,
+    top_k: int = 2,
+    mass: float = 0.8,
+    weight_by_salience: bool = True,
+    covariance_type: str = "full",
+    reg_covar: float = 1e-6,
+    shrinkage: float = 0.1,
+) -> Moment:
+    """Background Gaussian ``theta^-`` from negative bags (thesis 4.3.1).
+
+    Only bags whose salience is :func:`concentrated` are used (the thesis: "select examples
+    where the degree of salience is concentrated on few objects only"); if none qualifies,
+    all bags are used. With ``weight_by_salience`` each instance counts with its salience
+    (the background then models what *other* descriptions referred to); without it every
+    instance counts once, the thesis's plain ML formula.
+
+    Parameters
+    ----------
+    bags : sequence of array_like, each (n_i, d)
+    saliences : sequence of array_like, each (n_i,), optional
+    """
+    if len(bags) == 0:
+        raise ValueError("fit_background: expected at least one negative bag, found none")
+    if saliences is None:
+        saliences = [np.full(len(b), 1.0 / len(b)) for b in bags]
+    keep = [i for i, s in enumerate(saliences) if concentrated(s, top_k, mass)]
+    if not keep:
+        keep = list(range(len(bags)))
+    xs = np.concatenate([np.atleast_2d(np.asarray(bags[i], dtype=float)) for i in keep])
+    if weight_by_salience:
+        ws = np.concatenate(
+            [np.asarray(saliences[i], dtype=float) / np.sum(saliences[i]) for i in keep]
+        )
+    else:
+        ws = np.ones(len(xs))
+    return weighted_gaussian(
+        xs, ws, covariance_type=covariance_type, reg_covar=reg_covar, shrinkage=shrinkage
+    )
+
+
+def gaussian_logpdf_padded(x: Array, g: Moment) -> Array:
+    """``log N(x | g)`` for x of shape (..., d), any leading shape."""
+    d = g.mean.shape[0]
+    flat = x.reshape(-1, d)
+    var = np.diagonal(g.cov)
+    if np.count_nonzero(g.cov - np.diag(var)) == 0:
+        # Diagonal covariance: elementwise, no factorisation (MUSK1's 166 features).
+        z2 = np.sum((flat - g.mean) ** 2 / var, axis=1)
+        out = -0.5 * (z2 + d * np.log(2.0 * np.pi) + np.sum(np.log(var)))
+        return out.reshape(x.shape[:-1])
+    L = cholesky(g.cov)
+    z = solve_triangular(L, (flat - g.mean).T, lower=True)
+    out = -0.5 * (np.sum(z * z, axis=0) + d * np.log(2.0 * np.pi)) - np.sum(np.log(np.diagonal(L)))
+    return out.reshape(x.shape[:-1])
+
+
+def bag_log_likelihoods(
+    bags: PaddedBags, positive: Moment, background: Moment, background_prior: float = 0.5
+) -> Array:
+    """``log p(x_n | z_nj)`` of the well-defined Eq. 4.2, shape (n_bags, max_size).
+
+    ``log N(x_j|+) + log q_j + sum_{i != j} log N(x_i|-)``, with ``q_j`` the posterior
+    probability that ``x_j`` is not background (see the module docstring); ``-inf`` on
+    padding.
+    """
+    lp = gaussian_logpdf_padded(bags.x, positive)
+    lb = gaussian_logpdf_padded(bags.x, background)
+    log_pos = np.log1p(-background_prior) + lp
+    log_bg = np.log(background_prior) + lb
+    log_q = log_pos - np.logaddexp(log_pos, log_bg)
+    lb_sum = np.sum(np.where(bags.mask, lb, 0.0), axis=1, keepdims=True)
+    out = lp + log_q - lb + lb_sum
+    return np.where(bags.mask, out, -np.inf)
+
+
+def _e_step(
+    bags: PaddedBags, positive: Moment, background: Moment, background_prior: float
+) -> tuple[Array, float]:
+    ll = bag_log_likelihoods(bags, positive, background, background_prior)
+    joint = bags.log_prior + ll
+    norm = logsumexp(joint, axis=1, keepdims=True)
+    gamma = np.where(bags.mask, np.exp(joint - norm), 0.0)
+    return gamma, float(np.sum(norm))
+
+
+def _m_step(bags: PaddedBags, gamma: Array, m_step: str, cov_kw: dict) -> Moment:
+    if m_step == "max":
+        best = np.argmax(gamma, axis=1)
+        rows = np.arange(len(best))
+        return weighted_gaussian(bags.x[rows, best], gamma[rows, best], **cov_kw)
+    d = bags.x.shape[2]
+    return weighted_gaussian(bags.x.reshape(-1, d), gamma.reshape(-1), **cov_kw)
+
+
+def fit_positive(
+    bags: PaddedBags,
+    background: Moment,
+    *,
+    init: Moment | None = None,
+    background_prior: float = 0.5,
+    m_step: str = "max",
+    max_iter: int = 100,
+    tol: float = 1e-6,
+    covariance_type: str = "full",
+    reg_covar: float = 1e-6,
+    shrinkage: float = 0.1,
+) -> MILFit:
+    """EM for the positive Gaussian over which instance of each bag is positive (4.3.1).
+
+    E-step: ``gamma(z_ni) = phi_ni p(x_n | z_ni) / sum_j phi_nj p(x_n | z_nj)`` with the
+    well-defined Eq. 4.2 (:func:`bag_log_likelihoods`), in log space.
+    M-step (``"max"``, the thesis): per bag the instance ``i* = argmax_i gamma(z_ni)``,
+    weighted by ``gamma(z_ni*)``: ``mu^+ = sum_n g_n x_ni* / N``,
+    ``Sigma^+ = sum_n g_n (x_ni* - mu^+)(x_ni* - mu^+)^T / N``, ``N = sum_n g_n``.
+
+    Parameters
+    ----------
+    bags : PaddedBags
+        Positive bags with their salience priors.
+    background : Moment
+        ``theta^-`` from :func:`fit_background`.
+    init : Moment, optional
+        Starting ``theta^+``; by default the first M-step uses ``gamma = phi`` (the
+        salience alone).
+    """
+    cov_kw = {"covariance_type": covariance_type, "reg_covar": reg_covar, "shrinkage": shrinkage}
+    positive = init if init is not None else _m_step(bags, np.exp(bags.log_prior), m_step, cov_kw)
+    objective: list[float] = []
+    converged = False
+    gamma = np.exp(bags.log_prior)
+    for _ in range(max_iter):
+        gamma, obj = _e_step(bags, positive, background, background_prior)
+        objective.append(obj)
+        if len(objective) > 1 and abs(objective[-1] - objective[-2]) <= tol * max(
+            1.0, abs(objective[-1])
+        ):
+            converged = True
+            break
+        positive = _m_step(bags, gamma, m_step, cov_kw)
+    return MILFit(positive, gamma, len(objective), converged, np.asarray(objective))
+
+
+def _as_bags(bags: object, name: str = "bags") -> list[Array]:
+    """Validate MIL input: a sequence of 2-D arrays, or a 2-D array of singleton bags."""
+    if isinstance(bags, np.ndarray) and bags.ndim == 2 and bags.dtype != object:
+        arr = np.asarray(bags, dtype=float)
+        out = [arr[i : i + 1] for i in range(arr.shape[0])]
+    else:
+        try:
+            out = [np.atleast_2d(np.asarray(b, dtype=float)) for b in bags]  # type: ignore[union-attr]
+        except (TypeError, ValueError) as exc:
+            raise ValueError(
+                f"{name}: expected a sequence of arrays of shape (n_i, d): {exc}"
+            ) from exc
+    if not out:
+        raise ValueError(f"{name}: expected at least one bag, found 0")
+    d = out[0].shape[1]
+    for i, b in enumerate(out):
+        if b.ndim != 2 or b.shape[1] != d or b.shape[0] == 0:
+            raise ValueError(
+                f"{name}[{i}]: expected a non-empty array of shape (n, {d}), found {b.shape}"
+            )
+        if not np.all(np.isfinite(b)):
+            raise ValueError(f"{name}[{i}]: expected finite values (found NaN or inf)")
+    return out
+
+
+try:  # scikit-learn is a dependency of the package, but keep the module importable without it.
+    from sklearn.base import BaseEstimator, ClassifierMixin
+    from sklearn.exceptions import ConvergenceWarning
+    from sklearn.utils.validation import check_is_fitted, check_random_state
+except ImportError:  # pragma: no cover
+    BaseEstimator = object  # type: ignore[misc,assignment]
+    ClassifierMixin = object  # type: ignore[misc,assignment]
+
+    class ConvergenceWarning(UserWarning):  # type: ignore[no-redef]
+        pass
+
+
+class MILGaussian(ClassifierMixin, BaseEstimator):
+    """Multiple-instance classifier: one positive and one background Gaussian (4.3.1).
+
+    ``fit(bags, y)`` estimates the background from the instances of the negative bags and
+    the positive concept by the EM of :func:`fit_positive` over the positive bags (uniform
+    priors, or the ``priors`` passed to fit). A bag's score is the largest instance log-odds
+    ``max_i [log pi^+ N(x_i|+) - log pi^- N(x_i|-)]``; the bag is positive when the score
+    exceeds ``threshold_``.
+
+    Parameters
+    ----------
+    covariance_type : {"full", "diag", "shrunk", "spherical"}, default "diag"
+        For MUSK1 (166 features, 47 positive bags) a full covariance is singular: use
+        "diag" or "shrunk".
+    shrinkage : float, default 0.1
+        Intensity toward the diagonal for "shrunk".
+    reg_covar : float, default 1e-3
+        Added to the covariance diagonal (in standardised units when ``standardize``).
+    standardize : bool, default True
+        Scale every feature to zero mean and unit variance over the training instances.
+    background_prior : float, default 0.5
+        ``pi^-`` of the well-defined Eq. 4.2.
+    m_step : {"max", "soft"}, default "max"
+        "max": the thesis's update (largest-responsibility instance per bag).
+    n_init : int, default 10
+        Restarts; each starts theta^+ at a random instance of a random positive bag (with
+        the background covariance), Diverse-Density style, plus one start from the
+        uniform prior; the best objective is kept.
+    max_iter : int, default 100
+    tol : float, default 1e-6
+    threshold : "auto" or float, default "auto"
+        "auto": the score threshold with the best training bag accuracy.
+    random_state : int, Generator, RandomState or None
+
+    Attributes
+    ----------
+    classes_ : ndarray, shape (2,)
+    means_ : ndarray, shape (2, d)
+        Background (row 0) and positive (row 1) means, in the input units.
+    covariances_ : ndarray, shape (2, d, d)
+    n_iter_ : int
+    converged_ : bool
+    lower_bounds_ : ndarray
+        The EM objective after each E-step of the kept run.
+    threshold_ : float
+    n_features_in_ : int
+    """
+
+    def __init__(
+        self,
+        covariance_type: str = "diag",
+        shrinkage: float = 0.1,
+        reg_covar: float = 1e-3,
+        standardize: bool = True,
+        background_prior: float = 0.5,
+        m_step: str = "max",
+        n_init: int = 10,
+        max_iter: int = 100,
+        tol: float = 1e-6,
+        threshold: str | float = "auto",
+        random_state: int | np.random.Generator | None = None,
+    ) -> None:
+        self.covariance_type = covariance_type
+        self.shrinkage = shrinkage
+        self.reg_covar = reg_covar
+        self.standardize = standardize
+        self.background_prior = background_prior
+        self.m_step = m_step
+        self.n_init = n_init
+        self.max_iter = max_iter
+        self.tol = tol
+        self.threshold = threshold
+        self.random_state = random_state
+
+    # -- validation ---------------------------------------------------------------------
+    def _validate_params(self) -> None:  # type: ignore[override]
+        if self.covariance_type not in COVARIANCE_TYPES:
+            raise ValueError(
+                f"covariance_type: expected one of {COVARIANCE_TYPES}, found {self.covariance_type!r}"
+            )
+        if self.m_step not in ("max", "soft"):
+            raise ValueError(f"m_step: expected 'max' or 'soft', found {self.m_step!r}")
+        if not 0.0 < float(self.background_prior) < 1.0:
+            raise ValueError(
+                f"background_prior: expected a value in (0, 1), found {self.background_prior}"
+            )
+        if not 0.0 <= float(self.shrinkage) <= 1.0:
+            raise ValueError(f"shrinkage: expected a value in [0, 1], found {self.shrinkage}")
+        if float(self.reg_covar) < 0:
+            raise ValueError(f"reg_covar: expected >= 0, found {self.reg_covar}")
+        for name in ("n_init", "max_iter"):
+            v = getattr(self, name)
+            if not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name}: expected an integer >= 1, found {v!r}")
+        if float(self.tol) < 0:
+            raise ValueError(f"tol: expected >= 0, found {self.tol}")
+        if not (self.threshold == "auto" or isinstance(self.threshold, (int, float, np.floating))):
+            raise ValueError(f"threshold: expected 'auto' or a number, found {self.threshold!r}")
+
+    def _rng(self) -> np.random.Generator:
+        rs = self.random_state
+        if isinstance(rs, np.random.Generator):
+            return rs
+        return np.random.default_rng(check_random_state(rs).randint(0, 2**31 - 1))
+
+    def _scale(self, bags: list[Array]) -> list[Array]:
+        return [(b - self._shift_) / self._scale_ for b in bags]
+
+    # -- fitting --------------------------------------------------------------------------
+    def fit(self, bags, y, priors=None):  # noqa: ANN001, ANN201 - scikit-learn signature
+        """Fit on bags (sequence of (n_i, d) arrays, or a 2-D array of singleton bags).
+
+        Parameters
+        ----------
+        bags : sequence of array_like, each (n_i, d)
+        y : array_like, shape (n_bags,)
+            Bag labels, two classes; the larger label (or ``True`` / 1) is positive.
+        priors : sequence of array_like, each (n_i,), optional
+            Instance priors (salience) for the positive bags; uniform when omitted.
+
+        Returns
+        -------
+        self
+        """
+        self._validate_params()
+        bl = _as_bags(bags)
+        ya = np.asarray(y)
+        if ya.ndim != 1 or len(ya) != len(bl):
+            raise ValueError(f"y: expected shape ({len(bl)},), found {ya.shape}")
+        classes = np.unique(ya)
+        if len(classes) != 2:
+            raise ValueError(
+                f"y: expected exactly two classes (negative and positive bags), found {classes.tolist()}"
+            )
+        self.classes_ = classes
+        pos = ya == classes[1]
+        d = bl[0].shape[1]
+        self.n_features_in_ = d
+        allx = np.concatenate(bl)
+        if self.standardize:
+            self._shift_ = allx.mean(axis=0)
+            sd = allx.std(axis=0)
+            self._scale_ = np.where(sd > 1e-12, sd, 1.0)
+        else:
+            self._shift_ = np.zeros(d)
+            self._scale_ = np.ones(d)
+        sb = self._scale(bl)
+        kw = {
+            "covariance_type": self.covariance_type,
+            "reg_covar": float(self.reg_covar),
+            "shrinkage": float(self.shrinkage),
+        }
+        neg_x = np.concatenate([b for b, p in zip(sb, pos) if not p])
+        background = weighted_gaussian(neg_x, None, **kw)
+        pos_bags = [b for b, p in zip(sb, pos) if p]
+        pos_priors = None if priors is None else [pr for pr, p in zip(priors, pos) if p]
+        padded = pad_bags(pos_bags, pos_priors)
+        rng = self._rng()
+        starts: list[Moment | None] = [None]
+        for _ in range(self.n_init - 1):
+            b = pos_bags[rng.integers(len(pos_bags))]
+            starts.append(Moment(b[rng.integers(len(b))].copy(), background.cov))
+        best: MILFit | None = None
+        for init in starts:
+            fit = fit_positive(
+                padded,
+                background,
+                init=init,
+                background_prior=float(self.background_prior),
+                m_step=self.m_step,
+                max_iter=self.max_iter,
+                tol=float(self.tol),
+                **kw,
+            )
+            if best is None or fit.objective[-1] > best.objective[-1]:
+                best = fit
+        assert best is not None
+        if not best.converged:
+            warnings.warn(
+                f"MILGaussian: EM did not converge in max_iter={self.max_iter} iterations "
+                f"(last relative change above tol={self.tol}); increase max_iter or tol",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
+        self._background_ = background
+        self._positive_ = best.positive
+        self.n_iter_ = best.n_iter
+        self.converged_ = best.converged
+        self.lower_bounds_ = best.objective
+        self.responsibilities_ = best.responsibilities
+        sc = self._scale_
+        self.means_ = np.stack(
+            [background.mean * sc + self._shift_, best.positive.mean * sc + self._shift_]
+        )
+        self.covariances_ = np.stack(
+            [background.cov * np.outer(sc, sc), best.positive.cov * np.outer(sc, sc)]
+        )
+        scores = self._scores(sb)
+        if self.threshold == "auto":
+            self.threshold_ = _best_threshold(scores, pos)
+        else:
+            self.threshold_ = float(self.threshold)
+        return self
+
+    def _scores(self, scaled_bags: list[Array]) -> Array:
+        padded = pad_bags(scaled_bags)
+        lp = gaussian_logpdf_padded(padded.x, self._positive_)
+        lb = gaussian_logpdf_padded(padded.x, self._background_)
+        odds = np.log1p(-self.background_prior) + lp - np.log(self.background_prior) - lb
+        return np.max(np.where(padded.mask, odds, -np.inf), axis=1)
+
+    def decision_function(self, bags) -> Array:  # noqa: ANN001
+        """Bag score minus the threshold, shape (n_bags,); > 0 means positive."""
+        check_is_fitted(self, "threshold_")
+        bl = _as_bags(bags)
+        if bl[0].shape[1] != self.n_features_in_:
+            raise ValueError(
+                f"bags: expected {self.n_features_in_} features, found {bl[0].shape[1]}"
+            )
+        return self._scores(self._scale(bl)) - self.threshold_
+
+    def predict_proba(self, bags) -> Array:  # noqa: ANN001
+        """Probabilities ``[P(negative), P(positive)]`` per bag, shape (n_bags, 2).
+
+        ``P(positive) = sigmoid(decision_function)``: the most positive instance's log-odds
+        shifted by the fitted threshold.
+        """
+        s = self.decision_function(bags)
+        p = 0.5 * (1.0 + np.tanh(0.5 * s))
+        return np.stack([1.0 - p, p], axis=1)
+
+    def predict(self, bags) -> NDArray:  # noqa: ANN001
+        """Bag labels, shape (n_bags,)."""
+        return self.classes_[(self.decision_function(bags) > 0).astype(int)]
+
+    def predict_instances(self, bags) -> list[Array]:  # noqa: ANN001
+        """Instance log-odds of being positive, one (n_i,) array per bag."""
+        check_is_fitted(self, "threshold_")
+        out = []
+        for b in self._scale(_as_bags(bags)):
+            lp = gaussian_logpdf_padded(b, self._positive_)
+            lb = gaussian_logpdf_padded(b, self._background_)
+            out.append(np.log1p(-self.background_prior) + lp - np.log(self.background_prior) - lb)
+        return out
+
+    def __sklearn_tags__(self):  # noqa: ANN204
+        tags = super().__sklearn_tags__()
+        tags.input_tags.two_d_array = True
+        tags.classifier_tags.multi_class = False
+        return tags
+
+
+def _best_threshold(scores: Array, positive: NDArray[np.bool_]) -> float:
+    """Midpoint threshold with the best training accuracy (ties: the median candidate)."""
+    s = np.sort(np.unique(scores))
+    if len(s) == 1:
+        return float(s[0] - 1.0)
+    cands = np.concatenate([[s[0] - 1.0], 0.5 * (s[1:] + s[:-1]), [s[-1] + 1.0]])
+    acc = np.array([np.mean((scores > c) == positive) for c in cands])
+    best = np.flatnonzero(acc == acc.max())
+    return float(cands[best[len(best) // 2]])
+
+
+def read_musk1(path: str | Path) -> tuple[list[Array], NDArray[np.int_], list[str]]:
+    """Read the MUSK "clean1" file (C4.5 format) into bags.
+
+    Each line is ``molecule,conformation,f1,...,f166,label`` with label ``1.`` or ``0.``.
+
+    Returns
+    -------
+    bags : list of ndarray, each (n_i, 166)
+    y : ndarray of int, shape (n_bags,)
+    names : list of str
+    """
+    from mirrorsim.io import InputError
+
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("MUSK1 data file not found", path=path)
+    rows: dict[str, list[Array]] = {}
+    labels: dict[str, int] = {}
+    width: int | None = None
+    for lineno, line in enumerate(path.read_text().splitlines(), start=1):
+        if not line.strip():
+            continue
+        parts = line.strip().rstrip(".").split(",")
+        if width is None:
+            width = len(parts)
+        if len(parts) != width or len(parts) < 4:
+            raise InputError(
+                f"expected {width} comma-separated fields, found {len(parts)}",
+                path=path,
+                line=lineno,
+            )
+        try:
+            feats = np.array([float(v) for v in parts[2:-1]])
+            lab = int(float(parts[-1]))
+        except ValueError as exc:
+            raise InputError(f"expected numbers: {exc}", path=path, line=lineno) from exc
+        if lab not in (0, 1):
+            raise InputError(
+                f"expected label 1. or 0., found {parts[-1]!r}",
+                path=path,
+                line=lineno,
+                field="label",
+            )
+        name = parts[0]
+        rows.setdefault(name, []).append(feats)
+        if labels.setdefault(name, lab) != lab:
+            raise InputError(
+                f"molecule {name} has conflicting labels", path=path, line=lineno, field="label"
+            )
+    names = list(rows)
+    return [np.stack(rows[n]) for n in names], np.array([labels[n] for n in names]), names

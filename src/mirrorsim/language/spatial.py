@@ -1,0 +1,214 @@
+"""Grounding relative spatial terms (thesis 4.3.4).
+
+From a complex utterance parsed into two object phrases and the words between them
+(:func:`mirrorsim.language.syntax.parse`):
+
+1. :func:`ground_phrases` finds the two focal objects by the fitting function of 4.3.2:
+   over every ordered pair of distinct objects (a, b) and both readings (the first phrase or
+   the second names the attended target), the cost ``fit(p1, a) + fit(p2, b)`` with the
+   target's term divided by its salience; the least cost wins.
+2. The spatial features are computed **in phrase order**, ``spatial_features(first,
+   second)`` (the unit vector from the second phrase's object to the first's), so word order
+   is kept: "the circle above the square" gives ``v_y < 0`` and "below" ``v_y > 0``.
+3. :func:`learn_spatial_terms` learns, for every word of the relation phrases, a Gaussian
+   over ``(v_x, v_y)`` and a background from the relation phrases without the word, and keeps
+   the words whose Bhattacharyya distance reaches a threshold ("left", "above"); the others
+   ("of", "to", "the") are ungrounded, exactly as for the object channels.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from mirrorsim.gaussian import Moment, bhattacharyya_distance, bhattacharyya_error_bound
+from mirrorsim.language.association import fitting_costs
+from mirrorsim.language.mil import weighted_gaussian
+
+__all__ = ["SPATIAL", "SpatialTerm", "PairGrounding", "ground_phrases", "learn_spatial_terms"]
+
+#: Name of the spatial channel.
+SPATIAL = "spatial"
+
+
+class SpatialTerm(NamedTuple):
+    """The meaning of a spatial word: a Gaussian over ``(v_x, v_y)`` in phrase order.
+
+    Attributes
+    ----------
+    word : str
+    mean : ndarray, shape (2,)
+    cov : ndarray, shape (2, 2)
+    background_mean, background_cov : ndarray
+    distance : float
+        Bhattacharyya distance to the background.
+    error_bound : float
+    count : int
+        Relation phrases the word was seen in.
+    """
+
+    word: str
+    mean: np.ndarray
+    cov: np.ndarray
+    background_mean: np.ndarray
+    background_cov: np.ndarray
+    distance: float
+    error_bound: float
+    count: int
+
+    @property
+    def gaussian(self) -> Moment:
+        return Moment(np.asarray(self.mean), np.asarray(self.cov))
+
+    def to_json(self) -> dict[str, Any]:
+        return {
+            "word": self.word,
+            "mean": np.asarray(self.mean).tolist(),
+            "cov": np.asarray(self.cov).tolist(),
+            "background_mean": np.asarray(self.background_mean).tolist(),
+            "background_cov": np.asarray(self.background_cov).tolist(),
+            "distance": float(self.distance),
+            "error_bound": float(self.error_bound),
+            "count": int(self.count),
+        }
+
+    @classmethod
+    def from_json(cls, obj: Mapping[str, Any]) -> SpatialTerm:
+        return cls(
+            str(obj["word"]),
+            np.asarray(obj["mean"], dtype=float),
+            np.asarray(obj["cov"], dtype=float),
+            np.asarray(obj["background_mean"], dtype=float),
+            np.asarray(obj["background_cov"], dtype=float),
+            float(obj["distance"]),
+            float(obj["error_bound"]),
+            int(obj["count"]),
+        )
+
+
+class PairGrounding(NamedTuple):
+    """The focal objects of a two-phrase utterance.
+
+    Attributes
+    ----------
+    first, second : int
+        Objects named by the first and the second object phrase.
+    target_phrase : int
+        0 if the first phrase names the attended target, 1 if the second does.
+    cost : float
+    """
+
+    first: int
+    second: int
+    target_phrase: int
+    cost: float
+
+
+def ground_phrases(
+    items_first: Sequence[tuple[str, Moment]],
+    items_second: Sequence[tuple[str, Moment]],
+    objects: Sequence[Mapping[str, np.ndarray]],
+    salience: np.ndarray | None,
+) -> PairGrounding | None:
+    """Choose the two objects of the phrases by the fitting function (4.3.4).
+
+    Parameters
+    ----------
+    items_first, items_second : sequence of (channel, Moment)
+        The grounded words of each phrase.
+    objects : sequence of feature mappings
+    salience : ndarray, shape (n_objects,), or None (uniform)
+
+    Returns
+    -------
+    PairGrounding, or None with fewer than two objects.
+    """
+    n = len(objects)
+    if n < 2:
+        return None
+    plain1 = fitting_costs(items_first, objects, np.ones(n))
+    plain2 = fitting_costs(items_second, objects, np.ones(n))
+    att1 = fitting_costs(items_first, objects, salience)
+    att2 = fitting_costs(items_second, objects, salience)
+    off = ~np.eye(n, dtype=bool)
+    c0 = np.where(off, att1[:, None] + plain2[None, :], np.inf)  # first phrase = target
+    c1 = np.where(off, plain1[:, None] + att2[None, :], np.inf)  # second phrase = target
+    a0 = np.unravel_index(np.argmin(c0), c0.shape)
+    a1 = np.unravel_index(np.argmin(c1), c1.shape)
+    if c0[a0] <= c1[a1]:
+        return PairGrounding(int(a0[0]), int(a0[1]), 0, float(c0[a0]))
+    return PairGrounding(int(a1[0]), int(a1[1]), 1, float(c1[a1]))
+
+
+def learn_spatial_terms(
+    relations: Sequence[Sequence[str]],
+    features: np.ndarray,
+    *,
+    threshold: float = 1.0,
+    min_count: int = 3,
+    reg_covar: float = 1e-3,
+    prior: float = 0.5,
+) -> tuple[dict[str, SpatialTerm], dict[str, float]]:
+    """Learn the spatial words from relation phrases and their pair features (4.3.4).
+
+    Parameters
+    ----------
+    relations : sequence of word sequences, length N
+        The relation phrase of each grounded complex utterance.
+    features : ndarray, shape (N, 2)
+        ``spatial_features(first, second)`` of each.
+    threshold : float
+        Least Bhattacharyya distance for a word to be a spatial term.
+    min_count : int
+    reg_covar : float
+        Added to the covariance diagonal.
+
+    Returns
+    -------
+    terms : dict word -> SpatialTerm
+        The grounded spatial words.
+    distances : dict word -> float
+        The distance of every word seen at least ``min_count`` times (grounded or not).
+    """
+    v = np.asarray(features, dtype=float).reshape(-1, 2)
+    if len(relations) != len(v):
+        raise ValueError(
+            f"expected one feature row per relation, found {len(relations)} and {len(v)}"
+        )
+    words = sorted({w for r in relations for w in r})
+    sets = [set(r) for r in relations]
+    terms: dict[str, SpatialTerm] = {}
+    dists: dict[str, float] = {}
+    for w in words:
+        has = np.array([w in s for s in sets])
+        if has.sum() < min_count or (~has).sum() < min_count:
+            continue
+        pos = weighted_gaussian(v[has], reg_covar=reg_covar)
+        bg = weighted_gaussian(v[~has], reg_covar=reg_covar)
+        d = bhattacharyya_distance(pos, bg)
+        dists[w] = d
+        if d >= threshold:
+            terms[w] = SpatialTerm(
+                w,
+                pos.mean,
+                pos.cov,
+                bg.mean,
+                bg.cov,
+                d,
+                bhattacharyya_error_bound(pos, bg, prior),
+                int(has.sum()),
+            )
+    return terms, dists
+
+
+def pair_features(
+    objects: Sequence[Any],
+    grounding: PairGrounding,
+    spatial_features: Callable[[Any, Any], np.ndarray],
+) -> np.ndarray:
+    """``spatial_features(first, second)``: the features in phrase order, shape (2,)."""
+    return np.asarray(
+        spatial_features(objects[grounding.first], objects[grounding.second]), dtype=float
+    )
