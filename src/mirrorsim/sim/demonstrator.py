@@ -33,7 +33,7 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Callable, Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
@@ -373,18 +373,19 @@ def context_demo(
     params: DemonstratorParams = DemonstratorParams(),
     *,
     steps: int = SCENARIO_STEPS,
-    dt: float = 0.01,
+    duration: float = 2.0,
 ) -> Recording:
-    """A 250-step simulated demonstration (thesis 3.4.2) at ``dt`` = 10 ms.
+    """A 250-step simulated demonstration (thesis 3.4.2) at the frame rate of ``params``.
 
-    The reach takes about 85 % of the demonstration, the hand then rests on the cup.
+    A deliberate reach of about ``duration`` seconds (2 s, 50 frames at 25 fps: the
+    thesis's Fig. 3.5 resolves its ambiguity at about step 30), then the hand rests on
+    the cup for the remaining steps.
     """
     target_id, action = _split(label)
-    t = np.arange(steps) * dt
-    duration = float(steps * dt * np.clip(0.85 + 0.05 * rng.standard_normal(), 0.7, 0.95))
-    p = replace(params, dt=dt)
-    x = _plan(scene, np.asarray(scene.start, float), target_id, action, duration, t, p, rng)
-    return Recording(t, _observe(x, p, rng), x, (label,) * steps, scene, "context")
+    t = np.arange(steps) * params.dt
+    d = _duration(params, rng, scale=duration / params.duration)
+    x = _plan(scene, np.asarray(scene.start, float), target_id, action, d, t, params, rng)
+    return Recording(t, _observe(x, params, rng), x, (label,) * steps, scene, "context")
 
 
 # --------------------------------------------------------------------- the registry
