@@ -77,9 +77,11 @@ def list_experiments() -> None:
     """List the experiments and the thesis figure each reproduces."""
     from mirrorsim import experiments
 
-    for name in experiments.available():
-        mod = experiments.load(name)
-        typer.echo(f"{name:22s} {mod.THESIS:22s} {mod.TITLE}")
+    rows = [(n, experiments.load(n)) for n in experiments.available()]
+    w1 = max((len(n) for n, _ in rows), default=0)
+    w2 = max((len(m.THESIS) for _, m in rows), default=0)
+    for name, mod in rows:
+        typer.echo(f"{name:{w1}s}  {mod.THESIS:{w2}s}  {mod.TITLE}")
 
 
 @app.command()
