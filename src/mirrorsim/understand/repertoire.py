@@ -52,6 +52,13 @@ DT_REF = 0.04
 class FieldParams(NamedTuple):
     """Parameters of the table-top potential fields and noises (3.4).
 
+    The obstacle geometry was chosen so that the noise-free side approaches follow the
+    paths of a person's minimum-jerk reach round a via point (``mirrorsim.sim.demonstrator``,
+    thesis scene): it minimises the mean distance between the two paths (0.013 m against
+    0.054 m for a first guess, obstacle offset kept >= 2 cm so the side is robust to noise).
+    ``sigma_i`` is large (0.3 m/s) because a person's bell-shaped speed profile differs
+    from a potential field's: the approaches must survive the slow start of a reach.
+
     Attributes
     ----------
     gain : float
@@ -61,7 +68,8 @@ class FieldParams(NamedTuple):
     down_gain : float
         Gain of ``down`` (return to the start) [1/s].
     obstacle_front : float
-        Distance of the imaginary obstacle before the target, along the start-target line [m].
+        Distance of the imaginary obstacle before the target, along the start-target line
+        [m]; at most 0.6 of the start-target distance.
     obstacle_offset : float
         Its sideways shift, away from the side of the approach [m].
     obstacle_gain : float
@@ -76,19 +84,25 @@ class FieldParams(NamedTuple):
         Observation noise [m].
     start_std : float
         Spread of the initial state around the start, ``p(x_0)`` of Eq. 3.8 [m].
+    still_sigma_i : float
+        Velocity noise of ``stop`` and ``down`` [m/s]. Small: staying still (and going
+        home) is done with little spare motion; with the approaches' noise these two
+        fields, both near zero at the start, would track any slow movement and take the
+        early posterior from the approaches.
     """
 
     gain: float = 3.0
     max_speed: float = 0.6
     down_gain: float = 3.0
-    obstacle_front: float = 0.15
-    obstacle_offset: float = 0.03
-    obstacle_gain: float = 1.2
-    obstacle_radius: float = 0.06
-    sigma_i: float = 0.1
+    obstacle_front: float = 0.25
+    obstacle_offset: float = 0.05
+    obstacle_gain: float = 2.8
+    obstacle_radius: float = 0.062
+    sigma_i: float = 0.3
     sigma_f: float = 0.003
     sigma_o: float = 0.01
     start_std: float = 0.02
+    still_sigma_i: float = 0.03
 
 
 #: The table-top defaults.
@@ -336,7 +350,7 @@ def build_repertoire(
             actions.append(act)
             goals.append(tgt.position)
             gains.append(params.gain)
-            front = tgt.position - params.obstacle_front * along
+            front = tgt.position - min(params.obstacle_front, 0.6 * norm) * along
             if act == "approach-straight":
                 obstacles.append(front)
                 kgains.append(0.0)
@@ -365,7 +379,9 @@ def build_repertoire(
         obstacle=np.array(obstacles, dtype=float).reshape(M, d),
         obstacle_gain=np.array(kgains, dtype=float),
         obstacle_radius=np.full(M, params.obstacle_radius),
-        sigma_i=np.full(M, params.sigma_i),
+        sigma_i=np.array(
+            [params.still_sigma_i if a in ("stop", "down") else params.sigma_i for a in actions]
+        ),
         sigma_f=np.full(M, params.sigma_f),
         prior=prior,
         sigma_o=float(params.sigma_o),
