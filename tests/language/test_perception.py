@@ -15,6 +15,7 @@ from numpy.testing import assert_allclose
 
 from mirrorsim.language.features import ObjectFeatures, Superellipse, spatial_features
 from mirrorsim.language.perception import (
+    TABLE_WHITE,
     fit_superellipse,
     perceive,
     superellipse_points,
@@ -23,7 +24,7 @@ from mirrorsim.language.perception import (
 
 CENTROID_TOL_PX = 1.5
 AREA_RTOL = 0.12
-COLOUR_ATOL = 0.08
+COLOUR_ATOL = 0.04
 FIT_ANGLE_TOL = 0.05  # rad
 FIT_AXES_RTOL = 0.03
 FIT_EPS_ATOL = 0.06
@@ -94,7 +95,7 @@ def _raster_scene(rng: np.random.Generator, shapes, ss: int = 3):
         )
     light = 0.9 + 0.25 * (xx / W) - 0.1 * (yy / H)  # a strong left-to-right gradient
     img = img * light[..., None] + rng.normal(0, 0.015, img.shape)
-    return np.clip(img * 255, 0, 255).astype(np.uint8), light
+    return np.clip(img * 255, 0, 255).astype(np.uint8), table
 
 
 SHAPES = [
@@ -112,14 +113,16 @@ def _match(objs, xy):
 
 
 def test_numpy_rasterised_scene_recovers_objects(rng):
-    img, light = _raster_scene(rng, SHAPES)
+    img, table = _raster_scene(rng, SHAPES)
     objs = perceive(img)
     assert len(objs) == len(SHAPES)
     for kind, (cx, cy), r, _ang, col in SHAPES:
         o, d = _match(objs, (cx, cy))
         assert d < CENTROID_TOL_PX, (kind, d)
         assert_allclose(o["size"][0], _area(kind, r) / (W * H), rtol=AREA_RTOL, err_msg=kind)
-        expected = np.asarray(col) * light[int(cy), int(cx)]
+        # colour constancy: reflectance relative to the table's brightest channel, times 0.6,
+        # whatever the lighting gradient
+        expected = np.clip(np.asarray(col) / table.max() * TABLE_WHITE, 0, 1)
         assert_allclose(o["colour"], expected, atol=COLOUR_ATOL, err_msg=kind)
         assert classify(o["shape"]) == kind, (kind, o["shape"])
         x0, y0, x1, y1 = o.bbox

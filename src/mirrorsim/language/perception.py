@@ -14,8 +14,13 @@ Pipeline (:func:`perceive`):
    remove grain and fill small holes; external contours (``CHAIN_APPROX_NONE``) smaller than
    ``min_area`` are dropped and the rest filled.
 3. **Features per object.** Centroid and area from the filled contour's pixels (area as a
-   fraction of the image), bounding box, mean R, G, B of the mask eroded by 2 px, and the
+   fraction of the image), bounding box, colour, and the
    deformable superellipse fitted to the contour by least squares (:func:`fit_superellipse`).
+   The colour is made constant under the lighting: the mean over the mask eroded by 2 px
+   of the ratio ``I / B`` to the local table estimate (which cancels gain, gradient and
+   vignetting), times the median table colour scaled so that its brightest channel is
+   :data:`TABLE_WHITE` = 0.6. It is the object's reflectance relative to the table's,
+   clipped to [0, 1]; the raw camera RGB would drift with the light by 20 % and more.
 """
 
 from __future__ import annotations
@@ -28,6 +33,7 @@ from numba import njit
 from mirrorsim.language.features import ObjectFeatures, Superellipse
 
 __all__ = [
+    "TABLE_WHITE",
     "PerceptionParams",
     "Segmentation",
     "estimate_table",
@@ -37,6 +43,10 @@ __all__ = [
     "superellipse_points",
     "perceive",
 ]
+
+
+#: The perceived colour of the table's brightest channel (colour constancy, see ``perceive``).
+TABLE_WHITE = 0.6
 
 
 class PerceptionParams(NamedTuple):
@@ -423,6 +433,10 @@ def perceive(
     seg = segment(img, p)
     out = []
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
+    # colour constancy: object / local table ratio (free of gain, gradient, vignetting),
+    # scaled so that the table's brightest channel is TABLE_WHITE
+    table_ref = np.median(seg.background[::8, ::8].reshape(-1, 3), axis=0)
+    white = table_ref * (TABLE_WHITE / max(float(table_ref.max()), 1e-6))
     for cnt in seg.contours:
         x0, y0 = cnt.min(axis=0)
         x1, y1 = cnt.max(axis=0) + 1
@@ -435,7 +449,8 @@ def perceive(
         sel = inner > 0
         if not sel.any():
             sel = m > 0
-        colour = img[y0:y1, x0:x1][sel].mean(axis=0)
+        ratio = img[y0:y1, x0:x1][sel] / seg.background[y0:y1, x0:x1][sel]
+        colour = ratio.mean(axis=0) * white
         sup = fit_superellipse(cnt.astype(float) + 0.5, p.fit_points)
         out.append(
             ObjectFeatures(

@@ -208,17 +208,21 @@ def render_scene(
 def true_features(scene: Scene, objects: Sequence[int] | None = None):
     """Noise-free features of the scene's objects, measured on their exact outlines.
 
-    Colour is the reflectance, size the polygon area over the image area, shape the
-    superellipse fitted to the outline polygon (the same fit perception uses).
+    Colour is the reflectance scaled as perception scales it (relative to the nominal
+    table's brightest channel, which maps to ``perception.TABLE_WHITE``), size the polygon
+    area over the image area, shape the superellipse fitted to the outline polygon (the
+    same fit perception uses).
 
     Returns
     -------
     tuple of ObjectFeatures
     """
     from mirrorsim.language.features import ObjectFeatures
-    from mirrorsim.language.perception import fit_superellipse
+    from mirrorsim.language.perception import TABLE_WHITE, fit_superellipse
 
     idx = range(len(scene.objects)) if objects is None else objects
+    # the colour perception reports: reflectance relative to the nominal table's brightest channel
+    white = TABLE_WHITE / max(RenderParams().table_rgb)
     out = []
     for i in idx:
         o = scene.objects[i]
@@ -241,7 +245,7 @@ def true_features(scene: Scene, objects: Sequence[int] | None = None):
                 [cx, cy],
                 [x.min(), y.min(), x.max(), y.max()],
                 {
-                    "colour": o.rgb,
+                    "colour": np.clip(np.asarray(o.rgb) * white, 0, 1),
                     "shape": sup.shape_vector(),
                     "size": [abs(area) / (scene.width * scene.height)],
                 },
