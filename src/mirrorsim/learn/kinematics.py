@@ -47,6 +47,7 @@ All Gaussian steps call :func:`mirrorsim.gaussian.condition_linear` and
 
 from __future__ import annotations
 
+import contextlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -86,6 +87,15 @@ Array = NDArray[np.float64]
 
 
 # =========================================================================== learning
+
+
+def _blas_limit(threads: int | None):
+    """A context that limits BLAS threads (or does nothing for ``None``)."""
+    if threads is None:
+        return contextlib.nullcontext()
+    from threadpoolctl import threadpool_limits
+
+    return threadpool_limits(limits=int(threads), user_api="blas")
 
 
 def rms_error(spec: NetworkSpec, w: ArrayLike, Q: ArrayLike, X: ArrayLike) -> float:
@@ -266,6 +276,10 @@ class LearnerConfig:
         variable-projection idea of Golub and Pereyra for separable least squares.)
     block_lam : float
         Levenberg ``lambda`` of the block update (a tiny ridge that keeps it well posed).
+    blas_threads : int or None
+        BLAS threads while fitting (``threadpoolctl``); ``None`` leaves the setting alone.
+        The matrices are a few hundred wide, where one thread is about as fast as two on an
+        idle machine and several times cheaper on a loaded one.
     """
 
     noise_var: float = 1.0
@@ -279,6 +293,7 @@ class LearnerConfig:
     target_rms: float = 0.0
     separable: bool = True
     block_lam: float = 1e-8
+    blas_threads: int | None = 1
 
     def __post_init__(self) -> None:
         if not self.noise_var > 0:
@@ -348,6 +363,11 @@ def fit_forward_kinematics(
     KinematicsFit
     """
     cfg = LearnerConfig() if config is None else config
+    with _blas_limit(cfg.blas_threads):
+        return _fit(spec, Q, X, w0, cfg, callback)
+
+
+def _fit(spec, Q, X, w0, cfg: LearnerConfig, callback) -> KinematicsFit:
     Qa, Xa = _check_data(spec, Q, X)
     w = np.asarray(w0, dtype=float).copy()
     if w.shape != (spec.n_params,):
@@ -419,6 +439,7 @@ def fit_sequential(
     noise_var: float = 1.0,
     epochs: int = 4,
     rng: np.random.Generator | None = None,
+    blas_threads: int | None = 1,
 ) -> KinematicsFit:
     """Incremental Bayesian learning: one single-slice MAP update (Eq. 2.12) per sample.
 
@@ -435,12 +456,19 @@ def fit_sequential(
     epochs : int
     rng : numpy.random.Generator, optional
         Shuffles the samples each epoch; ``None`` keeps their order.
+    blas_threads : int or None
+        BLAS threads (see :class:`LearnerConfig`).
 
     Returns
     -------
     KinematicsFit
         ``rms`` and ``seconds`` per epoch; ``lam`` is all NaN; ``n_rejected`` is 0.
     """
+    with _blas_limit(blas_threads):
+        return _fit_sequential(spec, Q, X, w0, prior_var, noise_var, epochs, rng)
+
+
+def _fit_sequential(spec, Q, X, w0, prior_var, noise_var, epochs, rng) -> KinematicsFit:
     Qa, Xa = _check_data(spec, Q, X)
     belief = Moment(np.asarray(w0, dtype=float).copy(), prior_var * np.eye(spec.n_params))
     A = noise_var * np.eye(spec.out_dim)
@@ -490,6 +518,8 @@ class InverseConfig:
         fixed point ``q = q^`` it changes nothing.
     iterations : int
         Forward-backward sweeps (the thesis: 12).
+    blas_threads : int or None
+        BLAS threads during the sweeps (the matrices are n x n); ``None`` leaves them alone.
     """
 
     joint_var: float = 0.01
@@ -498,6 +528,7 @@ class InverseConfig:
     limit_var: float = 1e-6
     damping: float = 1.0
     iterations: int = 12
+    blas_threads: int | None = 1
 
     def __post_init__(self) -> None:
         for name in ("joint_var", "task_var", "start_var", "limit_var"):
@@ -568,6 +599,13 @@ def infer_joint_trajectory(
     InverseResult
     """
     cfg = InverseConfig() if config is None else config
+    with _blas_limit(cfg.blas_threads):
+        return _infer(output, jacobian, targets, q0, chain, cfg, true_kinematics)
+
+
+def _infer(
+    output, jacobian, targets, q0, chain: PlanarChain, cfg: InverseConfig, true_kinematics
+) -> InverseResult:
     Xs = np.asarray(targets, dtype=float)
     q0 = np.asarray(q0, dtype=float)
     n = chain.n_joints
