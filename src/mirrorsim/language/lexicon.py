@@ -104,15 +104,17 @@ class LearnParams(NamedTuple):
         samples it occurs in as complex (a relation marker such as "left" or "of").
     candidate_ratio : float
         In the HMM a channel state may emit a word only if the word's distance in that
-        channel is at least ``candidate_ratio * threshold`` (a word with no semantic
-        category in a channel cannot be explained by it); the ungrounded state may emit any.
+        channel is at least ``candidate_ratio`` times the largest distance of any word in
+        the channel (a word with no semantic category in a channel cannot be explained by
+        it; relative, because a 1-D channel such as size separates less than colour); the
+        ungrounded state may emit any word.
     two_rounds : bool
         Decide simple / complex and relearn on the simple samples (False: one round on all).
     """
 
     min_count: int = 3
     threshold: float = 0.3
-    spatial_threshold: float = 1.0
+    spatial_threshold: float = 0.3
     top_k: int = 2
     mass: float = 0.8
     background_prior: float = 0.5
@@ -120,9 +122,9 @@ class LearnParams(NamedTuple):
     max_iter: int = 50
     tol: float = 1e-6
     hmm_iter: int = 30
-    min_prob: float = 0.02
+    min_prob: float = 0.005
     marker_share: float = 0.8
-    candidate_ratio: float = 0.5
+    candidate_ratio: float = 0.1
     two_rounds: bool = True
 
 
@@ -531,7 +533,7 @@ def _spread_complex(
     markers: set[str] = set()
     for _ in range(rounds):
         tot = Counter(w for ws in sets for w in ws)
-        cpx = Counter(w for ws, c in zip(sets, complex_) if c for w in ws)
+        cpx = Counter(w for ws, c in zip(sets, complex_, strict=True) if c for w in ws)
         markers = {w for w, n in tot.items() if n >= p.min_count and cpx[w] >= p.marker_share * n}
         new = complex_ | np.array([bool(ws & markers) for ws in sets])
         if np.array_equal(new, complex_):
@@ -656,7 +658,8 @@ def learn_lexicon(
     )  # OOV: ungrounded
     hmm0 = initial_hmm(sc)
     cand = np.ones((k, len(words) + 1), dtype=bool)
-    cand[: len(chan), : len(words)] = models.distances.T >= p.candidate_ratio * p.threshold
+    dmax = np.maximum(models.distances.max(axis=0), 1e-12)  # per channel
+    cand[: len(chan), : len(words)] = (models.distances >= p.candidate_ratio * dmax).T
     cand[: len(chan), len(words)] = False
     bw = baum_welch(hmm0, seqs, feats, max_iter=p.hmm_iter, fixed_emission_mask=cand)
     after = word_class_posteriors(bw.posteriors, seqs, len(words) + 1)
@@ -692,13 +695,14 @@ def learn_lexicon(
     obj_cls.update({w: UNGROUNDED for w in ungrounded if w in known})
     relations: list[tuple[str, ...]] = []
     vfeat: list[np.ndarray] = []
+    all_pairs: list[np.ndarray] = []
     pairs: dict[int, tuple[int, int, int]] = {}
     for r in all_rows[complex_]:
         s = samples[r]
         if s.n_objects < 2:
             continue
         pr = parse(s.words, [obj_cls.get(w, UNKNOWN) for w in s.words], automaton)
-        if len(pr.objects) != 2 or not pr.relation:
+        if len(pr.objects) != 2 or not pr.relation or any(w in items for w in pr.relation):
             continue
         ph = [
             [(items[w].channel, _std_item(items[w], scalers)) for w in ph.words if w in items]
@@ -709,6 +713,12 @@ def learn_lexicon(
         if g is None:
             continue
         pairs[int(r)] = (g.first, g.second, g.target_phrase)
+        all_pairs += [
+            np.asarray(spatial_features(a, b), dtype=float)
+            for ia, a in enumerate(s.objects)
+            for ib, b in enumerate(s.objects)
+            if ia != ib
+        ]
         relations.append(pr.relation)
         vfeat.append(
             np.asarray(spatial_features(s.objects[g.first], s.objects[g.second]), dtype=float)
@@ -717,7 +727,11 @@ def learn_lexicon(
     sdist: dict[str, float] = {}
     if relations:
         spatial, sdist = learn_spatial_terms(
-            relations, np.array(vfeat), threshold=p.spatial_threshold, min_count=p.min_count
+            relations,
+            np.array(vfeat),
+            threshold=p.spatial_threshold,
+            min_count=p.min_count,
+            background_features=np.array(all_pairs),
         )
 
     norm_before = scores / np.maximum(scores.sum(axis=1, keepdims=True), 1e-12)

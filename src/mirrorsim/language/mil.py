@@ -544,10 +544,12 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
             "reg_covar": float(self.reg_covar),
             "shrinkage": float(self.shrinkage),
         }
-        neg_x = np.concatenate([b for b, p in zip(sb, pos) if not p])
+        neg_x = np.concatenate([b for b, p in zip(sb, pos, strict=True) if not p])
         background = weighted_gaussian(neg_x, None, **kw)
-        pos_bags = [b for b, p in zip(sb, pos) if p]
-        pos_priors = None if priors is None else [pr for pr, p in zip(priors, pos) if p]
+        pos_bags = [b for b, p in zip(sb, pos, strict=True) if p]
+        pos_priors = (
+            None if priors is None else [pr for pr, p in zip(priors, pos, strict=True) if p]
+        )
         padded = pad_bags(pos_bags, pos_priors)
         rng = self._rng()
         starts: list[Moment | None] = [None]

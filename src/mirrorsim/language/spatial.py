@@ -11,7 +11,8 @@ From a complex utterance parsed into two object phrases and the words between th
    second)`` (the unit vector from the second phrase's object to the first's), so word order
    is kept: "the circle above the square" gives ``v_y < 0`` and "below" ``v_y > 0``.
 3. :func:`learn_spatial_terms` learns, for every word of the relation phrases, a Gaussian
-   over ``(v_x, v_y)`` and a background from the relation phrases without the word, and keeps
+   over ``(v_x, v_y)`` and a background (all ordered object pairs of the scenes, or the
+   relation phrases without the word), and keeps
    the words whose Bhattacharyya distance reaches a threshold ("left", "above"); the others
    ("of", "to", "the") are ungrounded, exactly as for the object channels.
 """
@@ -23,7 +24,12 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mirrorsim.gaussian import Moment, bhattacharyya_distance, bhattacharyya_error_bound
+from mirrorsim.gaussian import (
+    Moment,
+    bhattacharyya_distance,
+    bhattacharyya_error_bound,
+    mahalanobis,
+)
 from mirrorsim.language.association import fitting_costs
 from mirrorsim.language.mil import weighted_gaussian
 
@@ -150,6 +156,7 @@ def learn_spatial_terms(
     min_count: int = 3,
     reg_covar: float = 1e-3,
     prior: float = 0.5,
+    background_features: np.ndarray | None = None,
 ) -> tuple[dict[str, SpatialTerm], dict[str, float]]:
     """Learn the spatial words from relation phrases and their pair features (4.3.4).
 
@@ -164,6 +171,12 @@ def learn_spatial_terms(
     min_count : int
     reg_covar : float
         Added to the covariance diagonal.
+    background_features : ndarray, shape (n, 2), optional
+        The background of every word: by default the relation phrases without the word;
+        :func:`learn_lexicon` passes the features of all ordered pairs of distinct
+        objects in the complex scenes (the word-independent distribution of directions),
+        because synonyms ("above" / "over") would otherwise put the word's own meaning
+        into its background.
 
     Returns
     -------
@@ -183,10 +196,13 @@ def learn_spatial_terms(
     dists: dict[str, float] = {}
     for w in words:
         has = np.array([w in s for s in sets])
-        if has.sum() < min_count or (~has).sum() < min_count:
+        if has.sum() < min_count or (background_features is None and (~has).sum() < min_count):
             continue
-        pos = weighted_gaussian(v[has], reg_covar=reg_covar)
-        bg = weighted_gaussian(v[~has], reg_covar=reg_covar)
+        pos = _trimmed_gaussian(v[has], reg_covar)
+        bg_v = (
+            v[~has] if background_features is None else np.asarray(background_features, dtype=float)
+        )
+        bg = weighted_gaussian(bg_v, reg_covar=reg_covar)
         d = bhattacharyya_distance(pos, bg)
         dists[w] = d
         if d >= threshold:
@@ -201,6 +217,23 @@ def learn_spatial_terms(
                 int(has.sum()),
             )
     return terms, dists
+
+
+def _trimmed_gaussian(
+    v: np.ndarray, reg_covar: float, chi2: float = 9.21, rounds: int = 2
+) -> Moment:
+    """Gaussian refitted without the points beyond the 99 % Mahalanobis ellipse.
+
+    A few relation phrases grounded on the wrong pair (pointing at the neighbour) would
+    otherwise spread a direction such as "right" over the whole circle.
+    """
+    g = weighted_gaussian(v, reg_covar=reg_covar)
+    for _ in range(rounds):
+        keep = np.asarray(mahalanobis(v, g)) ** 2 <= chi2
+        if keep.sum() < 3 or keep.all():
+            break
+        g = weighted_gaussian(v[keep], reg_covar=reg_covar)
+    return g
 
 
 def pair_features(

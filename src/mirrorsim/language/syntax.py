@@ -57,13 +57,13 @@ class Automaton:
         """Whether the class sequence is a path from a start class to an end class."""
         if not seq or seq[0] not in self.start or seq[-1] not in self.end:
             return False
-        return all(b in self.transitions.get(a, {}) for a, b in zip(seq[:-1], seq[1:]))
+        return all(b in self.transitions.get(a, {}) for a, b in zip(seq[:-1], seq[1:], strict=True))
 
     def prefix_ok(self, seq: Sequence[str]) -> bool:
         """Whether the class sequence can be extended to an accepted one (is a valid prefix)."""
         if not seq or seq[0] not in self.start:
             return False
-        return all(b in self.transitions.get(a, {}) for a, b in zip(seq[:-1], seq[1:]))
+        return all(b in self.transitions.get(a, {}) for a, b in zip(seq[:-1], seq[1:], strict=True))
 
     def to_json(self) -> dict[str, Any]:
         return {
