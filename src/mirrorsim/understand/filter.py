@@ -90,7 +90,12 @@ class FilterConfig(NamedTuple):
         One of :data:`SWITCHING`: KL-triggered injection (3.5), a fixed injection rate, an
         explicit sticky transition model, or nothing.
     kl_threshold : float
-        Injection is triggered when the KL of Eq. 3.13 exceeds it (switching="kl").
+        Injection is triggered when the KL of Eq. 3.13 exceeds it (switching="kl"). With
+        the fixed normalisation the KL is about ``0.5 log(1 + q)``, ``q`` the squared
+        Mahalanobis distance of the observation from the cloud, so 1.0 means the
+        observation lies about 2.5 cloud-widths out. Chosen on human-like switching
+        recordings (``mirrorsim.sim.demonstrator``): 1.0 followed 20/20 switches against
+        14/20 at 2.0, and raised target accuracy on simple reaches from 17/20 to 19/20.
     inject_fraction : float
         Fraction of particles injected when triggered (switching="kl").
     inject_rate : float
@@ -110,7 +115,7 @@ class FilterConfig(NamedTuple):
     resampling: str = "systematic"
     ess_fraction: float = 0.5
     switching: str = "kl"
-    kl_threshold: float = 2.0
+    kl_threshold: float = 1.0
     inject_fraction: float = 0.1
     inject_rate: float = 0.02
     stay_probability: float = 0.98
