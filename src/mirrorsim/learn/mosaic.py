@@ -1,0 +1,914 @@
+"""Multiple paired forward-inverse models learned by expectation propagation (thesis 2.5).
+
+The plant switches between ``N`` dynamics ("contexts", e.g. which object the hand holds);
+model ``i`` is the forward model ``x_t = f(x_{t-1}, u_{t-1}, w_i) + v``, ``v ~ N(0, C)``, and
+the context ``c_{t-1}`` says which model produced the step from ``x_{t-1}`` to ``x_t``
+(Eq. 2.48 and the joint distribution of 2.5.2). Outputs ``y_t = g(x_t) + N(0, Q)`` are
+observed, the states, the contexts and the parameters ``w_1..w_N`` are not.
+
+:func:`fit_mosaic` runs expectation propagation (2.5.1, Minka 2001) with the *fully
+factorised* approximation of Eq. 2.59-2.61: every exact transition factor
+``f_{t-1}(x_t, x_{t-1}, c_{t-1}, w_1..w_N)`` is approximated by a product of one Gaussian
+message to ``x_{t-1}``, one to ``x_t``, one to each ``w_i`` and one discrete message to
+``c_{t-1}``, so the beliefs are ``prod_i q(w_i) prod_t q(x_t) q(c_t)``. One factor update
+(Eq. 2.62-2.70) is:
+
+1. the cavity ``q^old = q / f~_{t-1}`` by canonical division (Eq. 2.62, A.11);
+2. the tilted distribution, cavity times the exact factor, which after linearising ``f`` at
+   the current belief means is a mixture of ``N`` Gaussians over ``(x_t, x_{t-1}, w_i)``
+   with weights ``p_i Z_i``, ``Z_i = N(xbar_t | xbar_{i,t}, Lambda^i)`` (Eq. 2.63-2.65);
+3. the responsibilities ``lambda_i = p_i Z_i / sum_j p_j Z_j`` (Eq. 2.67, 2.70);
+4. moment matching of each marginal of the tilted mixture (Eq. 2.68-2.69): either exactly
+   (:func:`mirrorsim.gaussian.moment_match` of the component posteriors, each computed by
+   :func:`mirrorsim.gaussian.condition_linear`) or through the derivatives of ``log Z``
+   (Eq. 2.55-2.56, :func:`tilted_moments_gradient`); the two agree to round-off (tested);
+5. the new factor ``q^new / q^old`` (Eq. 2.57), damped in natural parameters.
+
+A model only learns from the steps it is responsible for: the tilted marginal of ``w_i`` is
+``lambda_i`` times its component posterior plus ``1 - lambda_i`` times its cavity, so a
+model with ``lambda_i = 0`` receives a flat message (the gating of Eq. 2.69).
+
+Contexts: the thesis gives each ``c_{t-1}`` an independent prior ``P(c_{t-1})``. We also
+allow a *sticky* Markov chain ``P(c_t = j | c_{t-1} = i) = stay`` if ``i = j`` and
+``(1 - stay) / (N - 1)`` otherwise, because a held object stays held for many steps. The
+chain of ``c`` is a tree of discrete variables, so its EP messages are exactly the
+forward-backward (belief propagation) messages, updated incrementally during the sweeps.
+
+Control with all the models (2.5.3, Eq. 2.71-2.74) is :func:`mosaic_command`: the
+responsibility-weighted sum of the commands each paired inverse model would give.
+
+Errata checked here (see ``tests/learn/test_mosaic.py``):
+
+* ERRATA Eq. 2.55-2.56 -- **confirmed**: the EP updates use the gradients of ``log Z``
+  (Minka 2001, Eq. 3.21-3.22), not of ``Z``: ``m' = m + V d log Z / dm``,
+  ``V' = V - V (g g^T - 2 d log Z / dV) V``. With these, :func:`tilted_moments_gradient`
+  equals the exact mixture moments to 1e-10; with ``dZ`` in place of ``d log Z`` it does
+  not (the test shows both).
+* Eq. 2.66 is right as printed (the ``1/Z`` turns ``dZ`` into ``d log Z``), and so is the
+  sign of Eq. 2.68 for ``x_t``.
+* Eq. 2.69 and Eq. 2.74 (new, not in ERRATA.md) -- **the sign is wrong**: ``xbar_{i,t}``
+  grows with ``w_i`` (and with ``u``) through ``+J_{i,w}`` (``+J_{i,u}``), so
+  ``d log Z_i / d wbar_i = + J_{i,w}^T (Lambda^i)^-1 (xbar_t - xbar_{i,t})`` and
+  ``w_i^new = wbar_i + lambda_i Lambda_w^i J_{i,w}^T (Lambda^i)^-1 (xbar_t - xbar_{i,t})``;
+  likewise ``u^new = ubar + sum_i lambda_i Lambda_u J_{i,u}^T (Lambda^i)^-1 (xbar_t -
+  xbar_{i,t})``. The printed minus moves the parameters away from the data; the test
+  against exact moment matching fixes the sign.
+* Eq. 2.65 adds ``Lambda_{x_t}``, the cavity covariance of ``x_t``: right, since ``Z_i`` is
+  the density of the cavity mean under the prediction convolved with the cavity.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mirrorsim.gaussian import (
+    Canonical,
+    Moment,
+    condition_linear,
+    moment_match,
+    psd_solve,
+    symmetrize,
+    to_canonical,
+    to_moment,
+)
+from mirrorsim.learn._mosaic_numba import numba_sweep as _numba_sweep
+from mirrorsim.models.base import ForwardModel
+
+__all__ = [
+    "MosaicConfig",
+    "MosaicResult",
+    "Tilted",
+    "TiltedMoments",
+    "fit_mosaic",
+    "tilted_components",
+    "tilted_moments_exact",
+    "tilted_moments_gradient",
+    "context_transition",
+    "filter_responsibilities",
+    "Command",
+    "mosaic_command",
+]
+
+Array = NDArray[np.float64]
+
+
+class MosaicConfig(NamedTuple):
+    """Noise levels and EP settings (immutable).
+
+    Attributes
+    ----------
+    state_noise : ndarray, shape (d, d)
+        ``C``, the covariance of every forward model (Eq. 2.7).
+    output_noise : ndarray, shape (k, k)
+        ``Q``, the output noise (Eq. 2.8).
+    stay : float or None
+        Probability that the context stays the same from one step to the next (sticky
+        chain). ``None``: contexts are independent with prior ``context_prior`` at each
+        step, as in the thesis.
+    damping : float in (0, 1]
+        Fraction of the newly computed factor kept at each update (1: no damping).
+    tol : float
+        EP stops when the largest change of any parameter mean over a sweep is below it.
+    max_sweeps : int
+        Upper bound on the number of forward-backward sweeps over the factors.
+    moments : {"exact", "gradient"}
+        Moment matching by exact mixture moments or by the derivatives of log Z
+        (Eq. 2.55-2.56); the two give the same numbers.
+    min_responsibility : float
+        A model whose responsibility for a step is below this gets a flat message for that
+        step (saves work, changes nothing measurable).
+    """
+
+    state_noise: Array
+    output_noise: Array
+    stay: float | None = None
+    damping: float = 0.7
+    tol: float = 1e-6
+    max_sweeps: int = 50
+    moments: str = "exact"
+    min_responsibility: float = 1e-10
+
+
+class MosaicResult(NamedTuple):
+    """What :func:`fit_mosaic` learned.
+
+    Attributes
+    ----------
+    weights : tuple of Moment, one per model
+        The parameter beliefs ``q(w_i)``, dimension ``param_dim``.
+    responsibilities : ndarray, shape (T, N)
+        ``q(c_{t-1} = i)`` for the steps ``t = 1..T`` (row ``t-1``), Eq. 2.67/2.70.
+    state_means : ndarray, shape (T + 1, d)
+    state_covs : ndarray, shape (T + 1, d, d)
+        The state beliefs ``q(x_t)``.
+    n_sweeps : int
+    converged : bool
+    history : ndarray, shape (n_sweeps + 1, N, param_dim)
+        Parameter means before the first sweep and after every sweep.
+    max_change : ndarray, shape (n_sweeps,)
+        Largest change of a parameter mean during each sweep.
+    log_evidence : ndarray, shape (T,)
+        ``log sum_i p_i Z_i`` of each factor at its last update (a per-step fit measure).
+    """
+
+    weights: tuple[Moment, ...]
+    responsibilities: Array
+    state_means: Array
+    state_covs: Array
+    n_sweeps: int
+    converged: bool
+    history: Array
+    max_change: Array
+    log_evidence: Array
+
+
+# --------------------------------------------------------------------------- one factor
+
+
+class Tilted(NamedTuple):
+    """The tilted mixture of one transition factor (Eq. 2.63-2.65).
+
+    Attributes
+    ----------
+    log_weights : ndarray, shape (N,)
+        ``log p_i + log Z_i`` (unnormalised component log weights).
+    responsibilities : ndarray, shape (N,)
+        ``lambda_i`` of Eq. 2.67.
+    posteriors : list of Moment or None
+        Component posterior over ``z = (x_t, x_{t-1}, w_i)`` (None where skipped).
+    predictions : ndarray, shape (N, d)
+        ``xbar_{i,t}`` of Eq. 2.64.
+    innovations_cov : ndarray, shape (N, d, d)
+        ``Lambda^i`` of Eq. 2.65.
+    jac_x, jac_w : ndarray, shapes (N, d, d), (N, d, p)
+    """
+
+    log_weights: Array
+    responsibilities: Array
+    posteriors: list
+    predictions: Array
+    innovations_cov: Array
+    jac_x: Array
+    jac_w: Array
+
+
+class TiltedMoments(NamedTuple):
+    """Moments of the marginals of a tilted mixture.
+
+    Attributes
+    ----------
+    x_next : Moment
+        Marginal of ``x_t``.
+    x_prev : Moment
+        Marginal of ``x_{t-1}``.
+    weights : list of Moment
+        Marginal of each ``w_i``.
+    responsibilities : ndarray, shape (N,)
+    """
+
+    x_next: Moment
+    x_prev: Moment
+    weights: list
+    responsibilities: Array
+
+
+def _logsumexp(a: Array) -> float:
+    m = float(np.max(a))
+    return m + float(np.log(np.sum(np.exp(a - m))))
+
+
+def tilted_components(
+    model: ForwardModel,
+    u: Array,
+    cav_prev: Moment,
+    cav_next: Moment,
+    cav_w: Sequence[Moment],
+    log_prior: Array,
+    C: Array,
+    *,
+    x_lin: Array | None = None,
+    w_lin: Sequence[Array] | None = None,
+    min_responsibility: float = 0.0,
+) -> Tilted:
+    """Components of the tilted distribution of one transition factor (Eq. 2.63-2.67).
+
+    With ``f`` linearised at ``(x_lin, w_lin[i])`` (default: the cavity means),
+    component ``i`` is the cavity ``q(x_t) q(x_{t-1}) q(w_i)`` times
+    ``N(x_t | f(x_lin, u, w_lin) + J_x (x_{t-1} - x_lin) + J_w (w_i - w_lin), C)``; its
+    posterior over ``z = (x_t, x_{t-1}, w_i)`` and its evidence ``Z_i`` come from one call
+    of :func:`mirrorsim.gaussian.condition_linear` (the observation "0 = x_t - f_lin(...)").
+
+    Parameters
+    ----------
+    model : ForwardModel
+    u : ndarray, shape (m,)
+        Command ``u_{t-1}``.
+    cav_prev, cav_next : Moment, dimension d
+        Cavities of ``x_{t-1}`` and ``x_t``.
+    cav_w : sequence of N Moment, dimension p
+        Cavities of the parameters.
+    log_prior : ndarray, shape (N,)
+        ``log pbar_{t-1}^i``, the context cavity (unnormalised is fine).
+    C : ndarray, shape (d, d)
+        State noise.
+    x_lin, w_lin : optional linearisation points.
+    min_responsibility : float
+        Components whose prior weight is below this are skipped (posterior None).
+
+    Returns
+    -------
+    Tilted
+    """
+    x_lin = cav_prev.mean if x_lin is None else np.asarray(x_lin, dtype=float)
+    w_lin = [c.mean for c in cav_w] if w_lin is None else [np.asarray(w, float) for w in w_lin]
+    f0 = np.stack([np.asarray(model.step(x_lin, u, w), dtype=float) for w in w_lin])
+    jx = np.stack([np.asarray(model.jac_x(x_lin, u, w), dtype=float) for w in w_lin])
+    jw = np.stack([np.asarray(model.jac_w(x_lin, u, w), dtype=float) for w in w_lin])
+    offsets = f0 - np.einsum("iab,b->ia", jx, x_lin) - np.einsum("iab,ib->ia", jw, np.stack(w_lin))
+    return _tilted_linearised(
+        offsets, jx, jw, cav_prev, cav_next, cav_w, log_prior, C, min_responsibility
+    )
+
+
+def _tilted_linearised(
+    offsets: Array,
+    jx: Array,
+    jw: Array,
+    cav_prev: Moment,
+    cav_next: Moment,
+    cav_w: Sequence[Moment],
+    log_prior: Array,
+    C: Array,
+    min_responsibility: float,
+) -> Tilted:
+    """:func:`tilted_components` for ``f_i(x, w) ~ offsets[i] + jx[i] x + jw[i] w``."""
+    d = cav_prev.dim
+    n = len(cav_w)
+    p = cav_w[0].dim
+    log_w = np.full(n, -np.inf)
+    preds = np.zeros((n, d))
+    lams = np.zeros((n, d, d))
+    posts: list = [None] * n
+    prior_norm = log_prior - _logsumexp(log_prior)
+    eye = np.eye(d)
+    for i in range(n):
+        if prior_norm[i] < np.log(max(min_responsibility, 1e-300)):
+            continue
+        Jx, Jw = jx[i], jw[i]
+        # Prior over z = (x_t, x_{t-1}, w_i): the product of the cavities.
+        mean = np.concatenate([cav_next.mean, cav_prev.mean, cav_w[i].mean])
+        cov = np.zeros((2 * d + p, 2 * d + p))
+        cov[:d, :d] = cav_next.cov
+        cov[d : 2 * d, d : 2 * d] = cav_prev.cov
+        cov[2 * d :, 2 * d :] = cav_w[i].cov
+        H = np.hstack([eye, -Jx, -Jw])
+        cond = condition_linear(Moment(mean, cov), H, -offsets[i], C, np.zeros(d))
+        posts[i] = cond.posterior
+        log_w[i] = log_prior[i] + cond.log_likelihood
+        # Eq. 2.64: xbar_{i,t} (the innovation is xbar_{i,t} - xbar_t);
+        # Eq. 2.65: Lambda^i = C + J_x L_{t-1} J_x^T + J_w L_w J_w^T + L_t.
+        preds[i] = cav_next.mean + cond.innovation
+        lams[i] = symmetrize(C + Jx @ cav_prev.cov @ Jx.T + Jw @ cav_w[i].cov @ Jw.T + cav_next.cov)
+    resp = np.exp(log_w - _logsumexp(log_w))
+    return Tilted(log_w, resp, posts, preds, lams, jx, jw)
+
+
+def tilted_moments_exact(tilted: Tilted, cav_w: Sequence[Moment], d: int) -> TiltedMoments:
+    """Exact moments of the marginals of the tilted mixture (moment matching, Eq. 2.54).
+
+    ``q^new(x_t) = moment_match(lambda, [posterior_i marginal over x_t])`` and the same for
+    ``x_{t-1}``; ``q^new(w_i)`` matches the two-component mixture
+    ``lambda_i posterior_i(w_i) + (1 - lambda_i) cavity(w_i)``.
+    """
+    lam = tilted.responsibilities
+    live = [i for i, post in enumerate(tilted.posteriors) if post is not None]
+    nxt = [Moment(tilted.posteriors[i].mean[:d], tilted.posteriors[i].cov[:d, :d]) for i in live]
+    prv = [
+        Moment(tilted.posteriors[i].mean[d : 2 * d], tilted.posteriors[i].cov[d : 2 * d, d : 2 * d])
+        for i in live
+    ]
+    x_next = moment_match(lam[live], nxt)
+    x_prev = moment_match(lam[live], prv)
+    weights = []
+    for i, cav in enumerate(cav_w):
+        post = tilted.posteriors[i]
+        if post is None or lam[i] <= 0.0:
+            weights.append(cav)
+            continue
+        wi = Moment(post.mean[2 * d :], post.cov[2 * d :, 2 * d :])
+        if lam[i] >= 1.0:
+            weights.append(wi)
+        else:
+            weights.append(moment_match([lam[i], 1.0 - lam[i]], [wi, cav]))
+    return TiltedMoments(x_next, x_prev, weights, lam)
+
+
+def tilted_moments_gradient(
+    tilted: Tilted,
+    cav_prev: Moment,
+    cav_next: Moment,
+    cav_w: Sequence[Moment],
+    *,
+    use_log: bool = True,
+) -> TiltedMoments:
+    """Moments of the tilted marginals from the derivatives of ``log Z`` (Eq. 2.55-2.56).
+
+    ``Z(m, V) = sum_i pbar_i N(m_t | xbar_{i,t}(m_{t-1}, m_w), Lambda^i(V))``; for a cavity
+    ``N(m, V)`` of any of ``x_t``, ``x_{t-1}``, ``w_i``:
+    ``m' = m + V g``, ``V' = V - V (g g^T - 2 G) V`` with ``g = d log Z / dm``,
+    ``G = d log Z / dV`` (ERRATA: confirmed, log Z not Z). With ``r_i = (Lambda^i)^-1
+    (xbar_t - xbar_{i,t})`` and ``R_i = r_i r_i^T - (Lambda^i)^-1``:
+
+    * ``x_t``:    ``g = -sum_i lambda_i r_i``,            ``G = sum_i lambda_i R_i / 2`` (Eq. 2.66, 2.68);
+    * ``x_{t-1}``: ``g = sum_i lambda_i J_x^T r_i``,      ``G = sum_i lambda_i J_x^T R_i J_x / 2``;
+    * ``w_i``:     ``g = lambda_i J_w^T r_i``,            ``G = lambda_i J_w^T R_i J_w / 2``
+      (Eq. 2.69 with the sign corrected).
+
+    Parameters
+    ----------
+    use_log : bool
+        False replaces ``d log Z`` by ``dZ`` (the formula as printed) to show it is wrong.
+    """
+    lam = tilted.responsibilities
+    scale = 1.0 if use_log else float(np.exp(_logsumexp(tilted.log_weights)))
+    n, d = tilted.predictions.shape
+    rs = np.zeros((n, d))
+    Rs = np.zeros((n, d, d))
+    for i in range(n):
+        if tilted.posteriors[i] is None:
+            continue
+        L = tilted.innovations_cov[i]
+        rs[i] = psd_solve(L, cav_next.mean - tilted.predictions[i])
+        Rs[i] = np.outer(rs[i], rs[i]) - psd_solve(L, np.eye(d))
+
+    def update(cav: Moment, g: Array, G: Array) -> Moment:
+        g = scale * g
+        G = scale * G
+        V = cav.cov
+        return Moment(cav.mean + V @ g, symmetrize(V - V @ (np.outer(g, g) - 2.0 * G) @ V))
+
+    g_t = -np.einsum("i,ij->j", lam, rs)
+    G_t = 0.5 * np.einsum("i,ijk->jk", lam, Rs)
+    g_p = np.einsum("i,iaj,ia->j", lam, tilted.jac_x, rs)
+    G_p = 0.5 * np.einsum("i,iaj,iab,ibk->jk", lam, tilted.jac_x, Rs, tilted.jac_x)
+    weights = []
+    for i, cav in enumerate(cav_w):
+        Jw = tilted.jac_w[i]
+        weights.append(update(cav, lam[i] * Jw.T @ rs[i], 0.5 * lam[i] * Jw.T @ Rs[i] @ Jw))
+    return TiltedMoments(update(cav_next, g_t, G_t), update(cav_prev, g_p, G_p), weights, lam)
+
+
+# --------------------------------------------------------------------------- contexts
+
+
+def context_transition(n_models: int, stay: float | None, context_prior: Array) -> Array | None:
+    """The sticky transition matrix ``A[i, j] = P(c_t = j | c_{t-1} = i)``, or None.
+
+    ``stay`` on the diagonal, ``(1 - stay) / (N - 1)`` elsewhere; None for independent
+    contexts (each with ``context_prior``).
+    """
+    if stay is None:
+        return None
+    if not 0.0 <= stay <= 1.0:
+        raise ValueError(f"stay must lie in [0, 1], got {stay}")
+    if n_models == 1:
+        return np.ones((1, 1))
+    A = np.full((n_models, n_models), (1.0 - stay) / (n_models - 1))
+    np.fill_diagonal(A, stay)
+    return A
+
+
+def _normalise_log(a: Array) -> Array:
+    return a - _logsumexp(a)
+
+
+def _log_matvec(log_v: Array, A: Array) -> Array:
+    """``log(A^T exp(log_v))`` computed stably (message through the transition)."""
+    m = float(np.max(log_v))
+    with np.errstate(divide="ignore"):
+        return np.log(np.exp(log_v - m) @ A + 1e-300) + m
+
+
+# --------------------------------------------------------------------------- the EP loop
+
+
+def _check_inputs(model, ys, us, w_priors, config):
+    ys = np.asarray(ys, dtype=float)
+    us = np.asarray(us, dtype=float)
+    if ys.ndim == 1:
+        ys = ys[:, None]
+    if us.ndim == 1:
+        us = us[:, None]
+    if ys.ndim != 2 or ys.shape[1] != model.output_dim:
+        raise ValueError(f"ys must have shape (T+1, {model.output_dim}), got {ys.shape}")
+    if us.shape != (ys.shape[0] - 1, model.control_dim):
+        raise ValueError(
+            f"us must have shape (T, {model.control_dim}) = ({ys.shape[0] - 1}, "
+            f"{model.control_dim}) for {ys.shape[0]} outputs, got {us.shape}"
+        )
+    if ys.shape[0] < 2:
+        raise ValueError("need at least two outputs (one step)")
+    if not (np.isfinite(ys).all() and np.isfinite(us).all()):
+        raise ValueError("ys and us must be finite")
+    if len(w_priors) < 1:
+        raise ValueError("need at least one model (one parameter prior)")
+    for i, pr in enumerate(w_priors):
+        if pr.mean.shape != (model.param_dim,) or pr.cov.shape != (model.param_dim,) * 2:
+            raise ValueError(f"w_priors[{i}] must have dimension {model.param_dim}")
+    d = model.state_dim
+    if np.shape(config.state_noise) != (d, d):
+        raise ValueError(f"state_noise must be ({d}, {d}), got {np.shape(config.state_noise)}")
+    k = model.output_dim
+    if np.shape(config.output_noise) != (k, k):
+        raise ValueError(f"output_noise must be ({k}, {k}), got {np.shape(config.output_noise)}")
+    if not 0.0 < config.damping <= 1.0:
+        raise ValueError(f"damping must lie in (0, 1], got {config.damping}")
+    if config.moments not in ("exact", "gradient"):
+        raise ValueError(f"moments must be 'exact' or 'gradient', got {config.moments!r}")
+    return ys, us
+
+
+def _observation_messages(model, ys, means, Q):
+    """Canonical messages ``N[x_t | J_g^T Q^-1 (y_t - g(x^) + J_g x^), J_g^T Q^-1 J_g]``.
+
+    The output model linearised at ``means`` (T + 1, d) (exact for a linear ``g``; ERRATA
+    Eq. 2.32: confirmed, the message needs ``J_g^T``).
+    """
+    from mirrorsim.models.linear import LinearModel
+
+    T1 = means.shape[0]
+    if isinstance(model, LinearModel):
+        Jg = np.broadcast_to(model.C_out, (T1,) + model.C_out.shape)
+        gx = means @ model.C_out.T
+    else:
+        Jg = np.stack([np.atleast_2d(model.jac_g(m)) for m in means])
+        gx = np.stack([np.asarray(model.output(m), dtype=float) for m in means])
+    resid = ys - gx + np.einsum("tab,tb->ta", Jg, means)
+    QiJ = psd_solve(Q, np.concatenate(list(Jg), axis=1)).reshape(Q.shape[0], T1, -1)
+    QiJ = np.swapaxes(QiJ, 0, 1)  # (T+1, k, d): Q^-1 J_g
+    prec = symmetrize(np.einsum("tka,tkb->tab", Jg, QiJ))
+    eta = np.einsum("tka,tk->ta", QiJ, resid)
+    return eta, prec
+
+
+def _is_pd(a: Array) -> bool:
+    try:
+        np.linalg.cholesky(a)
+    except np.linalg.LinAlgError:
+        return False
+    return True
+
+
+def _linearise(model, xs: Array, us: Array, ws: Array) -> tuple[Array, Array, Array]:
+    """``f_i(x_k, u_k, w) ~ offset + J_x x + J_w w`` about ``(xs[k], ws[i])`` for all k, i.
+
+    Returns offsets (T, N, d), J_x (T, N, d, d), J_w (T, N, d, p). Models of
+    :class:`mirrorsim.models.linear.LinearModel` are linearised in one vectorised pass; any
+    other model through its ``step`` / ``jac_x`` / ``jac_w``.
+    """
+    from mirrorsim.models.linear import LinearModel
+
+    T = us.shape[0]
+    n = ws.shape[0]
+    if isinstance(model, LinearModel):
+        As = model.A0[None] + np.tensordot(ws, model.EA, axes=1)  # (N, d, d)
+        Bs = model.B0[None] + np.tensordot(ws, model.EB, axes=1)  # (N, d, m)
+        jx = np.broadcast_to(As[None], (T,) + As.shape).copy()
+        # J_w column j is EA_j x + EB_j u (independent of w: f is affine in w).
+        jw_k = np.einsum("jab,kb->kaj", model.EA, xs[:T]) + np.einsum("jab,kb->kaj", model.EB, us)
+        jw = np.broadcast_to(jw_k[:, None], (T, n) + jw_k.shape[1:]).copy()
+        f0 = np.einsum("iab,kb->kia", As, xs[:T]) + np.einsum("iab,kb->kia", Bs, us)
+    else:
+        d, p = model.state_dim, model.param_dim
+        f0 = np.zeros((T, n, d))
+        jx = np.zeros((T, n, d, d))
+        jw = np.zeros((T, n, d, p))
+        for k in range(T):
+            for i in range(n):
+                f0[k, i] = model.step(xs[k], us[k], ws[i])
+                jx[k, i] = model.jac_x(xs[k], us[k], ws[i])
+                jw[k, i] = model.jac_w(xs[k], us[k], ws[i])
+    offsets = f0 - np.einsum("kiab,kb->kia", jx, xs[:T]) - np.einsum("kiab,ib->kia", jw, ws)
+    return offsets, jx, jw
+
+
+class _Messages(NamedTuple):
+    """The EP working state: every factor message, in canonical form (internal)."""
+
+    obs_eta: Array  # (T+1, d) output messages
+    obs_prec: Array
+    fwd_eta: Array  # (T+1, d): f~_{t-1}(x_t), rows 1..T
+    fwd_prec: Array
+    bwd_eta: Array  # (T+1, d): f~_t(x_t), rows 0..T-1
+    bwd_prec: Array
+    w_eta: Array  # (T, N, p): f~_t(w_i)
+    w_prec: Array
+    w_sum_eta: Array  # (N, p): q(w_i) = prior times all factors
+    w_sum_prec: Array
+    log_e: Array  # (T, N): f~_t(c_t)
+    log_alpha: Array  # (T, N): chain messages from the left (with the prior)
+    log_beta: Array  # (T, N): chain messages from the right
+    log_evidence: Array  # (T,)
+
+
+def _x_belief(msg: _Messages, x0: Canonical, t: int) -> Canonical:
+    eta = msg.obs_eta[t] + msg.fwd_eta[t] + msg.bwd_eta[t]
+    prec = msg.obs_prec[t] + msg.fwd_prec[t] + msg.bwd_prec[t]
+    if t == 0:
+        eta, prec = eta + x0.eta, prec + x0.prec
+    return Canonical(eta, prec)
+
+
+def _python_factor(msg, x0, k, offsets, jx, jw, log_pi, A, C, damping, config):
+    """Update transition factor ``k`` in place (the reference implementation)."""
+    n, p = msg.w_eta.shape[1], msg.w_eta.shape[2]
+    d = msg.obs_eta.shape[1]
+    x0e, x0p = (x0.eta, x0.prec) if k == 0 else (0.0, 0.0)
+    cav_prev_c = Canonical(
+        msg.obs_eta[k] + msg.fwd_eta[k] + x0e, msg.obs_prec[k] + msg.fwd_prec[k] + x0p
+    )
+    cav_next_c = Canonical(
+        msg.obs_eta[k + 1] + msg.bwd_eta[k + 1], msg.obs_prec[k + 1] + msg.bwd_prec[k + 1]
+    )
+    cav_w_c = [
+        Canonical(msg.w_sum_eta[i] - msg.w_eta[k, i], msg.w_sum_prec[i] - msg.w_prec[k, i])
+        for i in range(n)
+    ]
+    if not (
+        _is_pd(cav_prev_c.prec) and _is_pd(cav_next_c.prec) and all(_is_pd(c.prec) for c in cav_w_c)
+    ):
+        return
+    cav_prev, cav_next = to_moment(cav_prev_c), to_moment(cav_next_c)
+    cav_w = [to_moment(c) for c in cav_w_c]
+    log_prior = log_pi.copy() if A is None else _normalise_log(msg.log_alpha[k] + msg.log_beta[k])
+    tilted = _tilted_linearised(
+        offsets[k],
+        jx[k],
+        jw[k],
+        cav_prev,
+        cav_next,
+        cav_w,
+        log_prior,
+        C,
+        config.min_responsibility,
+    )
+    if config.moments == "exact":
+        mom = tilted_moments_exact(tilted, cav_w, d)
+    else:
+        mom = tilted_moments_gradient(tilted, cav_prev, cav_next, cav_w)
+    msg.log_evidence[k] = _logsumexp(tilted.log_weights)
+    a = damping
+    new_next, new_prev = to_canonical(mom.x_next), to_canonical(mom.x_prev)
+    msg.fwd_eta[k + 1] = (1 - a) * msg.fwd_eta[k + 1] + a * (new_next.eta - cav_next_c.eta)
+    msg.fwd_prec[k + 1] = symmetrize(
+        (1 - a) * msg.fwd_prec[k + 1] + a * (new_next.prec - cav_next_c.prec)
+    )
+    msg.bwd_eta[k] = (1 - a) * msg.bwd_eta[k] + a * (new_prev.eta - cav_prev_c.eta)
+    msg.bwd_prec[k] = symmetrize((1 - a) * msg.bwd_prec[k] + a * (new_prev.prec - cav_prev_c.prec))
+    for i in range(n):
+        if mom.weights[i] is cav_w[i]:
+            new_eta, new_prec = np.zeros(p), np.zeros((p, p))
+        else:
+            nw = to_canonical(mom.weights[i])
+            new_eta, new_prec = nw.eta - cav_w_c[i].eta, nw.prec - cav_w_c[i].prec
+        e = (1 - a) * msg.w_eta[k, i] + a * new_eta
+        P = symmetrize((1 - a) * msg.w_prec[k, i] + a * new_prec)
+        msg.w_sum_eta[i] += e - msg.w_eta[k, i]
+        msg.w_sum_prec[i] = symmetrize(msg.w_sum_prec[i] + P - msg.w_prec[k, i])
+        msg.w_eta[k, i] = e
+        msg.w_prec[k, i] = P
+    # Context message: q_new(c) / cavity(c) = Z_i (Eq. 2.70), damped in log space.
+    log_z = tilted.log_weights - log_prior
+    log_z = np.where(np.isfinite(log_z), log_z, -745.0)
+    msg.log_e[k] = (1 - a) * msg.log_e[k] + a * (log_z - np.max(log_z))
+
+
+def _python_sweep(msg, x0, offsets, jx, jw, log_pi, A, C, damping, config):
+    T = msg.w_eta.shape[0]
+    for k in range(T):
+        if A is not None and k > 0:
+            msg.log_alpha[k] = _normalise_log(
+                _log_matvec(msg.log_alpha[k - 1] + msg.log_e[k - 1], A)
+            )
+        _python_factor(msg, x0, k, offsets, jx, jw, log_pi, A, C, damping, config)
+    for k in range(T - 1, -1, -1):
+        if A is not None and k < T - 1:
+            msg.log_beta[k] = _normalise_log(
+                _log_matvec(msg.log_beta[k + 1] + msg.log_e[k + 1], A.T)
+            )
+        _python_factor(msg, x0, k, offsets, jx, jw, log_pi, A, C, damping, config)
+
+
+def fit_mosaic(
+    model: ForwardModel,
+    ys: ArrayLike,
+    us: ArrayLike,
+    w_priors: Sequence[Moment],
+    config: MosaicConfig,
+    *,
+    x0_prior: Moment | None = None,
+    context_prior: ArrayLike | None = None,
+    engine: str = "compiled",
+) -> MosaicResult:
+    """Learn ``N`` paired forward models from one trajectory by EP (thesis 2.5.2).
+
+    Parameters
+    ----------
+    model : ForwardModel
+        The structure shared by the ``N`` forward models; model ``i`` uses parameters
+        ``w_i``. The output ``g`` must observe the whole state (``J_g^T Q^-1 J_g``
+        positive definite), as the object of Eq. 2.76 does.
+    ys : array_like, shape (T + 1, k)
+        Outputs ``y_0..y_T``.
+    us : array_like, shape (T, m)
+        Commands ``u_0..u_{T-1}``; ``u_{t-1}`` drives the step to ``x_t``.
+    w_priors : sequence of N Moment
+        Parameter priors ``P(w_i)`` (Eq. 2.9); their means must differ to break the symmetry
+        between the models.
+    config : MosaicConfig
+    x0_prior : Moment, optional
+        ``P(x_0)``; default flat (the output ``y_0`` alone pins ``x_0``).
+    context_prior : array_like, shape (N,), optional
+        ``P(c_0)`` (and ``P(c_t)`` for independent contexts); default uniform.
+    engine : {"compiled", "sequential"}
+        Both update one factor at a time, forward then backward. ``"sequential"`` is the
+        reference written with :mod:`mirrorsim.gaussian` (``condition_linear``,
+        ``moment_match``), about 4 ms per factor update; ``"compiled"`` is the same
+        arithmetic compiled with numba, about 0.1 ms per update (a test checks that they
+        agree to 1e-9).
+
+    Returns
+    -------
+    MosaicResult
+
+    Notes
+    -----
+    Schedule: each sweep updates the factors ``f_0..f_{T-1}`` forward, then backward,
+    each with the cavities of the moment. ``f`` is linearised once per sweep, at the belief
+    means of ``x_{t-1}`` and ``w_i`` at the start of the sweep (2.4.3), and so is ``g``. A
+    factor update whose cavity is not positive definite is skipped for that sweep
+    (standard EP practice). The first sweep is undamped (its factors start flat).
+    """
+    ys, us = _check_inputs(model, ys, us, w_priors, config)
+    if engine not in ("compiled", "sequential"):
+        raise ValueError(f"engine must be 'compiled' or 'sequential', got {engine!r}")
+    C = np.asarray(config.state_noise, dtype=float)
+    Q = np.asarray(config.output_noise, dtype=float)
+    T = us.shape[0]
+    d, p, n = model.state_dim, model.param_dim, len(w_priors)
+    pi = np.full(n, 1.0 / n) if context_prior is None else np.asarray(context_prior, dtype=float)
+    if pi.shape != (n,) or np.any(pi < 0) or not pi.sum() > 0:
+        raise ValueError(f"context_prior must be {n} non-negative numbers, not all zero")
+    with np.errstate(divide="ignore"):
+        log_pi = np.maximum(np.log(pi / pi.sum()), -745.0)
+    A = context_transition(n, config.stay, pi)
+
+    x0c = Canonical.uniform(d) if x0_prior is None else to_canonical(x0_prior)
+    wpri = [to_canonical(pr) for pr in w_priors]
+    w_prior_eta = np.stack([wp.eta for wp in wpri])
+    w_prior_prec = np.stack([wp.prec for wp in wpri])
+
+    # Output messages, linearised first at 0, then at the states they imply.
+    obs_eta, obs_prec = _observation_messages(model, ys, np.zeros((T + 1, d)), Q)
+    if not all(_is_pd(P) for P in obs_prec[: min(3, T + 1)]):
+        raise ValueError(
+            "fit_mosaic needs an output that observes the whole state (J_g^T Q^-1 J_g "
+            "positive definite), like Eq. 2.76"
+        )
+    xs0 = np.linalg.solve(obs_prec, obs_eta[..., None])[..., 0]
+    obs_eta, obs_prec = _observation_messages(model, ys, xs0, Q)
+
+    msg = _Messages(
+        obs_eta=obs_eta,
+        obs_prec=obs_prec,
+        fwd_eta=np.zeros((T + 1, d)),
+        fwd_prec=np.zeros((T + 1, d, d)),
+        bwd_eta=np.zeros((T + 1, d)),
+        bwd_prec=np.zeros((T + 1, d, d)),
+        w_eta=np.zeros((T, n, p)),
+        w_prec=np.zeros((T, n, p, p)),
+        w_sum_eta=w_prior_eta.copy(),
+        w_sum_prec=w_prior_prec.copy(),
+        log_e=np.zeros((T, n)),
+        log_alpha=np.tile(log_pi, (T, 1)),
+        log_beta=np.zeros((T, n)),
+        log_evidence=np.zeros(T),
+    )
+
+    def w_means() -> Array:
+        return np.stack([np.linalg.solve(msg.w_sum_prec[i], msg.w_sum_eta[i]) for i in range(n)])
+
+    def x_means() -> Array:
+        eta = msg.obs_eta + msg.fwd_eta + msg.bwd_eta
+        prec = msg.obs_prec + msg.fwd_prec + msg.bwd_prec
+        eta[0] += x0c.eta
+        prec[0] += x0c.prec
+        return np.linalg.solve(prec, eta[..., None])[..., 0]
+
+    from mirrorsim.models.linear import LinearModel
+
+    linear_output = isinstance(model, LinearModel)
+    history = [w_means()]
+    changes = []
+    converged = False
+    sweep = 0
+    for sweep in range(1, config.max_sweeps + 1):
+        damping = 1.0 if sweep == 1 else config.damping
+        xs = x_means()
+        offsets, jx, jw = _linearise(model, xs, us, history[-1])
+        if engine == "sequential":
+            _python_sweep(msg, x0c, offsets, jx, jw, log_pi, A, C, damping, config)
+        else:
+            _numba_sweep(
+                *msg, x0c.eta, x0c.prec, offsets, jx, jw, log_pi,
+                np.eye(n) if A is None else A, A is not None, C, damping,
+                config.moments == "gradient", config.min_responsibility,
+            )  # fmt: skip
+        if not linear_output:  # re-linearise g at the new state means
+            new_eta, new_prec = _observation_messages(model, ys, x_means(), Q)
+            msg.obs_eta[:] = new_eta
+            msg.obs_prec[:] = new_prec
+        history.append(w_means())
+        change = float(np.max(np.abs(history[-1] - history[-2])))
+        changes.append(change)
+        if change < config.tol:
+            converged = True
+            break
+
+    log_q = (log_pi[None, :] if A is None else msg.log_alpha + msg.log_beta) + msg.log_e
+    resp = np.exp(log_q - np.array([_logsumexp(r) for r in log_q])[:, None])
+    x_eta = msg.obs_eta + msg.fwd_eta + msg.bwd_eta
+    x_prec = msg.obs_prec + msg.fwd_prec + msg.bwd_prec
+    x_eta[0] += x0c.eta
+    x_prec[0] += x0c.prec
+    L = np.linalg.cholesky(symmetrize(x_prec))
+    Linv = np.linalg.solve(L, np.broadcast_to(np.eye(d), L.shape))
+    state_covs = symmetrize(np.swapaxes(Linv, -1, -2) @ Linv)
+    state_means = np.einsum("tab,tb->ta", state_covs, x_eta)
+    return MosaicResult(
+        weights=tuple(to_moment(Canonical(msg.w_sum_eta[i], msg.w_sum_prec[i])) for i in range(n)),
+        responsibilities=resp,
+        state_means=state_means,
+        state_covs=state_covs,
+        n_sweeps=sweep,
+        converged=converged,
+        history=np.stack(history),
+        max_change=np.asarray(changes),
+        log_evidence=msg.log_evidence.copy(),
+    )
+
+
+# --------------------------------------------------------------------------- online use
+
+
+def filter_responsibilities(
+    model: ForwardModel,
+    weights: Sequence[Moment],
+    x_prev: Moment,
+    u: ArrayLike,
+    x_next: Moment,
+    log_prior: ArrayLike,
+    C: ArrayLike,
+) -> Tilted:
+    """Online responsibilities of one step from its two state estimates (Eq. 2.67).
+
+    The tilted mixture of :func:`tilted_components` with the cavities replaced by the
+    current estimates of ``x_{t-1}``, ``x_t`` (e.g. the observed outputs with their noise)
+    and the parameter beliefs: what a controller that cannot wait for the smoother uses.
+    ``responsibilities`` of the result is ``lambda_{t-1}``; the next step's prior is
+    ``lambda A`` for a sticky chain.
+    """
+    return tilted_components(
+        model,
+        np.atleast_1d(np.asarray(u, dtype=float)),
+        x_prev,
+        x_next,
+        list(weights),
+        np.asarray(log_prior, dtype=float),
+        np.asarray(C, dtype=float),
+    )
+
+
+class Command(NamedTuple):
+    """The command of all the models together (Eq. 2.74).
+
+    Attributes
+    ----------
+    u : Moment
+        Moment-matched posterior over the command; ``u.mean`` is what is sent.
+    responsibilities : ndarray, shape (N,)
+        ``lambda_i`` that gated each inverse model's contribution.
+    commands : ndarray, shape (N, m)
+        What each paired inverse model alone would command.
+    """
+
+    u: Moment
+    responsibilities: Array
+    commands: Array
+
+
+def mosaic_command(
+    model: ForwardModel,
+    weights: Sequence[ArrayLike],
+    log_prior: ArrayLike,
+    x: Moment,
+    u_prior: Moment,
+    target: Moment,
+    C: ArrayLike,
+) -> Command:
+    """Control with all the models: the responsibility-weighted command (Eq. 2.71-2.74).
+
+    For each model ``i`` the next state, linearised in ``u`` about the prior mean
+    ``ubar`` (Eq. 2.72), is ``xbar_{i,t} = f(x^, ubar, w_i) + J_{i,u} (u - ubar)`` with
+    covariance ``Lambda^i = C + J_x Lambda_x J_x^T + J_u Lambda_u J_u^T + Lambda_{x_t}``
+    (Eq. 2.73), ``Lambda_{x_t}`` the covariance of the desired state. Conditioning
+    ``u ~ N(ubar, Lambda_u)`` on the desired state gives each inverse model's command
+    ``u_i = ubar + Lambda_u J_u^T (Lambda^i)^-1 (x*_t - xbar_{i,t})`` (one
+    :func:`condition_linear` call); the responsibilities
+    ``lambda_i ∝ pbar_i N(x*_t | xbar_{i,t}, Lambda^i)`` weight them, and the moment-matched
+    mixture has mean ``ubar + sum_i lambda_i (u_i - ubar)``: Eq. 2.74 with its sign
+    corrected (see the module notes).
+
+    Parameters
+    ----------
+    model : ForwardModel
+    weights : sequence of N arrays, shape (p,)
+        Parameter means of the models.
+    log_prior : array_like, shape (N,)
+        ``log pbar_i``: the current context belief (e.g. the filtered responsibilities
+        pushed through the sticky chain).
+    x : Moment, dimension d
+        Belief over the current state ``x_{t-1}``.
+    u_prior : Moment, dimension m
+        Control prior ``N(ubar, Lambda_u)`` (Eq. 2.71), e.g. ``ubar = u_{t-2}`` (Eq. 2.15).
+    target : Moment, dimension d
+        Desired next state ``x*_t`` with its tolerance ``Lambda_{x_t}``.
+    C : array_like, shape (d, d)
+
+    Returns
+    -------
+    Command
+    """
+    C = np.asarray(C, dtype=float)
+    log_prior = np.asarray(log_prior, dtype=float)
+    n = len(weights)
+    m = u_prior.dim
+    log_w = np.full(n, -np.inf)
+    posts = []
+    cmds = np.zeros((n, m))
+    for i, w in enumerate(weights):
+        w = np.asarray(w, dtype=float)
+        f0 = np.asarray(model.step(x.mean, u_prior.mean, w), dtype=float)
+        Jx = np.asarray(model.jac_x(x.mean, u_prior.mean, w), dtype=float)
+        Ju = np.asarray(model.jac_u(x.mean, u_prior.mean, w), dtype=float)
+        R = C + Jx @ x.cov @ Jx.T + target.cov
+        cond = condition_linear(u_prior, Ju, f0 - Ju @ u_prior.mean, R, target.mean)
+        posts.append(cond.posterior)
+        cmds[i] = cond.posterior.mean
+        log_w[i] = log_prior[i] + cond.log_likelihood
+    lam = np.exp(log_w - _logsumexp(log_w))
+    return Command(moment_match(lam, posts), lam, cmds)
