@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -193,3 +194,30 @@ def test_cli_perceive_prints_objects_and_exits_2_on_bad_input(corpus_dir):
     bad = subprocess.run([*exe, "ground", "perceive", str(corpus_dir / "img" / "text.png")], capture_output=True,
                          text=True)  # fmt: skip
     assert bad.returncode == 2 and "readable PNG" in " ".join(bad.stderr.split())
+
+
+def test_perception_cache_is_written_reused_and_invalidated(corpus_dir, monkeypatch):
+    from mirrorsim.language import corpus as corpus_mod
+
+    path = corpus_dir / "corpus.jsonl"
+    first = read_corpus(path, cache=True)
+    cfile = corpus_mod.cache_path(path)
+    assert cfile.is_file()
+    calls = []
+    real = corpus_mod._perceive_file
+    monkeypatch.setattr(corpus_mod, "_perceive_file", lambda a: calls.append(a) or real(a))
+    again = read_corpus(path)  # default: use the valid cache, perceive nothing found there
+    assert [s.line for s in again] == [s.line for s in first]
+    assert all(
+        x.same_as(y, atol=1e-12)
+        for x, y in zip(first.samples[0].objects, again.samples[0].objects, strict=True)
+    )
+    # only the missing and undecodable images are tried again
+    assert sorted(Path(a[0]).name for a in calls) == ["missing.png", "text.png"]
+    calls.clear()
+    _scene_image(corpus_dir / "img" / "a.png", np.random.default_rng(99))  # the image changes
+    read_corpus(path)
+    assert "a.png" in [Path(a[0]).name for a in calls]
+    calls.clear()
+    read_corpus(path, cache=False)
+    assert len(calls) == 4  # a, missing, text, blank

@@ -6,7 +6,9 @@ One sample per line, a JSON object::
      "pointing": {"origin": [x, y], "direction": [dx, dy]}}
 
 - ``image``: a PNG/JPEG path relative to the corpus file; the objects are perceived from it
-  (:func:`mirrorsim.language.perception.perceive`), once per distinct image.
+  (:func:`mirrorsim.language.perception.perceive`), once per distinct image, optionally in
+  several processes, and remembered in ``<corpus>.perceived.json`` (valid while the image's
+  size and modification time and the perception settings are unchanged).
 - ``objects`` (instead of ``image``, or beside it, then it wins): already measured objects,
   each ``{"centroid": [x, y], "bbox": [x0, y0, x1, y1], "colour": [r, g, b],
   "shape": [aspect, squareness, taper, bend], "size": [area fraction]}`` (``bbox`` optional);
@@ -38,11 +40,19 @@ from typing import Any
 
 import numpy as np
 
-from mirrorsim.io import InputError, atomic_write_text, read_json, to_jsonable
+from mirrorsim.io import InputError, atomic_write_json, atomic_write_text, read_json, to_jsonable
 from mirrorsim.language.attention import AttentionParams, attend
 from mirrorsim.language.features import Corpus, ObjectFeatures, Pointing, Sample, tokenize
 
-__all__ = ["read_corpus", "write_corpus", "sample_record", "require_samples", "nearest_object"]
+__all__ = [
+    "read_corpus",
+    "write_corpus",
+    "sample_record",
+    "require_samples",
+    "nearest_object",
+    "perceive_images",
+    "cache_path",
+]
 
 
 class _Skip(Exception):
@@ -100,6 +110,135 @@ def _index(rec: Mapping[str, Any], key: str, n: int) -> int | None:
     return v
 
 
+CACHE_VERSION = 1
+
+
+def cache_path(corpus: str | Path) -> Path:
+    """Where the perception cache of a corpus lives: ``<corpus>.perceived.json`` beside it."""
+    corpus = Path(corpus)
+    return corpus.with_name(corpus.name + ".perceived.json")
+
+
+def _perceive_file(
+    args: tuple[str, Any],
+) -> tuple[str, list[dict[str, Any]] | None, tuple[int, int] | None]:
+    """Worker: perceive one image file (None, None if missing; [], None if undecodable)."""
+    from mirrorsim.language.perception import perceive
+    from mirrorsim.sim.shapes_render import read_png
+
+    path, params = args
+    if not Path(path).is_file():
+        return path, None, None
+    img = read_png(path)
+    if img is None:
+        return path, [], None
+    return (
+        path,
+        [o.to_json() for o in perceive(img, params)],
+        (int(img.shape[1]), int(img.shape[0])),
+    )
+
+
+def _stamp(p: Path) -> list[int]:
+    st = p.stat()
+    return [int(st.st_size), int(st.st_mtime_ns)]
+
+
+def perceive_images(
+    corpus: Path,
+    images: list[str],
+    perception=None,
+    *,
+    cache: bool | None = None,
+    jobs: int = 1,
+    progress: bool = False,
+) -> dict[Path, tuple[tuple[ObjectFeatures, ...] | None, tuple[int, int] | None]]:
+    """Perceive the distinct images of a corpus once each.
+
+    Parameters
+    ----------
+    corpus : the corpus file (image paths are relative to its folder)
+    images : relative image paths (duplicates allowed)
+    perception : PerceptionParams, optional
+    cache : bool or None
+        None: use ``cache_path(corpus)`` where it is valid, never write it; True: use it and
+        write it back with what was perceived; False: ignore it. An entry is valid if the
+        image's size and modification time and the perception settings are unchanged.
+    jobs : int
+        Worker processes for the images not in the cache (1: in this process).
+    progress : bool
+
+    Returns
+    -------
+    dict resolved image path -> (objects or None if missing, (width, height) or None if
+    undecodable)
+    """
+    from mirrorsim.language.perception import PerceptionParams
+
+    params = PerceptionParams() if perception is None else perception
+    folder = corpus.parent
+    wanted = {}
+    for rel in images:
+        wanted.setdefault((folder / rel).resolve(), rel)
+    cfile = cache_path(corpus)
+    stored: dict[str, Any] = {}
+    if cache is not False and cfile.is_file():
+        try:
+            doc = read_json(cfile)
+            if doc.get("version") == CACHE_VERSION and doc.get("params") == list(params):
+                stored = doc.get("images", {})
+        except (InputError, AttributeError):
+            stored = {}
+    out: dict[Path, tuple[tuple[ObjectFeatures, ...] | None, tuple[int, int] | None]] = {}
+    todo = []
+    for full, rel in wanted.items():
+        entry = stored.get(rel)
+        if entry is not None and full.is_file() and entry.get("stamp") == _stamp(full):
+            out[full] = (
+                tuple(ObjectFeatures.from_json(o) for o in entry["objects"]),
+                tuple(entry["image_size"]),
+            )
+        else:
+            todo.append(full)
+    results = []
+    if todo:
+        args = [(str(f), params) for f in todo]
+        if jobs > 1 and len(todo) > 8:
+            from concurrent.futures import ProcessPoolExecutor
+
+            with ProcessPoolExecutor(max_workers=jobs) as pool:
+                it = pool.map(_perceive_file, args, chunksize=8)
+                if progress:
+                    from mirrorsim.progress import track
+
+                    it = track(it, description=f"perceiving {len(todo)} images")
+                results = list(it)
+        else:
+            it = args
+            if progress:
+                from mirrorsim.progress import track
+
+                it = track(args, description=f"perceiving {len(todo)} images")
+            results = [_perceive_file(a) for a in it]
+    for fpath, objs, size in results:
+        full = Path(fpath)
+        out[full] = (
+            None if objs is None else tuple(ObjectFeatures.from_json(o) for o in objs),
+            size,
+        )
+        if objs is not None and size is not None:
+            stored[wanted[full]] = {
+                "stamp": _stamp(full),
+                "image_size": list(size),
+                "objects": objs,
+            }
+    if cache is True and results:
+        atomic_write_json(
+            cfile, {"version": CACHE_VERSION, "params": list(params), "images": stored}, indent=None
+        )
+    return out
+
+
 def read_corpus(
     path: str | Path,
     *,
@@ -108,6 +247,8 @@ def read_corpus(
     perception=None,
     truth: str | Path | Mapping[str, Any] | None = None,
     progress: bool = False,
+    cache: bool | None = None,
+    jobs: int = 1,
 ) -> Corpus:
     """Read a JSON Lines corpus, skipping (and recording) the lines that cannot be used.
 
@@ -124,6 +265,12 @@ def read_corpus(
         A teacher's sidecar whose ``lines`` give ``target_xy`` / ``landmark_xy`` per line.
     progress : bool
         Show a progress bar.
+    cache : bool or None
+        The perception cache ``<corpus>.perceived.json``: None (default) uses it where
+        valid without writing it, True also writes it, False ignores it
+        (see :func:`perceive_images`).
+    jobs : int
+        Worker processes for perceiving images that are not cached.
 
     Returns
     -------
@@ -134,9 +281,6 @@ def read_corpus(
     InputError
         Only if the corpus file itself cannot be read (the per-line problems are skipped).
     """
-    from mirrorsim.language.perception import perceive
-    from mirrorsim.sim.shapes_render import read_png
-
     path = Path(path)
     try:
         text = path.read_text(encoding="utf-8")
@@ -149,41 +293,35 @@ def read_corpus(
         t = read_json(truth) if not isinstance(truth, Mapping) else truth
         truth_lines = t.get("lines", {}) if isinstance(t, Mapping) else {}
     att = AttentionParams() if attention is None else attention
-    cache: dict[Path, tuple[tuple[ObjectFeatures, ...] | None, tuple[int, int] | None]] = {}
+    lines = text.splitlines()
+    images = []
+    for raw in lines:
+        if '"image"' in raw:
+            try:
+                rec = json.loads(raw)
+            except json.JSONDecodeError:
+                continue
+            if (
+                isinstance(rec, dict)
+                and isinstance(rec.get("image"), str)
+                and rec["image"]
+                and "objects" not in rec
+            ):
+                images.append(rec["image"])
+    seen = perceive_images(path, images, perception, cache=cache, jobs=jobs, progress=progress)
     samples: list[Sample] = []
     skipped: list[tuple[int, str]] = []
-    lines = text.splitlines()
-    it: Iterable[tuple[int, str]] = enumerate(lines, start=1)
-    if progress:
-        from mirrorsim.progress import track
-
-        it = track(list(it), description=f"reading {path.name}")
-    for lineno, raw in it:
+    for lineno, raw in enumerate(lines, start=1):
         if not raw.strip():
             continue
         try:
-            samples.append(
-                _read_line(
-                    raw,
-                    lineno,
-                    path,
-                    att,
-                    discard_spread,
-                    perception,
-                    truth_lines,
-                    cache,
-                    perceive,
-                    read_png,
-                )
-            )
+            samples.append(_read_line(raw, lineno, path, att, discard_spread, truth_lines, seen))
         except _Skip as exc:
             skipped.append((lineno, str(exc)))
     return Corpus(tuple(samples), tuple(skipped), str(path))
 
 
-def _read_line(
-    raw, lineno, path, att, discard_spread, perception, truth_lines, cache, perceive, read_png
-) -> Sample:
+def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> Sample:
     try:
         rec = json.loads(raw)
     except json.JSONDecodeError as exc:
@@ -207,16 +345,7 @@ def _read_line(
             size = (float(s[0]), float(s[1]))
     elif isinstance(image_rel, str) and image_rel:
         img_path = (path.parent / image_rel).resolve()
-        if img_path not in cache:
-            if not img_path.is_file():
-                cache[img_path] = (None, None)
-            else:
-                img = read_png(img_path)
-                if img is None:
-                    cache[img_path] = ((), None)
-                else:
-                    cache[img_path] = (perceive(img, perception), (img.shape[1], img.shape[0]))
-        found, size = cache[img_path]
+        found, size = seen.get(img_path, (None, None))
         if found is None:
             raise _Skip(f"missing image: {image_rel}")
         if size is None:

@@ -127,7 +127,7 @@ def estimate_table(image: np.ndarray, params: PerceptionParams | None = None) ->
     full = cv2.resize(low, (w, h), interpolation=cv2.INTER_LINEAR)
     # the camera saturates at 1: so must the model of the table, or clipped highlights
     # would look like dark objects
-    return np.clip(full, 1e-3, 1.0).astype(np.float32)
+    return np.clip(full, 1e-3, 1.0, out=full)
 
 
 def _as_float(image: np.ndarray) -> np.ndarray:
@@ -135,8 +135,8 @@ def _as_float(image: np.ndarray) -> np.ndarray:
     if img.ndim != 3 or img.shape[2] != 3:
         raise ValueError(f"expected an RGB image of shape (H, W, 3), found {img.shape}")
     if img.dtype == np.uint8:
-        return img.astype(np.float32) / 255.0
-    return img.astype(np.float32)
+        return img.astype(np.float32) * np.float32(1.0 / 255.0)
+    return img if img.dtype == np.float32 else img.astype(np.float32)
 
 
 def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmentation:

@@ -341,6 +341,8 @@ def write_lesson(
     *,
     images: bool = True,
     progress: bool = False,
+    perceive: bool = True,
+    jobs: int = 1,
 ) -> dict[str, Path]:
     """Write a teacher's corpus: ``corpus.jsonl``, ``truth.json`` and ``img/NNNN.png``.
 
@@ -354,10 +356,16 @@ def write_lesson(
         True: render each scene and write image lines. False: write ``objects`` lines with
         the scenes' exact features (no rendering, no perception noise).
     progress : bool
+    perceive : bool
+        With images: perceive them once now and store the perception cache
+        (``corpus.jsonl.perceived.json``), so that reading the corpus later is fast.
+    jobs : int
+        Worker processes for that perception.
 
     Returns
     -------
-    dict with the paths ``corpus``, ``truth`` and ``images`` (folder).
+    dict with the paths ``corpus``, ``truth``, ``images`` (folder) and ``cache`` (None if
+    not written).
     """
     from mirrorsim.io import atomic_write_json
     from mirrorsim.language.corpus import write_corpus
@@ -392,4 +400,21 @@ def write_lesson(
             )
     write_corpus(out / "corpus.jsonl", recs)
     atomic_write_json(out / "truth.json", lesson.truth)
-    return {"corpus": out / "corpus.jsonl", "truth": out / "truth.json", "images": img_dir}
+    cache = None
+    if images and perceive:
+        from mirrorsim.language.corpus import cache_path, perceive_images
+
+        perceive_images(
+            out / "corpus.jsonl",
+            [r["image"] for r in recs],
+            cache=True,
+            jobs=jobs,
+            progress=progress,
+        )
+        cache = cache_path(out / "corpus.jsonl")
+    return {
+        "corpus": out / "corpus.jsonl",
+        "truth": out / "truth.json",
+        "images": img_dir,
+        "cache": cache,
+    }
