@@ -43,6 +43,7 @@ from mirrorsim.understand.repertoire import (
     field_velocity,
     goal_directed_repertoire,
     simulate,
+    target_marginal,
 )
 
 #: Monte Carlo tolerance of a 20,000-particle posterior against the exact one.
@@ -342,7 +343,8 @@ def test_switching_goal_is_followed_with_kl_injection():
     for seed in range(4):
         t, _, z = simulate(rep, models, T, rng=np.random.default_rng(seed))
         r = recognize(rep, z, t, FilterConfig(switching="kl"), rng=np.random.default_rng(seed))
-        ok += r.posterior[-1, b] > 0.7
+        ids, goal = target_marginal(r.posterior, rep)
+        ok += goal[-1, ids.index("B")] > 0.7  # the new goal (the side is ambiguous at rest)
     assert ok >= 3
 
 
