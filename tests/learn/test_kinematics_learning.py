@@ -287,3 +287,29 @@ def test_errata_2_20_one_step_control_uses_the_inverse(rng):
     assert_allclose(res.q[0], q0 + J_sharp @ (target[0] - y_hat), rtol=1e-9, atol=1e-10)
     printed = Kinv @ M.T @ (M @ Kinv @ M.T + A)
     assert not np.allclose(res.q[0], q0 + printed @ (target[0] - y_hat), rtol=1e-3)
+
+
+def test_linear_sweep_equals_engineer_b1s_lq_planner(rng):
+    """An independent implementation: control by inference over a horizon (learn.control)
+    with x_t = q_t, x_t = x_{t-1} + u_{t-1}, u ~ N(0, K^-1) is the same chain."""
+    control = pytest.importorskip("mirrorsim.learn.control")
+    chain = PlanarChain((1.0, 1.0, 1.0), (-10.0,) * 3, (10.0,) * 3)
+    M = rng.normal(size=(2, 3))
+    c = rng.normal(size=2)
+    T = 10
+    targets = rng.normal(size=(T, 2))
+    q0 = rng.normal(size=3)
+    cfg = InverseConfig(joint_var=0.2, task_var=0.05, start_var=1e-12, damping=0.0, iterations=1)
+    ours = infer_joint_trajectory(
+        lambda q: q @ M.T + c,
+        lambda q: np.broadcast_to(M, (q.shape[0], 2, 3)),
+        targets,
+        q0,
+        chain,
+        cfg,
+    )
+    theirs = control.plan_lq(
+        np.eye(3), np.eye(3), q0, targets, cfg.task_var, 1.0 / cfg.joint_var, Cout=M, c=c
+    )
+    assert_allclose(ours.q, theirs.state_means[1:], rtol=1e-7, atol=1e-8)
+    assert_allclose(ours.cov, theirs.state_covs[1:], rtol=1e-6, atol=1e-9)
