@@ -39,12 +39,16 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     from mirrorsim.learn.kinematics import InverseConfig, infer_joint_trajectory
     from mirrorsim.models.kinematics import THESIS_ARM, joint_positions, within_limits
     from mirrorsim.models.network import NetworkOutput
+    from mirrorsim.progress import track
     from mirrorsim.sim.arm import ArmSim, ArmSpec, RenderUnavailable, write_png
 
     out = Path(out)
     n_train = 300 if quick else 2000
     T = 50 if quick else 100
+    stages = track(["learn the network", "infer the joint path"], "arm-inverse")
+    next(stages)
     spec, fit, _, _, _, _ = learn_arm(seed, n_train, 15 if quick else 40, target_rms=TARGET_RMS / 3)
+    next(stages)
     g = NetworkOutput(spec, fit.belief.mean)
     sim = ArmSim()
     q0 = np.array(Q0)
@@ -53,6 +57,8 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     res = infer_joint_trajectory(
         g.output, g.jac_g, targets, q0, THESIS_ARM, cfg, true_kinematics=sim.forward_kinematics
     )
+    for _ in stages:  # close the bar
+        pass
     true_err = res.true_error
     reach = THESIS_ARM.reach
     final = float(true_err[-1])

@@ -73,6 +73,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     from mirrorsim.learn.kinematics import LearnerConfig, fit_forward_kinematics, rms_error
     from mirrorsim.models.kinematics import THESIS_ARM, forward_kinematics, sample_configurations
     from mirrorsim.models.network import forward
+    from mirrorsim.progress import track
 
     out = Path(out)
     n_train = 300 if quick else 2000
@@ -80,10 +81,15 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     max_iter = 20 if quick else 60
     plain_iter = 10 if quick else 150
 
+    stages = track(["MAP + exact output block", "plain Levenberg"], "arm-kinematics: learning")
+    next(stages)
     spec, fit, q, x, rng, w0 = learn_arm(seed, n_train, max_iter, target_rms=0.0)
+    next(stages)
     plain = fit_forward_kinematics(
         spec, q, x, w0, LearnerConfig(max_iter=plain_iter, separable=False)
     )
+    for _ in stages:  # close the bar
+        pass
     q_test = sample_configurations(THESIS_ARM, n_test, rng)
     x_test = forward_kinematics(THESIS_ARM, q_test)
     test_rms = rms_error(spec, fit.belief.mean, q_test, x_test)
