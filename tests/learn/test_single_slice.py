@@ -314,3 +314,18 @@ def test_slice_inputs_are_checked():
         single_slice_update(model, prior, np.zeros(2), [0.0], np.zeros(3), 0.1, 0.1)
     with pytest.raises(ValueError, match="x_prev must be finite"):
         single_slice_update(model, prior, [np.nan, 0.0], [0.0], np.zeros(2), 0.1, 0.1)
+
+
+def test_direct_state_observation_is_eq_2_23(rng):
+    """J_g = I: w_MAP = w + (J_f^T (C + Q)^-1 J_f + H)^-1 J_f^T (C + Q)^-1 (y - y_hat)."""
+    model = _Bent()
+    x, u, y = rng.normal(size=4), np.array([0.3]), rng.normal(size=4)
+    w = np.array([0.2, 0.4])
+    C, Q, H = _spd(rng, 4, 0.2), _spd(rng, 4, 0.1), _spd(rng, 2, 1.5)
+    Jf = model.jac_w(x, u, w)
+    S = C + Q
+    expected = w + np.linalg.solve(
+        Jf.T @ np.linalg.solve(S, Jf) + H, Jf.T @ np.linalg.solve(S, y - model.step(x, u, w))
+    )
+    upd = single_slice_update(model, prior_from_learning_rate(w, H), x, u, y, C, Q)
+    assert_allclose(upd.belief.mean, expected, rtol=RTOL, atol=ATOL)
