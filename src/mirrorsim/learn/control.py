@@ -388,14 +388,18 @@ def plan_lq(
         VB = Vt @ Bt
         G = Km + Bt.T @ VB
         G = 0.5 * (G + G.T)
-        # One solve with G for the feedback, the offset and G^-1 itself (G is m x m).
-        rhs = np.concatenate(
-            [VB.T @ At, (Km @ ub[t] + Bt.T @ (vt - Vt @ av[t]))[:, None], I_m], axis=1
-        )
-        sol = np.linalg.solve(G, rhs)
-        L[t] = -sol[:, :n]
-        l[t] = sol[:, n]
-        Gi[t] = 0.5 * (sol[:, n + 1 :] + sol[:, n + 1 :].T)
+        rhs_c = Km @ ub[t] + Bt.T @ (vt - Vt @ av[t])
+        if m == 1:  # scalar G: a division (the common single-input case, e.g. the object)
+            g = G[0, 0]
+            L[t] = -(VB.T @ At) / g
+            l[t] = rhs_c / g
+            Gi[t] = 1.0 / g
+        else:
+            # One solve with G for the feedback, the offset and G^-1 itself (G is m x m).
+            sol = np.linalg.solve(G, np.concatenate([VB.T @ At, rhs_c[:, None], I_m], axis=1))
+            L[t] = -sol[:, :n]
+            l[t] = sol[:, n]
+            Gi[t] = 0.5 * (sol[:, n + 1 :] + sol[:, n + 1 :].T)
         # Integrate u_t out (a Schur complement: the Riccati step), then pull back through A_t.
         Vp = Vt - VB @ Gi[t] @ VB.T
         Vp = 0.5 * (Vp + Vp.T)
