@@ -9,6 +9,9 @@ initial weights for every method:
 * mirrorsim: :func:`mirrorsim.learn.kinematics.fit_forward_kinematics` (the iterated
   Bayesian MAP update with the exact output-layer block), and the same update without the
   block (plain Levenberg);
+* the incremental reading of 2.3.3, :func:`mirrorsim.learn.kinematics.fit_sequential`: one
+  single-slice update per sample (an extended Kalman filter on the weights), an iteration
+  being one pass over the data;
 * ``scipy.optimize.least_squares(method="lm")`` (MINPACK Levenberg-Marquardt) with the
   analytic Jacobian; an iteration is one Jacobian evaluation;
 * full-batch Adam (written here in numpy, backpropagation gradient), the best of three
@@ -135,6 +138,16 @@ def ours(spec, w0, Q, X, separable, max_iter):
     return hit, elapsed, float(fit.rms[-1]), fit.n_iter, fit.n_rejected
 
 
+def sequential(spec, w0, Q, X, epochs):
+    from mirrorsim.learn.kinematics import fit_sequential
+
+    fit = fit_sequential(spec, Q, X, w0, epochs=epochs, rng=np.random.default_rng(0))
+    hits = np.flatnonzero(fit.rms <= TARGET)
+    hit = int(hits[0]) if hits.size else None
+    t = float(fit.seconds[hit]) if hit is not None else float(fit.seconds[-1])
+    return hit, t, float(fit.rms.min()), epochs
+
+
 def main(args: argparse.Namespace) -> int:
     from mirrorsim.models.kinematics import THESIS_ARM, forward_kinematics, sample_configurations
     from mirrorsim.models.network import NetworkSpec, init_weights
@@ -162,6 +175,10 @@ def main(args: argparse.Namespace) -> int:
     hit, t, rms, iters, rej = ours(spec, w0, Q, X, False, 60 if args.quick else 400)
     rows.append(
         ("mirrorsim MAP, plain Levenberg", hit, t, rms, f"{iters} it, {rej} rejected trials")
+    )
+    hit, t, rms, epochs = sequential(spec, w0, Q, X, 2 if args.quick else 4)
+    rows.append(
+        ("mirrorsim sequential (Eq. 2.12 per sample)", hit, t, rms, f"{epochs} epochs = iterations")
     )
     hit, t, rms, njev = scipy_lm(spec, w0, Q, X, 300 if args.quick else 2000)
     rows.append(('scipy least_squares(method="lm")', hit, t, rms, f"{njev} Jacobians"))
