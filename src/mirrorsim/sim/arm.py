@@ -121,7 +121,7 @@ def build_mjcf(spec: ArmSpec) -> str:
         f'ctrlrange="{lo:.12g} {hi:.12g}"/>'
         for i, (lo, hi) in enumerate(zip(chain.lower, chain.upper, strict=True))
     )
-    cam_height = 1.25 * reach / np.tan(np.deg2rad(22.5))
+    cam_height = 1.1 * reach / np.tan(np.deg2rad(22.5))
     return f"""<mujoco model="planar_arm">
   <compiler angle="radian"/>
   <option timestep="{spec.timestep:.12g}" gravity="0 0 -9.81" integrator="implicitfast"/>
@@ -146,8 +146,8 @@ class ArmSim:
     """A MuJoCo simulation of the arm.
 
     A simulator is stateful by nature (it holds ``mjData``); every query method returns
-    new arrays and the only methods that change the state say so (``set_configuration``,
-    ``step``, ``track``, ``reset``).
+    new arrays, and the methods that change the state say so (``set_configuration``,
+    ``forward_kinematics``, ``step``, ``track``, ``reset``, and ``render`` when given ``q``).
 
     Parameters
     ----------
@@ -165,7 +165,7 @@ class ArmSim:
 
     # ------------------------------------------------------------------ state
     def reset(self, q: ArrayLike | None = None) -> None:
-        """Zero velocities and set ``qpos`` (default: the lower limits clipped to 0)."""
+        """Zero velocities and set ``qpos`` (default: zero angles, clipped into the limits)."""
         mujoco.mj_resetData(self.model, self.data)
         if q is None:
             q = np.clip(
