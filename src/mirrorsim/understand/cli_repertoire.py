@@ -91,6 +91,39 @@ def demos_command(
     typer.echo(f"wrote {len(recs)} trials ({sum(len(r.t) for r in recs)} frames) to {out}")
 
 
+@repertoire_app.command("simulate")
+def simulate_command(
+    out: Annotated[Path, typer.Option(help="OBS.csv to write (t,x,y).")],
+    scene_out: Annotated[Path, typer.Option(help="SCENE.json of the recording's table top.")],
+    kind: Annotated[
+        str, typer.Option(help="simple, complex, switching, sequence or context.")
+    ] = "simple",
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    labels_out: Annotated[
+        Path | None, typer.Option(help="Also write the true label of each frame (t,label).")
+    ] = None,
+) -> None:
+    """Simulate one recording of the human-like demonstrator, to try `mirrorsim recognize` on."""
+    import numpy as np
+
+    from mirrorsim.io import atomic_write_json, atomic_write_text
+    from mirrorsim.sim.demonstrator import SCENARIOS, make_recording, write_observations
+
+    if kind not in SCENARIOS:
+        raise InputError(f"expected one of {', '.join(SCENARIOS)}, found {kind!r}", field="--kind")
+    rec = make_recording(kind, np.random.default_rng(seed))
+    write_observations(out, rec)
+    atomic_write_json(scene_out, rec.scene.to_dict())
+    if labels_out is not None:
+        atomic_write_text(
+            labels_out,
+            "t,label\n"
+            + "".join(f"{t:.4f},{lab}\n" for t, lab in zip(rec.t, rec.labels, strict=True)),
+        )
+    segs = ", ".join(f"{lab} {t0:.2f}-{t1:.2f} s" for lab, t0, t1 in rec.segments())
+    typer.echo(f"wrote {len(rec.t)} frames to {out} and the scene to {scene_out}; truth: {segs}")
+
+
 def register(app: typer.Typer) -> None:
     """Add the ``repertoire`` group to the main app."""
     app.add_typer(repertoire_app, name="repertoire")
