@@ -206,3 +206,29 @@ def test_recognition_with_a_learned_repertoire_finds_the_target(rng):
         dec = decide(marg, rec.t, ids)
         hits += dec is not None and dec.label == rec.label.split("/")[0]
     assert hits >= 9, f"learned repertoire found the target in {hits}/12 reaches"
+
+
+def test_cli_simulate_writes_a_recording_recognize_can_read(tmp_path):
+    from typer.testing import CliRunner
+
+    from mirrorsim.cli import app
+    from mirrorsim.understand.io import read_observations, read_scene
+
+    obs, scene = tmp_path / "OBS.csv", tmp_path / "SCENE.json"
+    result = CliRunner().invoke(
+        app,
+        [
+            "repertoire",
+            "simulate",
+            "--kind",
+            "sequence",
+            "--out",
+            str(obs),
+            "--scene-out",
+            str(scene),
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    o = read_observations(obs)
+    assert o.z.shape[1] == 2 and len(o.t) > 40
+    assert len(read_scene(scene).targets) == 2
