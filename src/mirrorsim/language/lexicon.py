@@ -575,6 +575,49 @@ def learn_lexicon(
     ------
     ValueError
         With no samples, or no word seen ``min_count`` times.
+
+    Notes
+    -----
+    The matrices are tiny (3 x 3, 4 x 4), so BLAS threads only cost time: on a loaded
+    2-core machine a multi-threaded OpenBLAS made the same run 10 times slower. The work
+    runs with BLAS limited to one thread (threadpoolctl, a scikit-learn dependency).
+    """
+    try:
+        from threadpoolctl import threadpool_limits
+    except ImportError:  # pragma: no cover
+        return _learn_lexicon(corpus, params, progress=progress, return_report=return_report)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _learn_lexicon(corpus, params, progress=progress, return_report=return_report)
+
+
+def _learn_lexicon(
+    corpus: Any,
+    params: LearnParams | None = None,
+    *,
+    progress: bool = False,
+    return_report: bool = False,
+) -> Lexicon | tuple[Lexicon, LearnReport]:
+    """Learn a lexicon from a corpus (thesis 4.3; steps in the module docstring).
+
+    Parameters
+    ----------
+    corpus : Corpus or sequence of Sample
+        Samples with ``words``, ``objects`` (feature mappings with every channel of the
+        first object), ``salience`` (or None) and, for spatial terms, centroids.
+    params : LearnParams, optional
+    progress : bool
+        Show progress bars.
+    return_report : bool
+        Also return the :class:`LearnReport` diagnostics.
+
+    Returns
+    -------
+    Lexicon, or (Lexicon, LearnReport)
+
+    Raises
+    ------
+    ValueError
+        With no samples, or no word seen ``min_count`` times.
     """
     from mirrorsim.language.features import CHANNELS, spatial_features
 

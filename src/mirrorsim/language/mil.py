@@ -627,6 +627,7 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
 
     def predict(self, bags) -> NDArray:  # noqa: ANN001
         """Bag labels, shape (n_bags,)."""
+        check_is_fitted(self, "threshold_")
         return self.classes_[(self.decision_function(bags) > 0).astype(int)]
 
     def predict_instances(self, bags) -> list[Array]:  # noqa: ANN001

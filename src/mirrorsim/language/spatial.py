@@ -157,6 +157,7 @@ def learn_spatial_terms(
     reg_covar: float = 1e-3,
     prior: float = 0.5,
     background_features: np.ndarray | None = None,
+    min_resultant: float = 0.5,
 ) -> tuple[dict[str, SpatialTerm], dict[str, float]]:
     """Learn the spatial words from relation phrases and their pair features (4.3.4).
 
@@ -177,6 +178,11 @@ def learn_spatial_terms(
         objects in the complex scenes (the word-independent distribution of directions),
         because synonyms ("above" / "over") would otherwise put the word's own meaning
         into its background.
+    min_resultant : float
+        Least length of the mean direction vector of a spatial term. The features are unit
+        vectors, so a word used for opposite directions (the "of" of "left of" / "right
+        of") has a mean near 0 and a flat, elongated Gaussian that can still differ from
+        the background; such a word names no direction and stays ungrounded.
 
     Returns
     -------
@@ -205,7 +211,7 @@ def learn_spatial_terms(
         bg = weighted_gaussian(bg_v, reg_covar=reg_covar)
         d = bhattacharyya_distance(pos, bg)
         dists[w] = d
-        if d >= threshold:
+        if d >= threshold and float(np.hypot(*pos.mean)) >= min_resultant:
             terms[w] = SpatialTerm(
                 w,
                 pos.mean,

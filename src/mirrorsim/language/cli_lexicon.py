@@ -1,0 +1,71 @@
+"""``mirrorsim ground learn CORPUS.jsonl --out LEXICON.json`` (thesis 4.3).
+
+Registered into the shared ``ground`` group by :func:`register` (called from
+``mirrorsim.language.cli_learning``). Heavy imports stay inside the command.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from mirrorsim.io import InputError
+from mirrorsim.language.cli_group import ground
+
+__all__ = ["register", "learn_command"]
+
+
+def learn_command(
+    corpus: Annotated[
+        Path, typer.Argument(help="A JSON Lines corpus (mirrorsim ground corpus writes one).")
+    ],
+    out: Annotated[Path, typer.Option("--out", help="Where to write the lexicon (JSON).")],
+    threshold: Annotated[
+        float, typer.Option("--threshold", help="Least Bhattacharyya distance of a grounded word.")
+    ] = 0.3,
+    min_count: Annotated[int, typer.Option("--min-count", help="Least occurrences of a word.")] = 3,
+) -> None:
+    """Learn the grounded lexicon (words, categories, syntax, spatial terms) from CORPUS."""
+    from mirrorsim.language.corpus import read_corpus, require_samples
+    from mirrorsim.language.lexicon import LearnParams, learn_lexicon
+
+    if min_count < 1:
+        raise InputError(
+            f"--min-count: expected a positive integer, found {min_count}", field="--min-count"
+        )
+    if not threshold >= 0:
+        raise InputError(
+            f"--threshold: expected a non-negative number, found {threshold}", field="--threshold"
+        )
+    data = require_samples(read_corpus(corpus, progress=True))
+    for line, reason in data.skipped:
+        typer.echo(f"{corpus}:{line}: skipped: {reason}", err=True)
+    try:
+        lex = learn_lexicon(
+            data, LearnParams(min_count=min_count, threshold=threshold), progress=True
+        )
+    except ValueError as exc:
+        raise InputError(f"nothing could be learned: {exc}", path=corpus) from None
+    if not lex.items and not lex.spatial:
+        raise InputError(
+            "nothing could be learned: no word is grounded in any channel", path=corpus
+        )
+    lex.save(out)
+    reasons = ", ".join(f"{k}: {v}" for k, v in data.skip_reasons().items()) or "none"
+    cats = lex.categories()
+    typer.echo(
+        f"lexicon: {out} from {len(data)} samples ({len(data.skipped)} lines skipped: {reasons}); "
+        f"{lex.meta['n_simple']} simple, {lex.meta['n_complex']} complex; {lex.meta['seconds']:.2f} s"
+    )
+    for channel, words in cats.items():
+        typer.echo(f"  {channel}: {' '.join(words) if words else '-'}")
+    typer.echo(f"  ungrounded: {' '.join(lex.ungrounded) if lex.ungrounded else '-'}")
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``learn`` to the ``ground`` group (idempotent)."""
+    del app
+    if not any(getattr(c, "name", None) == "learn" for c in ground.registered_commands):
+        ground.command("learn")(learn_command)
