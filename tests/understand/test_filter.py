@@ -25,9 +25,12 @@ from mirrorsim.understand.filter import (
     RESAMPLING,
     ActionFilter,
     FilterConfig,
+    _gather_parallel,
     _predict_parallel,
     _predict_serial,
     _weigh,
+    _weigh_chunks,
+    _weigh_serial,
     filter_step,
     gaussian_kl,
     init_state,
@@ -46,7 +49,7 @@ from mirrorsim.understand.repertoire import (
     target_marginal,
 )
 
-#: Monte Carlo tolerance of a 20,000-particle posterior against the exact one.
+#: Monte Carlo tolerance of a 10,000-particle posterior (mean of 4 runs) against the exact one.
 POSTERIOR_ATOL = 0.06
 #: Exact identities.
 EXACT_RTOL = 1e-10
@@ -102,9 +105,9 @@ def test_many_particles_approach_the_exact_posterior():
     exact = kalman_bank(rep, z, DT)
     # the test is only meaningful if the exact posterior is uncertain for a while
     assert exact[:, 2].min() < 0.6 and exact[-1, 2] > 0.9
-    cfg = FilterConfig(n_particles=20_000, switching="none")
+    cfg = FilterConfig(n_particles=10_000, switching="none")
     est = np.mean(
-        [recognize(rep, z, t, cfg, rng=np.random.default_rng(s)).posterior for s in range(3)],
+        [recognize(rep, z, t, cfg, rng=np.random.default_rng(s)).posterior for s in range(4)],
         axis=0,
     )
     assert_allclose(est, exact, atol=POSTERIOR_ATOL)
@@ -428,3 +431,22 @@ def test_fused_weighting_equals_the_reference_summaries():
         kl_impoverishment(x, ref_w, z),
         rtol=1e-8,
     )
+
+
+@pytest.mark.parametrize("n_chunks", [1, 3, 8])
+def test_chunked_weighting_equals_serial(n_chunks):
+    rng = np.random.default_rng(12)
+    N, M = 2001, 5
+    x = rng.normal(0.2, 0.05, (N, 2))
+    model = rng.integers(0, M, N)
+    logw = np.log(rng.dirichlet(np.ones(N)))
+    z = np.array([0.22, 0.18])
+    ll = -0.5 * np.sum((x - z) ** 2, axis=1) / 0.01**2
+    ser = _weigh_serial(logw, ll, x, model, z, M)
+    par = _weigh_chunks(logw, ll, x, model, z, M, n_chunks)
+    for a, b in zip(ser, par, strict=True):
+        assert_allclose(a, b, rtol=1e-10, atol=1e-15)
+    idx = np.sort(rng.integers(0, N, N))
+    xg, mg = _gather_parallel(x, model, idx)
+    assert_allclose(xg, x[idx], rtol=0, atol=0)
+    assert np.array_equal(mg, model[idx])

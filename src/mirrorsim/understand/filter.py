@@ -302,33 +302,32 @@ def _sorted_inverse_cdf(weights, u):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _weigh(logw_prev, ll, x, model, z, n_models):  # pragma: no cover - compiled
-    """Eq. 3.10 and the summaries of the weighted set, fused into three passes.
-
-    Returns the normalised log weights and weights, the posterior over models, the belief
-    moments of Eq. 3.11, the observation spread of Eq. 3.12 (normalised), the ESS and the
-    largest log-likelihood. Same results as :func:`model_posterior`,
-    :func:`weighted_moments` and the ``Sigma_z`` of :func:`kl_impoverishment` (tested).
-    """
-    N, d = x.shape
-    lw = np.empty(N)
+def _chunk_max(logw_prev, ll, lw, lo, hi):  # pragma: no cover - compiled
     mx = -np.inf
     mll = -np.inf
-    for k in range(N):
-        lw[k] = logw_prev[k] + ll[k]
-        if lw[k] > mx:
-            mx = lw[k]
+    for k in range(lo, hi):
+        v = logw_prev[k] + ll[k]
+        lw[k] = v
+        if v > mx:
+            mx = v
         if ll[k] > mll:
             mll = ll[k]
+    return mx, mll
+
+
+@njit(cache=True)
+def _chunk_sumexp(lw, mx, lo, hi):  # pragma: no cover - compiled
     tot = 0.0
-    for k in range(N):
+    for k in range(lo, hi):
         tot += np.exp(lw[k] - mx)
-    lse = mx + np.log(tot)
-    w = np.empty(N)
-    post = np.zeros(n_models)
-    mu = np.zeros(d)
+    return tot
+
+
+@njit(cache=True)
+def _chunk_normalise(lw, w, x, model, lse, lo, hi, post, mu):  # pragma: no cover - compiled
+    d = x.shape[1]
     sw2 = 0.0
-    for k in range(N):
+    for k in range(lo, hi):
         lw[k] -= lse
         wk = np.exp(lw[k])
         w[k] = wk
@@ -336,14 +335,13 @@ def _weigh(logw_prev, ll, x, model, z, n_models):  # pragma: no cover - compiled
         post[model[k]] += wk
         for i in range(d):
             mu[i] += wk * x[k, i]
-    ptot = 0.0
-    for m in range(n_models):
-        ptot += post[m]
-    for m in range(n_models):
-        post[m] /= ptot
-    cov = np.zeros((d, d))
-    sz = np.zeros((d, d))
-    for k in range(N):
+    return sw2
+
+
+@njit(cache=True)
+def _chunk_scatter(w, x, mu, z, lo, hi, cov, sz):  # pragma: no cover - compiled
+    d = x.shape[1]
+    for k in range(lo, hi):
         wk = w[k]
         for i in range(d):
             ei = x[k, i] - mu[i]
@@ -351,16 +349,106 @@ def _weigh(logw_prev, ll, x, model, z, n_models):  # pragma: no cover - compiled
             for j in range(i + 1):
                 cov[i, j] += wk * ei * (x[k, j] - mu[j])
                 sz[i, j] += fi * (x[k, j] - z[j])
+
+
+@njit(parallel=True, cache=True)
+def _weigh_chunks(logw_prev, ll, x, model, z, n_models, n_chunks):  # pragma: no cover
+    """Eq. 3.10 and the summaries of the weighted set, in ``n_chunks`` parallel chunks.
+
+    Returns the normalised log weights and weights, the posterior over models, the belief
+    moments of Eq. 3.11, the observation spread of Eq. 3.12 (normalised), the ESS and the
+    largest log-likelihood: the same as :func:`model_posterior`, :func:`weighted_moments`
+    and the ``Sigma_z`` of :func:`kl_impoverishment` (tested). Each chunk writes its own
+    partial sums, which are then added, so the result does not depend on the threads.
+    """
+    N, d = x.shape
+    bounds = np.linspace(0, N, n_chunks + 1).astype(np.int64)
+    lw = np.empty(N)
+    w = np.empty(N)
+    cmx = np.empty(n_chunks)
+    cmll = np.empty(n_chunks)
+    for c in prange(n_chunks):
+        cmx[c], cmll[c] = _chunk_max(logw_prev, ll, lw, bounds[c], bounds[c + 1])
+    mx = cmx.max()
+    csum = np.empty(n_chunks)
+    for c in prange(n_chunks):
+        csum[c] = _chunk_sumexp(lw, mx, bounds[c], bounds[c + 1])
+    lse = mx + np.log(csum.sum())
+    cpost = np.zeros((n_chunks, n_models))
+    cmu = np.zeros((n_chunks, d))
+    csw2 = np.empty(n_chunks)
+    for c in prange(n_chunks):
+        csw2[c] = _chunk_normalise(lw, w, x, model, lse, bounds[c], bounds[c + 1], cpost[c], cmu[c])
+    post = cpost.sum(axis=0)
+    post /= post.sum()
+    mu = cmu.sum(axis=0)
+    sw2 = csw2.sum()
+    ccov = np.zeros((n_chunks, d, d))
+    csz = np.zeros((n_chunks, d, d))
+    for c in prange(n_chunks):
+        _chunk_scatter(w, x, mu, z, bounds[c], bounds[c + 1], ccov[c], csz[c])
+    cov = ccov.sum(axis=0)
+    sz = csz.sum(axis=0)
     norm = 1.0 - sw2
     for i in range(d):
         for j in range(i + 1):
-            c = cov[i, j] / norm if norm > 1e-12 else 0.0
-            cov[i, j] = c
-            cov[j, i] = c
+            cv = cov[i, j] / norm if norm > 1e-12 else 0.0
+            cov[i, j] = cv
+            cov[j, i] = cv
+            q = sz[i, j] / N
+            sz[i, j] = q
+            sz[j, i] = q
+    return lw, w, post, mu, cov, sz, 1.0 / sw2, cmll.max()
+
+
+@njit(cache=True)
+def _weigh_serial(logw_prev, ll, x, model, z, n_models):  # pragma: no cover - compiled
+    """:func:`_weigh_chunks` in one chunk, without waking the thread pool."""
+    N, d = x.shape
+    lw = np.empty(N)
+    w = np.empty(N)
+    mx, mll = _chunk_max(logw_prev, ll, lw, 0, N)
+    lse = mx + np.log(_chunk_sumexp(lw, mx, 0, N))
+    post = np.zeros(n_models)
+    mu = np.zeros(d)
+    sw2 = _chunk_normalise(lw, w, x, model, lse, 0, N, post, mu)
+    post /= post.sum()
+    cov = np.zeros((d, d))
+    sz = np.zeros((d, d))
+    _chunk_scatter(w, x, mu, z, 0, N, cov, sz)
+    norm = 1.0 - sw2
+    for i in range(d):
+        for j in range(i + 1):
+            cv = cov[i, j] / norm if norm > 1e-12 else 0.0
+            cov[i, j] = cv
+            cov[j, i] = cv
             q = sz[i, j] / N
             sz[i, j] = q
             sz[j, i] = q
     return lw, w, post, mu, cov, sz, 1.0 / sw2, mll
+
+
+def _weigh(logw_prev, ll, x, model, z, n_models):
+    """Serial below :data:`PARALLEL_MIN_PARTICLES` or on one thread, chunked above."""
+    threads = numba.get_num_threads()
+    if x.shape[0] >= PARALLEL_MIN_PARTICLES and threads > 1:
+        return _weigh_chunks(logw_prev, ll, x, model, z, n_models, 4 * threads)
+    return _weigh_serial(logw_prev, ll, x, model, z, n_models)
+
+
+@njit(parallel=True, cache=True)
+def _gather_parallel(x, model, idx):  # pragma: no cover - compiled
+    """``x[idx], model[idx]`` on all threads (the resampling copy)."""
+    n = idx.shape[0]
+    d = x.shape[1]
+    xo = np.empty((n, d))
+    mo = np.empty(n, dtype=np.int64)
+    for k in prange(n):
+        a = idx[k]
+        mo[k] = model[a]
+        for j in range(d):
+            xo[k, j] = x[a, j]
+    return xo, mo
 
 
 # --------------------------------------------------------------------------- pieces
@@ -625,7 +713,10 @@ def filter_step(
     resampled = ess < config.ess_fraction * N or n_inject > 0
     if resampled:
         idx = resample_indices(w, N, config.resampling, rng)
-        x, model = x[idx], model[idx]
+        if N >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1:
+            x, model = _gather_parallel(x, model, idx)
+        else:
+            x, model = x[idx], model[idx]
         logw = np.full(N, -math.log(N))
     if n_inject > 0:
         slots = rng.choice(N, size=n_inject, replace=False)
