@@ -697,6 +697,37 @@ def _one_pass(
     )
 
 
+def _observed_information(
+    model: ForwardModel,
+    prior: Moment,
+    prior_c: Canonical,
+    trials: Sequence[Trial],
+    noise: Noise,
+    at: Moment,
+    x_lins: Sequence[Array | None],
+    scale: Array,
+) -> Array:
+    """``-d^2/dw^2 [log p(y | w) + log P(w)]``: central differences of the exact score.
+
+    Costs ``2 param_dim`` passes; steps of ``1e-3 scale``. Shape (s, s).
+    """
+    s = model.param_dim
+    hess = np.empty((s, s))
+    for i in range(s):
+        h = 1e-3 * scale[i]
+        sc = []
+        for sign in (1.0, -1.0):
+            w = at.mean.copy()
+            w[i] += sign * h
+            sc.append(
+                _one_pass(
+                    model, prior, prior_c, trials, noise, Moment(w, at.cov), x_lins, "em"
+                ).score
+            )
+        hess[:, i] = (sc[0] - sc[1]) / (2.0 * h)
+    return -_sym(hess)
+
+
 def _std(cov: Array) -> Array:
     return np.sqrt(np.clip(np.diag(cov), 1e-300, None))
 
@@ -710,6 +741,7 @@ def learn_trajectory(
     tol: float = 1e-3,
     max_iter: int = 50,
     update: Update = "scoring",
+    covariance: Literal["auto", "observed", "fisher"] = "auto",
     propagate_param_cov: bool = False,
     init: Moment | None = None,
     warn: bool = True,
@@ -748,6 +780,13 @@ def learn_trajectory(
         ``"bp"``: the thesis's messages of Eq. 2.37-2.45, with ``J_w`` at the state means:
         this drops the state covariance from the parameter update and is biased where the
         states are uncertain (docs/trajectory.md gives the measurement).
+    covariance : {"auto", "observed", "fisher"}
+        Covariance of the returned ``b(w)`` for ``update="scoring"``: ``"fisher"`` inverts
+        the information of the forward-message derivatives; ``"observed"`` the observed
+        information (the Hessian of the log posterior at the mode, by central differences
+        of the exact score: ``2 param_dim`` extra passes), the Laplace approximation, which
+        the tests compare with a numerical Hessian. ``"auto"``: observed when
+        ``param_dim <= 30``.
     propagate_param_cov : bool
         Let the state sweep carry the parameter uncertainty (``C + J_w W J_w^T``), for
         ``"em"`` and ``"bp"``.
@@ -770,6 +809,8 @@ def learn_trajectory(
         raise ValueError(f"update must be 'scoring', 'em' or 'bp', found {update!r}")
     if not (tol > 0 and max_iter >= 1):
         raise ValueError(f"need tol > 0 and max_iter >= 1, found tol={tol}, max_iter={max_iter}")
+    if covariance not in ("auto", "observed", "fisher"):
+        raise ValueError(f"covariance must be 'auto', 'observed' or 'fisher', found {covariance!r}")
     prior_c = to_canonical(prior)
     belief = (
         prior if init is None else Moment(np.asarray(init.mean, float), np.asarray(init.cov, float))
@@ -791,28 +832,51 @@ def learn_trajectory(
     last = run(belief)
     x_lins = last.x_lins
     if update == "scoring":
+        # Fisher scoring, refined by BFGS: the curvature starts at the information of the
+        # forward-message derivatives and learns from the exact scores of successive passes
+        # (the Gauss-Newton information alone omits how the state covariances depend on w,
+        # and steps then overshoot by up to ~2x where the states are uncertain).
+        curv = last.information
         while n_iter < max_iter:
-            cov = to_moment(Canonical(last.information @ belief.mean, last.information)).cov
-            step = cov @ last.score
-            trial_pass = None
+            step = np.linalg.solve(curv, last.score)
+            cov_std = _std(np.linalg.inv(curv))
+            new_pass = None
             for _ in range(8):  # halve a step that lowers the objective
-                cand = Moment(belief.mean + step, cov)
-                trial_pass = run(cand)
+                new_pass = run(Moment(belief.mean + step, belief.cov))
                 if (
-                    trial_pass.objective >= last.objective - 1e-9 * abs(last.objective)
+                    new_pass.objective >= last.objective - 1e-12 * abs(last.objective)
                     or n_iter >= max_iter
                 ):
                     break
                 step = 0.5 * step
-            belief, last = Moment(belief.mean + step, cov), trial_pass
+            ydiff = last.score - new_pass.score
+            sy = float(step @ ydiff)
+            if sy > 0:
+                Bs = curv @ step
+                curv = _sym(
+                    curv - np.outer(Bs, Bs) / float(step @ Bs) + np.outer(ydiff, ydiff) / sy
+                )
+            belief, last = Moment(belief.mean + step, belief.cov), new_pass
             x_lins = last.x_lins
             history.append(belief.mean.copy())
-            if np.max(np.abs(step) / _std(cov)) <= tol:
+            if np.max(np.abs(step) / cov_std) <= tol:
                 converged = True
                 break
-        belief = Moment(
-            belief.mean, to_moment(Canonical(last.information @ belief.mean, last.information)).cov
-        )
+        info = last.information
+        if covariance == "observed" or (covariance == "auto" and model.param_dim <= 30):
+            obs = _observed_information(
+                model, prior, prior_c, trials, noise, belief, x_lins, _std(np.linalg.inv(info))
+            )
+            if np.all(np.linalg.eigvalsh(obs) > 0):
+                info = obs
+            else:
+                warnings.warn(
+                    "the observed information is not positive definite at the estimate; "
+                    "b(w) keeps the Fisher information of the forward messages",
+                    ConvergenceWarning,
+                    stacklevel=2,
+                )
+        belief = Moment(belief.mean, to_moment(Canonical(info @ belief.mean, info)).cov)
     else:
         while n_iter < max_iter:
             w0 = belief.mean
