@@ -25,6 +25,7 @@ Pipeline (:func:`perceive`):
 
 from __future__ import annotations
 
+import functools
 from typing import NamedTuple
 
 import numpy as np
@@ -73,20 +74,99 @@ class PerceptionParams(NamedTuple):
     mad_k: float = 8.0
     min_area: float = 4e-4
     work_width: int = 80
-    fit_points: int = 64
+    fit_points: int = 32
     shadow_level: float = 0.6
 
 
 class Segmentation(NamedTuple):
-    """Result of :func:`segment`: the table estimate, the mask and one contour per object."""
+    """Result of :func:`segment`.
 
-    background: np.ndarray  # (H, W, 3) float, [0, 1]
-    mask: np.ndarray  # (H, W) uint8, 255 = object
-    contours: tuple[np.ndarray, ...]  # each (K, 2) int, pixels
+    Attributes
+    ----------
+    table_coef : ndarray, shape (6, 3)
+        Quadratic table model per channel in the normalised coordinates
+        ``u = (x + 0.5) / W - 0.5``, ``v = (y + 0.5) / H - 0.5``: terms 1, u, v, u^2, u v, v^2.
+    mask : ndarray, shape (H, W), uint8
+        255 on the objects (filled contours).
+    contours : tuple of ndarray, each (K, 2) int
+        One outline per object, pixels, ordered top to bottom then left to right.
+    threshold : float
+        The difference score above which a pixel is object.
+    """
+
+    table_coef: np.ndarray
+    mask: np.ndarray
+    contours: tuple[np.ndarray, ...]
+    threshold: float
+
+    def table(
+        self, x0: int = 0, y0: int = 0, x1: int | None = None, y1: int | None = None
+    ) -> np.ndarray:
+        """The table model over pixels [y0, y1) x [x0, x1), shape (y1 - y0, x1 - x0, 3)."""
+        h, w = self.mask.shape
+        return _table_box(
+            self.table_coef, h, w, x0, y0, w if x1 is None else x1, h if y1 is None else y1
+        )
+
+    @property
+    def background(self) -> np.ndarray:
+        """The table model over the whole image, shape (H, W, 3), float32 in [0, 1]."""
+        return self.table()
 
 
 def _poly_design(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     return np.stack([np.ones_like(x), x, y, x * x, x * y, y * y], axis=-1)
+
+
+@functools.lru_cache(maxsize=8)
+def _thumb_design(sw: int, sh: int) -> np.ndarray:
+    yy, xx = np.mgrid[0:sh, 0:sw]
+    d = _poly_design((xx.ravel() + 0.5) / sw - 0.5, (yy.ravel() + 0.5) / sh - 0.5)
+    d.setflags(write=False)
+    return d
+
+
+def _fit_table(image: np.ndarray, p: PerceptionParams) -> np.ndarray:
+    """Robust quadratic fit of the table colour on a ``work_width``-wide thumbnail, (6, 3)."""
+    import cv2
+
+    img = np.asarray(image)
+    if img.ndim != 3 or img.shape[2] != 3:
+        raise ValueError(f"expected an RGB image of shape (H, W, 3), found {img.shape}")
+    h, w = img.shape[:2]
+    sw = max(8, min(p.work_width, w))
+    sh = max(6, round(h * sw / w))
+    # downsample first (fast on uint8), then convert the few pixels left
+    small = _as_float(cv2.resize(img, (sw, sh), interpolation=cv2.INTER_AREA)).reshape(-1, 3)
+    design = _thumb_design(sw, sh)
+    # start from the pixels closest to the median colour (the table dominates)
+    med = np.median(small, axis=0)
+    dist = np.linalg.norm(small - med, axis=1)
+    keep = dist <= np.quantile(dist, 0.6)
+    coef = np.zeros((6, 3))
+    for _ in range(4):
+        d = design[keep]
+        coef = np.linalg.solve(d.T @ d + 1e-9 * np.eye(6), d.T @ small[keep])
+        res = np.linalg.norm(small - design @ coef, axis=1)
+        sig = 1.4826 * np.median(res[keep]) + 1e-4
+        keep = res < 3.0 * sig + 0.01
+    return coef
+
+
+def _table_box(
+    coef: np.ndarray, h: int, w: int, x0: int, y0: int, x1: int, y1: int, step: int = 1
+) -> np.ndarray:
+    """The quadratic table model at the pixel centres of a box (every ``step``-th pixel)."""
+    u = ((np.arange(x0, x1, step, dtype=np.float32) + 0.5 * step) / w - 0.5)[None, :]
+    v = ((np.arange(y0, y1, step, dtype=np.float32) + 0.5 * step) / h - 0.5)[:, None]
+    c = coef.astype(np.float32)
+    out = np.empty((v.shape[0], u.shape[1], 3), np.float32)
+    for ch in range(3):
+        a = c[:, ch]
+        out[..., ch] = (a[0] + u * (a[1] + a[3] * u)) + v * ((a[2] + a[4] * u) + a[5] * v)
+    # the camera saturates at 1: so must the model of the table, or clipped highlights
+    # would look like dark objects
+    return np.clip(out, 1e-3, 1.0, out=out)
 
 
 def estimate_table(image: np.ndarray, params: PerceptionParams | None = None) -> np.ndarray:
@@ -99,35 +179,27 @@ def estimate_table(image: np.ndarray, params: PerceptionParams | None = None) ->
     Returns
     -------
     ndarray, shape (H, W, 3), float32 in [0, 1]
+        A quadratic in (x, y) per channel, fitted with outliers (the objects) removed.
     """
+    p = PerceptionParams() if params is None else params
+    h, w = np.asarray(image).shape[:2]
+    return _table_box(_fit_table(image, p), h, w, 0, 0, w, h)
+
+
+def _score(img: np.ndarray, bg: np.ndarray, shadow_level: float) -> np.ndarray:
+    """The per-pixel object score of step 2 (float32, same height and width)."""
     import cv2
 
-    p = PerceptionParams() if params is None else params
-    img = _as_float(image)
-    h, w = img.shape[:2]
-    sw = max(8, min(p.work_width, w))
-    sh = max(6, round(h * sw / w))
-    small = cv2.resize(img, (sw, sh), interpolation=cv2.INTER_AREA).reshape(-1, 3)
-    yy, xx = np.mgrid[0:sh, 0:sw]
-    design = _poly_design((xx.ravel() + 0.5) / sw - 0.5, (yy.ravel() + 0.5) / sh - 0.5)
-    keep = np.ones(len(small), bool)
-    # start from the pixels closest to the median colour (the table dominates)
-    med = np.median(small, axis=0)
-    dist = np.linalg.norm(small - med, axis=1)
-    keep = dist <= np.quantile(dist, 0.6)
-    coef = np.zeros((6, 3))
-    for _ in range(4):
-        d = design[keep]
-        coef = np.linalg.solve(d.T @ d + 1e-9 * np.eye(6), d.T @ small[keep])
-        res = np.linalg.norm(small - design @ coef, axis=1)
-        sig = 1.4826 * np.median(res[keep]) + 1e-4
-        keep = res < 3.0 * sig + 0.01
-    # the fitted field is a smooth quadratic: evaluate it coarsely and interpolate
-    low = (design @ coef).reshape(sh, sw, 3).astype(np.float32)
-    full = cv2.resize(low, (w, h), interpolation=cv2.INTER_LINEAR)
-    # the camera saturates at 1: so must the model of the table, or clipped highlights
-    # would look like dark objects
-    return np.clip(full, 1e-3, 1.0, out=full)
+    ratio = cv2.divide(img, bg)
+    # cv2.transform mixes the channels per pixel (numpy reductions over a last axis of
+    # length 3 are slow): the mean level and the sum of squares
+    level = cv2.transform(ratio, np.full((1, 3), 1.0 / 3.0, np.float32))
+    sumsq = cv2.transform(cv2.multiply(ratio, ratio), np.ones((1, 3), np.float32))
+    # chromatic change ||rho - m||, brightening, and strong darkening count; a mild uniform
+    # darkening (a shadow, ratio ~ (k, k, k) with k > shadow_level) does not
+    chroma = cv2.sqrt(cv2.max(sumsq - 3.0 * cv2.multiply(level, level), 0.0))
+    diff = chroma + cv2.max(level - 1.0, 0.0) + cv2.max(np.float32(shadow_level) - level, 0.0)
+    return cv2.GaussianBlur(diff, (3, 3), 0)
 
 
 def _as_float(image: np.ndarray) -> np.ndarray:
@@ -140,44 +212,53 @@ def _as_float(image: np.ndarray) -> np.ndarray:
 
 
 def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmentation:
-    """Separate the objects from the table (steps 1-2 of the module docstring)."""
+    """Separate the objects from the table (steps 1-2 of the module docstring).
+
+    Coarse to fine: the score and its threshold are computed on a half-resolution copy;
+    the object regions found there (grown by a margin) are scored again at full resolution,
+    which gives the final mask and contours. The table model is evaluated only where needed.
+    """
     import cv2
 
     p = PerceptionParams() if params is None else params
-    img = _as_float(image)
+    img = np.asarray(image)
+    coef = _fit_table(img, p)
     h, w = img.shape[:2]
-    bg = estimate_table(img, p)
-    # per-channel planes: numpy reductions over a last axis of length 3 are slow
-    r0, r1, r2 = (cv2.divide(a, b) for a, b in zip(cv2.split(img), cv2.split(bg), strict=True))
-    level = (r0 + r1 + r2) * np.float32(1.0 / 3.0)
-    # chromatic change, brightening, and strong darkening count; a mild uniform darkening
-    # (a shadow, ratio ~ (k, k, k) with k > shadow_level) does not
-    chroma = cv2.sqrt(
-        cv2.multiply(r0 - level, r0 - level)
-        + cv2.multiply(r1 - level, r1 - level)
-        + cv2.multiply(r2 - level, r2 - level)
-    )
-    diff = (
-        chroma + np.maximum(level - 1.0, 0.0) + np.maximum(np.float32(p.shadow_level) - level, 0.0)
-    )
-    diff = cv2.GaussianBlur(diff, (3, 3), 0)
-    sub = diff[:: max(1, h // 120), :: max(1, w // 160)]
+    f = 2 if min(h, w) >= 240 else 1
+    hh, hw = h // f, w // f
+    half = _as_float(cv2.resize(img, (hw, hh), interpolation=cv2.INTER_AREA) if f > 1 else img)
+    bg_half = _table_box(coef, hh * f, hw * f, 0, 0, hw * f, hh * f, step=f)
+    diff = _score(half, bg_half, p.shadow_level)
+    sub = diff[:: max(1, hh // 120), :: max(1, hw // 160)]
     med = float(np.median(sub))
     mad = float(np.median(np.abs(sub - med)))
     thr = max(p.min_contrast, med + p.mad_k * 1.4826 * mad)
-    mask = (diff > thr).astype(np.uint8) * 255
+    coarse = cv2.dilate((diff > 0.7 * thr).astype(np.uint8), np.ones((3, 3), np.uint8))
+    n_cc, _, stats, _ = cv2.connectedComponentsWithStats(coarse, connectivity=8)
+    mask = np.zeros((h, w), np.uint8)
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
-    mask = cv2.morphologyEx(mask, cv2.MORPH_OPEN, k)
-    mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, k)
-    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     min_px = p.min_area * h * w
+    pad = 6
+    for i in range(1, n_cc):
+        bx, by, bw, bh, area = stats[i]
+        if area * f * f < 0.3 * min_px:
+            continue
+        x0, y0 = max(bx * f - pad, 0), max(by * f - pad, 0)
+        x1, y1 = min((bx + bw) * f + pad, w), min((by + bh) * f + pad, h)
+        roi = _as_float(img[y0:y1, x0:x1])
+        m = (_score(roi, _table_box(coef, h, w, x0, y0, x1, y1), p.shadow_level) > thr).astype(
+            np.uint8
+        ) * 255
+        m = cv2.morphologyEx(cv2.morphologyEx(m, cv2.MORPH_OPEN, k), cv2.MORPH_CLOSE, k)
+        np.maximum(mask[y0:y1, x0:x1], m, out=mask[y0:y1, x0:x1])
+    contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
     kept = [c.reshape(-1, 2) for c in contours if cv2.contourArea(c) >= min_px and len(c) >= 8]
     filled = np.zeros((h, w), np.uint8)
     if kept:
         cv2.drawContours(filled, [c.reshape(-1, 1, 2) for c in kept], -1, 255, thickness=cv2.FILLED)
     # order objects by position (top to bottom, then left to right) for reproducibility
     kept.sort(key=lambda c: (round(float(c[:, 1].mean()) / 20), float(c[:, 0].mean())))
-    return Segmentation(bg, filled, tuple(kept))
+    return Segmentation(coef, filled, tuple(kept), float(thr))
 
 
 # ---------------------------------------------------------------------------- superellipse
@@ -343,7 +424,7 @@ def _subsample(pts: np.ndarray, n: int) -> np.ndarray:
 
 
 def fit_superellipse(
-    points: np.ndarray, n_points: int = 64, deform_penalty: float = 0.3
+    points: np.ndarray, n_points: int = 32, deform_penalty: float = 0.3, accept_rms: float = 0.015
 ) -> Superellipse:
     """Least-squares fit of a deformable superellipse to an outline (Table 4.1 shape).
 
@@ -355,6 +436,9 @@ def fit_superellipse(
         Points used (evenly subsampled along the outline).
     deform_penalty : float
         Weak prior toward no tapering and no bending (see :func:`superellipse_residuals`).
+    accept_rms : float
+        Stop trying further starts once the relative rms residual is below this (about the
+        pixel noise of a contour; 0 always tries all three).
 
     Returns
     -------
@@ -395,12 +479,14 @@ def fit_superellipse(
     lo = np.array([-np.inf, -np.inf, -np.inf, 0.5, 0.5, 0.1, -1.0, -1.0])
     hi = np.array([np.inf, np.inf, np.inf, big, big, 1.2, 1.0, 1.0])
     best_q, best_cost = starts[0], np.inf
+    pts = np.ascontiguousarray(pts)
     for q0 in starts:
-        q, cost, _ = _lm_nb(
-            np.clip(q0, lo, hi), np.ascontiguousarray(pts), float(deform_penalty), lo, hi, 100
-        )
+        q, cost, _ = _lm_nb(np.clip(q0, lo, hi), pts, float(deform_penalty), lo, hi, 40)
         if cost < best_cost:
             best_q, best_cost = q, cost
+        fun = superellipse_residuals(best_q, pts, deform_penalty)
+        if np.sqrt(np.mean(fun[:-2] ** 2) / (best_q[3] * best_q[4])) < accept_rms:
+            break  # as good as the outline's pixel noise: the other starts cannot matter
     q = best_q
     fun = superellipse_residuals(q, pts, deform_penalty)
     rms = float(np.sqrt(np.mean(fun[:-2] ** 2)) / np.sqrt(q[3] * q[4]))
@@ -428,14 +514,16 @@ def perceive(
     import cv2
 
     p = PerceptionParams() if params is None else params
-    img = _as_float(image)
-    h, w = img.shape[:2]
+    img = np.asarray(image)
     seg = segment(img, p)
+    h, w = img.shape[:2]
     out = []
     k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (5, 5))
     # colour constancy: object / local table ratio (free of gain, gradient, vignetting),
     # scaled so that the table's brightest channel is TABLE_WHITE
-    table_ref = np.median(seg.background[::8, ::8].reshape(-1, 3), axis=0)
+    table_ref = np.median(
+        _table_box(seg.table_coef, h, w, 0, 0, w, h, step=16).reshape(-1, 3), axis=0
+    )
     white = table_ref * (TABLE_WHITE / max(float(table_ref.max()), 1e-6))
     for cnt in seg.contours:
         x0, y0 = cnt.min(axis=0)
@@ -449,7 +537,7 @@ def perceive(
         sel = inner > 0
         if not sel.any():
             sel = m > 0
-        ratio = img[y0:y1, x0:x1][sel] / seg.background[y0:y1, x0:x1][sel]
+        ratio = _as_float(img[y0:y1, x0:x1])[sel] / seg.table(x0, y0, x1, y1)[sel]
         colour = ratio.mean(axis=0) * white
         sup = fit_superellipse(cnt.astype(float) + 0.5, p.fit_points)
         out.append(
