@@ -7,6 +7,7 @@ import pytest
 from numpy.testing import assert_allclose
 from scipy import linalg
 
+from mirrorsim.gaussian import Moment
 from mirrorsim.learn.kinematics import (
     InverseConfig,
     LearnerConfig,
@@ -23,6 +24,7 @@ from mirrorsim.models.kinematics import (
     PlanarChain,
     forward_kinematics,
     jacobian,
+    jacobian_lengths,
     sample_configurations,
     within_limits,
 )
@@ -313,3 +315,24 @@ def test_linear_sweep_equals_engineer_b1s_lq_planner(rng):
     )
     assert_allclose(ours.q, theirs.state_means[1:], rtol=1e-7, atol=1e-8)
     assert_allclose(ours.cov, theirs.state_covs[1:], rtol=1e-6, atol=1e-9)
+
+
+def test_link_lengths_learned_by_the_single_slice_learner_equal_bayesian_regression(rng):
+    """The chain as a ForwardModel whose parameters are the link lengths is linear in them,
+    so engineer B1's sequential single-slice learner must give the exact Bayesian linear
+    regression posterior."""
+    single_slice = pytest.importorskip("mirrorsim.learn.single_slice")
+    from mirrorsim.models.kinematics import KinematicChainModel
+
+    model = KinematicChainModel(THESIS_ARM)
+    q = sample_configurations(THESIS_ARM, 50, rng)
+    noise = 0.5
+    x = forward_kinematics(THESIS_ARM, q) + np.sqrt(noise) * rng.normal(size=(50, 2))
+    prior = Moment(np.full(3, 20.0), 100.0 * np.eye(3))
+    res = single_slice.learn_sequence(model, prior, q, x, np.zeros(2), 1e-12, noise, state="output")
+    Phi = jacobian_lengths(THESIS_ARM, q).reshape(-1, 3)  # x = Phi l, exactly (Eq. 2.77)
+    prec = Phi.T @ Phi / noise + np.eye(3) / 100.0
+    mean = np.linalg.solve(prec, Phi.T @ x.reshape(-1) / noise + prior.mean / 100.0)
+    assert_allclose(res.belief.mean, mean, rtol=1e-6)
+    assert_allclose(res.belief.cov, np.linalg.inv(prec), rtol=1e-5, atol=1e-12)
+    assert_allclose(res.belief.mean, THESIS_ARM.lengths, atol=0.5)
