@@ -1,0 +1,644 @@
+"""Understanding descriptions with a learned lexicon (thesis 4.3.5), and the scene language.
+
+:func:`understand` finds the referent of a description in a scene:
+
+1. The utterance is tokenised and parsed by the lexicon's automaton into object phrases
+   (:func:`mirrorsim.language.syntax.parse`). Words the lexicon has never seen are reported
+   as unknown, never guessed.
+2. **Simple descriptions** ("the red rectangle"): the fitting function of 4.3.5,
+   ``D(o) = sum_i sqrt((f_o - mu_i)^T Sigma_i^-1 (f_o - mu_i))`` over the grounded words
+   ``i`` of the phrase (each a Gaussian in one channel), divided by the salience ``phi_o``,
+   scores every object; the least score is the thesis's referent.
+3. **Spatial clauses** ("the circle left of the blue square"): the words are split at the
+   grounded spatial terms into the target's phrase (before) and the landmark's phrase
+   (after); either may be empty ("the object to the left of the blue one"). The search runs
+   over all ordered pairs ``(a, b)`` of distinct objects with
+   ``D1(a) + D2(b) + sum_r d_r(v(a, b))``, where ``v(a, b)`` is
+   :func:`~mirrorsim.language.features.spatial_features` in phrase order (the unit vector
+   from the landmark to the target, Table 4.1 ``v_x, v_y``) and ``d_r`` the Mahalanobis
+   distance to the spatial term's Gaussian.
+4. **Probabilities**: ``p(o) ∝ prior(o) exp(-D(o) / T)`` (summed over the landmarks ``b``
+   for spatial clauses), a softmax of the negative fitting function with temperature ``T``
+   (:func:`calibrate_temperature` fits it by maximum likelihood on labelled samples) and the
+   pointing salience as prior (mixed with a uniform floor, so that a mis-aimed gesture
+   cannot rule the true referent out). Without pointing, the argmax of ``p`` is exactly the
+   thesis's argmin of the fitting function.
+5. **Ambiguity**: the description is ambiguous when the second candidate is at least
+   ``ambiguity_ratio`` times as probable as the best one.
+
+:class:`LexiconLanguage` wraps a lexicon and a perceived scene into the
+:class:`~mirrorsim.language.dialogue.SceneLanguage` of the dialogue manager. It builds the
+knowledge base of the scene (4.3.5, 4.5.2) through the lexicon: for each object and
+channel the category of the lexical item with the least Mahalanobis distance, and for
+each ordered pair the spatial categories whose Gaussian holds ``v(a, b)`` within
+``relation_gate`` Mahalanobis units; it turns the parsed description into a clingo query
+such as ``rectangle(X), left(X, Y), blue(Y)``.
+
+**Synonyms** ("big" / "large", "over" / "above") are items of one channel whose Gaussians
+are close (Bhattacharyya distance below ``synonym_distance``); they are merged into one
+category named after the most frequent word, so the facts and the queries use one predicate.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from mirrorsim.gaussian import Moment, bhattacharyya_distance
+from mirrorsim.language.dialogue import Candidate, Understanding
+from mirrorsim.language.features import ObjectFeatures, Pointing, spatial_features, tokenize
+
+__all__ = [
+    "UnderstandParams",
+    "Reading",
+    "Interpretation",
+    "categories",
+    "read_utterance",
+    "known_words",
+    "understand",
+    "calibrate_temperature",
+    "scene_facts",
+    "LexiconLanguage",
+    "predicate_name",
+    "query_of",
+    "distances",
+]
+
+
+class UnderstandParams(NamedTuple):
+    """Settings of :func:`understand`.
+
+    Attributes
+    ----------
+    temperature : float
+        ``T`` of the softmax ``exp(-D / T)`` over the fitting function.
+    ambiguity_ratio : float
+        Ambiguous when ``p(second) >= ambiguity_ratio * p(best)``.
+    pointing_floor : float
+        Share of the prior spread uniformly, the rest following the pointing salience.
+    min_probability : float
+        Candidates below this probability are dropped from the ranking.
+    synonym_distance : float
+        Items of one channel closer than this (Bhattacharyya) are one category.
+    relation_gate : float
+        A spatial fact ``rel(a, b)`` holds when ``v(a, b)`` is within this Mahalanobis
+        distance of the term's Gaussian (2.45 = the 95 % ellipse in 2-D).
+    """
+
+    temperature: float = 1.0
+    ambiguity_ratio: float = 0.25
+    pointing_floor: float = 0.1
+    min_probability: float = 1e-4
+    synonym_distance: float = 1.0
+    relation_gate: float = 2.45
+
+
+class Reading(NamedTuple):
+    """An utterance read through the lexicon (before any scene is looked at).
+
+    Attributes
+    ----------
+    words : tuple of str
+    target : tuple of str
+        Grounded object words naming the referent, in order.
+    landmark : tuple of str
+        Grounded object words naming the landmark (empty without a spatial clause, or for
+        "the object left of ...").
+    relation : tuple of str
+        Grounded spatial words of the clause (empty for a simple description).
+    unknown : tuple of str
+        Words the lexicon does not know.
+    error : str
+        Why the utterance cannot be read ("" when it can).
+    """
+
+    words: tuple[str, ...]
+    target: tuple[str, ...]
+    landmark: tuple[str, ...]
+    relation: tuple[str, ...]
+    unknown: tuple[str, ...]
+    error: str = ""
+
+    @property
+    def spatial(self) -> bool:
+        return bool(self.relation)
+
+
+class Interpretation(NamedTuple):
+    """What :func:`understand` made of a description in a scene.
+
+    Attributes
+    ----------
+    candidates : tuple of Candidate
+        Ranked, most probable first (``score`` = the thesis's fitting function, the best
+        over landmarks for spatial clauses); empty when nothing can be read.
+    ambiguous : bool
+    reading : Reading
+    landmark : int or None
+        The most probable landmark of the best candidate (spatial clauses).
+    error : str
+        Why there is no answer ("" when there is one).
+    """
+
+    candidates: tuple[Candidate, ...]
+    ambiguous: bool
+    reading: Reading
+    landmark: int | None = None
+    error: str = ""
+
+    @property
+    def referent(self) -> int | None:
+        return self.candidates[0].index if self.candidates else None
+
+
+_IDENT = re.compile(r"[^a-z0-9_]")
+
+
+def predicate_name(word: str) -> str:
+    """A clingo constant for a word: lower case, other characters as ``_``, never a keyword."""
+    name = _IDENT.sub("_", word.lower())
+    if not name or not name[0].isalpha():
+        name = "w_" + name
+    if name in ("object", "not", "ans", "yes"):
+        name += "_w"
+    return name
+
+
+def _forward_solve(chol: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """``L^-1 r`` for lower-triangular ``L`` (d, d) and rows ``r`` (n, d), by forward
+    substitution (d <= 4 here: plain array arithmetic beats a BLAS call by far)."""
+    z = np.empty_like(r)
+    for i in range(chol.shape[0]):
+        z[:, i] = (r[:, i] - z[:, :i] @ chol[i, :i]) / chol[i, i]
+    return z
+
+
+class _Fast(NamedTuple):
+    cats: dict[str, str]
+    known: frozenset[str]
+    chol: dict[str, tuple[np.ndarray, np.ndarray]]  # word -> (mean, Cholesky factor)
+    order: tuple[str, ...]
+
+
+_FAST: dict[int, tuple[Any, float, _Fast]] = {}
+
+
+def _fast(lexicon: Any, synonym_distance: float = 1.0) -> _Fast:
+    """Per-lexicon precomputation (categories, vocabulary, Cholesky factors), cached."""
+    key = id(lexicon)
+    hit = _FAST.get(key)
+    if hit is not None and hit[0] is lexicon and hit[1] == synonym_distance:
+        return hit[2]
+    from mirrorsim.gaussian import cholesky
+
+    chol = {
+        w: (np.asarray(it.mean, float), cholesky(it.gaussian.cov))
+        for w, it in lexicon.items.items()
+    }
+    chol.update(
+        {
+            w: (np.asarray(t.mean, float), cholesky(t.gaussian.cov))
+            for w, t in lexicon.spatial.items()
+        }
+    )
+    fast = _Fast(
+        _categories(lexicon, synonym_distance),
+        frozenset(_known_words(lexicon)),
+        chol,
+        tuple(_channel_order(lexicon)),
+    )
+    if len(_FAST) > 16:
+        _FAST.clear()
+    _FAST[key] = (lexicon, synonym_distance, fast)
+    return fast
+
+
+def distances(lexicon: Any, word: str, x: np.ndarray) -> np.ndarray:
+    """Mahalanobis distances of feature rows ``x`` (n, d) to a word's Gaussian, shape (n,)."""
+    mean, chol = _fast(lexicon).chol[word]
+    z = _forward_solve(chol, np.asarray(x, dtype=float).reshape(-1, mean.shape[0]) - mean)
+    return np.sqrt(np.sum(z * z, axis=1))
+
+
+def categories(lexicon: Any, synonym_distance: float = 1.0) -> dict[str, str]:
+    """word -> category name, for object items and spatial terms (synonyms merged).
+
+    Within a channel, items whose Gaussians are closer than ``synonym_distance``
+    (Bhattacharyya) are linked; each connected group is named after its most frequent word.
+    """
+    return dict(_fast(lexicon, synonym_distance).cats)
+
+
+def known_words(lexicon: Any) -> set[str]:
+    """Every word the lexicon has seen: grounded, spatial, ungrounded, relation words."""
+    return set(_fast(lexicon).known)
+
+
+def _categories(lexicon: Any, synonym_distance: float = 1.0) -> dict[str, str]:
+    out: dict[str, str] = {}
+    groups: dict[str, list[tuple[str, Moment, int]]] = {}
+    for w, it in lexicon.items.items():
+        groups.setdefault(it.channel, []).append((w, it.gaussian, it.count))
+    for w, t in lexicon.spatial.items():
+        groups.setdefault("spatial", []).append((w, t.gaussian, t.count))
+    for members in groups.values():
+        members = sorted(members, key=lambda m: (-m[2], m[0]))
+        parent = list(range(len(members)))
+
+        def find(i: int, parent: list[int] = parent) -> int:
+            while parent[i] != i:
+                i = parent[i]
+            return i
+
+        for i in range(len(members)):
+            for j in range(i + 1, len(members)):
+                if bhattacharyya_distance(members[i][1], members[j][1]) < synonym_distance:
+                    a, b = find(i), find(j)
+                    parent[max(a, b)] = min(a, b)
+        for i, (w, _, _) in enumerate(members):
+            out[w] = members[find(i)][0]
+    return out
+
+
+def _known_words(lexicon: Any) -> set[str]:
+    known = set(lexicon.items) | set(lexicon.spatial) | set(lexicon.ungrounded)
+    known |= set(getattr(lexicon, "spatial_distances", {}) or {})
+    known |= set((getattr(lexicon, "hmm", {}) or {}).get("vocabulary", ()))
+    known.discard("<unk>")
+    return known
+
+
+def read_utterance(lexicon: Any, utterance: str | Sequence[str]) -> Reading:
+    """Parse an utterance into the target's words, the relation and the landmark's words.
+
+    Unknown words are reported in ``unknown`` and left out. The grounded spatial terms split
+    the utterance into the object phrase before the relation (the target) and the one after
+    it (the landmark), as the deterministic parser of 4.3.3 does; each phrase is read as its
+    grounded words. (Reading by region rather than by the automaton's accepted spans keeps
+    the words of a phrase the automaton rejects, e.g. "the red" when the learned phrases
+    always end in a shape.)
+    With no spatial term, every grounded object word describes the target. ``error`` is set
+    when no word is left or no word of the utterance is grounded.
+    """
+    words = tokenize(utterance) if isinstance(utterance, str) else tuple(utterance)
+    if not words:
+        return Reading((), (), (), (), (), "the utterance has no words")
+    known = _fast(lexicon).known
+    unknown = tuple(dict.fromkeys(w for w in words if w not in known))
+    kept = tuple(w for w in words if w in known)
+    items, spatial = lexicon.items, lexicon.spatial
+    if not any(w in items or w in spatial for w in kept):
+        why = (
+            "unknown words: " + ", ".join(unknown)
+            if unknown
+            else "no word of the utterance names a colour, shape, size or relation I know"
+        )
+        return Reading(words, (), (), (), unknown, why)
+    spatial_pos = [i for i, w in enumerate(kept) if w in spatial]
+    if not spatial_pos:
+        return Reading(words, tuple(w for w in kept if w in items), (), (), unknown)
+    first, last = spatial_pos[0], spatial_pos[-1]
+    target = tuple(w for w in kept[:first] if w in items)
+    landmark = tuple(w for w in kept[last + 1 :] if w in items)
+    relation = tuple(dict.fromkeys(kept[i] for i in spatial_pos))
+    return Reading(words, target, landmark, relation, unknown)
+
+
+def _phrase_costs(lexicon: Any, words: Sequence[str], objects: Sequence[ObjectFeatures]):
+    """Sum of Mahalanobis distances of each object to the words' categories, shape (n,)."""
+    n = len(objects)
+    total = np.zeros(n)
+    for w in words:
+        it = lexicon.items[w]
+        f = np.stack([np.asarray(o.channels[it.channel], dtype=float) for o in objects])
+        total += distances(lexicon, w, f)
+    return total
+
+
+def _prior(
+    objects: Sequence[ObjectFeatures], pointing: Pointing | None, floor: float
+) -> np.ndarray:
+    n = len(objects)
+    uniform = np.full(n, 1.0 / n)
+    if pointing is None:
+        return uniform
+    from mirrorsim.language.attention import salience
+
+    sal = salience(pointing, np.array([o.centroid for o in objects], dtype=float))
+    if sal.shape != (n,) or not np.all(np.isfinite(sal)) or sal.sum() <= 0:
+        return uniform
+    return (1.0 - floor) * sal / sal.sum() + floor * uniform
+
+
+def _softmax(logits: np.ndarray) -> np.ndarray:
+    m = np.max(logits)
+    e = np.exp(logits - m)
+    return e / e.sum()
+
+
+def _scores(
+    lexicon: Any,
+    reading: Reading,
+    objects: Sequence[ObjectFeatures],
+    prior: np.ndarray,
+    temperature: float,
+    exclude_landmarks: Sequence[int] = (),
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(probability (n,), fitting score (n,), best landmark (n,) or -1)."""
+    n = len(objects)
+    d1 = _phrase_costs(lexicon, reading.target, objects)
+    if not reading.spatial or n < 2:
+        logit = -d1 / temperature + np.log(np.maximum(prior, 1e-300))
+        return _softmax(logit), (d1 + 1e-9) / np.maximum(prior, 1e-6), np.full(n, -1)
+    d2 = _phrase_costs(lexicon, reading.landmark, objects)
+    v = np.array(
+        [[spatial_features(objects[a], objects[b]) for b in range(n)] for a in range(n)]
+    ).reshape(n * n, 2)
+    ds = np.zeros(n * n)
+    for w in reading.relation:
+        ds += distances(lexicon, w, v)
+    pair = d1[:, None] + d2[None, :] + ds.reshape(n, n)
+    bad = np.eye(n, dtype=bool)
+    bad[:, list(exclude_landmarks)] = True
+    pair = np.where(bad, np.inf, pair)
+    best_b = np.argmin(pair, axis=1)
+    best = pair[np.arange(n), best_b]
+    # p(a) ∝ prior(a) sum_b exp(-pair(a, b) / T), computed in log space
+    logit = np.full(n, -np.inf)
+    for a in range(n):
+        row = pair[a][np.isfinite(pair[a])]
+        if row.size:
+            z = -row / temperature
+            logit[a] = np.log(np.exp(z - z.max()).sum()) + z.max()
+    logit = logit + np.log(np.maximum(prior, 1e-300))
+    if not np.isfinite(logit).any():
+        return np.full(n, 1.0 / n), best, np.where(np.isfinite(best), best_b, -1)
+    return _softmax(logit), (best + 1e-9) / np.maximum(prior, 1e-6), best_b
+
+
+def understand(
+    lexicon: Any,
+    objects: Sequence[ObjectFeatures],
+    utterance: str | Sequence[str],
+    pointing: Pointing | None = None,
+    params: UnderstandParams | None = None,
+    *,
+    exclude_landmarks: Sequence[int] = (),
+) -> Interpretation:
+    """Rank the objects of a scene as referents of a description (thesis 4.3.5).
+
+    Parameters
+    ----------
+    lexicon : Lexicon
+    objects : sequence of ObjectFeatures, length n
+    utterance : str or sequence of words
+    pointing : Pointing, optional
+        The person's gesture; its salience is the prior over the referent.
+    params : UnderstandParams, optional
+    exclude_landmarks : sequence of int
+        Objects that cannot be landmarks (held by the robot, off the table).
+
+    Returns
+    -------
+    Interpretation
+        With ``error`` set (and no candidates) for an empty scene, unknown words or an
+        utterance that names nothing the lexicon grounds; never raises for user text.
+    """
+    p = UnderstandParams() if params is None else params
+    reading = read_utterance(lexicon, utterance)
+    if reading.error:
+        return Interpretation((), False, reading, None, reading.error)
+    if len(objects) == 0:
+        return Interpretation((), False, reading, None, "the scene has no objects")
+    prior = _prior(objects, pointing, p.pointing_floor)
+    prob, score, land = _scores(
+        lexicon, reading, objects, prior, max(p.temperature, 1e-9), exclude_landmarks
+    )
+    order = np.argsort(-prob, kind="stable")
+    cands = tuple(
+        Candidate(int(i), float(prob[i]), float(score[i]))
+        for i in order
+        if prob[i] >= p.min_probability
+    )
+    ambiguous = len(cands) > 1 and cands[1].probability >= p.ambiguity_ratio * cands[0].probability
+    lm = int(land[order[0]]) if reading.spatial and land[order[0]] >= 0 else None
+    return Interpretation(cands, bool(ambiguous), reading, lm, "")
+
+
+def calibrate_temperature(
+    lexicon: Any,
+    samples: Sequence[Any],
+    grid: Sequence[float] = tuple(np.geomspace(0.05, 20.0, 41)),
+) -> float:
+    """The softmax temperature that maximises the likelihood of the true referents.
+
+    Parameters
+    ----------
+    lexicon : Lexicon
+    samples : sequence of Sample with ``target`` set (training data, not test data)
+    grid : candidate temperatures
+
+    Returns
+    -------
+    float
+    """
+    used = [s for s in samples if s.target is not None and s.n_objects > 0]
+    best_t, best_ll = 1.0, -np.inf
+    readings = [read_utterance(lexicon, s.words) for s in used]
+    for t in grid:
+        ll = 0.0
+        for s, r in zip(used, readings, strict=True):
+            if r.error:
+                continue
+            prior = np.full(s.n_objects, 1.0 / s.n_objects)
+            prob, _, _ = _scores(lexicon, r, s.objects, prior, float(t))
+            ll += float(np.log(max(prob[int(s.target)], 1e-300)))
+        if ll > best_ll:
+            best_t, best_ll = float(t), ll
+    return best_t
+
+
+def scene_facts(
+    lexicon: Any,
+    objects: Sequence[ObjectFeatures],
+    params: UnderstandParams | None = None,
+    *,
+    off_table: Sequence[int] = (),
+    names: Sequence[str] | None = None,
+):
+    """The knowledge base of a scene through the lexicon (4.3.5, 4.5.2).
+
+    Parameters
+    ----------
+    lexicon : Lexicon
+    objects : sequence of ObjectFeatures
+    params : UnderstandParams, optional
+    off_table : indices of objects with no spatial relation (held by the robot)
+    names : object constants (default ``o1``, ``o2``, ...)
+
+    Returns
+    -------
+    KnowledgeBase
+        ``category(o)`` for each object and channel (the nearest item by Mahalanobis
+        distance, its synonyms merged) and ``relation(a, b)`` for each ordered pair whose
+        ``v(a, b)`` is within ``relation_gate`` of a spatial term.
+    """
+    from mirrorsim.language.kb import KnowledgeBase
+
+    p = UnderstandParams() if params is None else params
+    cat = _fast(lexicon, p.synonym_distance).cats
+    names = [f"o{i + 1}" for i in range(len(objects))] if names is None else list(names)
+    by_channel: dict[str, list[str]] = {}
+    for w, it in sorted(lexicon.items.items()):
+        by_channel.setdefault(it.channel, []).append(w)
+    attrs: list[tuple[str, str]] = []
+    # attribute order = the automaton's usual word order (size, colour, shape in English)
+    order = _fast(lexicon).order
+    for i, o in enumerate(objects):
+        for ch in order:
+            words = by_channel.get(ch, [])
+            if not words or ch not in o.channels:
+                continue
+            d = [float(distances(lexicon, w, o.channels[ch])[0]) for w in words]
+            attrs.append((predicate_name(cat[words[int(np.argmin(d))]]), names[i]))
+    rels: list[tuple[str, str, str]] = []
+    off = set(off_table)
+    for a, oa in enumerate(objects):
+        for b, ob in enumerate(objects):
+            if a == b or a in off or b in off:
+                continue
+            v = spatial_features(oa, ob)
+            for w in lexicon.spatial:
+                if float(distances(lexicon, w, v)[0]) <= p.relation_gate:
+                    rels.append((predicate_name(cat[w]), names[a], names[b]))
+    return KnowledgeBase.from_facts(names, attrs, rels)
+
+
+def _channel_order(lexicon: Any) -> list[str]:
+    """Grounded channels in the automaton's word order ("small red circle": size, colour, shape).
+
+    ``a`` comes before ``b`` by how much more probable the automaton makes a path from a to
+    b (one or two transitions) than from b to a; channels are sorted by how many they precede.
+    """
+    aut = lexicon.automaton
+    chans = [c for c in lexicon.channels if any(it.channel == c for it in lexicon.items.values())]
+    tr = aut.transitions
+
+    def reach(a: str, b: str) -> float:
+        direct = tr.get(a, {}).get(b, 0.0)
+        return direct + sum(p * tr.get(x, {}).get(b, 0.0) for x, p in tr.get(a, {}).items())
+
+    wins = {a: sum(reach(a, b) > reach(b, a) for b in chans if b != a) for a in chans}
+    return sorted(chans, key=lambda c: (-wins[c], chans.index(c)))
+
+
+def query_of(lexicon: Any, reading: Reading, synonym_distance: float = 1.0) -> str:
+    """The clingo query of a reading: ``rectangle(X), left(X, Y), blue(Y)``."""
+    if reading.error:
+        return ""
+    cat = _fast(lexicon, synonym_distance).cats
+    atoms = [f"{predicate_name(cat[w])}(X)" for w in reading.target]
+    if reading.spatial:
+        atoms += [f"{predicate_name(cat[w])}(X, Y)" for w in reading.relation]
+        atoms += [f"{predicate_name(cat[w])}(Y)" for w in reading.landmark]
+    return ", ".join(atoms) if atoms else "object(X)"
+
+
+@dataclass(frozen=True, eq=False)
+class LexiconLanguage:
+    """A learned lexicon grounded in one perceived scene: the dialogue's SceneLanguage.
+
+    Parameters
+    ----------
+    lexicon : Lexicon
+    objects : tuple of ObjectFeatures
+    params : UnderstandParams
+    held : tuple of int
+        Objects the robot has grasped (off the table: no spatial relation, no landmark).
+
+    Attributes
+    ----------
+    kb : KnowledgeBase
+        The scene's facts through the lexicon (built on construction).
+    """
+
+    lexicon: Any
+    objects: tuple[ObjectFeatures, ...]
+    params: UnderstandParams = UnderstandParams()
+    held: tuple[int, ...] = ()
+    kb: Any = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "objects", tuple(self.objects))
+        object.__setattr__(self, "held", tuple(sorted(set(self.held))))
+        if self.kb is None:
+            object.__setattr__(
+                self,
+                "kb",
+                scene_facts(self.lexicon, self.objects, self.params, off_table=self.held),
+            )
+
+    # -- SceneLanguage -----------------------------------------------------------------
+    def interpret(self, description: str, pointing: Pointing | None = None) -> Interpretation:
+        """:func:`understand` in this scene (held objects are no landmarks)."""
+        return understand(
+            self.lexicon,
+            self.objects,
+            description,
+            pointing,
+            self.params,
+            exclude_landmarks=self.held,
+        )
+
+    def understand(self, description: str, pointing: Pointing | None = None) -> Understanding:
+        it = self.interpret(description, pointing)
+        return Understanding(
+            it.candidates,
+            query_of(self.lexicon, it.reading, self.params.synonym_distance),
+            it.ambiguous,
+            it.reading.unknown,
+        )
+
+    def query(self, description: str) -> list[str]:
+        """The objects (``o1`` ...) that the knowledge base gives for the description's query."""
+        q = query_of(
+            self.lexicon, read_utterance(self.lexicon, description), self.params.synonym_distance
+        )
+        return self.kb.referents(q) if q else []
+
+    def name(self, index: int) -> str:
+        """ "the yellow rectangle": the object's facts in the knowledge base, shape last."""
+        attrs = [a.replace("_", " ") for a in self.kb.attributes_of(self.kb.objects[index])]
+        return "the " + (" ".join(attrs) if attrs else "object")
+
+    def position(self, index: int) -> tuple[float, float]:
+        c = self.objects[index].centroid
+        return float(c[0]), float(c[1])
+
+    def after_action(self, verb: str, index: int) -> LexiconLanguage:
+        """Pointing changes nothing; grasping lifts the object off the table, so its
+        spatial facts go and every attribute fact stays (4.5.2)."""
+        if verb != "grasp":
+            return self
+        held = tuple(sorted({*self.held, int(index)}))
+        return self._with(self.objects, held)
+
+    def after_move(self, index: int, xy: Sequence[float]) -> LexiconLanguage:
+        """The scene after the robot put object ``index`` down at ``xy`` (pixels)."""
+        o = self.objects[index]
+        shift = np.asarray(xy, dtype=float) - o.centroid
+        moved = ObjectFeatures(
+            o.centroid + shift, o.bbox + np.r_[shift, shift], o.channels, o.superellipse
+        )
+        objs = (*self.objects[:index], moved, *self.objects[index + 1 :])
+        held = tuple(h for h in self.held if h != index)
+        return self._with(objs, held)
+
+    def _with(self, objects: tuple[ObjectFeatures, ...], held: tuple[int, ...]) -> LexiconLanguage:
+        fresh = scene_facts(self.lexicon, objects, self.params, off_table=held)
+        kb = self.kb.moved(fresh.relations)  # attribute facts kept as they were
+        return LexiconLanguage(self.lexicon, objects, self.params, held, kb)
