@@ -12,6 +12,7 @@ from mirrorsim.gaussian import Moment, condition_linear
 from mirrorsim.learn.mosaic import (
     MosaicConfig,
     context_transition,
+    filter_responsibilities,
     fit_mosaic,
     mosaic_command,
     tilted_components,
@@ -302,3 +303,31 @@ def test_bad_input_is_refused():
             pri,
             MosaicConfig(1e-6 * np.eye(2), 1e-4 * np.eye(1)),
         )
+
+
+def test_online_filter_equals_tilted_components():
+    rng = np.random.default_rng(9)
+    model, tilted, cav_prev, cav_next, cav_w, u, C, _, _, log_prior = _random_tilted(rng)
+    ref = tilted_components(model, u, cav_prev, cav_next, cav_w, log_prior, C)
+    got = filter_responsibilities(model, cav_w, cav_prev, u, cav_next, log_prior, C)
+    assert_allclose(got.responsibilities, ref.responsibilities, **EXACT)
+    assert_allclose(got.predictions, ref.predictions, **EXACT)
+    assert_allclose(got.innovations_cov, ref.innovations_cov, **EXACT)
+
+
+def test_command_components_equal_condition_linear():
+    rng = np.random.default_rng(10)
+    model = msd_model(DT)
+    ws = [o.weights() for o in mosaic_objects()]
+    x = Moment(rng.standard_normal(2), _random_spd(rng, 2, 1e-3))
+    target = Moment(rng.standard_normal(2), _random_spd(rng, 2, 1e-2))
+    u_prior = Moment(rng.standard_normal(1), np.array([[4.0]]))
+    C = 1e-4 * np.eye(2)
+    cmd = mosaic_command(model, ws, np.log([0.2, 0.5, 0.3]), x, u_prior, target, C)
+    for i, w in enumerate(ws):
+        Jx, Ju = model.jac_x(x.mean, u_prior.mean, w), model.jac_u(x.mean, u_prior.mean, w)
+        f0 = model.step(x.mean, u_prior.mean, w)
+        ref = condition_linear(
+            u_prior, Ju, f0 - Ju @ u_prior.mean, C + Jx @ x.cov @ Jx.T + target.cov, target.mean
+        )
+        assert_allclose(cmd.commands[i], ref.posterior.mean, **EXACT)
