@@ -7,8 +7,9 @@ scenes of coloured shapes live in :mod:`mirrorsim.language.scene`. The image mod
 
 with a smooth illumination field ``L`` (global gain, a linear gradient, vignetting), a
 table texture (low-frequency blotches plus wood-like grain), soft contact shadows and
-Gaussian sensor noise, quantised to 8 bits. Shapes are drawn with anti-aliased OpenCV
-polygons on a 4x supersampled canvas, so edges are sub-pixel accurate.
+Gaussian sensor noise, quantised to 8 bits. Shapes are drawn as OpenCV polygons on a 4x
+supersampled crop and averaged down, so edges are sub-pixel accurate and areas exact to
+about 0.1 %.
 """
 
 from __future__ import annotations
@@ -92,6 +93,18 @@ def _smooth_noise(rng: np.random.Generator, h: int, w: int, cell: int) -> np.nda
     return big / (big.std() + 1e-9)
 
 
+def _inset(poly: np.ndarray, d: float) -> np.ndarray:
+    """Move each vertex of a convex polygon inward so that every edge shifts by ``d``."""
+    p = np.asarray(poly, float)
+    x, y = p[:, 0], p[:, 1]
+    orient = 1.0 if np.sum(x * np.roll(y, -1) - np.roll(x, -1) * y) > 0 else -1.0
+    e = np.roll(p, -1, axis=0) - p
+    e /= np.maximum(np.hypot(e[:, 0], e[:, 1]), 1e-12)[:, None]
+    n = orient * np.c_[-e[:, 1], e[:, 0]]  # inward normal of the edge leaving each vertex
+    n_prev = np.roll(n, 1, axis=0)
+    return p + d * (n + n_prev) / np.maximum(1.0 + np.sum(n * n_prev, axis=1), 1e-6)[:, None]
+
+
 def _blend_polygon(canvas: np.ndarray, poly: np.ndarray, value: np.ndarray, ss: int) -> None:
     """Paint ``value`` into ``canvas`` (H, W, C) over ``poly`` with exact-ish coverage: the
     polygon is drawn on an ``ss``-times supersampled crop of its bounding box only."""
@@ -106,8 +119,13 @@ def _blend_polygon(canvas: np.ndarray, poly: np.ndarray, value: np.ndarray, ss: 
         return
     shift = 4  # fixed-point bits for sub-pixel vertices
     m = np.zeros(((y1 - y0) * ss, (x1 - x0) * ss), np.uint8)
-    pts = np.round((poly - [x0, y0]) * ss * (1 << shift)).astype(np.int32)
-    cv2.fillPoly(m, [pts], 255, lineType=cv2.LINE_AA, shift=shift)
+    # cv2 fills every sub-pixel whose centre is on or inside the outline, which adds half a
+    # sub-pixel all around: inset the outline by that much, and move to pixel-centre
+    # coordinates (continuous x maps to sub-pixel index x * ss - 0.5). Areas then come out
+    # exact to about 0.1 % (tested).
+    sub = _inset(poly - [x0, y0], 0.5 / ss) * ss - 0.5
+    pts = np.round(sub * (1 << shift)).astype(np.int32)
+    cv2.fillPoly(m, [pts], 255, lineType=cv2.LINE_8, shift=shift)
     cov = (
         cv2.resize(m, (x1 - x0, y1 - y0), interpolation=cv2.INTER_AREA).astype(np.float32)[
             ..., None
