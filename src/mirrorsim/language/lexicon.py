@@ -92,7 +92,10 @@ class LearnParams(NamedTuple):
     background_prior : float
         ``pi^-`` of the well-defined Eq. 4.2.
     reg_covar : float
-        Added to covariance diagonals, in standardised units.
+        Added to covariance diagonals, in standardised units. Not too small: with exact
+        (noise-free) features every shape kind is one point, and a near-singular Gaussian
+        lets the EM lock onto any kind that happens to be in every bag, against the
+        salience (a word like "look" grounded in shape); 0.05 prevents that.
     max_iter, tol : int, float
         EM (multiple-instance) iterations and tolerance.
     hmm_iter : int
@@ -110,15 +113,18 @@ class LearnParams(NamedTuple):
         ungrounded state may emit any word.
     two_rounds : bool
         Decide simple / complex and relearn on the simple samples (False: one round on all).
+    refine : int
+        Times the simple / complex decision is repeated with the round-2 classes (and
+        round 2 relearned) while it changes.
     """
 
     min_count: int = 3
     threshold: float = 0.3
-    spatial_threshold: float = 0.3
+    spatial_threshold: float = 0.2
     top_k: int = 2
     mass: float = 0.8
     background_prior: float = 0.5
-    reg_covar: float = 1e-3
+    reg_covar: float = 0.05
     max_iter: int = 50
     tol: float = 1e-6
     hmm_iter: int = 30
@@ -126,6 +132,7 @@ class LearnParams(NamedTuple):
     marker_share: float = 0.8
     candidate_ratio: float = 0.1
     two_rounds: bool = True
+    refine: int = 0
 
 
 @dataclass(frozen=True)
@@ -590,6 +597,60 @@ def learn_lexicon(
         return _learn_lexicon(corpus, params, progress=progress, return_report=return_report)
 
 
+def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: bool):
+    """Round 2: MIL and bootstrap on the simple samples, referents, then the HMM."""
+    models = fit_word_models(
+        samples, simple_rows, banks, p, progress="lexicon: words (round 2)" if progress else None
+    )
+    words, chan = models.words, models.channels
+    k = len(chan) + 1
+    widx = {w: i for i, w in enumerate(words)}
+    scores, classes = bootstrap_classes(models.distances, p.threshold)
+
+    # Relation markers (words said mostly in complex samples) are unknown to the HMM and
+    # the parser of object phrases: they will be learned as spatial terms.
+    known = {w for w in words if w not in markers}
+    # Referent of each simple sample: the fitting function with the bootstrap items.
+    referents = np.full(len(samples), -1)
+    seqs, feats = [], []
+    oov = len(words)
+    for r in simple_rows:
+        s = samples[r]
+        items = [
+            (chan[classes[widx[w]]], models.positive[w][chan[classes[widx[w]]]])
+            for w in s.words
+            if w in widx and classes[widx[w]] < len(chan)
+        ]
+        nobj = s.n_objects
+        objs = [{c: banks[c].x[r, o] for c in chan} for o in range(nobj)]
+        ref = int(np.argmin(fitting_costs(items, objs, banks[chan[0]].prior[r, :nobj])))
+        referents[r] = ref
+        seq = np.array([widx[w] if w in known else oov for w in s.words], dtype=int)
+        lf = np.zeros((len(seq), k))
+        for t, w in enumerate(s.words):
+            if w in known:
+                for j, c in enumerate(chan):
+                    x = banks[c].x[r, ref][None]
+                    lf[t, j] = float(
+                        _log_ratio(x, models.positive[w][c], models.background[w][c])[0]
+                    )
+        seqs.append(seq)
+        feats.append(lf)
+    sc = np.vstack(
+        [scores, np.concatenate([np.zeros(len(chan)), [p.threshold]])[None]]
+    )  # OOV: ungrounded
+    hmm0 = initial_hmm(sc)
+    cand = np.ones((k, len(words) + 1), dtype=bool)
+    dmax = np.maximum(models.distances.max(axis=0), 1e-12)  # per channel
+    cand[: len(chan), : len(words)] = (models.distances >= p.candidate_ratio * dmax).T
+    cand[: len(chan), len(words)] = False
+    bw = baum_welch(hmm0, seqs, feats, max_iter=p.hmm_iter, fixed_emission_mask=cand)
+    after = word_class_posteriors(bw.posteriors, seqs, len(words) + 1)
+    final = np.argmax(after[: len(words)], axis=1)
+    final = np.where([w in known for w in words], final, len(chan))
+    return models, scores, known, referents, bw, after, final
+
+
 def _learn_lexicon(
     corpus: Any,
     params: LearnParams | None = None,
@@ -645,16 +706,7 @@ def _learn_lexicon(
         complex_ = _classify_complex(samples, banks, models, classes)
         complex_, markers = _spread_complex(samples, complex_, p)
         simple_rows = all_rows[~complex_]
-        if len(simple_rows) >= max(2 * p.min_count, 4):
-            models = fit_word_models(
-                samples,
-                simple_rows,
-                banks,
-                p,
-                progress="lexicon: words (round 2)" if progress else None,
-            )
-            _, classes = bootstrap_classes(models.distances, p.threshold)
-        else:
+        if len(simple_rows) < max(2 * p.min_count, 4):
             complex_ = np.zeros(len(samples), dtype=bool)
             simple_rows = all_rows
             markers = set()
@@ -662,52 +714,23 @@ def _learn_lexicon(
         complex_ = np.zeros(len(samples), dtype=bool)
         simple_rows = all_rows
         markers = set()
+    models, scores, known, referents, bw, after, final = _round_two(
+        samples, simple_rows, markers, banks, p, progress
+    )
+    for _ in range(p.refine if p.two_rounds else 0):
+        # Decide simple / complex again with the round-2 classes (size words, say, are
+        # often grounded only now) and relearn if the decision changed.
+        again, markers2 = _spread_complex(
+            samples, _classify_complex(samples, banks, models, final), p
+        )
+        if np.array_equal(again, complex_) or (~again).sum() < max(2 * p.min_count, 4):
+            break
+        complex_, markers = again, markers2
+        simple_rows = all_rows[~complex_]
+        models, scores, known, referents, bw, after, final = _round_two(
+            samples, simple_rows, markers, banks, p, progress
+        )
     words, chan = models.words, models.channels
-    k = len(chan) + 1
-    widx = {w: i for i, w in enumerate(words)}
-    scores, classes = bootstrap_classes(models.distances, p.threshold)
-
-    # Relation markers (words said mostly in complex samples) are unknown to the HMM and
-    # the parser of object phrases: they will be learned as spatial terms.
-    known = {w for w in words if w not in markers}
-    # Referent of each simple sample: the fitting function with the bootstrap items.
-    referents = np.full(len(samples), -1)
-    seqs, feats = [], []
-    oov = len(words)
-    for r in simple_rows:
-        s = samples[r]
-        items = [
-            (chan[classes[widx[w]]], models.positive[w][chan[classes[widx[w]]]])
-            for w in s.words
-            if w in widx and classes[widx[w]] < len(chan)
-        ]
-        nobj = s.n_objects
-        objs = [{c: banks[c].x[r, o] for c in chan} for o in range(nobj)]
-        ref = int(np.argmin(fitting_costs(items, objs, banks[chan[0]].prior[r, :nobj])))
-        referents[r] = ref
-        seq = np.array([widx[w] if w in known else oov for w in s.words], dtype=int)
-        lf = np.zeros((len(seq), k))
-        for t, w in enumerate(s.words):
-            if w in known:
-                for j, c in enumerate(chan):
-                    x = banks[c].x[r, ref][None]
-                    lf[t, j] = float(
-                        _log_ratio(x, models.positive[w][c], models.background[w][c])[0]
-                    )
-        seqs.append(seq)
-        feats.append(lf)
-    sc = np.vstack(
-        [scores, np.concatenate([np.zeros(len(chan)), [p.threshold]])[None]]
-    )  # OOV: ungrounded
-    hmm0 = initial_hmm(sc)
-    cand = np.ones((k, len(words) + 1), dtype=bool)
-    dmax = np.maximum(models.distances.max(axis=0), 1e-12)  # per channel
-    cand[: len(chan), : len(words)] = (models.distances >= p.candidate_ratio * dmax).T
-    cand[: len(chan), len(words)] = False
-    bw = baum_welch(hmm0, seqs, feats, max_iter=p.hmm_iter, fixed_emission_mask=cand)
-    after = word_class_posteriors(bw.posteriors, seqs, len(words) + 1)
-    final = np.argmax(after[: len(words)], axis=1)
-    final = np.where([w in known for w in words], final, len(chan))
 
     class_names = (*chan, UNGROUNDED)
     items: dict[str, LexicalItem] = {}

@@ -263,8 +263,12 @@ def gaussian_logpdf_padded(x: Array, g: Moment) -> Array:
         z2 = np.sum((flat - g.mean) ** 2 / var, axis=1)
         out = -0.5 * (z2 + d * np.log(2.0 * np.pi) + np.sum(np.log(var)))
         return out.reshape(x.shape[:-1])
-    L = cholesky(g.cov)
-    z = solve_triangular(L, (flat - g.mean).T, lower=True)
+    try:
+        L = np.linalg.cholesky(g.cov)
+    except np.linalg.LinAlgError:
+        L = cholesky(g.cov)  # symmetrised, with jitter
+    # A plain solve: for d <= 4 it is several times faster than scipy's triangular solve.
+    z = np.linalg.solve(L, (flat - g.mean).T) if d <= 8 else solve_triangular(L, (flat - g.mean).T, lower=True)
     out = -0.5 * (np.sum(z * z, axis=0) + d * np.log(2.0 * np.pi)) - np.sum(np.log(np.diagonal(L)))
     return out.reshape(x.shape[:-1])
 
