@@ -331,3 +331,15 @@ def test_command_components_equal_condition_linear():
             u_prior, Ju, f0 - Ju @ u_prior.mean, C + Jx @ x.cov @ Jx.T + target.cov, target.mean
         )
         assert_allclose(cmd.commands[i], ref.posterior.mean, **EXACT)
+
+
+def test_mosaic_experiment_quick(tmp_path):
+    from mirrorsim import experiments
+
+    assert "mosaic" in experiments.available()
+    result = experiments.run("mosaic", seed=0, out=tmp_path, quick=True)
+    assert (tmp_path / "mosaic.json").is_file()
+    assert all(p.is_file() for p in result.plots)
+    assert len(result.figures["steps_to_pick_online"]) == 5  # 6 segments, 5 swaps
+    assert result.comparisons[0].met is not None
+    assert sorted(result.figures["pairing"]) == [0, 1, 2]
