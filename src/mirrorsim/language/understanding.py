@@ -42,7 +42,7 @@ category named after the most frequent word, so the facts and the queries use on
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -66,6 +66,8 @@ __all__ = [
     "predicate_name",
     "query_of",
     "distances",
+    "hand_lexicon",
+    "HAND_RELATIONS",
 ]
 
 
@@ -642,3 +644,90 @@ class LexiconLanguage:
         fresh = scene_facts(self.lexicon, objects, self.params, off_table=held)
         kb = self.kb.moved(fresh.relations)  # attribute facts kept as they were
         return LexiconLanguage(self.lexicon, objects, self.params, held, kb)
+
+
+#: Spatial terms of :func:`hand_lexicon`: mean direction (landmark to referent, image y down)
+#: and the covariance of the unit vector around it.
+HAND_RELATIONS: dict[str, tuple[tuple[float, float], tuple[tuple[float, float], ...]]] = {
+    "left": ((-0.9, 0.0), ((0.02, 0.0), (0.0, 0.2))),
+    "right": ((0.9, 0.0), ((0.02, 0.0), (0.0, 0.2))),
+    "above": ((0.0, -0.9), ((0.2, 0.0), (0.0, 0.02))),
+    "below": ((0.0, 0.9), ((0.2, 0.0), (0.0, 0.02))),
+}
+
+
+def hand_lexicon(
+    meanings: Mapping[str, tuple[str, Any, Any]],
+    relations: Mapping[str, tuple[Any, Any]] | None = None,
+    function_words: Sequence[str] = ("the", "a", "one", "object", "this", "that", "is", "it"),
+    relation_words: Sequence[str] = ("of", "to"),
+):
+    """A lexicon with meanings set by hand (for tests, examples and other sensors).
+
+    Parameters
+    ----------
+    meanings : mapping word -> (channel, mean, cov)
+        Grounded object words, e.g. ``{"red": ("colour", [0.8, 0.1, 0.1], 0.003 * I)}``.
+    relations : mapping word -> (mean (2,), cov (2, 2)), optional
+        Spatial terms over ``spatial_features(referent, landmark)`` (default
+        :data:`HAND_RELATIONS`: left, right, above, below).
+    function_words : the ungrounded words
+    relation_words : ungrounded words of relation phrases ("of", "to")
+
+    Returns
+    -------
+    Lexicon
+        Its automaton accepts English noun phrases: determiners, then size, colour and
+        shape in that order, optionally ending in "one" / "object".
+    """
+    from mirrorsim.language.features import CHANNELS
+    from mirrorsim.language.lexicon import LexicalItem, Lexicon
+    from mirrorsim.language.spatial import SpatialTerm
+    from mirrorsim.language.syntax import Automaton
+
+    rel = HAND_RELATIONS if relations is None else relations
+    items = {}
+    for w, (ch, mean, cov) in meanings.items():
+        m = np.atleast_1d(np.asarray(mean, dtype=float))
+        c = np.atleast_2d(np.asarray(cov, dtype=float))
+        items[w] = LexicalItem(w, ch, m, c, np.zeros_like(m), np.eye(len(m)), 3.0, 0.02, 10)
+    spatial = {
+        w: SpatialTerm(
+            w,
+            np.asarray(m, dtype=float),
+            np.asarray(c, dtype=float),
+            np.zeros(2),
+            np.eye(2),
+            3.0,
+            0.02,
+            10,
+        )
+        for w, (m, c) in rel.items()
+    }
+    used = {it.channel for it in items.values()}
+    channels = tuple(c for c in CHANNELS if c in used) + tuple(
+        sorted(c for c in used if c not in CHANNELS)
+    )
+    order = [c for c in ("size", "colour", "shape") if c in channels] + [
+        c for c in channels if c not in ("size", "colour", "shape")
+    ]
+    ung = "ungrounded"
+    trans: dict[str, dict[str, float]] = {ung: {ung: 0.2}}
+    for i, c in enumerate(order):
+        trans[ung][c] = 0.5 / len(order)
+        later = order[i + 1 :]
+        trans[c] = {b: 0.8 / len(later) for b in later} if later else {}
+        trans[c][ung] = 0.1
+    end = {ung: 0.3}
+    end.update({c: (0.9 if c == order[-1] else 0.1) for c in order})
+    start = {ung: 0.9, **{c: 0.1 / len(order) for c in order}}
+    automaton = Automaton((*channels, ung), trans, start, end, tuple(channels))
+    return Lexicon(
+        channels=channels,
+        items=items,
+        spatial=spatial,
+        ungrounded=tuple(sorted(set(function_words))),
+        automaton=automaton,
+        spatial_distances={**{w: 3.0 for w in spatial}, **{w: 0.0 for w in relation_words}},
+        meta={"hand_made": True},
+    )
