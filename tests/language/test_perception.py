@@ -329,3 +329,31 @@ def test_spatial_features_axes():
     assert_allclose(spatial_features(up, obj(50, 80)), [0, -1])  # "above": v_y < 0 (y down)
     assert_allclose(spatial_features(left, left), [0, 0])
     assert_allclose(np.linalg.norm(spatial_features(up, right)), 1.0)
+
+
+def test_analytic_jacobian_matches_central_differences(rng):
+    from mirrorsim.language.perception import _jacobian_nb, _residuals_nb
+
+    for _ in range(20):
+        q = np.array(
+            [
+                100.0,
+                100.0,
+                rng.uniform(-3, 3),
+                rng.uniform(20, 50),
+                rng.uniform(15, 40),
+                rng.uniform(0.15, 1.2),
+                rng.uniform(-0.9, 0.9),
+                rng.uniform(-0.5, 0.5),
+            ]
+        )
+        pts = rng.uniform(40, 160, (30, 2))
+        jac = _jacobian_nb(q, pts, 0.3)
+        num = np.zeros_like(jac)
+        for j in range(8):
+            h = 1e-6 * max(1.0, abs(q[j]))
+            qp, qm = q.copy(), q.copy()
+            qp[j] += h
+            qm[j] -= h
+            num[:, j] = (_residuals_nb(qp, pts, 0.3) - _residuals_nb(qm, pts, 0.3)) / (2 * h)
+        assert_allclose(jac, num, rtol=1e-6, atol=1e-6 * np.abs(num).max())

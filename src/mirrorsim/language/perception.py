@@ -293,6 +293,77 @@ def _residuals_nb(
 
 
 @njit(cache=True)
+def _jacobian_nb(
+    q: np.ndarray, pts: np.ndarray, lam: float
+) -> np.ndarray:  # pragma: no cover - compiled
+    """Analytic Jacobian of :func:`_residuals_nb`, shape (K + 2, 8) (chain rule through the
+    rotation, the bending, the tapering and the superellipse; tested against differences)."""
+    cx, cy, th, ax, ay, eps, t, b = q[0], q[1], q[2], q[3], q[4], q[5], q[6], q[7]
+    c, s = np.cos(th), np.sin(th)
+    n = pts.shape[0]
+    jac = np.zeros((n + 2, 8))
+    scale = np.sqrt(ax * ay)
+    ds = np.zeros(8)
+    ds[3] = scale / (2.0 * ax)
+    ds[4] = scale / (2.0 * ay)
+    dx1 = np.zeros(8)
+    dy1 = np.zeros(8)
+    dy2 = np.zeros(8)
+    dg = np.zeros(8)
+    for k in range(n):
+        dx, dy = pts[k, 0] - cx, pts[k, 1] - cy
+        x1 = c * dx + s * dy
+        y1 = -s * dx + c * dy
+        dx1[0], dx1[1], dx1[2] = -c, -s, y1
+        dy1[0], dy1[1], dy1[2] = s, -c, -x1
+        y2 = y1 - b * x1 * x1 / ax
+        for j in range(8):
+            dy2[j] = dy1[j] - 2.0 * b * x1 / ax * dx1[j]
+        dy2[3] += b * x1 * x1 / (ax * ax)
+        dy2[7] += -x1 * x1 / ax
+        graw = 1.0 + t * y2 / ay
+        if graw > 0.02:
+            g = graw
+            for j in range(8):
+                dg[j] = t / ay * dy2[j]
+            dg[4] += -t * y2 / (ay * ay)
+            dg[6] += y2 / ay
+        else:
+            g = 0.02
+            for j in range(8):
+                dg[j] = 0.0
+        x3 = x1 / g
+        u = abs(x3) / ax + 1e-12
+        v = abs(y2) / ay + 1e-12
+        lx = np.log(u) * (2.0 / eps)
+        ly = np.log(v) * (2.0 / eps)
+        m = max(lx, ly)
+        logf = m + np.log(np.exp(lx - m) + np.exp(ly - m))
+        wa, wb = np.exp(lx - logf), np.exp(ly - logf)
+        pw = np.exp(0.5 * eps * logf)
+        sx = 1.0 if x3 >= 0 else -1.0
+        sy = 1.0 if y2 >= 0 else -1.0
+        for j in range(8):
+            dx3 = dx1[j] / g - x1 * dg[j] / (g * g)
+            du = sx * dx3 / ax
+            dv = sy * dy2[j] / ay
+            if j == 3:
+                du -= abs(x3) / (ax * ax)
+            if j == 4:
+                dv -= abs(y2) / (ay * ay)
+            dp = pw * (wa * du / u + wb * dv / v)
+            if j == 5:
+                dp += 0.5 * pw * (logf - wa * lx - wb * ly)
+            jac[k, j] = ds[j] * (pw - 1.0) * g + scale * dp * g + scale * (pw - 1.0) * dg[j]
+    for j in range(8):
+        jac[n, j] = lam * ds[j] * t
+        jac[n + 1, j] = lam * ds[j] * b
+    jac[n, 6] += lam * scale
+    jac[n + 1, 7] += lam * scale
+    return jac
+
+
+@njit(cache=True)
 def _solve_spd(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """Cholesky solve of a small symmetric positive definite system."""
     n = m.shape[0]
@@ -325,22 +396,17 @@ def _solve_spd(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:  # pragma: no cove
 def _lm_nb(
     q0: np.ndarray, pts: np.ndarray, lam: float, lo: np.ndarray, hi: np.ndarray, max_iter: int
 ) -> tuple[np.ndarray, float, int]:  # pragma: no cover - compiled
-    """Levenberg-Marquardt with Marquardt scaling, forward-difference Jacobian, steps
-    projected on the bounds; returns (q, sum of squared residuals, iterations)."""
+    """Levenberg-Marquardt with Marquardt scaling, the analytic Jacobian, steps projected
+    on the bounds; returns (q, sum of squared residuals, iterations)."""
     npar = q0.shape[0]
     q = np.minimum(np.maximum(q0, lo), hi)
     r = _residuals_nb(q, pts, lam)
     cost = (r * r).sum()
     mu = 1e-3
-    jac = np.empty((r.shape[0], npar))
     n_iter = 0
     for _ in range(max_iter):
         n_iter += 1
-        for j in range(npar):
-            h = 1e-6 * max(1.0, abs(q[j]))
-            qh = q.copy()
-            qh[j] += h
-            jac[:, j] = (_residuals_nb(qh, pts, lam) - r) / h
+        jac = _jacobian_nb(q, pts, lam)
         a = np.zeros((npar, npar))
         g = np.zeros(npar)
         for k in range(r.shape[0]):  # explicit loops: no BLAS threads for an 8 x 8 system
@@ -447,7 +513,7 @@ def fit_superellipse(
 
     Notes
     -----
-    A compiled Levenberg-Marquardt (bounded by projection: eps in [0.1, 1.2], t and b in
+    A compiled Levenberg-Marquardt with the analytic Jacobian (bounded by projection: eps in [0.1, 1.2], t and b in
     [-1, 1]; about 50 microseconds a start, against about 40 ms for
     ``scipy.optimize.least_squares`` on the same residuals, which the tests use as the
     oracle) from three starts, keeping the best: the ellipse of the second
