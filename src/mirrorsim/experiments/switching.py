@@ -39,6 +39,8 @@ GOAL_FOLLOW_S = 0.4
 #: followed 12/12 switches at 0.5 and 1.0 (mean 0.67 s, 0.68 s) against 10/12 at the
 #: filter's default 2.0 (0.62 s), with 10 % injected each time.
 KL_THRESHOLD = 1.0
+#: Deviation from the unswitched path that reveals a switch (2 x the 4-mm sensor noise), m.
+EVIDENCE_M = 0.008
 #: The thesis's mean response-time difference in the switching condition (system - humans).
 THESIS_DIFF_MS = (33.3, 99.33)
 
@@ -83,6 +85,15 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         m: {"follow": [], "final_ok": [], "ms_per_frame": [], "injected": [], "marg": []}
         for m in observers
     }
+    # When the kinematics first reveal the switch: the hand is 2 sensor-noise SDs (8 mm)
+    # away from where it would have been without it.
+    evidence = []
+    for rec in recs:
+        sw = next(f for f in range(len(rec.labels)) if rec.labels[f] != rec.labels[0])
+        dev = np.linalg.norm(rec.x - rec.x_unswitched, axis=1)
+        f = next((k for k in range(sw, len(dev)) if dev[k] > EVIDENCE_M), len(dev) - 1)
+        evidence.append(float(rec.t[f] - rec.t[sw]))
+    evidence = np.array(evidence)
     example = None
     for k, rec in enumerate(track(recs, "switching: recordings")):
         rep = build_repertoire(rec.scene.to_dict())
@@ -109,6 +120,9 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         stats[name] = {
             "followed_fraction": float(np.mean(np.isfinite(f))),
             "follow_mean_s": float(np.nanmean(f)) if np.isfinite(f).any() else None,
+            "follow_after_evidence_mean_s": float(np.nanmean(f - evidence))
+            if np.isfinite(f).any()
+            else None,
             "follow_median_s": float(np.nanmedian(f)) if np.isfinite(f).any() else None,
             "final_correct": float(np.mean(r["final_ok"])),
             "ms_per_frame": float(np.mean(r["ms_per_frame"])),
@@ -183,8 +197,20 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             f"<= {GOAL_FOLLOW_S}",
             None if kl["follow_mean_s"] is None else bool(kl["follow_mean_s"] <= GOAL_FOLLOW_S),
             f"median {kl['follow_median_s']}; followed in {kl['followed_fraction']:.2f} of {n_rec} recordings; "
-            f"ideal observer: mean {stats['ideal']['follow_mean_s']}",
-        )
+            f"ideal observer: mean {stats['ideal']['follow_mean_s']}; the kinematics reveal the switch "
+            f"{evidence.mean():.2f} s after it (8 mm off the unswitched path) and the 5-frame hold adds 0.16 s",
+        ),
+        Comparison(
+            "KL injection: time to follow, counted from when the kinematics reveal the switch",
+            None
+            if kl["follow_after_evidence_mean_s"] is None
+            else round(kl["follow_after_evidence_mean_s"], 3),
+            None,
+            "s",
+            "",
+            None,
+            f"ideal observer {stats['ideal']['follow_after_evidence_mean_s']}",
+        ),
     ]
     for name in METHODS:
         s = stats[name]
@@ -227,6 +253,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         "stats": stats,
         "threshold_curves": curves,
         "follow_times": {n: r["follow"] for n, r in results.items()},
+        "evidence_s": evidence,
         "example": {"t": rec.t, "targets": ids, "posterior": marg, "switch_t": float(rec.t[sw])},
     }
     return ExperimentResult(NAME, TITLE, THESIS, summary, figures, comparisons, plots)

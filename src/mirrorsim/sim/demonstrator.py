@@ -124,6 +124,9 @@ class Recording:
     scene : Scene
     kind : str
         The scenario that made it ('simple', 'complex', 'switching', ...).
+    x_unswitched : ndarray, shape (T, d), or None
+        For a switching recording, the path the hand would have taken without the switch
+        (to tell when the kinematics first reveal it).
     """
 
     t: Array
@@ -132,6 +135,7 @@ class Recording:
     labels: tuple[str, ...]
     scene: Scene
     kind: str = ""
+    x_unswitched: Array | None = None
 
     @property
     def label(self) -> str:
@@ -329,13 +333,13 @@ def switching(
     d2 = _duration(params, rng, scale=0.8)
     t = _frames(max(total, ts + d2), params.dt)
     start = np.asarray(scene.start, float)
-    x = _plan(scene, start, t1, a1, d1, t, params, rng)
-    end1 = x[-1].copy()
+    x1 = _plan(scene, start, t1, a1, d1, t, params, rng)
+    end1 = x1[-1].copy()
     tau = np.clip(t - ts, 0.0, None)
     second_path = _plan(scene, end1, t2, a2, d2, tau, params, rng)
-    x = x + (second_path - end1)
+    x = x1 + (second_path - end1)
     labels = tuple(first if tk < ts else second for tk in t)
-    return Recording(t, _observe(x, params, rng), x, labels, scene, "switching")
+    return Recording(t, _observe(x, params, rng), x, labels, scene, "switching", x1)
 
 
 def sequence(
