@@ -167,39 +167,40 @@ def render(
             f"expected one colour per polygon, found {len(colours)} for {len(polygons)}"
         )
     h, w, ss = int(params.height), int(params.width), int(params.supersample)
-    # reflectance: table with texture, then shapes
-    table = np.asarray(params.table_rgb, np.float32)
+    # table texture and shadows: one single-channel field, then the table colour
     blotch = _smooth_noise(rng, h, w, 48)
-    grain = _smooth_noise(rng, h, w, 3) * 0.5 + np.sin(
+    grain = np.sin(
         np.linspace(0, 40 * np.pi, h, dtype=np.float32)[:, None] + 3 * _smooth_noise(rng, h, w, 60)
     )
-    tex = 1.0 + params.texture * (0.7 * blotch + 0.3 * grain)
-    refl = tex.astype(np.float32)[..., None] * table[None, None, :]
-    shade = np.ones((h, w), np.float32)
+    grain += 0.5 * _smooth_noise(rng, h, w, 3)
+    tex = blotch
+    tex *= np.float32(0.7 * params.texture)
+    tex += np.float32(0.3 * params.texture) * grain + np.float32(1.0)
     if params.shadow > 0 and len(polygons):
-        smask = np.zeros((h, w), np.float32)
+        smask = np.zeros((h, w, 1), np.float32)
         for poly in polygons:
-            _blend_polygon(
-                smask[..., None], np.asarray(poly, float) + [3.0, 4.0], np.ones(1, np.float32), ss
-            )
-        smask = cv2.GaussianBlur(smask, (0, 0), 4.0)
-        shade -= params.shadow * smask
-    refl = refl * shade[..., None]
+            _blend_polygon(smask, np.asarray(poly, float) + [3.0, 4.0], np.ones(1, np.float32), ss)
+        tex *= 1.0 - np.float32(params.shadow) * cv2.GaussianBlur(smask[..., 0], (0, 0), 4.0)
+    refl = tex[..., None] * np.asarray(params.table_rgb, np.float32)[None, None, :]
     for poly, col in zip(polygons, colours, strict=True):
         _blend_polygon(refl, np.asarray(poly, float), np.asarray(col, np.float32), ss)
-    # illumination field, separable in x and y
+    # illumination field, separable in x and y (times 255 for the 8-bit output)
     u = (np.arange(w, dtype=np.float32) + 0.5) / w - 0.5
     v = (np.arange(h, dtype=np.float32) + 0.5) / h - 0.5
-    light = np.float32(params.gain) * (
+    light = np.float32(255.0 * params.gain) * (
         1.0
         + np.float32(params.gradient[0]) * u[None, :]
         + np.float32(params.gradient[1]) * v[:, None]
     )
     light *= 1.0 - np.float32(2.0 * params.vignetting) * (u[None, :] ** 2 + v[:, None] ** 2)
-    img = refl * light[..., None]
-    img += np.float32(params.noise) * rng.standard_normal(img.shape, dtype=np.float32)
-    img *= 255.0
-    return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    img = refl
+    img *= light[..., None]
+    noise = rng.standard_normal(img.shape, dtype=np.float32)
+    noise *= np.float32(255.0 * params.noise)
+    img += noise
+    img += np.float32(0.5)  # round to nearest in the truncating conversion below
+    np.clip(img, 0.0, 255.0, out=img)
+    return img.astype(np.uint8)
 
 
 def write_png(path: str | Path, image: np.ndarray) -> None:
