@@ -21,6 +21,7 @@ from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from mirrorsim.gaussian import Moment, condition_linear, kl_divergence, predict_linear
+from mirrorsim.understand.decision import held_above
 from mirrorsim.understand.filter import (
     RESAMPLING,
     ActionFilter,
@@ -450,3 +451,26 @@ def test_chunked_weighting_equals_serial(n_chunks):
     xg, mg = _gather_parallel(x, model, idx)
     assert_allclose(xg, x[idx], rtol=0, atol=0)
     assert np.array_equal(mg, model[idx])
+
+
+def test_a_wrong_prior_is_overcome_by_the_observations():
+    """3.4.2: a strong prior for cup-A must yield to a reach for cup-B."""
+    scene = {
+        "start": [0, 0],
+        "targets": [{"id": "A", "position": [-0.2, 0.4]}, {"id": "B", "position": [0.2, 0.4]}],
+        "prior": {"targets": {"A": 0.95}},
+    }
+    rep = build_repertoire(scene)
+    ids, goal0 = target_marginal(rep.prior[None], rep)
+    assert goal0[0, 0] > 0.9 * goal0.sum()  # cup-A is 19 times likelier than cup-B
+    ok = 0
+    for seed in range(3):
+        t, _, z = simulate(
+            rep, rep.index("B/approach-straight"), 40, rng=np.random.default_rng(seed)
+        )
+        r = recognize(rep, z, t, rng=np.random.default_rng(seed))
+        ids, goal = target_marginal(r.posterior, rep)
+        b = ids.index("B")
+        # B wins and stays won (a decision for A in the first frames is allowed)
+        ok += held_above(goal[:, [b]], 0.7, 5)[20:, 0].any() and goal[-1, 1 - b] < 0.1
+    assert ok == 3

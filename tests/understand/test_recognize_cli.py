@@ -183,3 +183,66 @@ def test_exit_code_from_a_real_process(files):
     )
     assert proc.returncode == 2
     assert has("NAN.csv, line 3, field 'y'", flat(proc.stderr))
+
+
+def learned_doc(goal_b):
+    """A REPERTOIRE.json document (format of mirrorsim.understand.learned) of two goals."""
+
+    def model(label, target, goal):
+        return {
+            "label": label,
+            "target": target,
+            "action": "approach-straight",
+            "goal": goal,
+            "gain": 3.0,
+            "max_speed": 0.6,
+            "sigma_i": 0.3,
+            "sigma_f": 0.003,
+            "obstacle": None,
+            "n_trials": 3,
+            "n_frames": 100,
+            "rms_residual": 0.1,
+            "r2": 0.9,
+        }
+
+    return {
+        "format": "mirrorsim-repertoire",
+        "version": 1,
+        "dim": 2,
+        "dt": 0.04,
+        "start": [0.0, 0.0],
+        "start_std": 0.02,
+        "sigma_o": 0.01,
+        "models": [
+            model("cup-A/approach-straight", "cup-A", [-0.2, 0.4]),
+            model("cup-B/approach-straight", "cup-B", goal_b),
+        ],
+        "prior": {"cup-A/approach-straight": 0.5, "cup-B/approach-straight": 0.5},
+        "source": {"demos": "DEMOS.csv", "trials": 6},
+    }
+
+
+def test_recognize_with_a_learned_repertoire(files, capsys, monkeypatch):
+    _, obs, tmp = files
+    path = write(tmp, "REPERTOIRE.json", json.dumps(learned_doc([0.2, 0.4])))
+    out = tmp / "R.json"
+    code, _, _ = run(
+        ["recognize", "--repertoire", str(path), "--observations", str(obs), "--out", str(out)],
+        capsys,
+        monkeypatch,
+    )
+    assert code in (0, None)
+    doc = json.loads(out.read_text())
+    assert doc["labels"] == ["cup-A/approach-straight", "cup-B/approach-straight"]
+    assert doc["decision"]["label"] == "cup-B/approach-straight"
+
+
+def test_bad_learned_repertoire_exits_2(files, capsys, monkeypatch):
+    _, obs, tmp = files
+    bad = learned_doc([0.2, 0.4])
+    bad["format"] = "something-else"
+    path = write(tmp, "BADREP.json", json.dumps(bad))
+    code, _, err = run(
+        ["recognize", "--repertoire", str(path), "--observations", str(obs)], capsys, monkeypatch
+    )
+    assert code == 2 and has("BADREP.json", err) and has("format", err)

@@ -208,3 +208,37 @@ def test_bad_scenes_name_the_field(doc, field):
     with pytest.raises(InputError) as err:
         scene_from_dict(doc, path="SCENE.json")
     assert err.value.field == field and "SCENE.json" in str(err.value)
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    pa=st.floats(0.0, 1.0),
+    pr=st.floats(0.0, 1.0),
+    affordance=st.floats(1.0, 10.0),
+    floor=st.floats(0.0, 0.5),
+    handles=st.tuples(
+        st.sampled_from(["left", "right", "none"]), st.sampled_from(["left", "right", "none"])
+    ),
+)
+def test_context_prior_is_always_a_distribution(pa, pr, affordance, floor, handles):
+    scene = scene_from_dict(
+        {
+            "start": [0, 0],
+            "targets": [
+                {"id": "a", "position": [-0.2, 0.4], "handle": handles[0]},
+                {"id": "b", "position": [0.2, 0.4], "handle": handles[1]},
+            ],
+            "prior": {"targets": {"a": pa}, "actions": {"approach-from-right": pr}},
+        }
+    )
+    rep = build_repertoire(scene, affordance=affordance, prior_floor=floor)
+    assert np.all(rep.prior >= floor / rep.n_models - 1e-15)
+    assert_allclose(rep.prior.sum(), 1.0, rtol=1e-12)
+    ids, marg = target_marginal(rep.prior[None], rep)
+    # the affordance moves mass between the approaches of one target, never between targets
+    no_aff = build_repertoire(scene, affordance=1.0, prior_floor=floor)
+    assert_allclose(marg, target_marginal(no_aff.prior[None], no_aff)[1], rtol=1e-9)
