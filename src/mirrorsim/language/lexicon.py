@@ -528,7 +528,7 @@ def _classify_complex(samples, banks, models: WordModels, classes: np.ndarray) -
 
 
 def _spread_complex(
-    samples, complex_: np.ndarray, p: LearnParams, rounds: int = 3
+    samples, complex_: np.ndarray, p: LearnParams, rounds: int = 1
 ) -> tuple[np.ndarray, set[str]]:
     """Relation markers: words said mostly in complex samples make their samples complex.
 
