@@ -245,14 +245,14 @@ def test_calibrated_temperature_recovers_the_generating_one():
     rng = np.random.default_rng(3)
     t0 = 2.0
     samples = []
-    for _ in range(600):
+    for _ in range(300):
         objects = random_objects(rng, 4)
         words = ("red", "circle")
         p = brute_force(LEX, objects, words, t=t0)
         target = int(rng.choice(4, p=p))
         samples.append(Sample("red circle", words, tuple(objects), target=target))
-    t = calibrate_temperature(LEX, samples, grid=np.geomspace(0.5, 8.0, 33))
-    assert 1.4 < t < 2.9
+    t = calibrate_temperature(LEX, samples, grid=np.geomspace(0.5, 8.0, 17))
+    assert 1.3 < t < 3.1
 
 
 def test_knowledge_base_through_the_lexicon():

@@ -717,9 +717,8 @@ def hand_lexicon(
         trans[ung][c] = 0.5 / len(order)
         later = order[i + 1 :]
         trans[c] = {b: 0.8 / len(later) for b in later} if later else {}
-        trans[c][ung] = 0.1
-    end = {ung: 0.3}
-    end.update({c: (0.9 if c == order[-1] else 0.1) for c in order})
+        trans[c][ung] = 0.2 if later else 0.1  # "the red one"
+    end = {ung: 0.3, order[-1]: 0.9}  # phrases end in the last channel (shape) or "one"
     start = {ung: 0.9, **{c: 0.1 / len(order) for c in order}}
     automaton = Automaton((*channels, ung), trans, start, end, tuple(channels))
     return Lexicon(

@@ -1,0 +1,182 @@
+"""``mirrorsim ground understand | describe`` and ``mirrorsim dialogue``: JSON, bad input."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from typer.testing import CliRunner
+
+from mirrorsim.cli import app
+from mirrorsim.io import InputError
+from mirrorsim.language.perception import perceive
+from mirrorsim.language.scene import COLOURS, Scene, SceneObject, render_scene
+from mirrorsim.language.understanding import hand_lexicon
+from mirrorsim.sim.shapes_render import write_png
+
+# (kind, colour, centre): a red circle left of a blue square, a red square below the circle
+LAYOUT = (
+    ("circle", "red", (160.0, 160.0)),
+    ("square", "blue", (420.0, 160.0)),
+    ("square", "red", (160.0, 360.0)),
+)
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    root = tmp_path_factory.mktemp("cli_use")
+    objs = tuple(
+        SceneObject(k, c, "large", np.array(xy), 40.0, 0.0, COLOURS[c]) for k, c, xy in LAYOUT
+    )
+    img = render_scene(Scene(640, 480, objs), np.random.default_rng(0), variation=0.3)
+    write_png(root / "scene.png", img)
+    seen = perceive(img)
+    assert len(seen) == 3
+    order = [int(np.argmin([np.hypot(*(o.centroid - xy)) for o in seen])) for _, _, xy in LAYOUT]
+    f = [seen[i] for i in order]
+    meanings = {
+        "red": ("colour", f[0]["colour"], 0.003 * np.eye(3)),
+        "blue": ("colour", f[1]["colour"], 0.003 * np.eye(3)),
+        "circle": ("shape", f[0]["shape"], 0.004 * np.eye(4)),
+        "square": ("shape", (f[1]["shape"] + f[2]["shape"]) / 2, 0.004 * np.eye(4)),
+    }
+    hand_lexicon(meanings).save(root / "lexicon.json")
+    blank = np.asarray(render_scene(Scene(640, 480, ()), np.random.default_rng(1), variation=0.3))
+    write_png(root / "empty.png", blank)
+    (root / "broken.png").write_bytes(b"not an image")
+    return root, [seen[i].centroid for i in order]
+
+
+def run(args):
+    return CliRunner().invoke(app, args)
+
+
+def test_understand_prints_the_referent(files):
+    root, xy = files
+    args = ["ground", "understand", "--lexicon", str(root / "lexicon.json")]
+    args += ["--image", str(root / "scene.png"), "the red circle"]
+    res = run(args)
+    assert res.exit_code == 0, res.output
+    doc = json.loads(res.output)
+    assert set(doc) >= {"referent", "candidates", "query", "ambiguous"}
+    np.testing.assert_allclose(doc["referent"]["centroid"], xy[0], atol=0.01)
+    assert len(doc["referent"]["bbox"]) == 4
+    assert doc["query"] == "red(X), circle(X)" and doc["ambiguous"] is False
+    assert doc["kb_answers"] == [doc["candidates"][0]["index"]]
+
+
+def test_understand_spatial_and_pointing(files):
+    root, xy = files
+    base = ["ground", "understand", "--lexicon", str(root / "lexicon.json")]
+    base += ["--image", str(root / "scene.png")]
+    doc = json.loads(run([*base, "the square right of the red circle"]).output)
+    np.testing.assert_allclose(doc["referent"]["centroid"], xy[1], atol=0.01)
+    assert doc["query"] == "square(X), right(X, Y), red(Y), circle(Y)"
+    doc = json.loads(run([*base, "the red object"]).output)
+    assert doc["ambiguous"] is True
+    # pointing from the left at the red square settles it
+    doc = json.loads(run([*base, "the red object", "--pointing", "20,380,1,-0.14"]).output)
+    np.testing.assert_allclose(doc["referent"]["centroid"], xy[2], atol=0.01)
+    assert doc["ambiguous"] is False
+
+
+def test_understand_unknown_words_and_empty_scene(files):
+    root, _ = files
+    base = ["ground", "understand", "--lexicon", str(root / "lexicon.json")]
+    res = run([*base, "--image", str(root / "scene.png"), "the flibbertigibbet"])
+    assert res.exit_code == 1
+    doc = json.loads(res.output)
+    assert doc["referent"] is None and doc["unknown_words"] == ["flibbertigibbet"]
+    assert "unknown" in doc["error"]
+    res = run([*base, "--image", str(root / "empty.png"), "the red circle"])
+    assert res.exit_code == 1 and "no objects" in json.loads(res.output)["error"]
+
+
+@pytest.mark.parametrize(
+    "extra, field",
+    [
+        (["--image", "MISSING.png", "red"], "--image"),
+        (["--image", "broken.png", "red"], "--image"),
+        (["--image", "scene.png", "red", "--pointing", "1,2,3"], "--pointing"),
+        (["--image", "scene.png", "red", "--pointing", "1,2,0,0"], "--pointing"),
+    ],
+)
+def test_understand_bad_input_is_an_input_error(files, extra, field):
+    root, _ = files
+    extra = [str(root / e) if e.endswith(".png") else e for e in extra]
+    res = run(["ground", "understand", "--lexicon", str(root / "lexicon.json"), *extra])
+    assert isinstance(res.exception, InputError)
+    assert res.exception.field == field
+
+
+def test_bad_lexicon_file_exits_2(files, monkeypatch, capsys):
+    from mirrorsim import cli
+
+    root, _ = files
+    (root / "not_lexicon.json").write_text('{"format": "something else"}')
+    argv = ["mirrorsim", "ground", "understand", "--lexicon", str(root / "not_lexicon.json")]
+    monkeypatch.setattr(sys, "argv", [*argv, "--image", str(root / "scene.png"), "red"])
+    with pytest.raises(SystemExit) as exc:
+        cli.main()
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert "not a lexicon" in err and "Traceback" not in err
+
+
+def test_describe(files):
+    root, xy = files
+    base = ["ground", "describe", "--lexicon", str(root / "lexicon.json")]
+    base += ["--image", str(root / "scene.png")]
+    for i, expected in enumerate(("the circle", "the blue one")):
+        res = run([*base, "--target", f"{xy[i][0]:.0f},{xy[i][1]:.0f}"])
+        assert res.exit_code == 0, res.output
+        doc = json.loads(res.output)
+        assert doc["description"] == expected and doc["resolved"] is True
+    res = run([*base, "--target", f"{xy[2][0]:.0f},{xy[2][1]:.0f}"])
+    assert json.loads(res.output)["description"] in ("the red square", "the square")
+    res = run([*base, "--target", "5,5"])
+    assert res.exit_code == 1 and "no object at pixel" in json.loads(res.output)["error"]
+    res = run([*base, "--target", "five,5"])
+    assert isinstance(res.exception, InputError) and res.exception.field == "--target"
+
+
+def test_dialogue_jsonl_subprocess(files):
+    root, xy = files
+    lines = [
+        {"say": "grasp the red one"},
+        {"answer": "maybe"},
+        {"answer": "no"},
+        "this is not json",
+        {"say": "point at the blue square"},
+        {"say": "point at the purple unicorn"},
+        {"say": "grasp the red one", "pointing": {"origin": [20, 380], "direction": [1, -0.14]}},
+        {"answer": "yes"},
+    ]
+    stdin = "\n".join(x if isinstance(x, str) else json.dumps(x) for x in lines) + "\n"
+    proc = subprocess.run(
+        [sys.executable, "-m", "mirrorsim.cli", "dialogue", "--lexicon", str(root / "lexicon.json")]
+        + ["--image", str(root / "scene.png"), "--jsonl"],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    replies = [json.loads(x) for x in proc.stdout.splitlines()]
+    assert "ask" in replies[0] and replies[0]["ask"].startswith("Is it the red")
+    assert len(replies[0]["points_at"]) == 2
+    assert "error" in replies[1]  # "maybe" is no answer; the question is still pending
+    # "no" to the first red object: only one red one is left, so the robot acts on it
+    assert replies[2]["act"] == "grasp"
+    first = replies[0]["points_at"]
+    assert replies[2]["target"] != first
+    assert "error" in replies[3]
+    assert replies[4] == {"act": "point", "target": [round(float(v), 2) for v in xy[1]]}
+    assert "purple" in replies[5]["say"] or "unicorn" in replies[5]["say"]
+    # pointing at the red square: sure enough to act, or one question about it
+    tail = replies[6:]
+    acted = [r for r in tail if "act" in r]
+    assert acted and np.allclose(acted[-1]["target"], xy[2], atol=0.01)
