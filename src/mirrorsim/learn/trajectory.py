@@ -456,6 +456,7 @@ def state_sweep(trial: Trial, noise: Noise, lin: Linearisation) -> tuple[StateBe
     loglik = 0.0
     gains = np.zeros((T + 1, n, p))
     innov_covs = np.broadcast_to(np.eye(p), (T + 1, p, p)).copy()
+    innovs = np.zeros((T + 1, p))
     m, P = trial.x0.mean, trial.x0.cov
     for t in range(T + 1):
         if t > 0:
@@ -472,16 +473,22 @@ def state_sweep(trial: Trial, noise: Noise, lin: Linearisation) -> tuple[StateBe
             H = lin.Jg[t]
             PHt = P @ H.T
             S = H @ PHt + Q
-            L = np.linalg.cholesky(S)
             innov = y[t] - H @ m - lin.y_off[t]
-            gain = np.linalg.solve(S, PHt.T).T
-            z = np.linalg.solve(L, innov)
-            loglik += -0.5 * (z @ z + log2pi) - np.sum(np.log(np.diagonal(L)))
+            gain = PHt @ np.linalg.inv(S)  # one small inverse: cheaper than three solves
             m = m + gain @ innov
             P = P - gain @ S @ gain.T
-            gains[t], innov_covs[t] = gain, S
             P = 0.5 * (P + P.T)
+            gains[t], innov_covs[t], innovs[t] = gain, S, innov
         g_m[t], g_P[t] = m, P
+
+    # log p(y | w^) of the linearised model: sum of log N(innovation | 0, S_t), all t at once.
+    Lc = np.linalg.cholesky(innov_covs[observed])
+    z = np.linalg.solve(Lc, innovs[observed][:, :, None])[:, :, 0]
+    loglik = float(
+        -0.5 * np.sum(z * z)
+        - 0.5 * log2pi * int(observed.sum())
+        - np.sum(np.log(np.diagonal(Lc, axis1=1, axis2=2)))
+    )
 
     # Backward messages mu_{f_{t+1} -> x_t} (the backward half of the extended Kalman
     # smoother): with beta+ = N[eta, Lambda] the message into x_{t+1} from everything after
@@ -492,9 +499,10 @@ def state_sweep(trial: Trial, noise: Noise, lin: Linearisation) -> tuple[StateBe
     for t in range(T - 1, -1, -1):
         lam = b_prec[t + 1] + out_prec[t + 1]  # gaussian.product
         eta = b_eta[t + 1] + out_eta[t + 1]
-        sol = np.linalg.solve(eye + lam @ lin.noise[t], np.column_stack([lam, eta]))
-        K = 0.5 * (sol[:, :n] + sol[:, :n].T)
-        v = sol[:, n]
+        Minv = np.linalg.inv(eye + lam @ lin.noise[t])
+        K = Minv @ lam
+        K = 0.5 * (K + K.T)
+        v = Minv @ eta
         J = lin.Jx[t]
         b_eta[t] = J.T @ (v - K @ lin.c[t])
         b_prec[t] = J.T @ K @ J
@@ -616,16 +624,17 @@ def _sensitivity_information(
     n, s = model.state_dim, model.param_dim
     _, Jw, _ = _transition_terms(model, w, beliefs.filtered_means[:-1], trial.controls)
     observed = ~np.isnan(trial.outputs).any(axis=1)
+    # (I - J_g# J_g) is zero-gain (identity) where y_t is missing, as the filter is.
+    IKH = np.eye(n)[None] - msgs.gains @ lin.Jg
+    Df = np.zeros((T + 1, n, s))
     D = np.zeros((n, s))
-    info = np.zeros((s, s))
-    eye = np.eye(n)
     for t in range(1, T + 1):
         D = lin.Jx[t - 1] @ D + Jw[t - 1]
-        if observed[t]:
-            H = lin.Jg[t]
-            HD = H @ D
-            info += HD.T @ np.linalg.solve(msgs.innov_covs[t], HD)
-            D = (eye - msgs.gains[t] @ H) @ D
+        Df[t] = D
+        D = IKH[t] @ D
+    HD = (lin.Jg @ Df)[1:][observed[1:]]
+    Sinv_HD = np.linalg.solve(msgs.innov_covs[1:][observed[1:]], HD)
+    info = np.einsum("tpi,tpj->ij", HD, Sinv_HD)
     return _sym(info)
 
 
