@@ -357,3 +357,33 @@ def test_analytic_jacobian_matches_central_differences(rng):
             qm[j] -= h
             num[:, j] = (_residuals_nb(qp, pts, 0.3) - _residuals_nb(qm, pts, 0.3)) / (2 * h)
         assert_allclose(jac, num, rtol=1e-6, atol=1e-6 * np.abs(num).max())
+
+
+def test_strong_lighting_and_texture_give_no_spurious_objects():
+    """Twice the renderer's usual spread of gain, gradient, vignetting, texture and shadow."""
+    from mirrorsim.language.scene import SceneSpec, random_scene, render_scene
+
+    rng = np.random.default_rng(5)
+    found = total = spurious = 0
+    for _ in range(12):
+        sc = random_scene(rng, SceneSpec(n_objects=(4, 7)))
+        objs = perceive(render_scene(sc, rng, variation=2.0))
+        total += len(sc.objects)
+        spurious += max(len(objs) - len(sc.objects), 0)
+        found += sum(
+            min(np.hypot(*(o.centroid - s.center)) for o in objs) < 0.5 * s.radius
+            for s in sc.objects
+        )
+    assert found == total and spurious == 0
+
+
+def test_grey_but_bright_objects_are_kept(rng):
+    """The grey-region filter drops texture, not a white card on a grey table (ratio ~2)."""
+    img = np.full((H, W, 3), 0.45)
+    yy, xx = np.mgrid[0:H, 0:W]
+    card = _inside("square", xx + 0.5, yy + 0.5, 320.0, 240.0, 40.0, 0.3)
+    img[card] = 0.95
+    img = np.clip((img + rng.normal(0, 0.01, img.shape)) * 255, 0, 255).astype(np.uint8)
+    objs = perceive(img)
+    assert len(objs) == 1 and classify(objs[0]["shape"]) == "square"
+    assert_allclose(objs[0]["colour"], [1.0, 1.0, 1.0])  # 0.95 / 0.45 * 0.6 = 1.27, clipped

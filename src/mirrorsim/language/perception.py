@@ -12,7 +12,8 @@ Pipeline (:func:`perceive`):
    brightening and strong darkening but not a mild uniform darkening (shadows); it is
    thresholded at ``max(min_contrast, median + k * 1.4826 * MAD)``; an opening and a closing
    remove grain and fill small holes; external contours (``CHAIN_APPROX_NONE``) smaller than
-   ``min_area`` are dropped and the rest filled.
+   ``min_area`` are dropped, and so are grey regions only a little brighter than the table
+   (texture, lighting residuals: ``min_chroma``, ``max_grey_level``); the rest are filled.
 3. **Features per object.** Centroid and area from the filled contour's pixels (area as a
    fraction of the image), bounding box, colour, and the
    deformable superellipse fitted to the contour by least squares (:func:`fit_superellipse`).
@@ -68,6 +69,10 @@ class PerceptionParams(NamedTuple):
     shadow_level : float
         A pixel darker than the table by a uniform factor above this (a shadow, a lighting
         dip) is table; darker than this, object (so black objects are found).
+    min_chroma, max_grey_level : float
+        A region whose mean ratio to the table has chroma below ``min_chroma`` and a level
+        between ``shadow_level`` and ``max_grey_level`` (grey, at most 35 % brighter than
+        the table) is texture or lighting the table model missed, and is dropped.
     """
 
     min_contrast: float = 0.2
@@ -76,6 +81,8 @@ class PerceptionParams(NamedTuple):
     work_width: int = 80
     fit_points: int = 32
     shadow_level: float = 0.6
+    min_chroma: float = 0.1
+    max_grey_level: float = 1.35
 
 
 class Segmentation(NamedTuple):
@@ -211,6 +218,27 @@ def _as_float(image: np.ndarray) -> np.ndarray:
     return img if img.dtype == np.float32 else img.astype(np.float32)
 
 
+def _table_coloured(
+    img: np.ndarray, coef: np.ndarray, contour: np.ndarray, p: PerceptionParams
+) -> bool:
+    """A region whose mean ratio to the table is grey (no colour of its own) and only a
+    little brighter than the table is a texture or lighting residual, not an object."""
+    import cv2
+
+    h, w = img.shape[:2]
+    x0, y0 = contour.min(axis=0)
+    x1, y1 = contour.max(axis=0) + 1
+    m = np.zeros((y1 - y0, x1 - x0), np.uint8)
+    cv2.drawContours(m, [contour.reshape(-1, 1, 2) - [x0, y0]], -1, 255, thickness=cv2.FILLED)
+    sel = m > 0
+    rho = (_as_float(img[y0:y1, x0:x1])[sel] / _table_box(coef, h, w, x0, y0, x1, y1)[sel]).mean(
+        axis=0
+    )
+    level = float(rho.mean())
+    chroma = float(np.linalg.norm(rho - level))
+    return chroma < p.min_chroma and p.shadow_level < level < p.max_grey_level
+
+
 def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmentation:
     """Separate the objects from the table (steps 1-2 of the module docstring).
 
@@ -252,7 +280,14 @@ def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmen
         m = cv2.morphologyEx(cv2.morphologyEx(m, cv2.MORPH_OPEN, k), cv2.MORPH_CLOSE, k)
         np.maximum(mask[y0:y1, x0:x1], m, out=mask[y0:y1, x0:x1])
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
-    kept = [c.reshape(-1, 2) for c in contours if cv2.contourArea(c) >= min_px and len(c) >= 8]
+    kept = []
+    for c in contours:
+        if cv2.contourArea(c) < min_px or len(c) < 8:
+            continue
+        c = c.reshape(-1, 2)
+        if _table_coloured(img, coef, c, p):
+            continue
+        kept.append(c)
     filled = np.zeros((h, w), np.uint8)
     if kept:
         cv2.drawContours(filled, [c.reshape(-1, 1, 2) for c in kept], -1, 255, thickness=cv2.FILLED)
