@@ -148,6 +148,29 @@ def main(argv=None) -> int:
             extra=sum(max(len(o) - len(s.objects), 0) for o, s in zip(outs, scenes, strict=True)),
         )
 
+    # hard lighting: twice the usual spread of gain, gradient, vignetting, texture, shadow
+    hard_scenes = [
+        random_scene(rng, SceneSpec(n_objects=(4, 7))) for _ in range(max(10, n_img // 4))
+    ]
+    hard_images = [render_scene(s, rng, variation=2.0) for s in hard_scenes]
+    hard = {}
+    for name, fn, get in (
+        ("mirrorsim", perceive, lambda o: (o.centroid, classify_ours(o), o["colour"], ref_ours)),
+        ("plain OpenCV", plain_opencv, lambda f: (np.asarray(f[0]), f[1], f[2], ref_raw)),
+    ):
+        outs = [list(fn(im)) for im in hard_images]
+        tot = sum(len(s.objects) for s in hard_scenes)
+        sc = [score(o, s, get) for o, s in zip(outs, hard_scenes, strict=True)]
+        hits = sum(x[0] for x in sc)
+        hard[name] = dict(
+            found=hits / tot,
+            extra=sum(
+                max(len(o) - len(s.objects), 0) for o, s in zip(outs, hard_scenes, strict=True)
+            ),
+            shape=sum(x[1] for x in sc) / max(hits, 1),
+            colour=sum(x[2] for x in sc) / max(hits, 1),
+        )
+
     # the superellipse fit: compiled LM against scipy on the same residuals and starts
     from scipy.optimize import least_squares
 
@@ -204,6 +227,16 @@ def main(argv=None) -> int:
     ):
         ratio = a[key] / b[key] if b[key] else float("nan")
         print(f"{label:22s}{fmt.format(a[key]):>12s}{fmt.format(b[key]):>14s}{ratio:>8.2f}")
+    print(f"hard lighting (variation 2, {len(hard_images)} scenes of 4-7 objects):")
+    for key, label, fmt in (
+        ("found", "objects found", "{:.1%}"),
+        ("extra", "spurious objects", "{:d}"),
+        ("shape", "shape correct", "{:.1%}"),
+        ("colour", "colour correct", "{:.1%}"),
+    ):
+        a2, b2 = hard["mirrorsim"][key], hard["plain OpenCV"][key]
+        ratio = a2 / b2 if b2 else float("nan")
+        print(f"{label:22s}{fmt.format(a2):>12s}{fmt.format(b2):>14s}{ratio:>8.2f}")
     print(f"superellipse fit on {len(contours)} contours: compiled LM {t_ours / n_c * 1e3:.2f} ms (default, early stop), "
           f"scipy least_squares {t_scipy / n_c * 1e3:.2f} ms (ratio {t_ours / max(t_scipy, 1e-12):.3f}); "
           f"final cost ours (all 3 starts) / scipy (same 3 starts): median {np.median(cost_ratio):.3f}, max {np.max(cost_ratio):.3f}")  # fmt: skip
