@@ -343,3 +343,17 @@ def test_mosaic_experiment_quick(tmp_path):
     assert len(result.figures["steps_to_pick_online"]) == 5  # 6 segments, 5 swaps
     assert result.comparisons[0].met is not None
     assert sorted(result.figures["pairing"]) == [0, 1, 2]
+
+
+def test_learner_wrapper_warns_without_convergence():
+    from mirrorsim.learn.mosaic import ConvergenceWarning, MosaicLearner
+
+    rng = np.random.default_rng(2)
+    objs, context, _, ys, us = _swap_run(rng, seg=30, order=(0, 1))
+    pri = [Moment(o.weights() * 1.1, np.diag([0.05, 0.02, 0.01]) ** 2) for o in objs[:2]]
+    cfg = MosaicConfig(1e-6 * np.eye(2), 1e-4 * np.eye(2), stay=0.95, max_sweeps=1)
+    learner = MosaicLearner(msd_model(DT), pri, cfg)
+    with pytest.warns(ConvergenceWarning):
+        assert learner.fit(ys, us) is learner
+    assert learner.n_sweeps_ == 1 and not learner.converged_
+    assert learner.predict().shape == (context.size,)

@@ -43,6 +43,7 @@ U_MAX = 60.0  # N, actuator limit
 TAU = 0.1  # s, time constant of the position feedback in the desired next velocity
 PICK_STEPS_GOAL = 5
 MBK_GOAL = 0.05
+NOISE_SWEEP = (1e-4, 1e-3, 1e-2, 1e-1)  # output noise variances of the full run's extra trials
 
 
 def _swap_order(rng: np.random.Generator, n_segments: int, n_objects: int) -> np.ndarray:
@@ -67,7 +68,7 @@ def _random_priors(rng: np.random.Generator, n: int):
     return priors
 
 
-def run_trial(model, objects, context, desired, beliefs, rng):
+def run_trial(model, objects, context, desired, beliefs, rng, noise_var=OUTPUT_NOISE_VAR):
     """Act on the plant for one trial with all the models (Eq. 2.71-2.74).
 
     Returns
@@ -81,9 +82,9 @@ def run_trial(model, objects, context, desired, beliefs, rng):
     T = context.shape[0]
     n = len(beliefs)
     A = context_transition(n, STAY, np.full(n, 1.0 / n))
-    Qm = OUTPUT_NOISE_VAR * np.eye(2)
+    Qm = noise_var * np.eye(2)
     C = STATE_NOISE_VAR * np.eye(2)
-    sd = np.sqrt(OUTPUT_NOISE_VAR)
+    sd = np.sqrt(noise_var)
     x = desired[0].copy()
     states = np.zeros((T + 1, 2))
     ys = np.zeros((T + 1, 2))
@@ -217,6 +218,37 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
                 f"{initial[i].M:.2f}, {initial[i].B:.2f}, {initial[i].K:.2f}",
             )
         )
+    # Full run only: how fast the learned models pick the object at other noise levels
+    # (one more trial each, with the final models; EP re-run on it with those as priors).
+    noise_sweep = []
+    if not quick:
+        for var in NOISE_SWEEP:
+            context = np.repeat(_swap_order(rng, n_segments, n), seg_steps)
+            desired = sum_of_sinusoids(context.shape[0], DT, rng, amplitude=1.0, max_freq=0.8)
+            ys, us, online, _ = run_trial(model, objects, context, desired, beliefs, rng, var)
+            fit = fit_mosaic(model, ys, us, beliefs, cfg._replace(output_noise=var * np.eye(2)))
+            noise_sweep.append(
+                dict(
+                    output_noise_var=var,
+                    online=float(np.mean(steps_to_pick(online, context, pair))),
+                    ep=float(np.mean(steps_to_pick(fit.responsibilities, context, pair))),
+                    accuracy_ep=float(np.mean(pair[context] == fit.responsibilities.argmax(1))),
+                )
+            )
+        comparisons.append(
+            Comparison(
+                "mean steps to pick after a swap vs output noise variance (online / EP)",
+                "; ".join(
+                    f"{r['output_noise_var']:g}: {r['online']:.2f} / {r['ep']:.2f}"
+                    for r in noise_sweep
+                ),
+                "the thesis's object experiment uses variances 0.1-0.5",
+                "steps",
+                "",
+                None,
+                "learned models of the last trial, one more trial per noise level",
+            )
+        )
     mean_online = float(np.mean(pick_online))
     mean_ep = float(np.mean(pick_ep))
     comparisons.insert(
@@ -317,6 +349,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         steps_to_pick_ep=pick_ep,
         learned=learned,
         tracking_rmse=[t["rmse"] for t in trials],
+        noise_sweep=noise_sweep,
         sweeps_per_trial=[t["sweeps"] for t in trials],
         converged=[t["converged"] for t in trials],
         weights_per_sweep=W,

@@ -59,7 +59,9 @@ Errata checked here (see ``tests/learn/test_mosaic.py``):
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
@@ -84,6 +86,8 @@ __all__ = [
     "Tilted",
     "TiltedMoments",
     "fit_mosaic",
+    "MosaicLearner",
+    "ConvergenceWarning",
     "tilted_components",
     "tilted_moments_exact",
     "tilted_moments_gradient",
@@ -556,14 +560,6 @@ class _Messages(NamedTuple):
     log_evidence: Array  # (T,)
 
 
-def _x_belief(msg: _Messages, x0: Canonical, t: int) -> Canonical:
-    eta = msg.obs_eta[t] + msg.fwd_eta[t] + msg.bwd_eta[t]
-    prec = msg.obs_prec[t] + msg.fwd_prec[t] + msg.bwd_prec[t]
-    if t == 0:
-        eta, prec = eta + x0.eta, prec + x0.prec
-    return Canonical(eta, prec)
-
-
 def _python_factor(msg, x0, k, offsets, jx, jw, log_pi, A, C, damping, config):
     """Update transition factor ``k`` in place (the reference implementation)."""
     n, p = msg.w_eta.shape[1], msg.w_eta.shape[2]
@@ -715,7 +711,7 @@ def fit_mosaic(
 
     # Output messages, linearised first at 0, then at the states they imply.
     obs_eta, obs_prec = _observation_messages(model, ys, np.zeros((T + 1, d)), Q)
-    if not all(_is_pd(P) for P in obs_prec[: min(3, T + 1)]):
+    if not np.all(np.linalg.eigvalsh(obs_prec)[:, 0] > 0):
         raise ValueError(
             "fit_mosaic needs an output that observes the whole state (J_g^T Q^-1 J_g "
             "positive definite), like Eq. 2.76"
@@ -801,6 +797,76 @@ def fit_mosaic(
         max_change=np.asarray(changes),
         log_evidence=msg.log_evidence.copy(),
     )
+
+
+class ConvergenceWarning(UserWarning):
+    """EP stopped at ``max_sweeps`` before the tolerance was met."""
+
+
+@dataclass
+class MosaicLearner:
+    """scikit-learn-style wrapper of :func:`fit_mosaic`.
+
+    Hyperparameters are stored unchanged and validated in :meth:`fit`; learned attributes
+    end in ``_``; a :class:`ConvergenceWarning` is issued when EP stops without converging.
+
+    Parameters
+    ----------
+    model : ForwardModel
+    w_priors : sequence of Moment
+        One parameter prior per paired model.
+    config : MosaicConfig
+    x0_prior : Moment, optional
+    context_prior : array_like, optional
+    engine : {"compiled", "sequential"}
+
+    Attributes
+    ----------
+    result_ : MosaicResult
+    weights_ : tuple of Moment
+    responsibilities_ : ndarray, shape (T, N)
+    n_sweeps_ : int
+    converged_ : bool
+    history_ : ndarray, shape (n_sweeps_ + 1, N, p)
+    """
+
+    model: ForwardModel
+    w_priors: Sequence[Moment]
+    config: MosaicConfig
+    x0_prior: Moment | None = None
+    context_prior: ArrayLike | None = None
+    engine: str = "compiled"
+
+    def fit(self, ys: ArrayLike, us: ArrayLike) -> MosaicLearner:
+        """Learn from outputs ``ys`` (T + 1, k) and commands ``us`` (T, m); returns self."""
+        res = fit_mosaic(
+            self.model,
+            ys,
+            us,
+            self.w_priors,
+            self.config,
+            x0_prior=self.x0_prior,
+            context_prior=self.context_prior,
+            engine=self.engine,
+        )
+        if not res.converged:
+            warnings.warn(
+                f"EP stopped after max_sweeps={self.config.max_sweeps} sweeps without meeting "
+                f"tol={self.config.tol} (last change {res.max_change[-1]:.3g})",
+                ConvergenceWarning,
+                stacklevel=2,
+            )
+        self.result_ = res
+        self.weights_ = res.weights
+        self.responsibilities_ = res.responsibilities
+        self.n_sweeps_ = res.n_sweeps
+        self.converged_ = res.converged
+        self.history_ = res.history
+        return self
+
+    def predict(self) -> Array:
+        """The most responsible model at each step of the fitted data, shape (T,)."""
+        return np.argmax(self.responsibilities_, axis=1)
 
 
 # --------------------------------------------------------------------------- online use
