@@ -37,7 +37,7 @@ def corpus_command(
 
     if size < 1:
         raise InputError(
-            f"--size: expected a positive number of utterances, found {size}", field="--size"
+            f"expected a positive number of utterances, found {size}", field="--size"
         )
     paths = write_lesson(
         out,
@@ -103,7 +103,7 @@ def gre3d3_command(
 
     if text not in ("original", "cleaned"):
         raise InputError(
-            f"--text: expected 'original' or 'cleaned', found {text!r}", field="--text"
+            f"expected 'original' or 'cleaned', found {text!r}", field="--text"
         )
     if not data.is_dir():
         raise InputError("GRE3D3 folder not found", path=data)
