@@ -42,7 +42,7 @@ Errata checked here (see ``tests/learn/test_mosaic.py``):
 * ERRATA Eq. 2.55-2.56 -- **confirmed**: the EP updates use the gradients of ``log Z``
   (Minka 2001, Eq. 3.21-3.22), not of ``Z``: ``m' = m + V d log Z / dm``,
   ``V' = V - V (g g^T - 2 d log Z / dV) V``. With these, :func:`tilted_moments_gradient`
-  equals the exact mixture moments to 1e-10; with ``dZ`` in place of ``d log Z`` it does
+  equals the exact mixture moments to 1e-9; with ``dZ`` in place of ``d log Z`` it does
   not (the test shows both).
 * Eq. 2.66 is right as printed (the ``1/Z`` turns ``dZ`` into ``d log Z``), and so is the
   sign of Eq. 2.68 for ``x_t``.
