@@ -43,11 +43,14 @@ from mirrorsim.understand.filter import (
 )
 from mirrorsim.understand.repertoire import (
     DT_REF,
+    add_pair,
     build_repertoire,
     field_velocity,
     goal_directed_repertoire,
+    pair_from_forward_model,
     simulate,
     target_marginal,
+    with_prior,
 )
 
 #: Monte Carlo tolerance of a 10,000-particle posterior (mean of 4 runs) against the exact one.
@@ -474,3 +477,67 @@ def test_a_wrong_prior_is_overcome_by_the_observations():
         # B wins and stays won (a decision for A in the first frames is allowed)
         ok += held_above(goal[:, [b]], 0.7, 5)[20:, 0].any() and goal[-1, 1 - b] < 0.1
     assert ok == 3
+
+
+class LinearAttractor:
+    """A user's coupled pair: ``u = gain (goal - x)``, ``x' = x + dt u`` (batched)."""
+
+    def __init__(self, goal, gain):
+        self.goal = np.asarray(goal, dtype=float)
+        self.gain = gain
+
+    def inverse(self, x):
+        return self.gain * (self.goal - x)
+
+    def forward(self, x, u, dt):
+        return x + dt * u
+
+
+def test_plugged_pairs_approach_the_exact_posterior():
+    """Pluggable models: the same linear attractors as user pairs give the Kalman posterior."""
+    ref = linear_repertoire()
+    stop = goal_directed_repertoire(
+        ["stop"],
+        [[0.0, 0.0]],
+        [0.0],
+        [0.05],
+        start=[0.0, 0.0],
+        sigma_f=0.002,
+        sigma_o=0.02,
+        start_std=0.01,
+    )
+    rep = add_pair(stop, "left", LinearAttractor([-0.06, 0.3], 2.0), sigma_i=0.05, sigma_f=0.002)
+    rep = add_pair(rep, "right", LinearAttractor([0.06, 0.3], 2.0), sigma_i=0.05, sigma_f=0.002)
+    rep = with_prior(rep, ref.prior)
+    assert_allclose(rep.prior, ref.prior, rtol=1e-12)
+    _, _, z = simulate(rep, 2, 15, rng=np.random.default_rng(5))
+    t = DT * np.arange(z.shape[0])
+    exact = kalman_bank(ref, z, DT)
+    cfg = FilterConfig(n_particles=10_000, switching="none")
+    est = np.mean(
+        [recognize(rep, z, t, cfg, rng=np.random.default_rng(s)).posterior for s in range(4)],
+        axis=0,
+    )
+    assert_allclose(est, exact, atol=POSTERIOR_ATOL)
+
+
+def test_a_forward_model_from_models_plugs_in():
+    from mirrorsim.models.base import ForwardModelBase
+
+    class Velocity(ForwardModelBase):
+        state_dim, control_dim, param_dim, output_dim = 2, 2, 1, 2
+
+        def step(self, x, u, w):
+            return np.asarray(x) + w[0] * np.asarray(u)
+
+    base = build_repertoire(
+        {"start": [0, 0], "targets": [{"id": "a", "position": [-0.2, 0.4]}]},
+    )
+    goal = np.array([0.25, 0.35])
+    pair = pair_from_forward_model(Velocity(), [DT], lambda x: np.clip(3.0 * (goal - x), -0.6, 0.6))
+    rep = add_pair(base, "b/learned", pair, sigma_i=0.3, target="b", action="approach-straight")
+    m = rep.index("b/learned")
+    t, _, z = simulate(rep, m, 35, rng=np.random.default_rng(2))
+    r = recognize(rep, z, t, FilterConfig(n_particles=300), rng=np.random.default_rng(2))
+    assert np.all(np.isfinite(r.posterior))
+    assert r.decision is not None and r.decision.label == "b/learned"

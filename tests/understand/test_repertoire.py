@@ -242,3 +242,28 @@ def test_context_prior_is_always_a_distribution(pa, pr, affordance, floor, handl
     # the affordance moves mass between the approaches of one target, never between targets
     no_aff = build_repertoire(scene, affordance=1.0, prior_floor=floor)
     assert_allclose(marg, target_marginal(no_aff.prior[None], no_aff)[1], rtol=1e-9)
+
+
+class Still:
+    def inverse(self, x):
+        return np.zeros_like(x)
+
+    def forward(self, x, u, dt):
+        return x + dt * u
+
+
+def test_pairs_survive_concatenation_and_are_checked():
+    from mirrorsim.understand.repertoire import CoupledPair, add_pair
+
+    a = add_pair(build_repertoire(SCENE), "mine", Still(), sigma_i=0.1)
+    assert isinstance(Still(), CoupledPair)
+    assert a.pairs[0][0] == a.index("mine") and a.prior[-1] == pytest.approx(1 / 9)
+    b = goal_directed_repertoire(["g"], [[0, 1]], [2.0], 0.1, start=[0, 0])
+    c = concat_repertoires(b, a)
+    assert c.pairs[0][0] == c.index("mine")
+    _, x, _ = simulate(
+        noise_free(c), c.index("mine"), 5, rng=np.random.default_rng(0), x0=[0.1, 0.1]
+    )
+    assert_allclose(x, 0.1)
+    with pytest.raises(ValueError, match="CoupledPair"):
+        with_prior(a._replace(pairs=((0, object()),)), a.prior)

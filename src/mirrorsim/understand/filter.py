@@ -42,7 +42,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.gaussian import Moment
 from mirrorsim.understand.decision import Decision, Segment, decide, segment
-from mirrorsim.understand.repertoire import DT_REF, Repertoire
+from mirrorsim.understand.repertoire import DT_REF, Repertoire, propagate_pairs
 
 __all__ = [
     "RESAMPLING",
@@ -682,6 +682,10 @@ def filter_step(
             z,
             inv_var,
         )
+        if rep.pairs:  # user-supplied coupled pairs: one vectorised call per pair
+            propagate_pairs(rep, state.x, model, x, float(dt), rng)
+            e = x - z
+            ll = -0.5 * inv_var * np.einsum("ij,ij->i", e, e)
     else:
         x = state.x
         e = x - z

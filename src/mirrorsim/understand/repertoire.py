@@ -21,8 +21,8 @@ fits the same arrays through :func:`goal_directed_repertoire`.
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
-from typing import Any, NamedTuple
+from collections.abc import Callable, Mapping, Sequence
+from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -41,6 +41,10 @@ __all__ = [
     "field_velocity",
     "target_marginal",
     "simulate",
+    "CoupledPair",
+    "add_pair",
+    "pair_from_forward_model",
+    "propagate_pairs",
 ]
 
 Array = NDArray[np.float64]
@@ -109,6 +113,21 @@ class FieldParams(NamedTuple):
 DEFAULT_FIELD = FieldParams()
 
 
+@runtime_checkable
+class CoupledPair(Protocol):
+    """Any coupled inverse-forward pair, batched over particles (pluggable models).
+
+    ``inverse(x)`` is the mean motor command ``E[u | x, i]`` for states ``x`` of shape
+    (n, d); ``forward(x, u, dt)`` the mean next state. The filter adds the model's noises
+    (``sigma_i`` to the command, ``sigma_f`` to the state) around them, as for the
+    built-in potential fields, and calls each pair once per step on all of its particles.
+    """
+
+    def inverse(self, x: Array) -> Array: ...
+
+    def forward(self, x: Array, u: Array, dt: float) -> Array: ...
+
+
 class Repertoire(NamedTuple):
     """``M`` coupled inverse-forward models in arrays (Table 3.1).
 
@@ -142,6 +161,9 @@ class Repertoire(NamedTuple):
     start : ndarray, shape (d,)
     start_std : float
         ``p(x_0) = N(start, start_std^2 I)`` (Eq. 3.8).
+    pairs : tuple of (int, CoupledPair)
+        User-supplied coupled pairs (see :func:`add_pair`) and the model index each one
+        drives; their rows of the field arrays are unused placeholders.
     """
 
     labels: tuple[str, ...]
@@ -159,6 +181,7 @@ class Repertoire(NamedTuple):
     sigma_o: float
     start: Array
     start_std: float
+    pairs: tuple[tuple[int, CoupledPair], ...] = ()
 
     @property
     def n_models(self) -> int:
@@ -175,6 +198,9 @@ class Repertoire(NamedTuple):
 
 def _check(rep: Repertoire) -> Repertoire:
     M = len(rep.labels)
+    for idx, pair in rep.pairs:
+        if not 0 <= idx < M or not isinstance(pair, CoupledPair):
+            raise ValueError(f"pair for model {idx} must be a CoupledPair with 0 <= index < {M}")
     if M == 0:
         raise ValueError("a repertoire needs at least one model")
     if len(set(rep.labels)) != M:
@@ -491,9 +517,128 @@ def concat_repertoires(
             target=a.target + b.target,
             action=a.action + b.action,
             prior=prior / prior.sum(),
+            pairs=a.pairs + tuple((i + a.n_models, p) for i, p in b.pairs),
             **cat,
         )
     )
+
+
+def add_pair(
+    rep: Repertoire,
+    label: str,
+    pair: CoupledPair,
+    *,
+    sigma_i: float,
+    sigma_f: float = DEFAULT_FIELD.sigma_f,
+    prior_weight: float | None = None,
+    target: str | None = None,
+    action: str | None = None,
+) -> Repertoire:
+    """Append a user's coupled pair as one more internal model.
+
+    Parameters
+    ----------
+    rep : Repertoire
+    label : str
+        Its (unique) label.
+    pair : CoupledPair
+        Batched ``inverse(x)`` and ``forward(x, u, dt)``.
+    sigma_i, sigma_f : float
+        Command noise [m/s] and state noise per 25-fps frame [m] added around the pair.
+    prior_weight : float, optional
+        Its prior mass after the addition (the others are scaled by ``1 - prior_weight``);
+        default ``1 / (M + 1)``.
+    target, action : optional annotations (default None and the label).
+    """
+    M = rep.n_models
+    w = 1.0 / (M + 1) if prior_weight is None else float(prior_weight)
+    if not 0 < w < 1:
+        raise ValueError("prior_weight must lie in (0, 1)")
+    one = np.ones(1)
+    start = rep.start[None]
+    return _check(
+        rep._replace(
+            labels=(*rep.labels, label),
+            target=(*rep.target, target),
+            action=(*rep.action, action if action is not None else label),
+            goal=np.concatenate([rep.goal, start]),
+            gain=np.concatenate([rep.gain, 0 * one]),
+            max_speed=np.concatenate([rep.max_speed, np.inf * one]),
+            obstacle=np.concatenate([rep.obstacle, start]),
+            obstacle_gain=np.concatenate([rep.obstacle_gain, 0 * one]),
+            obstacle_radius=np.concatenate([rep.obstacle_radius, one]),
+            sigma_i=np.concatenate([rep.sigma_i, sigma_i * one]),
+            sigma_f=np.concatenate([rep.sigma_f, sigma_f * one]),
+            prior=np.concatenate([(1 - w) * rep.prior, w * one]),
+            pairs=(*rep.pairs, (M, pair)),
+        )
+    )
+
+
+class _ForwardModelPair:
+    """:class:`CoupledPair` from a :class:`mirrorsim.models.base.ForwardModel` and an inverse."""
+
+    def __init__(self, model: Any, w: ArrayLike, inverse: Callable[[Array], Array]) -> None:
+        self.model = model
+        self.w = np.asarray(w, dtype=float)
+        self._inverse = inverse
+
+    def inverse(self, x: Array) -> Array:
+        return np.asarray(self._inverse(x), dtype=float)
+
+    def forward(self, x: Array, u: Array, dt: float) -> Array:
+        step = getattr(self.model, "step_batch", None)
+        if step is not None:
+            return np.asarray(step(x, u, self.w), dtype=float)
+        # ForwardModel.step is per state: one call per particle of this model
+        return np.stack([self.model.step(xk, uk, self.w) for xk, uk in zip(x, u, strict=True)])
+
+
+def pair_from_forward_model(
+    model: Any, w: ArrayLike, inverse: Callable[[Array], Array]
+) -> CoupledPair:
+    """Couple a forward model of :mod:`mirrorsim.models` (e.g. one learned in chapter 2) with
+    an inverse model, as a :class:`CoupledPair`.
+
+    The model's own step interval is used (it must equal the frame interval); its state is
+    the observed position. ``ForwardModel.step`` works on one state, so unless the model
+    has a batched ``step_batch(x, u, w)`` this pair costs one Python call per particle of
+    its model per frame: fine for a few hundred particles, slow beyond.
+
+    Parameters
+    ----------
+    model : ForwardModel
+        ``state_dim`` = the scene's dimension.
+    w : array_like, shape (param_dim,)
+        Its parameters (e.g. the posterior mean of a learned model).
+    inverse : callable, (n, d) -> (n, control_dim)
+        The paired controller.
+    """
+    return _ForwardModelPair(model, w, inverse)
+
+
+def propagate_pairs(
+    rep: Repertoire,
+    x_prev: Array,
+    model: NDArray[np.int64],
+    x_new: Array,
+    dt: float,
+    rng: np.random.Generator,
+) -> None:
+    """Overwrite ``x_new`` for the particles driven by user pairs (in place, for the filter).
+
+    For each pair, its particles get ``u = inverse(x) + sigma_i e1`` and
+    ``x' = forward(x, u, dt) + sigma_f sqrt(dt / DT_REF) e2`` (Eq. 3.9).
+    """
+    d = x_prev.shape[1]
+    for idx, pair in rep.pairs:
+        sel = np.flatnonzero(model == idx)
+        if sel.size == 0:
+            continue
+        xp = x_prev[sel]
+        u = pair.inverse(xp) + rep.sigma_i[idx] * rng.standard_normal((sel.size, d))
+        noise = rep.sigma_f[idx] * np.sqrt(dt / DT_REF) * rng.standard_normal((sel.size, d))
+        x_new[sel] = pair.forward(xp, u, dt) + noise
 
 
 def target_marginal(posterior: ArrayLike, rep: Repertoire) -> tuple[tuple[str, ...], Array]:
@@ -552,9 +697,16 @@ def simulate(
     models = np.broadcast_to(np.asarray(model, dtype=np.int64), (n_steps + 1,))
     x = np.empty((n_steps + 1, d))
     x[0] = rep.start + rep.start_std * rng.standard_normal(d) if x0 is None else x0
+    pairs = dict(rep.pairs)
     for k in range(1, n_steps + 1):
-        m = models[k]
-        u = field_velocity(rep, x[k - 1][None], [m])[0] + rep.sigma_i[m] * rng.standard_normal(d)
-        x[k] = x[k - 1] + dt * u + rep.sigma_f[m] * np.sqrt(dt / DT_REF) * rng.standard_normal(d)
+        m = int(models[k])
+        prev = x[k - 1][None]
+        if m in pairs:
+            u = pairs[m].inverse(prev) + rep.sigma_i[m] * rng.standard_normal((1, d))
+            mean = pairs[m].forward(prev, u, dt)[0]
+        else:
+            u = field_velocity(rep, prev, [m]) + rep.sigma_i[m] * rng.standard_normal((1, d))
+            mean = x[k - 1] + dt * u[0]
+        x[k] = mean + rep.sigma_f[m] * np.sqrt(dt / DT_REF) * rng.standard_normal(d)
     z = x + rep.sigma_o * rng.standard_normal(x.shape)
     return dt * np.arange(n_steps + 1), x, z
