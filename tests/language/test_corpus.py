@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 from pathlib import Path
 
@@ -180,20 +179,37 @@ def test_empty_result_is_an_input_error(tmp_path):
         read_corpus(tmp_path / "nope.jsonl")
 
 
-def test_cli_perceive_prints_objects_and_exits_2_on_bad_input(corpus_dir):
-    exe = [sys.executable, "-m", "mirrorsim.cli"]
-    ok = subprocess.run(
-        [*exe, "ground", "perceive", str(corpus_dir / "img" / "a.png")],
-        capture_output=True,
-        text=True,
-    )
-    assert ok.returncode == 0, ok.stderr
-    doc = json.loads(ok.stdout)
+def _run_cli(monkeypatch, *args: str) -> int:
+    from mirrorsim import cli
+
+    monkeypatch.setattr(sys, "argv", ["mirrorsim", *args])
+    with pytest.raises(SystemExit) as exc:
+        cli.main()
+    return int(exc.value.code or 0)
+
+
+def test_cli_perceive_prints_objects_and_exits_2_on_bad_input(corpus_dir, monkeypatch, capsys):
+    assert _run_cli(monkeypatch, "ground", "perceive", str(corpus_dir / "img" / "a.png")) == 0
+    doc = json.loads(capsys.readouterr().out)
     assert len(doc["objects"]) == 2 and len(doc["spatial"]) == 2
     assert doc["channels"] == {"colour": 3, "shape": 4, "size": 1}
-    bad = subprocess.run([*exe, "ground", "perceive", str(corpus_dir / "img" / "text.png")], capture_output=True,
-                         text=True)  # fmt: skip
-    assert bad.returncode == 2 and "readable PNG" in " ".join(bad.stderr.split())
+    assert _run_cli(monkeypatch, "ground", "perceive", str(corpus_dir / "img" / "text.png")) == 2
+    assert "readable PNG" in " ".join(capsys.readouterr().err.split())
+    assert (
+        _run_cli(monkeypatch, "ground", "corpus", "--out", str(corpus_dir / "t"), "--size", "0")
+        == 2
+    )
+
+
+def test_cli_corpus_writes_a_readable_corpus(tmp_path, monkeypatch, capsys):
+    out = tmp_path / "c"
+    assert (
+        _run_cli(monkeypatch, "ground", "corpus", "--out", str(out), "--size", "4", "--seed", "2")
+        == 0
+    )
+    c = read_corpus(out / "corpus.jsonl", truth=out / "truth.json", discard_spread=False)
+    assert len(c) == 4 and all(s.target is not None for s in c)
+    assert (out / "corpus.jsonl.perceived.json").is_file()
 
 
 def test_perception_cache_is_written_reused_and_invalidated(corpus_dir, monkeypatch):
