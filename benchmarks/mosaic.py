@@ -12,8 +12,8 @@ Three learners get the same data and the same starting (M, B, K) (30-60 % off, s
   its steps, repeat (the usual non-Bayesian baseline);
 * oracle least squares: ordinary least squares per object with the *true* contexts given.
 
-Printed: relative errors of M, B, K, context accuracy and wall time, and the ratios of the
-peers to ours. Goals (from issue #2's "each pair learns its own object"): context accuracy
+Printed: relative errors of M, B, K, context accuracy and CPU time (process time, so that
+a shared machine's load does not count), and the ratios of the peers to ours. Goals (from issue #2's "each pair learns its own object"): context accuracy
 >= 95 % and every M, B, K within 5 %; reported as met / not met with the numbers.
 """
 
@@ -111,38 +111,38 @@ def main() -> None:
         starts.append(mbk_to_params(M, B, K, DT))
     rows = {}
 
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     pri = [Moment(w, np.diag([0.05, 0.02, 0.01]) ** 2) for w in starts]
     cfg = MosaicConfig(1e-6 * np.eye(2), NOISE * np.eye(2), stay=0.99, max_sweeps=40, tol=1e-6)
     fit_mosaic(model, ys[:20], us[:19], pri, cfg)  # compile (cached) outside the timing
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     fit = fit_mosaic(model, ys, us, pri, cfg)
-    t_ep = time.perf_counter() - t0
+    t_ep = time.process_time() - t0
     w_ep = np.stack([w.mean[:3] for w in fit.weights])
     rows["ours: EP (fit_mosaic)"] = (
         *score(w_ep, fit.responsibilities.argmax(1), objs, context),
         t_ep,
     )
 
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     w_hard, lab = hard_em(ys, us, [w for w in starts])
     rows["hard-EM switching least squares"] = (
         *score(w_hard, lab, objs, context),
-        time.perf_counter() - t0,
+        time.process_time() - t0,
     )
 
-    t0 = time.perf_counter()
+    t0 = time.process_time()
     w_or = np.stack([ols(ys, us, context == j) for j in range(3)])
     rows["oracle least squares (true contexts)"] = (
         *score(w_or, context, objs, context),
-        time.perf_counter() - t0,
+        time.process_time() - t0,
     )
 
     print(
         f"T = {context.size} steps, {n_seg} segments, output noise variance {NOISE:g}, seed {args.seed}"
     )
     print(
-        f"{'learner':40s} {'max rel. err M,B,K':>20s} {'mean rel. err':>14s} {'ctx acc':>8s} {'time s':>8s}"
+        f"{'learner':40s} {'max rel. err M,B,K':>20s} {'mean rel. err':>14s} {'ctx acc':>8s} {'CPU s':>8s}"
     )
     ours = rows["ours: EP (fit_mosaic)"]
     for name, (errs, acc, t) in rows.items():
