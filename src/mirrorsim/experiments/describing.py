@@ -144,7 +144,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     from mirrorsim.language.understanding import UnderstandParams, calibrate_temperature
 
     rng = np.random.default_rng(seed)
-    n_train, n_test = (140, 100) if quick else (266, 400)
+    n_train, n_test = (140, 70) if quick else (266, 400)
     lex, train = train_lexicon(rng, n_train)
     # the describer checks its descriptions with the understanding, calibrated on the
     # training utterances, and wants a clear margin (ambiguity_ratio)
@@ -153,17 +153,26 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         temperature=calibrate_temperature(lex, train.samples, grid), ambiguity_ratio=AMBIGUITY
     )
     test = lesson_samples(rng, n_test)
-    ours, people, self_resolved, spatial, lengths = [], [], [], [], []
+    ours, short, people, self_resolved, spatial, lengths = [], [], [], [], [], []
     examples = []
     for s, scene in zip(test.samples, test.scenes, strict=True):
         d = describe(lex, s.objects, s.target, params)
         ours.append(listener(d.text, scene, rng) == s.target)
+        brief = describe(lex, s.objects, s.target, params, order="short")
+        short.append(listener(brief.text, scene, rng) == s.target)
         people.append(listener(s.utterance, scene, rng) == s.target)
         self_resolved.append(d.resolved)
         spatial.append(d.landmark is not None)
         lengths.append(len(d.words))
         if len(examples) < 12:
-            examples.append({"teacher": s.utterance, "ours": d.text, "listener_ok": bool(ours[-1])})
+            examples.append(
+                {
+                    "teacher": s.utterance,
+                    "ours": d.text,
+                    "ours_short": brief.text,
+                    "listener_ok": bool(ours[-1]),
+                }
+            )
     ours_pct = 100 * float(np.mean(ours))
     people_pct = 100 * float(np.mean(people))
     plots = []
@@ -180,6 +189,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     figures = {
         "n": len(ours),
         "ours_resolved": ours_pct,
+        "ours_short_resolved": 100 * float(np.mean(short)),
         "teacher_resolved": people_pct,
         "self_check_resolved": 100 * float(np.mean(self_resolved)),
         "spatial_share": 100 * float(np.mean(spatial)),
@@ -197,6 +207,12 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             goal="> 90",
             met=bool(ours_pct > 90),
             note=f"{len(ours)} targets in new scenes; listener with 3 % category errors, 4 px jitter",
+        ),
+        Comparison(
+            "descriptions resolved, briefest variant (order='short')",
+            round(100 * float(np.mean(short)), 1),
+            80.5,
+            "%",
         ),
         Comparison(
             "descriptions resolved (teacher's own descriptions: 'people')",

@@ -16,10 +16,13 @@ syntactic rules implicitly encoded in the FSA", stopping by "acquired ending pro
    ending probability, so the length of the phrase is the automaton's. Ungrounded slots
    are said with the ungrounded state's most emitted word ("the") first and, after a
    grounded word, a pronoun ("one" or "object", where the lexicon knows one).
-3. **Scene**: the sets ``S`` are tried from the fewest words up, and among sets of one size
-   by the path's log probability minus the fitting function ``sum_c d_c``; the first whose
-   phrase the understanding (:func:`~mirrorsim.language.understanding.understand`) resolves
-   to the target, unambiguously, is the description.
+3. **Scene**: the sets ``S`` are tried most likely first, by the path's log probability
+   minus the fitting function ``sum_c d_c`` (``order="short"``: fewest words first); the
+   first whose phrase the understanding
+   (:func:`~mirrorsim.language.understanding.understand`) resolves to the target,
+   unambiguously, is the description. An automaton learned from people's phrases makes
+   "the red circle" more likely than "the circle", so the descriptions are as specific
+   as the people's were, but never less than the scene needs.
 4. **Spatial clause**: when no set of attributes singles the target out, a landmark is
    added: for each other object (most distinctive first) its own shortest unique phrase,
    the spatial category that best fits ``v(target, landmark)`` and the shortest target
@@ -66,6 +69,8 @@ class Description(NamedTuple):
         The spatial category used.
     resolved : bool
         Whether the understanding resolves it to the target unambiguously.
+    landmark_channels : tuple of str
+        The landmark's channels the clause names.
     """
 
     text: str
@@ -74,6 +79,7 @@ class Description(NamedTuple):
     landmark: int | None = None
     relation: str | None = None
     resolved: bool = False
+    landmark_channels: tuple[str, ...] = ()
 
 
 def best_words(lexicon: Any, obj: ObjectFeatures, synonym_distance: float = 1.0):
@@ -202,19 +208,18 @@ def relation_surface(lexicon: Any, word: str) -> tuple[str, ...]:
     return (word, "of") if horizontal and knows_of else (word,)
 
 
-def _subsets(chans: Sequence[str], best: dict[str, tuple[str, float]], lexicon: Any):
-    """Channel sets with their phrase and score, fewest words first, best score first."""
-    out = []
+def _subsets(chans: Sequence[str], best: dict[str, tuple[str, float]], lexicon: Any, order: str):
+    """Channel sets with their phrase: most likely first (``order="likely"``: log path
+    probability minus the fitting function) or fewest words first (``"short"``)."""
+    rows = []
     for k in range(0, len(chans) + 1):
-        rows = []
         for sub in itertools.combinations(chans, k):
             words = {c: best[c][0] for c in sub}
             phrase, lp = _plain_phrase(lexicon, words)
             fit = sum(best[c][1] for c in sub)
-            rows.append((lp - fit, sub, phrase))
-        rows.sort(key=lambda r: -r[0])
-        out += [(sub, phrase) for _, sub, phrase in rows]
-    return out
+            rows.append((k if order == "short" else 0, -(lp - fit), sub, phrase))
+    rows.sort(key=lambda r: (r[0], r[1]))
+    return [(sub, phrase) for _, _, sub, phrase in rows]
 
 
 def _resolves(lexicon, objects, words, target, params) -> bool:
@@ -229,6 +234,7 @@ def describe(
     params: UnderstandParams | None = None,
     *,
     spatial: bool = True,
+    order: str = "likely",
 ) -> Description:
     """Describe object ``target`` so that it is singled out among ``objects`` (4.3.5).
 
@@ -242,6 +248,10 @@ def describe(
         The understanding used to check that the description resolves.
     spatial : bool
         Allow a spatial clause with a landmark when no attribute set suffices.
+    order : {"likely", "short"}
+        Try the phrases most probable first (the automaton's path probability times the
+        fit of the words: the thesis's "most likely path", which says as much as the
+        teacher's phrases usually do) or fewest words first (the briefest description).
 
     Returns
     -------
@@ -255,14 +265,16 @@ def describe(
     n = len(objects)
     if not 0 <= int(target) < n:
         raise ValueError(f"target: expected an object index in [0, {n}), found {target}")
+    if order not in ("likely", "short"):
+        raise ValueError(f"order: expected 'likely' or 'short', found {order!r}")
     p = UnderstandParams() if params is None else params
     best = best_words(lexicon, objects[target], p.synonym_distance)
     chans = [c for c in _channel_order(lexicon) if c in best]
-    subsets = _subsets(chans, best, lexicon)
+    subsets = _subsets(chans, best, lexicon, order)
     for sub, phrase in subsets:
         if sub and _resolves(lexicon, objects, phrase, target, p):
             return Description(" ".join(phrase), phrase, tuple(sub), None, None, True)
-    full_sub, full = next(((s, ph) for s, ph in reversed(subsets) if len(s) == len(chans)))
+    full_sub, full = next((s, ph) for s, ph in subsets if len(s) == len(chans))
     if not spatial or n < 2 or not lexicon.spatial:
         return Description(" ".join(full), full, tuple(full_sub), None, None, False)
     cat = _fast(lexicon, p.synonym_distance).cats
@@ -277,18 +289,19 @@ def describe(
         bbest = best_words(lexicon, objects[b], p.synonym_distance)
         bchans = [c for c in _channel_order(lexicon) if c in bbest]
         lm_phrase = None
-        for sub, phrase in _subsets(bchans, bbest, lexicon):
+        for sub, phrase in _subsets(bchans, bbest, lexicon, order):
             if sub and _resolves(lexicon, objects, phrase, b, p):
-                lm_phrase = phrase
+                lm_phrase = (phrase, sub)
                 break
         tries.append((lm_phrase is None, dists[rel], b, rel, lm_phrase))
     tries.sort(key=lambda t: (t[0], t[1]))
-    for _, _, b, rel, lm_phrase in tries:
-        if lm_phrase is None:
+    for _, _, b, rel, lm in tries:
+        if lm is None:
             bbest = best_words(lexicon, objects[b], p.synonym_distance)
-            lm_phrase, _ = _plain_phrase(lexicon, {c: w for c, (w, _) in bbest.items()})
+            lm = (_plain_phrase(lexicon, {c: w for c, (w, _) in bbest.items()})[0], tuple(bbest))
+        lm_phrase, lm_sub = lm
         for sub, phrase in subsets:
             words = (*phrase, *relation_surface(lexicon, rel), *lm_phrase)
             if _resolves(lexicon, objects, words, target, p):
-                return Description(" ".join(words), words, tuple(sub), b, rel, True)
+                return Description(" ".join(words), words, tuple(sub), b, rel, True, tuple(lm_sub))
     return Description(" ".join(full), full, tuple(full_sub), None, None, False)
