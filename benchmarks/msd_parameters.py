@@ -64,7 +64,12 @@ def fit_mirrorsim(data, var):
     trials = [make_trial(u, y, Moment(np.zeros(2), 1e-10 * np.eye(2))) for u, y in data]
     prior = Moment(mbk_to_params(*START, dt=DT), np.eye(3))
     fit = learn_trajectory(
-        model, prior, trials, Noise(1e-8 * np.eye(2), var * np.eye(2)), warn=False
+        model,
+        prior,
+        trials,
+        Noise(1e-8 * np.eye(2), var * np.eye(2)),
+        warn=False,
+        covariance="fisher",
     )
     return fit.posterior.mean, fit.converged
 

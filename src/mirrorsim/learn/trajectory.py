@@ -715,25 +715,21 @@ def _observed_information(
     at: Moment,
     x_lins: Sequence[Array | None],
     scale: Array,
+    score_at: Array,
 ) -> Array:
-    """``-d^2/dw^2 [log p(y | w) + log P(w)]``: central differences of the exact score.
+    """``-d^2/dw^2 [log p(y | w) + log P(w)]``: forward differences of the exact score.
 
-    Costs ``2 param_dim`` passes; steps of ``1e-3 scale``. Shape (s, s).
+    ``score_at`` is the score at ``at.mean``; costs ``param_dim`` passes, steps of
+    ``1e-4 scale`` (the truncation error is then far below the statistical one). Shape (s, s).
     """
     s = model.param_dim
     hess = np.empty((s, s))
     for i in range(s):
-        h = 1e-3 * scale[i]
-        sc = []
-        for sign in (1.0, -1.0):
-            w = at.mean.copy()
-            w[i] += sign * h
-            sc.append(
-                _one_pass(
-                    model, prior, prior_c, trials, noise, Moment(w, at.cov), x_lins, "em"
-                ).score
-            )
-        hess[:, i] = (sc[0] - sc[1]) / (2.0 * h)
+        h = 1e-4 * scale[i]
+        w = at.mean.copy()
+        w[i] += h
+        sc = _one_pass(model, prior, prior_c, trials, noise, Moment(w, at.cov), x_lins, "em").score
+        hess[:, i] = (sc - score_at) / h
     return -_sym(hess)
 
 
@@ -793,7 +789,7 @@ def learn_trajectory(
         Covariance of the returned ``b(w)`` for ``update="scoring"``: ``"fisher"`` inverts
         the information of the forward-message derivatives; ``"observed"`` the observed
         information (the Hessian of the log posterior at the mode, by central differences
-        of the exact score: ``2 param_dim`` extra passes), the Laplace approximation, which
+        of the exact score: ``param_dim`` extra passes), the Laplace approximation, which
         the tests compare with a numerical Hessian. ``"auto"``: observed when
         ``param_dim <= 30``.
     propagate_param_cov : bool
@@ -874,7 +870,15 @@ def learn_trajectory(
         info = last.information
         if covariance == "observed" or (covariance == "auto" and model.param_dim <= 30):
             obs = _observed_information(
-                model, prior, prior_c, trials, noise, belief, x_lins, _std(np.linalg.inv(info))
+                model,
+                prior,
+                prior_c,
+                trials,
+                noise,
+                belief,
+                x_lins,
+                _std(np.linalg.inv(info)),
+                last.score,
             )
             if np.all(np.linalg.eigvalsh(obs) > 0):
                 info = obs
