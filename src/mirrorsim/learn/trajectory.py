@@ -24,30 +24,43 @@ The learner alternates, as in the algorithm of thesis 2.4.3:
 3. Repeat until the parameter mean moves by less than ``tol`` posterior standard
    deviations, or ``max_iter`` passes.
 
-Two parameter updates are offered:
+Three parameter updates are offered (``update=``):
 
-* ``update="bp"`` (default): the thesis's messages, Eq. 2.37-2.45 with the errata below.
-  The message of factor ``f_t`` integrates the transition against the two *independent*
-  incoming state messages (filtered ``x_{t-1}``, and output times backward for ``x_t``).
-* ``update="em"``: the exact expectation-maximisation step: the expected Gauss-Newton
-  statistics ``E[J_w^T C^-1 J_w]`` and ``E[J_w^T C^-1 (x_t - f(x_{t-1}, u, w^))]`` under the
-  *pairwise* smoothed belief of ``(x_{t-1}, x_t)``, computed with sigma points. For models
-  whose ``f`` is bilinear in ``x`` and ``w`` (the linear models of
-  :mod:`mirrorsim.models.linear`), these expectations are exact and each pass is exactly
-  one iteration of EM (MAP-EM with the prior ``P(w)``).
+* ``"scoring"`` (default): Fisher scoring refined by BFGS. The score is the exact gradient of
+  ``log p(y | w) + log P(w)`` (Fisher's identity on the EM statistics below), the starting
+  curvature the information carried by the derivatives of the forward messages; steps that
+  lower the objective are halved. It has the fixed point of EM (the posterior mode) and
+  reaches it in a few tens of passes where EM needs hundreds (small ``C``). The returned
+  covariance is the inverse observed information at the mode (Laplace).
+* ``"em"``: the exact expectation-maximisation step: the expected Gauss-Newton statistics
+  ``E[J_w^T C^-1 J_w]`` and ``E[J_w^T C^-1 (x_t - f(x_{t-1}, u, w^))]`` under the *pairwise*
+  smoothed belief of ``(x_{t-1}, x_t)``, computed with sigma points. For models whose ``f``
+  is bilinear in ``x`` and ``w`` (the linear models of :mod:`mirrorsim.models.linear`),
+  these expectations are exact and each pass is exactly one iteration of MAP-EM.
+* ``"bp"``: the thesis's messages, Eq. 2.37-2.45 with the errata below. The message of
+  factor ``f_t`` integrates the transition against the two *independent* incoming state
+  messages (filtered ``x_{t-1}``, and output times backward for ``x_t``) with ``J_w`` at the
+  state means. This leaves the state covariance out of the parameter update: for weights
+  that multiply the state its gradient is not that of the likelihood, and on the
+  mass-spring-damper it can diverge (docs/trajectory.md gives the measurements).
 
-Both share the state sweep; with the parameters known (``H^-1 -> 0``) the state beliefs
-are those of the Rauch-Tung-Striebel smoother (``tests/learn/test_trajectory.py`` checks
-both statements against independent implementations).
+All share the state sweep; with the parameters known (``H^-1 -> 0``) the state beliefs are
+those of the Rauch-Tung-Striebel smoother (``tests/learn/test_trajectory.py`` checks this,
+the EM step, the score and the mode against independent implementations).
+
+The per-step recursions inline the identities of :mod:`mirrorsim.gaussian` (product,
+division, :func:`~mirrorsim.gaussian.condition_linear`) in plain numpy on small matrices,
+and batch what is independent over ``t``; the general routines' per-call checks would
+otherwise dominate over 500 steps and tens of passes.
 
 Errata checked here (see ``../shared/reference/ERRATA.md``)
 -----------------------------------------------------------
 * Eq. 2.32, CONFIRMED: the information vector of the output message is
   ``J_g^T Q^-1 (y_t - y~_t)`` (the printed ``J_g Q^-1`` has the wrong shape, (p,) not
-  (n,)); the next display of the thesis already uses ``J_g^T``. :func:`_output_message`.
+  (n,)); the next display of the thesis already uses ``J_g^T``. See :func:`state_sweep`.
 * Eq. 2.35, CONFIRMED: the gain is ``J_g# = F_t J_g^T (J_g F_t J_g^T + Q)^-1``; the printed
-  ``J_g^T F_t`` is (n, p) times (n, n) and does not multiply. We call
-  :func:`mirrorsim.gaussian.condition_linear`, whose gain is ``P H^T S^-1``; the oracle test
+  ``J_g^T F_t`` is (n, p) times (n, n) and does not multiply. The sweep uses the gain of
+  :func:`mirrorsim.gaussian.condition_linear`, ``P H^T S^-1``; the oracle test
   against a plain Kalman filter verifies it numerically.
 * Eq. 2.43-2.45, CONFIRMED: ``A_t`` (Eq. 2.40) depends on ``t`` through ``B_t`` and
   ``G_{t-1}``, so ``J_H#`` must be inside the sum: ``w_new = w_old + W sum_t J_w,t^T A_t^-1
