@@ -14,6 +14,8 @@ import warnings
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 from scipy import optimize
 
@@ -176,7 +178,8 @@ def msd_trials(rng, n_trials=2, T=150, var=0.1, C=1e-3):
 # --------------------------------------------------------------------------- state beliefs
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@settings(max_examples=12, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1))
 def test_known_parameters_state_beliefs_equal_rts(seed):
     rng = np.random.default_rng(seed)
     model, w, noise, trial = random_linear_problem(rng)
@@ -321,3 +324,25 @@ def test_convergence_warning_and_input_checks(rng):
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         learn_trajectory(model, prior, trials, noise)  # converges: no warning
+
+
+def test_propagating_parameter_uncertainty_runs_and_vanishes_for_known_parameters(rng):
+    model, w, noise, trial = random_linear_problem(rng)
+    plain, _ = state_sweep(trial, noise, linearise(model, w, trial, noise))
+    zero, _ = state_sweep(
+        trial,
+        noise,
+        linearise(model, w, trial, noise, w_cov=np.zeros((model.param_dim, model.param_dim))),
+    )
+    assert_allclose(zero.means, plain.means, rtol=RTS_TOL, atol=RTS_TOL)
+    wide, _ = state_sweep(
+        trial, noise, linearise(model, w, trial, noise, w_cov=np.eye(model.param_dim))
+    )
+    assert np.all(
+        np.trace(wide.covs, axis1=1, axis2=2) >= np.trace(plain.covs, axis1=1, axis2=2) - 1e-12
+    )
+    prior = Moment(w + 0.05, 0.1 * np.eye(model.param_dim))
+    fit = learn_trajectory(
+        model, prior, trial, noise, update="em", propagate_param_cov=True, max_iter=5, warn=False
+    )
+    assert np.all(np.isfinite(fit.posterior.mean))
