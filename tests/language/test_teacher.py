@@ -31,6 +31,16 @@ def test_thesis_sized_corpus_counts(lesson):
     assert lesson.truth["params"]["n_simple"] == 171
 
 
+def test_relations_are_balanced(lesson):
+    from collections import Counter
+
+    counts = Counter(
+        e["relation"] for e in lesson.truth["lines"].values() if e["kind"] == "complex"
+    )
+    assert set(counts) == {"left", "right", "above", "below"}
+    assert max(counts.values()) - min(counts.values()) <= 1
+
+
 def test_every_word_has_a_true_meaning(lesson):
     meanings = word_meanings()
     words = {w for r in lesson.records for w in tokenize(r["utterance"])}

@@ -7,7 +7,8 @@ then describes it. This teacher does the same on random scenes of coloured shape
 - **Simple** utterances name the target with a noun phrase of at least one content word
   (colour, size, shape), in varied frames: "the red circle", "this is a small one",
   "look at the big blue object", "that is a triangle", "here is the green oval".
-- **Complex** utterances name the target, a spatial term and a landmark:
+- **Complex** utterances name the target, a spatial term and a landmark (the four
+  relations a quarter each):
   "the red circle left of the blue square", "a triangle that is above the green one",
   "look at the small object to the right of the yellow ellipse". A landmark is chosen only
   if the relation is clear (the direction within ``max_relation_deg`` of the axis).
@@ -74,7 +75,7 @@ SHAPE_WORDS: Mapping[str, str] = MappingProxyType(
 SIZE_WORDS: Mapping[str, str] = MappingProxyType(
     {"small": "small", "little": "small", "large": "large", "big": "large"}
 )
-#: relation -> the phrasings used (the spatial word of each is its first word other than "to"/"the"/"of")
+#: relation -> the phrasings used, the usual one first (used 70 % of the time)
 RELATION_WORDS: Mapping[str, tuple[str, ...]] = MappingProxyType(
     {
         "left": ("left of", "to the left of"),
@@ -260,24 +261,27 @@ def teach(rng: np.random.Generator, params: TeacherParams | None = None) -> Less
     rng.shuffle(kinds)
     scenes, records, lines = [], [], {}
     size = (p.spec.width, p.spec.height)
+    # the relations are balanced: a quarter each (a wide image would favour left/right)
+    wanted = [tuple(RELATION_DIRECTIONS)[i % 4] for i in range(n_complex)]
+    rng.shuffle(wanted)
     for k, is_complex in enumerate(kinds):
+        want = wanted.pop() if is_complex else None
         while True:
             scene = random_scene(rng, p.spec)
             t = int(rng.integers(len(scene.objects)))
             if not is_complex:
                 break
             cand = [
-                (j, r)
+                j
                 for j in range(len(scene.objects))
                 if j != t
-                and (
-                    r := relation_between(
-                        scene.objects[t].center, scene.objects[j].center, p.max_relation_deg
-                    )
+                and relation_between(
+                    scene.objects[t].center, scene.objects[j].center, p.max_relation_deg
                 )
+                == want
             ]
             if cand:
-                lm, rel = cand[int(rng.integers(len(cand)))]
+                lm, rel = cand[int(rng.integers(len(cand)))], want
                 break
         target = scene.objects[t]
         frame = str(rng.choice(_COMPLEX_FRAMES if is_complex else _SIMPLE_FRAMES))
@@ -293,7 +297,8 @@ def teach(rng: np.random.Generator, params: TeacherParams | None = None) -> Less
         if is_complex:
             land = scene.objects[lm]
             np_l, attrs_l = _noun_phrase(rng, land, p, plain_det=True)
-            phr = str(rng.choice(RELATION_WORDS[rel]))
+            phrases = RELATION_WORDS[rel]  # the first is the usual one, a synonym sometimes
+            phr = phrases[0] if rng.random() < 0.7 else str(rng.choice(phrases[1:]))
             utt = frame.format(t=np_t, rel=phr, l=np_l)
             entry.update(
                 relation=rel,
