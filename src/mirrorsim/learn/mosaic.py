@@ -87,6 +87,7 @@ __all__ = [
     "TiltedMoments",
     "fit_mosaic",
     "MosaicLearner",
+    "warm_up",
     "ConvergenceWarning",
     "tilted_components",
     "tilted_moments_exact",
@@ -797,6 +798,29 @@ def fit_mosaic(
         max_change=np.asarray(changes),
         log_evidence=msg.log_evidence.copy(),
     )
+
+
+def warm_up() -> float:
+    """Compile (or load from numba's cache) the compiled EP sweep; returns the seconds taken.
+
+    The first call on an installation compiles for about half a minute of CPU; numba keeps
+    the result beside :mod:`mirrorsim.learn._mosaic_numba`, so later processes load it in
+    well under a second. Call it once after installing (or in CI) to take that cost out of
+    the first experiment.
+    """
+    import time
+
+    from mirrorsim.models.linear import msd_model
+
+    start = time.perf_counter()
+    fit_mosaic(
+        msd_model(0.01),
+        np.zeros((3, 2)),
+        np.zeros((2, 1)),
+        [Moment(np.array([-0.1, 0.98, 0.02]), 1e-4 * np.eye(3))] * 2,
+        MosaicConfig(1e-6 * np.eye(2), 1e-4 * np.eye(2), stay=0.9, max_sweeps=1),
+    )
+    return time.perf_counter() - start
 
 
 class ConvergenceWarning(UserWarning):
