@@ -41,6 +41,7 @@ from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.gaussian import Moment
+from mirrorsim.progress import track
 from mirrorsim.understand.decision import Decision, Segment, decide, segment
 from mirrorsim.understand.repertoire import DT_REF, Repertoire, propagate_pairs
 
@@ -880,7 +881,10 @@ def recognize(
     injected = np.zeros(T, dtype=np.int64)
     keep = set(int(s) for s in snapshots)
     snaps: dict[int, FilterState] = {}
-    for f in range(T):
+    frames = range(T)
+    if T * config.n_particles > 5_000_000:  # more than about a second
+        frames = track(frames, f"recognize ({config.n_particles:,} particles)")
+    for f in frames:
         dt = 0.0 if f == 0 else float(tt[f] - tt[f - 1])
         state, step = filter_step(repertoire, config, state, z[f], dt, rng)
         post[f] = step.posterior
