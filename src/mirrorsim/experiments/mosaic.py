@@ -43,6 +43,7 @@ U_MAX = 60.0  # N, actuator limit
 TAU = 0.1  # s, time constant of the position feedback in the desired next velocity
 PICK_STEPS_GOAL = 5
 MBK_GOAL = 0.05
+RESTARTS = 3  # random starts of EP on the first trial
 NOISE_SWEEP = (1e-4, 1e-3, 1e-2, 1e-1)  # output noise variances of the full run's extra trials
 
 
@@ -178,7 +179,18 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         context = np.repeat(_swap_order(rng, n_segments, n), seg_steps)
         desired = sum_of_sinusoids(context.shape[0], DT, rng, amplitude=1.0, max_freq=0.8)
         ys, us, online, states = run_trial(model, objects, context, desired, beliefs, rng)
-        fit = fit_mosaic(model, ys, us, beliefs, cfg)
+        if r == 0:
+            # EP, like EM, can settle with one model covering two objects: on the first
+            # trial start it from RESTARTS random sets of models (the first being the ones
+            # that controlled the trial) and keep the one with the largest EP evidence.
+            starts = [beliefs] + [_random_priors(rng, n) for _ in range(RESTARTS - 1)]
+            fits = [fit_mosaic(model, ys, us, b, cfg) for b in starts]
+            best = int(np.argmax([float(np.sum(f.log_evidence)) for f in fits]))
+            fit = fits[best]
+            initial = [params_to_mbk(b.mean, DT) for b in starts[best]]
+            sweep_w[0] = np.stack([b.mean for b in starts[best]])
+        else:
+            fit = fit_mosaic(model, ys, us, beliefs, cfg)
         beliefs = list(fit.weights)
         sweep_w.extend(fit.history[1:])
         sweep_trial.extend([r + 1] * (fit.history.shape[0] - 1))
