@@ -387,3 +387,22 @@ def test_grey_but_bright_objects_are_kept(rng):
     objs = perceive(img)
     assert len(objs) == 1 and classify(objs[0]["shape"]) == "square"
     assert_allclose(objs[0]["colour"], [1.0, 1.0, 1.0])  # 0.95 / 0.45 * 0.6 = 1.27, clipped
+
+
+def test_grey_and_rgba_images_are_accepted(rng):
+    img, _ = _raster_scene(rng, SHAPES[:3])
+    rgba = np.concatenate([img, np.full(img.shape[:2] + (1,), 255, np.uint8)], axis=2)
+    a, b = perceive(img), perceive(rgba)
+    assert len(a) == len(b) == 3
+    assert_allclose([o.centroid for o in a], [o.centroid for o in b])
+    # a grey camera: only brightness tells objects from the table (a mild darkening reads as
+    # shadow), so a black disc and a white square on a mid-grey table
+    yy, xx = np.mgrid[0:H, 0:W]
+    grey = np.full((H, W), 0.5)
+    grey[_inside("circle", xx + 0.5, yy + 0.5, 200.0, 240.0, 40.0, 0.0)] = 0.05
+    grey[_inside("square", xx + 0.5, yy + 0.5, 450.0, 240.0, 40.0, 0.2)] = 0.95
+    grey = np.clip((grey + rng.normal(0, 0.01, grey.shape)) * 255, 0, 255).astype(np.uint8)
+    found = perceive(grey)
+    assert sorted(classify(o["shape"]) for o in found) == ["circle", "square"]
+    with pytest.raises(ValueError, match="expected an image of shape"):
+        perceive(np.zeros((10, 10, 2), np.uint8))

@@ -40,6 +40,7 @@ __all__ = [
     "Segmentation",
     "estimate_table",
     "segment",
+    "as_rgb",
     "fit_superellipse",
     "superellipse_residuals",
     "superellipse_points",
@@ -209,6 +210,23 @@ def _score(img: np.ndarray, bg: np.ndarray, shadow_level: float) -> np.ndarray:
     return cv2.GaussianBlur(diff, (3, 3), 0)
 
 
+def as_rgb(image: np.ndarray) -> np.ndarray:
+    """An image as (H, W, 3): grey (H, W) is repeated, RGBA (H, W, 4) loses its alpha;
+    uint8 or float in [0, 1] is kept. Raises ``ValueError`` naming the shape otherwise."""
+    img = np.asarray(image)
+    if img.ndim == 2:
+        img = np.repeat(img[..., None], 3, axis=2)
+    elif img.ndim == 3 and img.shape[2] == 4:
+        img = img[..., :3]
+    if img.ndim != 3 or img.shape[2] != 3 or min(img.shape[:2]) < 8:
+        raise ValueError(
+            f"expected an image of shape (H, W), (H, W, 3) or (H, W, 4), H, W >= 8; found {img.shape}"
+        )
+    if img.dtype != np.uint8 and not np.issubdtype(img.dtype, np.floating):
+        raise ValueError(f"expected uint8 or float pixels, found {img.dtype}")
+    return np.ascontiguousarray(img)
+
+
 def _as_float(image: np.ndarray) -> np.ndarray:
     img = np.asarray(image)
     if img.ndim != 3 or img.shape[2] != 3:
@@ -249,7 +267,7 @@ def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmen
     import cv2
 
     p = PerceptionParams() if params is None else params
-    img = np.asarray(image)
+    img = as_rgb(image)
     coef = _fit_table(img, p)
     h, w = img.shape[:2]
     f = 2 if min(h, w) >= 240 else 1
@@ -604,7 +622,8 @@ def perceive(
 
     Parameters
     ----------
-    image : ndarray, shape (H, W, 3), uint8 (or float in [0, 1])
+    image : ndarray, shape (H, W, 3), uint8 (or float in [0, 1]); grey (H, W) and RGBA
+        (H, W, 4) are accepted too (:func:`as_rgb`)
     params : PerceptionParams, optional
 
     Returns
@@ -615,7 +634,7 @@ def perceive(
     import cv2
 
     p = PerceptionParams() if params is None else params
-    img = np.asarray(image)
+    img = as_rgb(image)
     seg = segment(img, p)
     h, w = img.shape[:2]
     out = []
