@@ -8,6 +8,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from numpy.testing import assert_allclose
 
 from mirrorsim.io import InputError
@@ -237,3 +239,48 @@ def test_perception_cache_is_written_reused_and_invalidated(corpus_dir, monkeypa
     calls.clear()
     read_corpus(path, cache=False)
     assert len(calls) == 4  # a, missing, text, blank
+
+
+@settings(max_examples=25, deadline=None)
+@given(
+    n_obj=st.integers(1, 6),
+    seed=st.integers(0, 2**31 - 1),
+    words=st.lists(
+        st.sampled_from(["the", "red", "big", "one", "left", "of", "a", "square"]),
+        min_size=1,
+        max_size=8,
+    ),
+    with_salience=st.booleans(),
+)
+def test_objects_lines_round_trip(tmp_path_factory, n_obj, seed, words, with_salience):
+    r = np.random.default_rng(seed)
+    objs = tuple(
+        ObjectFeatures(
+            r.uniform(0, 640, 2),
+            np.sort(r.uniform(0, 640, 4)),
+            {
+                "colour": r.uniform(0, 1, 3),
+                "shape": r.uniform(0, 1, 4),
+                "size": r.uniform(0, 0.1, 1),
+            },
+        )
+        for _ in range(n_obj)
+    )
+    sal = r.dirichlet(np.ones(n_obj)) if with_salience else None
+    utt = " ".join(words)
+    sample = Sample(
+        utt, tokenize(utt), objs, salience=sal, target=int(r.integers(n_obj)), speaker="s"
+    )
+    path = tmp_path_factory.mktemp("rt") / "c.jsonl"
+    write_corpus(path, [sample_record(sample, with_truth=True)])
+    back = read_corpus(path)
+    assert not back.skipped and len(back) == 1
+    b = back.samples[0]
+    assert (
+        b.words == sample.words and b.target == sample.target and b.speaker == "s" and b.line == 1
+    )
+    assert all(x.same_as(y, atol=1e-12) for x, y in zip(objs, b.objects, strict=True))
+    if with_salience:
+        assert_allclose(b.salience, sal, rtol=1e-12)
+    else:
+        assert b.salience is None
