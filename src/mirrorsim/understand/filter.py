@@ -9,7 +9,9 @@ internal model that drives it and a log weight. One step of the filter is
 2. importance sampling, Eq. 3.9: ``u ~ p(u | x_{t-1}, i)`` through the inverse model and
    ``x_t ~ p(x_t | x_{t-1}, u, i)`` through the forward model, drawn as their sum
    ``x_t = x_{t-1} + dt psi_i(x_{t-1}) + e``, ``e ~ N(0, (dt^2 sigma_i^2 + sigma_f^2 dt/0.04) I)``,
-   which has exactly the distribution of the two draws;
+   which has exactly the distribution of the two draws (user pairs added with
+   :func:`mirrorsim.understand.repertoire.add_pair` draw ``u`` then ``x`` through one
+   vectorised call per pair);
 3. weights, Eq. 3.10, in log space: ``log w_t = log w_{t-1} + log N(z_t | x_t, sigma_o^2 I)``;
 4. the posterior over actions ``p(i_t | z_1:t) = sum_k w^k [i^k = i]`` (Monte Carlo
    marginalisation, 3.3.1), the belief moments (Eq. 3.11) and the impoverishment measure
@@ -23,8 +25,9 @@ internal model that drives it and a log weight. One step of the filter is
 
 The filter state is per particle (model index and position), so the cost of a step is
 O(particles), whatever the number of models: the prior decides which models get
-particles (3.6.1). Steps 2-3 run in one numba kernel, parallel over particles; the
-resampling is an O(N) merge, also compiled. When every particle's likelihood underflows
+particles (3.6.1). Steps 2-3 run in one numba kernel and step 4 in one fused pass, both
+parallel over particles above :data:`PARALLEL_MIN_PARTICLES` (serial below, where waking
+threads costs more than it saves); the resampling is an O(N) merge, also compiled. When every particle's likelihood underflows
 (all log-likelihoods below ``underflow_loglik``) the filter recovers by re-drawing all
 particles from ``p(i | c)`` around the observation, so the posterior is never NaN.
 """
@@ -617,13 +620,6 @@ def init_state(rep: Repertoire, config: FilterConfig, rng: np.random.Generator) 
     model = _draw_models(rep.prior, N, rng, systematic=True)
     x = rep.start + rep.start_std * rng.standard_normal((N, d))
     return FilterState(x, model, np.full(N, -math.log(N)))
-
-
-def _logsumexp(a: Array) -> float:
-    m = float(np.max(a))
-    if not math.isfinite(m):
-        return m
-    return m + math.log(float(np.sum(np.exp(a - m))))
 
 
 def filter_step(
