@@ -144,7 +144,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     from mirrorsim.language.understanding import UnderstandParams, calibrate_temperature
 
     rng = np.random.default_rng(seed)
-    n_train, n_test = (140, 70) if quick else (266, 400)
+    n_train, n_test = (266, 60) if quick else (266, 400)
     lex, train = train_lexicon(rng, n_train)
     # the describer checks its descriptions with the understanding, calibrated on the
     # training utterances, and wants a clear margin (ambiguity_ratio)

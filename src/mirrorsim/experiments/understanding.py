@@ -188,7 +188,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     from mirrorsim.language.understanding import UnderstandParams, calibrate_temperature
 
     rng = np.random.default_rng(seed)
-    n_train, n_test = (140, 120) if quick else (266, 400)
+    n_train, n_test = (266, 100) if quick else (266, 400)
     lex, train = train_lexicon(rng, n_train)
     grid = np.geomspace(0.1, 10.0, 13 if quick else 31)
     temperature = calibrate_temperature(lex, train.samples, grid)
