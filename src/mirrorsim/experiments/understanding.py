@@ -165,22 +165,16 @@ def train_lexicon(rng: np.random.Generator, n: int, noise: Noise = _NOISE):
     return learn_lexicon(blind), les
 
 
-def _accuracy(lex, samples, mask, pointing: bool, params) -> tuple[float, float, int]:
+def _outcomes(lex, samples, pointing: bool, params) -> tuple[np.ndarray, np.ndarray]:
+    """(referent found, ambiguous) per sample, shape (n,) each."""
     from mirrorsim.language.understanding import understand
 
-    hits, amb, total = 0, 0, 0
-    for s, m in zip(samples, mask, strict=True):
-        if not m:
-            continue
+    hit, amb = [], []
+    for s in samples:
         it = understand(lex, s.objects, s.words, s.pointing if pointing else None, params)
-        total += 1
-        hits += it.referent == s.target
-        amb += it.ambiguous
-    return (
-        (hits / total if total else float("nan")),
-        (amb / total if total else float("nan")),
-        total,
-    )
+        hit.append(it.referent == s.target)
+        amb.append(it.ambiguous)
+    return np.array(hit, dtype=bool), np.array(amb, dtype=bool)
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
@@ -190,7 +184,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     rng = np.random.default_rng(seed)
     n_train, n_test = (266, 100) if quick else (266, 400)
     lex, train = train_lexicon(rng, n_train)
-    grid = np.geomspace(0.1, 10.0, 13 if quick else 31)
+    grid = np.geomspace(0.1, 10.0, 9 if quick else 31)
     temperature = calibrate_temperature(lex, train.samples, grid)
     params = UnderstandParams(temperature=temperature)
     test = lesson_samples(rng, n_test)
@@ -200,15 +194,20 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         unique = np.array(
             [singles_out(s.utterance, sc) for s, sc in zip(les.samples, les.scenes, strict=True)]
         )
-        for subset, mask in (
-            ("all", np.ones(len(kinds), bool)),
-            ("simple", kinds == "simple"),
-            ("complex", kinds == "complex"),
-            ("singling out", unique),
-        ):
-            for pointing in (False, True):
-                acc, amb, n = _accuracy(lex, les.samples, mask, pointing, params)
-                rows[(split, subset, pointing)] = {"accuracy": acc, "ambiguous": amb, "n": n}
+        for pointing in (False, True):
+            hit, amb = _outcomes(lex, les.samples, pointing, params)
+            for subset, mask in (
+                ("all", np.ones(len(kinds), bool)),
+                ("simple", kinds == "simple"),
+                ("complex", kinds == "complex"),
+                ("singling out", unique),
+            ):
+                n = int(mask.sum())
+                rows[(split, subset, pointing)] = {
+                    "accuracy": float(hit[mask].mean()) if n else float("nan"),
+                    "ambiguous": float(amb[mask].mean()) if n else float("nan"),
+                    "n": n,
+                }
     key = ("new", "singling out", False)
     goal_acc = rows[key]["accuracy"]
     plots = []
