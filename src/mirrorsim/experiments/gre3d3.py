@@ -10,7 +10,8 @@ by participant a lexicon is learned from the other participants' descriptions
   alone (no salience, no pointing), is the target;
 - **describing**: the Dice overlap between the attribute set of our description of the
   scene's target (``tg_col``, ``tg_type``, ``tg_size``, ``rel``, ``lm_*``, from the channels
-  our description names) and each held-out person's attribute set (the corpus's
+  our description names; the describer wants the clear margin of the ``describing``
+  experiment) and each held-out person's attribute set (the corpus's
   ``PATTERN``), and the share of exact matches. The relational Incremental Algorithm of the
   corpus's repository reaches a mean Dice of about 0.69 (24 % exact).
 
@@ -62,6 +63,7 @@ def _find_data() -> Path | None:
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
+    from mirrorsim.experiments.describing import AMBIGUITY
     from mirrorsim.language.describe import describe
     from mirrorsim.language.gre3d3 import gre3d3_corpus, participant_folds
     from mirrorsim.language.lexicon import LearnParams, learn_lexicon
@@ -95,6 +97,8 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             lex = learn_lexicon(blind, lp)
             labelled = [samples[i] for i in train]
             params = UnderstandParams(temperature=calibrate_temperature(lex, labelled, grid))
+            # the describer wants the margin of the describing experiment
+            strict = params._replace(ambiguity_ratio=AMBIGUITY)
             lex_words.append({c: w for c, w in lex.categories().items()})
             ours: dict[int, frozenset[str]] = {}
             for i in test:
@@ -106,7 +110,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
                     rel_hits.append(ok)
                     rel_n += 1
                 if tr.scene not in ours:
-                    ours[tr.scene] = attribute_set(describe(lex, s.objects, s.target, params))
+                    ours[tr.scene] = attribute_set(describe(lex, s.objects, s.target, strict))
                 person = frozenset(tr.pattern)
                 dices.append(dice(ours[tr.scene], person))
                 exact.append(ours[tr.scene] == person)
