@@ -96,10 +96,14 @@ class FilterConfig(NamedTuple):
     kl_threshold : float
         Injection is triggered when the KL of Eq. 3.13 exceeds it (switching="kl"). With
         the fixed normalisation the KL is about ``0.5 log(1 + q)``, ``q`` the squared
-        Mahalanobis distance of the observation from the cloud, so 1.0 means the
-        observation lies about 2.5 cloud-widths out. Chosen on human-like switching
-        recordings (``mirrorsim.sim.demonstrator``): 1.0 followed 20/20 switches against
-        14/20 at 2.0, and raised target accuracy on simple reaches from 17/20 to 19/20.
+        Mahalanobis distance of the observation from the cloud, so 0.7 means the
+        observation lies about 1.8 cloud-widths out. Chosen on human-like recordings
+        (``mirrorsim.sim.demonstrator``, 500 particles; target decisions, or segments in
+        the right order): 0.7 scored simple 17/20, complex 16/20, sequences 14/16,
+        switches followed 20/20; 1.0 scored 19/20, 14/20, 7/16, 20/20; 2.0 followed
+        only 14/20 switches. A cloud that explains the hand well but with the wrong model
+        (an approach holding still on its cup, where ``stop`` is right) is only noticed at
+        a low threshold.
     inject_fraction : float
         Fraction of particles injected when triggered (switching="kl").
     inject_rate : float
@@ -119,7 +123,7 @@ class FilterConfig(NamedTuple):
     resampling: str = "systematic"
     ess_fraction: float = 0.5
     switching: str = "kl"
-    kl_threshold: float = 1.0
+    kl_threshold: float = 0.7
     inject_fraction: float = 0.1
     inject_rate: float = 0.02
     stay_probability: float = 0.98
