@@ -68,13 +68,18 @@ def timing(sizes, repeats: int) -> list[tuple[int, float]]:
     for n in sizes:
         idx = np.arange(len(base)) if n <= len(base) else rng.integers(len(base), size=n)
         corpus = Corpus(tuple(base.samples[i] for i in idx))
-        best = np.inf
-        for _ in range(repeats if n <= 3000 else 1):
-            t0 = time.perf_counter()
+        best = cpu = np.inf
+        reps = repeats if n <= 3000 else 1
+        for _ in range(reps):
+            t0, c0 = time.perf_counter(), time.process_time()
             learn_lexicon(corpus)
             best = min(best, time.perf_counter() - t0)
+            cpu = min(cpu, time.process_time() - c0)
         rows.append((len(corpus), best))
-        print(f"  {len(corpus):>6} samples: {best:7.2f} s (best of {repeats})", flush=True)
+        print(
+            f"  {len(corpus):>6} samples: {best:7.2f} s wall, {cpu:7.2f} s CPU (best of {reps})",
+            flush=True,
+        )
     return rows
 
 

@@ -36,14 +36,13 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mirrorsim.gaussian import Moment, bhattacharyya_error_bound
+from mirrorsim.gaussian import Moment, bhattacharyya_error_bound, logdet
 from mirrorsim.io import InputError, atomic_write_json, read_json
 from mirrorsim.language.association import (
     UNGROUNDED,
     baum_welch,
     bhattacharyya_matrix,
     bootstrap_classes,
-    fitting_costs,
     initial_hmm,
     word_class_posteriors,
 )
@@ -55,7 +54,7 @@ from mirrorsim.language.mil import (
     gaussian_logpdf_padded,
     weighted_gaussian,
 )
-from mirrorsim.language.spatial import SPATIAL, SpatialTerm, ground_phrases, learn_spatial_terms
+from mirrorsim.language.spatial import SPATIAL, SpatialTerm, ground_from_costs, learn_spatial_terms
 from mirrorsim.language.syntax import UNKNOWN, Automaton, automaton_from_hmm, parse
 
 __all__ = [
@@ -497,8 +496,36 @@ def _log_ratio(x: np.ndarray, pos: Moment, bg: Moment) -> np.ndarray:
     return gaussian_logpdf_padded(x, pos) - gaussian_logpdf_padded(x, bg)
 
 
-def _classify_complex(samples, banks, models: WordModels, classes: np.ndarray) -> np.ndarray:
+class _Scores:
+    """Per (word, channel), the log-likelihood ratio and the Mahalanobis distance of every
+    instance of every sample, computed once over the padded banks, shape (N, I) each."""
+
+    def __init__(self, banks: Mapping[str, _Bank], models: WordModels) -> None:
+        self.banks, self.models = banks, models
+        self._ratio: dict[tuple[str, str], np.ndarray] = {}
+        self._maha: dict[tuple[str, str], np.ndarray] = {}
+
+    def ratio(self, w: str, c: str) -> np.ndarray:
+        if (w, c) not in self._ratio:
+            m = self.models
+            self._ratio[(w, c)] = _log_ratio(self.banks[c].x, m.positive[w][c], m.background[w][c])
+        return self._ratio[(w, c)]
+
+    def maha(self, w: str, c: str) -> np.ndarray:
+        if (w, c) not in self._maha:
+            g = self.models.positive[w][c]
+            d = g.mean.shape[0]
+            lognorm = -0.5 * (d * np.log(2.0 * np.pi) + logdet(g.cov))
+            lp = gaussian_logpdf_padded(self.banks[c].x, g)
+            self._maha[(w, c)] = np.sqrt(np.maximum(-2.0 * (lp - lognorm), 0.0))
+        return self._maha[(w, c)]
+
+
+def _classify_complex(
+    samples, banks, models: WordModels, classes: np.ndarray, scores: _Scores | None = None
+) -> np.ndarray:
     """True where a sample names two objects (see the module docstring, step 2)."""
+    scores = _Scores(banks, models) if scores is None else scores
     chan = models.channels
     widx = {w: i for i, w in enumerate(models.words)}
     out = np.zeros(len(samples), dtype=bool)
@@ -515,12 +542,7 @@ def _classify_complex(samples, banks, models: WordModels, classes: np.ndarray) -
         if not grounded:
             continue
         k = s.n_objects
-        ratios = np.stack(
-            [
-                _log_ratio(banks[c].x[n, :k], models.positive[w][c], models.background[w][c])
-                for w, c in grounded
-            ]
-        )
+        ratios = np.stack([scores.ratio(w, c)[n, :k] for w, c in grounded])
         score = ratios.sum(axis=0) + banks[chan[0]].log_prior[n, :k]
         best = int(np.argmax(score))
         out[n] = bool(np.any(ratios[:, best] < 0))
@@ -610,30 +632,28 @@ def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: b
     # Relation markers (words said mostly in complex samples) are unknown to the HMM and
     # the parser of object phrases: they will be learned as spatial terms.
     known = {w for w in words if w not in markers}
+    cache = _Scores(banks, models)
     # Referent of each simple sample: the fitting function with the bootstrap items.
     referents = np.full(len(samples), -1)
     seqs, feats = [], []
     oov = len(words)
     for r in simple_rows:
         s = samples[r]
-        items = [
-            (chan[classes[widx[w]]], models.positive[w][chan[classes[widx[w]]]])
-            for w in s.words
-            if w in widx and classes[widx[w]] < len(chan)
-        ]
         nobj = s.n_objects
-        objs = [{c: banks[c].x[r, o] for c in chan} for o in range(nobj)]
-        ref = int(np.argmin(fitting_costs(items, objs, banks[chan[0]].prior[r, :nobj])))
+        # fitting_costs (4.3.2) from the cached Mahalanobis distances
+        total = np.zeros(nobj)
+        for w in s.words:
+            if w in widx and classes[widx[w]] < len(chan):
+                total += cache.maha(w, chan[classes[widx[w]]])[r, :nobj]
+        cost = (total + 1e-9) / np.maximum(banks[chan[0]].prior[r, :nobj], 1e-6)
+        ref = int(np.argmin(cost))
         referents[r] = ref
         seq = np.array([widx[w] if w in known else oov for w in s.words], dtype=int)
         lf = np.zeros((len(seq), k))
         for t, w in enumerate(s.words):
             if w in known:
                 for j, c in enumerate(chan):
-                    x = banks[c].x[r, ref][None]
-                    lf[t, j] = float(
-                        _log_ratio(x, models.positive[w][c], models.background[w][c])[0]
-                    )
+                    lf[t, j] = float(cache.ratio(w, c)[r, ref])
         seqs.append(seq)
         feats.append(lf)
     sc = np.vstack(
@@ -648,7 +668,7 @@ def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: b
     after = word_class_posteriors(bw.posteriors, seqs, len(words) + 1)
     final = np.argmax(after[: len(words)], axis=1)
     final = np.where([w in known for w in words], final, len(chan))
-    return models, scores, known, referents, bw, after, final
+    return models, scores, known, referents, bw, after, final, cache
 
 
 def _learn_lexicon(
@@ -714,7 +734,7 @@ def _learn_lexicon(
         complex_ = np.zeros(len(samples), dtype=bool)
         simple_rows = all_rows
         markers = set()
-    models, scores, known, referents, bw, after, final = _round_two(
+    models, scores, known, referents, bw, after, final, cache = _round_two(
         samples, simple_rows, markers, banks, p, progress
     )
     for _ in range(p.refine if p.two_rounds else 0):
@@ -727,7 +747,7 @@ def _learn_lexicon(
             break
         complex_, markers = again, markers2
         simple_rows = all_rows[~complex_]
-        models, scores, known, referents, bw, after, final = _round_two(
+        models, scores, known, referents, bw, after, final, cache = _round_two(
             samples, simple_rows, markers, banks, p, progress
         )
     words, chan = models.words, models.channels
@@ -770,12 +790,16 @@ def _learn_lexicon(
         pr = parse(s.words, [obj_cls.get(w, UNKNOWN) for w in s.words], automaton)
         if len(pr.objects) != 2 or not pr.relation or any(w in items for w in pr.relation):
             continue
-        ph = [
-            [(items[w].channel, _std_item(items[w], scalers)) for w in ph.words if w in items]
+        nobj = s.n_objects
+        plain = [
+            sum(
+                (cache.maha(w, items[w].channel)[r, :nobj] for w in ph.words if w in items),
+                np.zeros(nobj),
+            )
+            + 1e-9
             for ph in pr.objects
         ]
-        objs = [{c: banks[c].x[r, o] for c in chan} for o in range(s.n_objects)]
-        g = ground_phrases(ph[0], ph[1], objs, banks[chan[0]].prior[r, : s.n_objects])
+        g = ground_from_costs(plain[0], plain[1], banks[chan[0]].prior[r, :nobj])
         if g is None:
             continue
         pairs[int(r)] = (g.first, g.second, g.target_phrase)

@@ -33,7 +33,14 @@ from mirrorsim.gaussian import (
 from mirrorsim.language.association import fitting_costs
 from mirrorsim.language.mil import weighted_gaussian
 
-__all__ = ["SPATIAL", "SpatialTerm", "PairGrounding", "ground_phrases", "learn_spatial_terms"]
+__all__ = [
+    "SPATIAL",
+    "SpatialTerm",
+    "PairGrounding",
+    "ground_phrases",
+    "ground_from_costs",
+    "learn_spatial_terms",
+]
 
 #: Name of the spatial channel.
 SPATIAL = "spatial"
@@ -136,8 +143,22 @@ def ground_phrases(
         return None
     plain1 = fitting_costs(items_first, objects, np.ones(n))
     plain2 = fitting_costs(items_second, objects, np.ones(n))
-    att1 = fitting_costs(items_first, objects, salience)
-    att2 = fitting_costs(items_second, objects, salience)
+    return ground_from_costs(plain1, plain2, salience)
+
+
+def ground_from_costs(
+    plain1: np.ndarray, plain2: np.ndarray, salience: np.ndarray | None
+) -> PairGrounding | None:
+    """:func:`ground_phrases` from the two phrases' summed Mahalanobis distances, each (n,)."""
+    n = len(plain1)
+    if n < 2:
+        return None
+    phi = (
+        np.full(n, 1.0 / n)
+        if salience is None
+        else np.maximum(np.asarray(salience, dtype=float), 1e-6)
+    )
+    att1, att2 = plain1 / phi, plain2 / phi
     off = ~np.eye(n, dtype=bool)
     c0 = np.where(off, att1[:, None] + plain2[None, :], np.inf)  # first phrase = target
     c1 = np.where(off, plain1[:, None] + att2[None, :], np.inf)  # second phrase = target
