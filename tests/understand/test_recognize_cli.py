@@ -246,3 +246,18 @@ def test_bad_learned_repertoire_exits_2(files, capsys, monkeypatch):
         ["recognize", "--repertoire", str(path), "--observations", str(obs)], capsys, monkeypatch
     )
     assert code == 2 and has("BADREP.json", err) and has("format", err)
+
+
+def test_the_quick_start_of_the_docs_runs(capsys):
+    """docs/understanding.md must not drift from the code: its quick start is executed."""
+    import re
+    from pathlib import Path
+
+    doc = Path(__file__).resolve().parents[2] / "docs" / "understanding.md"
+    if not doc.is_file():
+        pytest.skip("docs/understanding.md is not beside the tests")
+    quick = re.findall(r"```python\n(.*?)```", doc.read_text(), re.S)[0]
+    namespace: dict = {}
+    exec(compile(quick, str(doc), "exec"), namespace)
+    assert namespace["res"].decision.label == "cup-B/approach-straight"
+    assert "cup-A/approach-from-left" in capsys.readouterr().out
