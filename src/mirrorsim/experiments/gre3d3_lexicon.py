@@ -118,6 +118,8 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     samples = g.corpus.samples
     n_folds = 2 if quick else 10
     folds = participant_folds(samples, n_folds, rng)
+    if quick:
+        folds = folds[:1]  # quick: one of the two folds (half the participants held out)
     grounded_in: Counter[tuple[str, str]] = Counter()
     per_fold = []
     ref_acc, ref_n = [], 0
@@ -149,7 +151,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
                 "held_out_n": n,
             }
         )
-    stable = sorted((w, c) for (w, c), k in grounded_in.items() if k > n_folds / 2)
+    stable = sorted((w, c) for (w, c), k in grounded_in.items() if k > len(folds) / 2)
     precision = float(np.nanmean([f["precision"] for f in per_fold]))
     recall = float(np.nanmean([f["recall"] for f in per_fold]))
     held = float(np.sum(ref_acc) / ref_n) if ref_n else float("nan")
@@ -159,7 +161,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         by_class.setdefault(c, []).append(w)
     fig, ax = new_figure(width=7.0, height=3.5)
     names = [f"{w} ({c})" for w, c in stable]
-    counts = [grounded_in[(w, c)] / n_folds for w, c in stable]
+    counts = [grounded_in[(w, c)] / len(folds) for w, c in stable]
     colours = [
         "tab:green" if REFERENCE.get(w) == c else ("tab:gray" if w in AMBIGUOUS else "tab:red")
         for w, c in stable
@@ -180,7 +182,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             "%",
             "",
             None,
-            f"{n_folds}-fold CV by participant; 'on', 'in', 'of', 'to' not scored",
+            f"{len(folds)} fold(s) of a {n_folds}-fold CV by participant; 'on', 'in', 'of', 'to' not scored",
         ),
         Comparison(
             "reference words grounded in the right channel (recall)",
