@@ -213,7 +213,9 @@ def test_unknown_words_empty_scene_and_nonsense():
     assert it.referent == 0  # the known words still fit
     assert understand(LEX, objects, "xyzzy plugh").error.startswith("unknown words")
     assert understand(LEX, objects, "").error
-    assert understand(LEX, objects, "the one").error  # nothing grounded
+    anyone = understand(LEX, [*objects, obj("blue", "square", "large", (300, 200))], "the one")
+    assert not anyone.error and anyone.ambiguous and len(anyone.candidates) == 2
+    assert query_of(LEX, anyone.reading) == "object(X)"
     assert understand(LEX, [], "the red circle").error == "the scene has no objects"
 
 

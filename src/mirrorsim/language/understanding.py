@@ -283,8 +283,9 @@ def read_utterance(lexicon: Any, utterance: str | Sequence[str]) -> Reading:
     grounded words. (Reading by region rather than by the automaton's accepted spans keeps
     the words of a phrase the automaton rejects, e.g. "the red" when the learned phrases
     always end in a shape.)
-    With no spatial term, every grounded object word describes the target. ``error`` is set
-    when no word is left or no word of the utterance is grounded.
+    With no spatial term, every grounded object word describes the target; with no grounded
+    word at all ("the object") every object fits equally (the query ``object(X)``).
+    ``error`` is set for an empty utterance, and when the only content words are unknown.
     """
     words = tokenize(utterance) if isinstance(utterance, str) else tuple(utterance)
     if not words:
@@ -294,12 +295,9 @@ def read_utterance(lexicon: Any, utterance: str | Sequence[str]) -> Reading:
     kept = tuple(w for w in words if w in known)
     items, spatial = lexicon.items, lexicon.spatial
     if not any(w in items or w in spatial for w in kept):
-        why = (
-            "unknown words: " + ", ".join(unknown)
-            if unknown
-            else "no word of the utterance names a colour, shape, size or relation I know"
-        )
-        return Reading(words, (), (), (), unknown, why)
+        if unknown:  # nothing known to go on
+            return Reading(words, (), (), (), unknown, "unknown words: " + ", ".join(unknown))
+        return Reading(words, (), (), (), ())  # "the object": any object (object(X))
     spatial_pos = [i for i, w in enumerate(kept) if w in spatial]
     if not spatial_pos:
         return Reading(words, tuple(w for w in kept if w in items), (), (), unknown)
