@@ -855,18 +855,28 @@ def learn_trajectory(
         # (the Gauss-Newton information alone omits how the state covariances depend on w,
         # and steps then overshoot by up to ~2x where the states are uncertain).
         curv = last.information
+        damping = 0.0
         while n_iter < max_iter:
-            step = np.linalg.solve(curv, last.score)
-            cov_std = _std(np.linalg.inv(curv))
-            new_pass = None
-            for _ in range(8):  # halve a step that lowers the objective
+            lhs = curv + damping * np.diag(np.diag(curv))
+            step = np.linalg.solve(lhs, last.score)
+            cov_std = _std(np.linalg.inv(lhs))
+            new_pass, accepted = None, False
+            for _ in range(6):  # halve a step that lowers the objective
                 new_pass = run(Moment(belief.mean + step, belief.cov))
-                if (
-                    new_pass.objective >= last.objective - 1e-12 * abs(last.objective)
-                    or n_iter >= max_iter
-                ):
+                if np.isfinite(
+                    new_pass.objective
+                ) and new_pass.objective >= last.objective - 1e-12 * abs(last.objective):
+                    accepted = True
+                    break
+                if n_iter >= max_iter:
                     break
                 step = 0.5 * step
+            if not accepted:
+                # Stay; restart the curvature from the information at this point, damped
+                # (Levenberg-Marquardt style) until a step is accepted again.
+                curv = last.information
+                damping = max(10.0 * damping, 1e-2)
+                continue
             ydiff = last.score - new_pass.score
             sy = float(step @ ydiff)
             if sy > 0:
@@ -874,6 +884,7 @@ def learn_trajectory(
                 curv = _sym(
                     curv - np.outer(Bs, Bs) / float(step @ Bs) + np.outer(ydiff, ydiff) / sy
                 )
+            damping = 0.0 if damping < 1e-6 else damping / 10.0
             belief, last = Moment(belief.mean + step, belief.cov), new_pass
             x_lins = last.x_lins
             history.append(belief.mean.copy())
