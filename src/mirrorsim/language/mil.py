@@ -268,7 +268,11 @@ def gaussian_logpdf_padded(x: Array, g: Moment) -> Array:
     except np.linalg.LinAlgError:
         L = cholesky(g.cov)  # symmetrised, with jitter
     # A plain solve: for d <= 4 it is several times faster than scipy's triangular solve.
-    z = np.linalg.solve(L, (flat - g.mean).T) if d <= 8 else solve_triangular(L, (flat - g.mean).T, lower=True)
+    z = (
+        np.linalg.solve(L, (flat - g.mean).T)
+        if d <= 8
+        else solve_triangular(L, (flat - g.mean).T, lower=True)
+    )
     out = -0.5 * (np.sum(z * z, axis=0) + d * np.log(2.0 * np.pi)) - np.sum(np.log(np.diagonal(L)))
     return out.reshape(x.shape[:-1])
 
