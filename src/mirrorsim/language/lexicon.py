@@ -112,6 +112,9 @@ class LearnParams(NamedTuple):
         ungrounded state may emit any word.
     two_rounds : bool
         Decide simple / complex and relearn on the simple samples (False: one round on all).
+    object_word_count : int
+        A word grounded in an object channel in round 1 and seen at least this often is
+        never a relation marker.
     refine : int
         Times the simple / complex decision is repeated with the round-2 classes (and
         round 2 relearned) while it changes.
@@ -132,6 +135,7 @@ class LearnParams(NamedTuple):
     candidate_ratio: float = 0.1
     two_rounds: bool = True
     refine: int = 0
+    object_word_count: int = 30
 
 
 @dataclass(frozen=True)
@@ -550,20 +554,30 @@ def _classify_complex(
 
 
 def _spread_complex(
-    samples, complex_: np.ndarray, p: LearnParams, rounds: int = 1
+    samples,
+    complex_: np.ndarray,
+    p: LearnParams,
+    rounds: int = 1,
+    object_words: frozenset[str] = frozenset(),
 ) -> tuple[np.ndarray, set[str]]:
     """Relation markers: words said mostly in complex samples make their samples complex.
 
     A word seen at least ``min_count`` times of which a share of at least
     ``p.marker_share`` is in samples already judged complex (two objects) marks every
     sample it occurs in as complex; repeated until nothing changes (at most ``rounds``).
+    ``object_words`` (frequent words clearly grounded in an object channel in round 1,
+    such as GRE3D3's "cube", which is mostly the landmark) are never markers.
     """
     sets = [set(s.words) for s in samples]
     markers: set[str] = set()
     for _ in range(rounds):
         tot = Counter(w for ws in sets for w in ws)
         cpx = Counter(w for ws, c in zip(sets, complex_, strict=True) if c for w in ws)
-        markers = {w for w, n in tot.items() if n >= p.min_count and cpx[w] >= p.marker_share * n}
+        markers = {
+            w
+            for w, n in tot.items()
+            if n >= p.min_count and cpx[w] >= p.marker_share * n and w not in object_words
+        }
         new = complex_ | np.array([bool(ws & markers) for ws in sets])
         if np.array_equal(new, complex_):
             break
@@ -724,7 +738,12 @@ def _learn_lexicon(
     _, classes = bootstrap_classes(models.distances, p.threshold)
     if p.two_rounds:
         complex_ = _classify_complex(samples, banks, models, classes)
-        complex_, markers = _spread_complex(samples, complex_, p)
+        frequent = {
+            w
+            for i, w in enumerate(models.words)
+            if classes[i] < len(models.channels) and models.counts[w] >= p.object_word_count
+        }
+        complex_, markers = _spread_complex(samples, complex_, p, object_words=frozenset(frequent))
         simple_rows = all_rows[~complex_]
         if len(simple_rows) < max(2 * p.min_count, 4):
             complex_ = np.zeros(len(samples), dtype=bool)
