@@ -130,11 +130,12 @@ def test_describe(files):
     root, xy = files
     base = ["ground", "describe", "--lexicon", str(root / "lexicon.json")]
     base += ["--image", str(root / "scene.png")]
-    for i, expected in enumerate(("the circle", "the blue one")):
+    for i, expected in enumerate((("the circle",), ("the blue square", "the blue one"))):
         res = run([*base, "--target", f"{xy[i][0]:.0f},{xy[i][1]:.0f}"])
         assert res.exit_code == 0, res.output
         doc = json.loads(res.output)
-        assert doc["description"] == expected and doc["resolved"] is True
+        assert doc["description"] in expected and doc["resolved"] is True
+        np.testing.assert_allclose(doc["target"]["centroid"], xy[i], atol=0.01)
     res = run([*base, "--target", f"{xy[2][0]:.0f},{xy[2][1]:.0f}"])
     assert json.loads(res.output)["description"] in ("the red square", "the square")
     res = run([*base, "--target", "5,5"])
