@@ -5,7 +5,9 @@ knowledge base (colour, shape and size facts; left_of / right_of / above / below
 objects); an ambiguous query (one attribute that several objects share) is resolved by a
 disambiguation tree. We compare the mean number of yes/no questions of the thesis's greedy
 entropy measure, of the standard expected-information-gain rule and of the optimal tree
-(exhaustive search), with the lower bound log2(N).
+(exhaustive search), with the lower bound log2(N). A variant runs the same comparison on
+scenes of shapes observed with perceptual noise and turned into facts through a lexicon
+learned from the teacher's corpus (:func:`perceived_variant`).
 """
 
 from __future__ import annotations
@@ -83,6 +85,48 @@ def ambiguous_query(kb: KnowledgeBase, rng: np.random.Generator, min_candidates:
         if len(cands) >= min_candidates:
             return f"{p}(X)", cands
     return None
+
+
+def perceived_variant(rng: np.random.Generator, n_scenes: int) -> dict:
+    """The same comparison on scenes seen through a learned lexicon.
+
+    A lexicon is learned from a teacher's corpus (experiment ``understanding``'s
+    perception model); random scenes of 6-10 shapes are observed with perceptual noise and
+    turned into a knowledge base through the lexicon
+    (:func:`mirrorsim.language.understanding.scene_facts`: nearest category per channel,
+    spatial terms per pair). An ambiguous query is an attribute with at least three answers
+    (or ``object(X)`` one time in four).
+
+    Returns
+    -------
+    dict with the mean questions per rule, the mean bound and the number of scenes.
+    """
+    from mirrorsim.experiments.understanding import observe, train_lexicon
+    from mirrorsim.language.scene import SceneSpec
+    from mirrorsim.language.scene import random_scene as random_shapes
+    from mirrorsim.language.understanding import scene_facts
+
+    lex, _ = train_lexicon(rng, 266)
+    spec = SceneSpec(n_objects=(6, 10))
+    per_rule: dict[str, list[float]] = {r: [] for r in RULES}
+    bounds = []
+    tries = 0
+    while len(bounds) < n_scenes and tries < 20 * n_scenes:
+        tries += 1
+        kb = scene_facts(lex, observe(random_shapes(rng, spec), rng))
+        found = ambiguous_query(kb, rng)
+        if found is None:
+            continue
+        _, cands = found
+        qs = questions_from_kb(kb)
+        for r in RULES:
+            per_rule[r].append(expected_questions(build_tree(cands, qs, r)))
+        bounds.append(entropy_bound(len(cands)))
+    return {
+        "mean_questions": {r: float(np.mean(v)) for r, v in per_rule.items()},
+        "mean_bound_log2N": float(np.mean(bounds)),
+        "n_scenes": len(bounds),
+    }
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
@@ -175,6 +219,22 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             met=bool(ratio_plain <= 1.10),
         ),
     ]
+    perceived = perceived_variant(rng, 12 if quick else 80)
+    figures["perceived"] = perceived
+    pm = perceived["mean_questions"]
+    comparisons.append(
+        Comparison(
+            "thesis rule / optimal, scenes perceived through a learned lexicon",
+            pm["thesis"] / pm["optimal"],
+            goal="<= 1.10",
+            met=bool(pm["thesis"] / pm["optimal"] <= 1.10),
+            note=(
+                f"{perceived['n_scenes']} scenes of 6-10 shapes; mean questions thesis / information / "
+                f"optimal {pm['thesis']:.3f} / {pm['information']:.3f} / {pm['optimal']:.3f}, "
+                f"bound {perceived['mean_bound_log2N']:.3f}"
+            ),
+        )
+    )
     summary = (
         f"Over {len(bounds)} random scenes with an ambiguous attribute query ({np.mean(sizes):.1f} candidates "
         f"on average), the thesis's greedy measure needs {means['thesis']:.2f} questions, expected information "
