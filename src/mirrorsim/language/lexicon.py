@@ -110,6 +110,8 @@ class LearnParams(NamedTuple):
         the channel (a word with no semantic category in a channel cannot be explained by
         it; relative, because a 1-D channel such as size separates less than colour); the
         ungrounded state may emit any word.
+    candidate_floor : float
+        And at least this distance in absolute terms.
     two_rounds : bool
         Decide simple / complex and relearn on the simple samples (False: one round on all).
     object_word_count : int
@@ -133,6 +135,7 @@ class LearnParams(NamedTuple):
     min_prob: float = 0.005
     marker_share: float = 0.8
     candidate_ratio: float = 0.1
+    candidate_floor: float = 0.0
     two_rounds: bool = True
     refine: int = 0
     object_word_count: int = 30
@@ -676,7 +679,9 @@ def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: b
     hmm0 = initial_hmm(sc)
     cand = np.ones((k, len(words) + 1), dtype=bool)
     dmax = np.maximum(models.distances.max(axis=0), 1e-12)  # per channel
-    cand[: len(chan), : len(words)] = (models.distances >= p.candidate_ratio * dmax).T
+    cand[: len(chan), : len(words)] = (
+        models.distances >= np.maximum(p.candidate_ratio * dmax, p.candidate_floor)
+    ).T
     cand[: len(chan), len(words)] = False
     bw = baum_welch(hmm0, seqs, feats, max_iter=p.hmm_iter, fixed_emission_mask=cand)
     after = word_class_posteriors(bw.posteriors, seqs, len(words) + 1)
