@@ -697,28 +697,7 @@ def _learn_lexicon(
     progress: bool = False,
     return_report: bool = False,
 ) -> Lexicon | tuple[Lexicon, LearnReport]:
-    """Learn a lexicon from a corpus (thesis 4.3; steps in the module docstring).
-
-    Parameters
-    ----------
-    corpus : Corpus or sequence of Sample
-        Samples with ``words``, ``objects`` (feature mappings with every channel of the
-        first object), ``salience`` (or None) and, for spatial terms, centroids.
-    params : LearnParams, optional
-    progress : bool
-        Show progress bars.
-    return_report : bool
-        Also return the :class:`LearnReport` diagnostics.
-
-    Returns
-    -------
-    Lexicon, or (Lexicon, LearnReport)
-
-    Raises
-    ------
-    ValueError
-        With no samples, or no word seen ``min_count`` times.
-    """
+    """The work of :func:`learn_lexicon` (same arguments)."""
     from mirrorsim.language.features import CHANNELS, spatial_features
 
     p = LearnParams() if params is None else params
