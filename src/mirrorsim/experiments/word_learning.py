@@ -36,7 +36,9 @@ def isolation_rate(corpus, report) -> tuple[float, int]:
     hits = total = 0
     for w, arg in report.isolation.items():
         rows = report.isolation_rows[w]
-        tg = np.array([-1 if corpus.samples[r].target is None else corpus.samples[r].target for r in rows])
+        tg = np.array(
+            [-1 if corpus.samples[r].target is None else corpus.samples[r].target for r in rows]
+        )
         hits += int(np.sum(arg == tg))
         total += len(rows)
     return (hits / total if total else float("nan")), total
@@ -45,7 +47,9 @@ def isolation_rate(corpus, report) -> tuple[float, int]:
 def class_scores(lexicon, meanings: dict, words) -> dict[str, dict[str, float]]:
     """Precision and recall of the learned word class against the teacher's meanings."""
     out = {}
-    pairs = [(lexicon.word_class(w), meanings.get(w, {}).get("channel") or "ungrounded") for w in words]
+    pairs = [
+        (lexicon.word_class(w), meanings.get(w, {}).get("channel") or "ungrounded") for w in words
+    ]
     for c in CLASSES:
         tp = sum(1 for a, b in pairs if a == c and b == c)
         npred = sum(1 for a, _ in pairs if a == c)
@@ -100,9 +104,11 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     assoc = lex.association
     words = assoc["words"]
     fig, axes = new_figure(1, 2, width=4.2, height=0.18 * len(words) + 1.5)
-    _heatmap(axes[0], assoc["before"], words, assoc["classes"], "(a) Bhattacharyya association (MIL)")
+    _heatmap(
+        axes[0], assoc["before"], words, assoc["classes"], "(a) Bhattacharyya association (MIL)"
+    )
     im = _heatmap(axes[1], assoc["after"], words, assoc["classes"], "(b) after the HMM (syntax)")
-    fig.colorbar(im, ax=axes, shrink=0.6)
+    fig.colorbar(im, ax=axes[1], shrink=0.6)
     plot = save_figure(fig, out / "word-learning-association.png")
 
     comps = [
@@ -171,7 +177,9 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         THESIS,
         summary,
         figures={
-            "association": {k: assoc[k] for k in ("words", "classes", "before", "after", "distances")},
+            "association": {
+                k: assoc[k] for k in ("words", "classes", "before", "after", "distances")
+            },
             "class_scores": scores,
             "categories": lex.categories(),
             "ungrounded": list(lex.ungrounded),
