@@ -541,3 +541,22 @@ def test_a_forward_model_from_models_plugs_in():
     r = recognize(rep, z, t, FilterConfig(n_particles=300), rng=np.random.default_rng(2))
     assert np.all(np.isfinite(r.posterior))
     assert r.decision is not None and r.decision.label == "b/learned"
+
+
+def test_large_sets_give_the_same_numbers_on_any_number_of_threads():
+    import numba
+
+    rep = build_repertoire({"start": [0, 0], "targets": [{"id": "a", "position": [0.2, 0.4]}]})
+    _, _, z = simulate(rep, 0, 4, rng=np.random.default_rng(1))
+    t = DT * np.arange(z.shape[0])
+    cfg = FilterConfig(n_particles=25_000)
+    before = numba.get_num_threads()
+    try:
+        runs = []
+        for threads in sorted({1, before}):
+            numba.set_num_threads(threads)
+            runs.append(recognize(rep, z, t, cfg, rng=np.random.default_rng(3)).posterior)
+    finally:
+        numba.set_num_threads(before)
+    for r in runs[1:]:  # to rounding: compiled loops may use vectorised exp/sqrt
+        assert_allclose(r, runs[0], rtol=0, atol=1e-12)

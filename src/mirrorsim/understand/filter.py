@@ -436,11 +436,15 @@ def _weigh_serial(logw_prev, ll, x, model, z, n_models):  # pragma: no cover - c
     return lw, w, post, mu, cov, sz, 1.0 / sw2, mll
 
 
+#: Chunks of the parallel weighting: fixed, so that a seed gives the same numbers (to
+#: rounding) whatever the number of threads (the partial sums are added in one order).
+WEIGH_CHUNKS = 16
+
+
 def _weigh(logw_prev, ll, x, model, z, n_models):
-    """Serial below :data:`PARALLEL_MIN_PARTICLES` or on one thread, chunked above."""
-    threads = numba.get_num_threads()
-    if x.shape[0] >= PARALLEL_MIN_PARTICLES and threads > 1:
-        return _weigh_chunks(logw_prev, ll, x, model, z, n_models, 4 * threads)
+    """Serial below :data:`PARALLEL_MIN_PARTICLES`, in :data:`WEIGH_CHUNKS` chunks above."""
+    if x.shape[0] >= PARALLEL_MIN_PARTICLES:
+        return _weigh_chunks(logw_prev, ll, x, model, z, n_models, WEIGH_CHUNKS)
     return _weigh_serial(logw_prev, ll, x, model, z, n_models)
 
 
