@@ -41,10 +41,18 @@ WINGS = (
 
 
 def _run_one(name: str, seed: int, out: str, quick: bool):
+    """One demo experiment in a worker process, with BLAS on one thread.
+
+    The workers already use every core; multi-threaded BLAS on top of them slows the small
+    solves of the learners by orders of magnitude (measured by the lexicon learner).
+    """
+    from threadpoolctl import threadpool_limits
+
     from mirrorsim import experiments
 
     os.environ.setdefault("MIRRORSIM_PROGRESS", "0")
-    return experiments.run(name, seed=seed, out=Path(out), quick=quick)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return experiments.run(name, seed=seed, out=Path(out), quick=quick)
 
 
 @app.command()
