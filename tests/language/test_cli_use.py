@@ -130,7 +130,7 @@ def test_describe(files):
     root, xy = files
     base = ["ground", "describe", "--lexicon", str(root / "lexicon.json")]
     base += ["--image", str(root / "scene.png")]
-    for i, expected in enumerate((("the circle",), ("the blue square", "the blue one"))):
+    for i, expected in enumerate((("the circle", "the red circle"), ("the blue square",))):
         res = run([*base, "--target", f"{xy[i][0]:.0f},{xy[i][1]:.0f}"])
         assert res.exit_code == 0, res.output
         doc = json.loads(res.output)

@@ -80,13 +80,17 @@ def test_viterbi_path_equals_brute_force(need):
 
 
 def test_english_order_and_fillers():
+    # the most likely path names every well-fitting attribute, in the automaton's order
     d = describe(LEX, [obj("red", "circle", "small", (100, 100))] * 1, 0)
-    assert d.resolved
-    assert d.text == "the circle"  # one object: the most probable single-word phrase
+    assert d.resolved and d.text == "the small red circle"
+    # the briefest: one word where one word is enough
+    assert describe(LEX, [obj("red", "circle", "small", (1, 1))], 0, order="short").text == (
+        "the circle"
+    )
     objects = [obj("red", "circle", "small", (100, 100)), obj("red", "square", "large", (300, 100))]
     objects.append(obj("blue", "circle", "large", (300, 300)))
-    assert describe(LEX, objects, 1).text == "the square"
-    d0 = describe(LEX, objects, 0)
+    assert describe(LEX, objects, 1, order="short").text == "the square"
+    d0 = describe(LEX, objects, 0, order="short")
     assert d0.words[0] == "the" and set(d0.channels) in ({"colour", "shape"}, {"size"})
     assert best_words(LEX, objects[2]) == {
         "colour": ("blue", 0.0),
@@ -98,8 +102,9 @@ def test_english_order_and_fillers():
 def test_two_attributes_when_one_is_not_enough():
     objects = [obj("red", "circle", "small", (100, 100)), obj("red", "square", "small", (300, 100))]
     objects.append(obj("blue", "circle", "small", (300, 300)))
-    d = describe(LEX, objects, 0)
+    d = describe(LEX, objects, 0, order="short")
     assert d.text == "the red circle" and d.resolved and d.landmark is None
+    assert {"colour", "shape"} <= set(describe(LEX, objects, 0).channels)
 
 
 def test_spatial_clause_for_identical_objects():
@@ -129,12 +134,13 @@ def test_descriptions_resolve_over_random_scenes():
             for _ in range(n)
         ]
         t = int(rng.integers(n))
-        d = describe(LEX, objects, t)
-        total += 1
-        if d.resolved:
-            resolved += 1
-            it = understand(LEX, objects, d.text)
-            assert it.referent == t and not it.ambiguous, d.text
+        for order in ("likely", "short"):
+            d = describe(LEX, objects, t, order=order)
+            total += 1
+            if d.resolved:
+                resolved += 1
+                it = understand(LEX, objects, d.text)
+                assert it.referent == t and not it.ambiguous, d.text
     assert resolved >= 0.8 * total
 
 

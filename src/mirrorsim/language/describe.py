@@ -16,9 +16,11 @@ syntactic rules implicitly encoded in the FSA", stopping by "acquired ending pro
    ending probability, so the length of the phrase is the automaton's. Ungrounded slots
    are said with the ungrounded state's most emitted word ("the") first and, after a
    grounded word, a pronoun ("one" or "object", where the lexicon knows one).
-3. **Scene**: the sets ``S`` are tried most likely first, by the path's log probability
-   minus the fitting function ``sum_c d_c`` (``order="short"``: fewest words first); the
-   first whose phrase the understanding
+3. **Scene**: the sets ``S`` are tried most likely first, by the joint log probability of
+   the path and of the target's features: ``log P(classes) + sum_c [log N(f_c | word_c) -
+   log N(f_c | background_c)]``, a channel left unsaid being explained by the background
+   (``order="short"``: fewest words first, then path probability minus the fitting
+   function); the first whose phrase the understanding
    (:func:`~mirrorsim.language.understanding.understand`) resolves to the target,
    unambiguously, is the description. An automaton learned from people's phrases makes
    "the red circle" more likely than "the circle", so the descriptions are as specific
@@ -40,6 +42,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from mirrorsim.gaussian import logpdf
 from mirrorsim.language.features import ObjectFeatures, spatial_features
 from mirrorsim.language.understanding import (
     UnderstandParams,
@@ -208,16 +211,38 @@ def relation_surface(lexicon: Any, word: str) -> tuple[str, ...]:
     return (word, "of") if horizontal and knows_of else (word,)
 
 
-def _subsets(chans: Sequence[str], best: dict[str, tuple[str, float]], lexicon: Any, order: str):
-    """Channel sets with their phrase: most likely first (``order="likely"``: log path
-    probability minus the fitting function) or fewest words first (``"short"``)."""
+def _gain(lexicon: Any, word: str, obj: ObjectFeatures) -> float:
+    """``log N(f | word) - log N(f | word's background)``: how much better the word explains
+    the object's feature in its channel than the background does (the word's emission)."""
+    it = lexicon.items[word]
+    f = np.asarray(obj.channels[it.channel], dtype=float)
+    return float(logpdf(f, it.mean, it.cov) - logpdf(f, it.background_mean, it.background_cov))
+
+
+def _subsets(
+    chans: Sequence[str],
+    best: dict[str, tuple[str, float]],
+    lexicon: Any,
+    order: str,
+    obj: ObjectFeatures,
+):
+    """Channel sets with their phrase, in the order they are tried.
+
+    ``"likely"``: by the joint log probability of the path and the observation, ``log
+    P(classes) + sum_c [log N(f_c | word_c) - log N(f_c | background_c)]`` (a channel left
+    unsaid is explained by the background), most likely first. ``"short"``: fewest words
+    first, then by ``log P(classes) - sum_c d_c`` (the fitting function).
+    """
+    gain = {c: _gain(lexicon, best[c][0], obj) for c in chans} if order == "likely" else {}
     rows = []
     for k in range(0, len(chans) + 1):
         for sub in itertools.combinations(chans, k):
             words = {c: best[c][0] for c in sub}
             phrase, lp = _plain_phrase(lexicon, words)
-            fit = sum(best[c][1] for c in sub)
-            rows.append((k if order == "short" else 0, -(lp - fit), sub, phrase))
+            if order == "likely":
+                rows.append((0, -(lp + sum(gain[c] for c in sub)), sub, phrase))
+            else:
+                rows.append((k, -(lp - sum(best[c][1] for c in sub)), sub, phrase))
     rows.sort(key=lambda r: (r[0], r[1]))
     return [(sub, phrase) for _, _, sub, phrase in rows]
 
@@ -250,8 +275,9 @@ def describe(
         Allow a spatial clause with a landmark when no attribute set suffices.
     order : {"likely", "short"}
         Try the phrases most probable first (the automaton's path probability times the
-        fit of the words: the thesis's "most likely path", which says as much as the
-        teacher's phrases usually do) or fewest words first (the briefest description).
+        likelihood ratio of each word for the target's features: the thesis's "most likely
+        path of words that produces a given observation", which names what fits well, as
+        people do) or fewest words first (the briefest description).
 
     Returns
     -------
@@ -270,7 +296,7 @@ def describe(
     p = UnderstandParams() if params is None else params
     best = best_words(lexicon, objects[target], p.synonym_distance)
     chans = [c for c in _channel_order(lexicon) if c in best]
-    subsets = _subsets(chans, best, lexicon, order)
+    subsets = _subsets(chans, best, lexicon, order, objects[target])
     for sub, phrase in subsets:
         if sub and _resolves(lexicon, objects, phrase, target, p):
             return Description(" ".join(phrase), phrase, tuple(sub), None, None, True)
@@ -289,7 +315,7 @@ def describe(
         bbest = best_words(lexicon, objects[b], p.synonym_distance)
         bchans = [c for c in _channel_order(lexicon) if c in bbest]
         lm_phrase = None
-        for sub, phrase in _subsets(bchans, bbest, lexicon, order):
+        for sub, phrase in _subsets(bchans, bbest, lexicon, order, objects[b]):
             if sub and _resolves(lexicon, objects, phrase, b, p):
                 lm_phrase = (phrase, sub)
                 break
