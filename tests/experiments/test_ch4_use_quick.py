@@ -52,6 +52,16 @@ def test_gre3d3_quick(tmp_path, shared_data):
         assert r["understanding"] > 100 / 3  # better than a guess among three objects
 
 
+def test_disambiguation_quick_with_perceived_variant(tmp_path):
+    res = _check(tmp_path, "disambiguation")
+    perceived = res.figures["perceived"]
+    assert perceived["n_scenes"] > 0
+    m = perceived["mean_questions"]
+    # the optimal tree is optimal (the bound log2 N can be beaten only by leaving
+    # indistinguishable objects together, so it is not asserted)
+    assert m["optimal"] <= m["thesis"] + 1e-9 and m["optimal"] <= m["information"] + 1e-9
+
+
 def test_listener_is_exact_without_noise():
     from mirrorsim.experiments.describing import listener, singles_out
     from mirrorsim.language.scene import COLOURS, Scene, SceneObject

@@ -2,9 +2,10 @@
 
 :func:`understand` finds the referent of a description in a scene:
 
-1. The utterance is tokenised and parsed by the lexicon's automaton into object phrases
-   (:func:`mirrorsim.language.syntax.parse`). Words the lexicon has never seen are reported
-   as unknown, never guessed.
+1. The utterance is tokenised and read into the target's phrase, the relation and the
+   landmark's phrase (:func:`read_utterance`: the grounded spatial terms split the object
+   phrases, as the deterministic parser of 4.3.3 does). Words the lexicon has never seen
+   are reported as unknown, never guessed.
 2. **Simple descriptions** ("the red rectangle"): the fitting function of 4.3.5,
    ``D(o) = sum_i sqrt((f_o - mu_i)^T Sigma_i^-1 (f_o - mu_i))`` over the grounded words
    ``i`` of the phrase (each a Gaussian in one channel), divided by the salience ``phi_o``,
