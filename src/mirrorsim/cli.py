@@ -151,7 +151,8 @@ def main() -> None:
     try:
         app()
     except InputError as exc:
-        err.print(f"[bold red]error:[/bold red] {exc}", highlight=False)
+        # markup off: messages quote values such as "[x, y]"; soft wrap keeps paths whole
+        err.print("error:", str(exc), style="bold red", markup=False, highlight=False, soft_wrap=True)
         sys.exit(2)
 
 
