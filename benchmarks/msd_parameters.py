@@ -189,7 +189,7 @@ def main(argv=None):
             ratio = ours / rows[other]["mse"]
             print(
                 f"  MSE ratio mirrorsim / {other}: "
-                + "/".join(f"{v:.3f}" for v in ratio)
+                + "/".join(f"{v:.3g}" for v in ratio)
                 + " (M/B/K; < 1: mirrorsim better)"
             )
         print()
