@@ -36,3 +36,24 @@ def test_every_experiment_module_follows_the_contract():
         assert mod.NAME == name, f"{mod.__name__}.NAME is {mod.NAME!r}, its file says {name!r}"
         for attr in ("TITLE", "THESIS", "CHAPTER", "main"):
             assert hasattr(mod, attr), f"experiment {name} lacks {attr}"
+
+
+def test_report_lists_skipped_experiments(tmp_path):
+    md, html = write_report(
+        [], {}, tmp_path, 1.0, skipped={"gre3d3": "the gre3d3 data set was not found"}
+    )
+    assert "skipped" in md.read_text() and "gre3d3 data set was not found" in html.read_text()
+
+
+def test_shared_data_is_found_from_the_project_and_missing_is_clear(tmp_path, monkeypatch):
+    import pytest
+
+    from mirrorsim.datasets import DataUnavailable, shared_data
+
+    monkeypatch.setenv("MIRRORSIM_SHARED_DATA", str(tmp_path))
+    (tmp_path / "musk1").mkdir()
+    assert shared_data("musk1") == tmp_path / "musk1"
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.setattr("mirrorsim.datasets.__file__", str(tmp_path / "x.py"))
+    with pytest.raises(DataUnavailable, match="MIRRORSIM_SHARED_DATA"):
+        shared_data("no-such-set")

@@ -72,7 +72,13 @@ def experiment(
             f"unknown experiment {name!r}; available: {', '.join(experiments.available())}",
             field="NAME",
         )
-    result = experiments.run(name, seed=seed, out=out / name, quick=quick)
+    from mirrorsim.datasets import DataUnavailable
+
+    try:
+        result = experiments.run(name, seed=seed, out=out / name, quick=quick)
+    except DataUnavailable as exc:
+        err.print(f"{name}: {exc}", markup=False, soft_wrap=True)
+        raise typer.Exit(1) from None
     for c in result.comparisons:
         thesis = "" if c.thesis is None else f"  (thesis: {c.thesis})"
         goal = "" if not c.goal else f"  goal {c.goal}: {'met' if c.met else 'NOT met'}"
@@ -106,7 +112,9 @@ def demo(
 
     names = experiments.available()
     start = time.perf_counter()
-    results, failures = {}, {}
+    from mirrorsim.datasets import DataUnavailable
+
+    results, failures, skipped = {}, {}, {}
     with Progress(console=err, transient=True, disable=not err.is_terminal) as bar:
         task = bar.add_task("experiments", total=len(names))
         with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
@@ -116,12 +124,19 @@ def demo(
                 try:
                     results[n] = fut.result()
                     err.print(f"  {n}: done in {results[n].seconds:.1f} s")
+                except DataUnavailable as exc:
+                    skipped[n] = str(exc)
+                    err.print(f"  {n}: skipped: {exc}", markup=False)
                 except Exception as exc:  # one failed experiment must not hide the others
                     failures[n] = f"{type(exc).__name__}: {exc}"
-                    err.print(f"  [red]{n}: failed: {failures[n]}[/red]")
+                    err.print(f"  {n}: failed: {failures[n]}", style="red", markup=False)
                 bar.advance(task)
     md, html_path = write_report(
-        [results[n] for n in names if n in results], failures, out, time.perf_counter() - start
+        [results[n] for n in names if n in results],
+        failures,
+        out,
+        time.perf_counter() - start,
+        skipped=skipped,
     )
     typer.echo(f"report: {html_path.resolve()} (and {md.name})")
     if failures:
@@ -152,7 +167,9 @@ def main() -> None:
         app()
     except InputError as exc:
         # markup off: messages quote values such as "[x, y]"; soft wrap keeps paths whole
-        err.print("error:", str(exc), style="bold red", markup=False, highlight=False, soft_wrap=True)
+        err.print(
+            "error:", str(exc), style="bold red", markup=False, highlight=False, soft_wrap=True
+        )
         sys.exit(2)
 
 

@@ -26,7 +26,12 @@ def _met(m: bool | None) -> str:
 
 
 def write_report(
-    results: Sequence[ExperimentResult], failures: dict[str, str], out: Path, seconds: float
+    results: Sequence[ExperimentResult],
+    failures: dict[str, str],
+    out: Path,
+    seconds: float,
+    *,
+    skipped: dict[str, str] | None = None,
 ) -> tuple[Path, Path]:
     """Write ``out/report.md`` and ``out/report.html``; return both paths."""
     out = Path(out)
@@ -88,6 +93,13 @@ def write_report(
         for name, err in failures.items():
             md.append(f"- `{name}`: {err}")
             body.append(f"<li><code>{name}</code>: {html.escape(err)}</li>")
+        body.append("</ul>")
+    if skipped:
+        md += ["## Experiments skipped (their data is not on this machine)", ""]
+        body.append("<h2>Experiments skipped (their data is not on this machine)</h2><ul>")
+        for name, why in skipped.items():
+            md.append(f"- `{name}`: {why}")
+            body.append(f"<li><code>{name}</code>: {html.escape(why)}</li>")
         body.append("</ul>")
     md_path, html_path = out / "report.md", out / "report.html"
     atomic_write_text(md_path, "\n".join(md) + "\n")

@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mirrorsim.datasets import shared_data
 from mirrorsim.experiments.base import Comparison, ExperimentResult
 from mirrorsim.experiments.plotting import new_figure, save_figure
 
@@ -34,7 +35,6 @@ TITLE = "Understanding and describing people's referring expressions (GRE3D3)"
 THESIS = "4.5.3 (Tables 4.2, 4.3) on a real corpus"
 CHAPTER = 4
 
-DATA = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "gre3d3"
 _TG = {"colour": "tg_col", "shape": "tg_type", "size": "tg_size"}
 _LM = {"colour": "lm_col", "shape": "lm_type", "size": "lm_size"}
 
@@ -55,13 +55,6 @@ def dice(a: frozenset[str], b: frozenset[str]) -> float:
     return 2.0 * len(a & b) / (len(a) + len(b))
 
 
-def _find_data() -> Path | None:
-    for cand in (DATA, Path("../shared/data/gre3d3"), Path("/work/shared/data/gre3d3")):
-        if (cand / "descriptions.xml").is_file():
-            return cand
-    return None
-
-
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
     from mirrorsim.experiments.describing import AMBIGUITY
     from mirrorsim.language.describe import describe
@@ -69,9 +62,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     from mirrorsim.language.lexicon import LearnParams, learn_lexicon
     from mirrorsim.language.understanding import UnderstandParams, calibrate_temperature, understand
 
-    root = _find_data()
-    if root is None:
-        raise FileNotFoundError("GRE3D3 not found: expected ../shared/data/gre3d3/descriptions.xml")
+    root = shared_data("gre3d3", "descriptions.xml")
     rng = np.random.default_rng(seed)
     g = gre3d3_corpus(root, rng)
     samples = g.corpus.samples

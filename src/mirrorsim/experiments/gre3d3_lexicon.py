@@ -97,6 +97,7 @@ def _simple_referent_accuracy(lexicon, samples) -> tuple[float, int]:
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
+    from mirrorsim.datasets import shared_data
     from mirrorsim.language.features import Corpus
     from mirrorsim.language.gre3d3 import gre3d3_corpus, participant_folds
     from mirrorsim.language.lexicon import learn_lexicon
@@ -104,13 +105,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
 
     from .plotting import new_figure, save_figure
 
-    root = Path(__file__).resolve().parents[3].parent / "shared" / "data" / "gre3d3"
-    import os
-
-    if os.environ.get("MIRRORSIM_SHARED_DATA"):
-        root = Path(os.environ["MIRRORSIM_SHARED_DATA"]) / "gre3d3"
-    if not root.is_dir():
-        raise FileNotFoundError(f"GRE3D3 folder {root} is absent (set MIRRORSIM_SHARED_DATA)")
+    root = shared_data("gre3d3", "descriptions.xml")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)

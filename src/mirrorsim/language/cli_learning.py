@@ -36,9 +36,7 @@ def corpus_command(
     from mirrorsim.language.teacher import TeacherParams, write_lesson
 
     if size < 1:
-        raise InputError(
-            f"expected a positive number of utterances, found {size}", field="--size"
-        )
+        raise InputError(f"expected a positive number of utterances, found {size}", field="--size")
     paths = write_lesson(
         out,
         np.random.default_rng(seed),
@@ -88,9 +86,12 @@ def perceive_command(
 @ground.command("gre3d3")
 def gre3d3_command(
     out: Annotated[Path, typer.Option("--out", help="Folder to write corpus.jsonl and img/ into.")],
-    data: Annotated[Path, typer.Option("--data", help="The GRE3D3 folder.")] = Path(
-        "../shared/data/gre3d3"
-    ),
+    data: Annotated[
+        Path | None,
+        typer.Option(
+            "--data", help="The GRE3D3 folder (default: ../shared/data/gre3d3, found from here)."
+        ),
+    ] = None,
     seed: Annotated[int, typer.Option("--seed", help="Random seed of the rendering.")] = 0,
     text: Annotated[
         str, typer.Option("--text", help="'original' (as typed) or 'cleaned'.")
@@ -102,9 +103,14 @@ def gre3d3_command(
     from mirrorsim.language.gre3d3 import gre3d3_corpus
 
     if text not in ("original", "cleaned"):
-        raise InputError(
-            f"expected 'original' or 'cleaned', found {text!r}", field="--text"
-        )
+        raise InputError(f"expected 'original' or 'cleaned', found {text!r}", field="--text")
+    if data is None:
+        from mirrorsim.datasets import DataUnavailable, shared_data
+
+        try:
+            data = shared_data("gre3d3", "descriptions.xml")
+        except DataUnavailable as exc:
+            raise InputError(str(exc), field="--data") from None
     if not data.is_dir():
         raise InputError("GRE3D3 folder not found", path=data)
     g = gre3d3_corpus(data, np.random.default_rng(seed), text=text, out=out)
