@@ -94,23 +94,25 @@ try:
         def logG(self, s, xp, x):
             return loglik(x, z[s])
 
-    res = {}
+    res, cpu = {}, {}
     for N in Ns:
         best = np.inf
         for r in range(repeats):
             fk = Goal(np.random.default_rng(r))
             alg = particles.SMC(fk=fk, N=N, resampling="systematic", ESSrmin=0.5, store_history=False, verbose=False)
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             alg.run()
             best = min(best, time.perf_counter() - t0)
+            cpu[N] = min(cpu.get(N, np.inf), time.process_time() - c0)
         res[N] = best
     out["particles"] = res
+    out["particles_cpu"] = dict(cpu)
 except Exception as exc:  # report, do not hide
     out["particles_error"] = f"{type(exc).__name__}: {exc}"
 
 try:
     import pfilter
-    res = {}
+    res, cpu = {}, {}
     for N in Ns:
         best = np.inf
         for r in range(repeats):
@@ -126,13 +128,15 @@ try:
                 resample_fn=pfilter.systematic_resample,
                 n_eff_threshold=0.5,
             )
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.process_time()
             for f in range(len(t)):
                 state["dt"] = 0.0 if f == 0 else float(dts[f - 1])
                 pf.update(z[f])
             best = min(best, time.perf_counter() - t0)
+            cpu[N] = min(cpu.get(N, np.inf), time.process_time() - c0)
         res[N] = best
     out["pfilter"] = res
+    out["pfilter_cpu"] = dict(cpu)
 except Exception as exc:
     out["pfilter_error"] = f"{type(exc).__name__}: {exc}"
 print(json.dumps(out))
@@ -160,7 +164,10 @@ def _model_and_data(seed: int):
     return rep, rec
 
 
-def _ours(rep, rec, Ns, repeats: int, threads: int | None) -> dict[int, float]:
+def _ours(
+    rep, rec, Ns, repeats: int, threads: int | None
+) -> tuple[dict[int, float], dict[int, float]]:
+    """Best wall-clock and CPU seconds of a whole recording per particle count."""
     import numba
 
     from mirrorsim.understand.filter import FilterConfig, recognize
@@ -169,21 +176,22 @@ def _ours(rep, rec, Ns, repeats: int, threads: int | None) -> dict[int, float]:
     if threads is not None:
         numba.set_num_threads(threads)
     try:
-        out = {}
+        out, cpu = {}, {}
         for N in Ns:
             cfg = FilterConfig(
                 n_particles=N, switching="none", resampling="systematic", ess_fraction=0.5
             )
-            recognize(
-                rep, rec.z[:4], rec.t[:4], cfg, rng=np.random.default_rng(0)
-            )  # load the kernels for N
-            best = np.inf
+            # load the compiled kernels for N before timing
+            recognize(rep, rec.z[:4], rec.t[:4], cfg, rng=np.random.default_rng(0))
+            best, best_cpu = np.inf, np.inf
             for r in range(repeats):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 recognize(rep, rec.z, rec.t, cfg, rng=np.random.default_rng(r))
                 best = min(best, time.perf_counter() - t0)
+                best_cpu = min(best_cpu, time.process_time() - c0)
             out[N] = best
-        return out
+            cpu[N] = best_cpu
+        return out, cpu
     finally:
         numba.set_num_threads(old)
 
@@ -255,8 +263,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{repeats})\n"
     )
 
-    ours2 = _ours(rep, rec, Ns, repeats, None)
-    ours1 = _ours(rep, rec, Ns, repeats, 1)
+    ours2, _ = _ours(rep, rec, Ns, repeats, None)
+    ours1, ours1_cpu = _ours(rep, rec, Ns, repeats, 1)
     peers = _peers(rep, rec, Ns, repeats, args.peer_python)
     cols = ["mirrorsim (2 cores)", "mirrorsim (1 core)"]
     table = {cols[0]: ours2, cols[1]: ours1}
@@ -281,6 +289,26 @@ def main(argv: list[str] | None = None) -> int:
         if "pfilter" in table:
             ratio += f" / {table['pfilter'][N] / ours2[N]:6.1f}x"
         print(f"{N:9d} " + " ".join(f"{x:>24s}" for x in cells) + ratio)
+
+    # CPU time: independent of other jobs on a shared machine. One thread each (numba
+    # limited to one; the peers' numpy is single-threaded on these operations).
+    ratios_cpu = {}
+    if isinstance(peers.get("particles_cpu"), dict):
+        print("\nCPU time, one core (load-independent): particle updates per CPU second")
+        print(
+            f"{'N':>9s} {'mirrorsim':>12s} {'particles':>12s} {'pfilter':>12s}   ratio vs particles / pfilter"
+        )
+        for N in Ns:
+            ups = N * T / ours1_cpu[N]
+            pp = N * T / peers["particles_cpu"][N]
+            pf = (
+                N * T / peers["pfilter_cpu"][N]
+                if isinstance(peers.get("pfilter_cpu"), dict)
+                else float("nan")
+            )
+            ratios_cpu[N] = ups / pp
+            print(f"{N:9d} {ups:12.3g} {pp:12.3g} {pf:12.3g}   {ups / pp:6.1f}x / {ups / pf:6.1f}x")
+    cpu_ups = max(N * T / ours1_cpu[N] for N in Ns)
 
     # 1,000 models x 100 particles each, one core.
     import numba
@@ -364,8 +392,24 @@ def main(argv: list[str] | None = None) -> int:
         )
     else:
         print(_line(">= 30x particles' throughput", None, "peer not run"))
+    if ratios_cpu:
+        rc = ratios_cpu[max(Ns)]
+        print(
+            _line(
+                ">= 30x particles' throughput (CPU time, one core each)",
+                rc >= 30,
+                f"{rc:.1f}x at {max(Ns):,} particles (best {max(ratios_cpu.values()):.1f}x)",
+            )
+        )
     best_ups = max(N * T / ours2[N] for N in Ns)
-    print(_line(">= 1e7 particle updates/s on 2 cores", best_ups >= 1e7, f"{best_ups:.3g} /s"))
+    print(
+        _line(
+            ">= 1e7 particle updates/s on 2 cores",
+            best_ups >= 1e7,
+            f"{best_ups:.3g} /s wall clock; one core by CPU time {cpu_ups:.3g} /s, so two unloaded "
+            f"cores at most {2 * cpu_ups:.3g} /s",
+        )
+    )
     print(
         _line(
             "1,000 models x 100 particles within 40 ms/frame (one core)",
