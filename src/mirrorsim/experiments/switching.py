@@ -35,6 +35,10 @@ CHAPTER = 3
 
 METHODS = ("kl", "fixed", "transition", "none")
 GOAL_FOLLOW_S = 0.4
+# ERRATA 3.11-3.13, as verified in mirrorsim.understand.filter (see docs/understanding.md):
+# 3.13's "- N" refuted as printed (it is the state dimension d, or KL(p||p) != 0); 3.12's
+# unnormalised Sigma_z confirmed a typo (1/N_s added). Only with that normalisation does a
+# fixed threshold such as KL_THRESHOLD mean the same for 500 and for 100,000 particles.
 #: KL threshold of the ``kl`` observer: a scan on 12 other switching recordings (seed 7)
 #: followed 12/12 switches at 0.5 and 1.0 (mean 0.67 s, 0.68 s) against 10/12 at the
 #: filter's default 2.0 (0.62 s), with 10 % injected each time.
