@@ -47,7 +47,8 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solve_triangular
-from scipy.special import logsumexp
+from scipy.optimize import minimize
+from scipy.special import expit, log_expit, logsumexp
 
 from mirrorsim.gaussian import Moment, cholesky, symmetrize
 
@@ -62,6 +63,8 @@ __all__ = [
     "gaussian_logpdf_padded",
     "bag_log_likelihoods",
     "fit_positive",
+    "diverse_density",
+    "fit_positive_dd",
     "MILGaussian",
     "read_musk1",
 ]
@@ -363,6 +366,173 @@ def fit_positive(
     return MILFit(positive, gamma, len(objective), converged, np.asarray(objective))
 
 
+def _log1m_exp(a: Array) -> Array:
+    """``log(1 - exp(a))`` for ``a <= 0``, accurate at both ends."""
+    a = np.minimum(a, -1e-300)
+    return np.where(a > -np.log(2.0), np.log(-np.expm1(a)), np.log1p(-np.exp(a)))
+
+
+def _log_odds(x: Array, positive: Moment, background: Moment, background_prior: float) -> Array:
+    """Instance log-odds ``f = log pi^+ N(x|+) - log pi^- N(x|-)``; ``q = sigmoid(f)``."""
+    return (
+        np.log1p(-background_prior)
+        - np.log(background_prior)
+        + gaussian_logpdf_padded(x, positive)
+        - gaussian_logpdf_padded(x, background)
+    )
+
+
+def diverse_density(
+    positive_bags: PaddedBags,
+    negative_bags: PaddedBags,
+    positive: Moment,
+    background: Moment,
+    background_prior: float = 0.5,
+) -> float:
+    """Noisy-or Diverse Density of a Gaussian concept (Maron and Lozano-Perez 1998).
+
+    With ``q_ni`` the posterior probability that instance ``x_ni`` is not background (the
+    well-defined factor of Eq. 4.2), a bag is positive with probability
+    ``1 - prod_i (1 - q_ni)``; the returned log-likelihood of the bag labels is
+
+        sum_{n in +} log(1 - prod_i (1 - q_ni)) + sum_{n in -} sum_i log(1 - q_ni).
+
+    It is the criterion that picks among EM restarts in ``MILGaussian(m_step="dd")``.
+    """
+    fp = _log_odds(positive_bags.x, positive, background, background_prior)
+    fn = _log_odds(negative_bags.x, positive, background, background_prior)
+    log_all_neg = np.sum(np.where(positive_bags.mask, log_expit(-fp), 0.0), axis=1)
+    return float(
+        np.sum(_log1m_exp(log_all_neg)) + np.sum(np.where(negative_bags.mask, log_expit(-fn), 0.0))
+    )
+
+
+def _dd_m_step(
+    xp: Array,
+    xn: Array,
+    lb_p: Array,
+    lb_n: Array,
+    mean: Array,
+    log_var: Array,
+    log_prior_odds: float,
+    max_iter: int,
+) -> tuple[Array, Array]:
+    """Maximise the single-instance Diverse Density over a diagonal Gaussian concept.
+
+    ``sum_n log q(x_n*) + sum_{negative i} log(1 - q(x_i))`` over ``(mu^+, log diag Sigma^+)``
+    by L-BFGS with the analytic gradient (EM-DD's M-step, Zhang and Goldman 2001, with the
+    Gaussian concept and background of 4.3.1 in place of DD's exponential kernel).
+    """
+    d = mean.shape[0]
+    x = np.concatenate([xp, xn])
+    lb = np.concatenate([lb_p, lb_n])
+    n_pos = len(xp)
+    const = log_prior_odds - 0.5 * d * np.log(2.0 * np.pi) - lb
+
+    def neg_objective(theta: Array) -> tuple[float, Array]:
+        mu, lv = theta[:d], theta[d:]
+        var = np.exp(lv)
+        diff = x - mu
+        z2 = diff * diff / var
+        f = const - 0.5 * (np.sum(z2, axis=1) + np.sum(lv))
+        obj = np.sum(log_expit(f[:n_pos])) + np.sum(log_expit(-f[n_pos:]))
+        gf = np.concatenate([expit(-f[:n_pos]), -expit(f[n_pos:])])
+        g_mu = gf @ (diff / var)
+        g_lv = 0.5 * (gf @ (z2 - 1.0))
+        return -float(obj), -np.concatenate([g_mu, g_lv])
+
+    bounds = [(None, None)] * d + [(-10.0, 10.0)] * d
+    res = minimize(
+        neg_objective,
+        np.concatenate([mean, np.clip(log_var, -10.0, 10.0)]),
+        jac=True,
+        method="L-BFGS-B",
+        bounds=bounds,
+        options={"maxiter": max_iter},
+    )
+    return res.x[:d], res.x[d:]
+
+
+def fit_positive_dd(
+    positive_bags: PaddedBags,
+    negative_bags: PaddedBags,
+    background: Moment,
+    init: Moment,
+    *,
+    background_prior: float = 0.5,
+    n_rounds: int = 3,
+    max_iter: int = 100,
+) -> MILFit:
+    """EM-DD for a diagonal Gaussian concept against the background (4.3.1 with labels).
+
+    E-step: the thesis's responsibilities ``gamma(z_ni)`` from the well-defined Eq. 4.2
+    (:func:`bag_log_likelihoods`) and, per positive bag, the instance of largest
+    responsibility (the thesis's "max" assignment).
+    M-step: instead of the weighted ML Gaussian, the concept ``(mu^+, diag Sigma^+)``
+    that best separates the chosen positive instances from *all* negative instances
+    under ``q = P(not background | x)`` (:func:`_dd_m_step`): Diverse Density's point
+    concept with learned per-feature scales, here the positive Gaussian's mean and
+    variances. Uses the negative bags, so it serves the labelled MIL task (MUSK1);
+    the lexicon keeps :func:`fit_positive`.
+
+    Parameters
+    ----------
+    positive_bags, negative_bags : PaddedBags
+    background : Moment
+        ``theta^-``, fixed.
+    init : Moment
+        Starting concept (its covariance's diagonal is used).
+    n_rounds : int
+        E/M alternations (EM-DD converges in a few).
+    max_iter : int
+        L-BFGS iterations per M-step.
+
+    Returns
+    -------
+    MILFit
+        ``objective`` holds :func:`diverse_density` after each round.
+    """
+    mean = np.asarray(init.mean, dtype=float).copy()
+    log_var = np.log(np.maximum(np.diagonal(init.cov), 1e-300))
+    lb_p = gaussian_logpdf_padded(positive_bags.x, background)
+    lb_n = gaussian_logpdf_padded(negative_bags.x, background)
+    xn = negative_bags.x[negative_bags.mask]
+    rows = np.arange(positive_bags.x.shape[0])
+    log_prior_odds = float(np.log1p(-background_prior) - np.log(background_prior))
+    objective: list[float] = []
+    picked = np.full(len(rows), -1)
+    converged = False
+    gamma = np.exp(positive_bags.log_prior)
+    for _ in range(n_rounds):
+        positive = Moment(mean, np.diag(np.exp(log_var)))
+        gamma, _obj = _e_step(positive_bags, positive, background, background_prior)
+        best = np.argmax(gamma, axis=1)
+        if np.array_equal(best, picked):
+            converged = True
+            break
+        picked = best
+        mean, log_var = _dd_m_step(
+            positive_bags.x[rows, best],
+            xn,
+            lb_p[rows, best],
+            lb_n[negative_bags.mask],
+            mean,
+            log_var,
+            log_prior_odds,
+            max_iter,
+        )
+        positive = Moment(mean, np.diag(np.exp(log_var)))
+        objective.append(
+            diverse_density(positive_bags, negative_bags, positive, background, background_prior)
+        )
+    positive = Moment(mean, np.diag(np.exp(log_var)))
+    if not objective:
+        objective.append(
+            diverse_density(positive_bags, negative_bags, positive, background, background_prior)
+        )
+    return MILFit(positive, gamma, len(objective), converged, np.asarray(objective))
+
+
 def _as_bags(bags: object, name: str = "bags") -> list[Array]:
     """Validate MIL input: a sequence of 2-D arrays, or a 2-D array of singleton bags."""
     if isinstance(bags, np.ndarray) and bags.ndim == 2 and bags.dtype != object:
@@ -422,17 +592,26 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
         Scale every feature to zero mean and unit variance over the training instances.
     background_prior : float, default 0.5
         ``pi^-`` of the well-defined Eq. 4.2.
-    m_step : {"max", "soft"}, default "max"
-        "max": the thesis's update (largest-responsibility instance per bag).
+    m_step : {"max", "soft", "dd"}, default "max"
+        "max": the thesis's update (largest-responsibility instance per bag). "soft": the
+        ordinary EM update. "dd": EM-DD (:func:`fit_positive_dd`): the thesis's E-step
+        picks each positive bag's instance, the M-step fits a *diagonal* positive Gaussian
+        (DD's point concept with per-feature scales) that separates those instances from
+        all negative instances under the well-defined Eq. 4.2 posterior; restarts are
+        compared by :func:`diverse_density`. Best on MUSK1 (see docs/lexicon-learning.md).
     n_init : int, default 10
-        Restarts; each starts theta^+ at a random instance of a random positive bag (with
-        the background covariance), Diverse-Density style, plus one start from the
-        uniform prior; the best objective is kept.
+        Restarts. "max"/"soft": one start from the uniform prior, the others at a random
+        instance of a random positive bag (with the background covariance), the best Eq.
+        4.2 objective kept. "dd": ``n_init`` distinct positive instances (EM-DD's starts),
+        the best Diverse Density kept.
     max_iter : int, default 100
+        EM iterations ("max"/"soft"), or L-BFGS iterations per M-step ("dd").
     tol : float, default 1e-6
     threshold : "auto" or float, default "auto"
         "auto": the score threshold with the best training bag accuracy.
     random_state : int, Generator, RandomState or None
+    dd_rounds : int, default 3
+        E/M alternations of EM-DD (only for ``m_step="dd"``).
 
     Attributes
     ----------
@@ -461,6 +640,7 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
         tol: float = 1e-6,
         threshold: str | float = "auto",
         random_state: int | np.random.Generator | None = None,
+        dd_rounds: int = 3,
     ) -> None:
         self.covariance_type = covariance_type
         self.shrinkage = shrinkage
@@ -473,6 +653,7 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
         self.tol = tol
         self.threshold = threshold
         self.random_state = random_state
+        self.dd_rounds = dd_rounds
 
     # -- validation ---------------------------------------------------------------------
     def _validate_params(self) -> None:  # type: ignore[override]
@@ -480,8 +661,8 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
             raise ValueError(
                 f"covariance_type: expected one of {COVARIANCE_TYPES}, found {self.covariance_type!r}"
             )
-        if self.m_step not in ("max", "soft"):
-            raise ValueError(f"m_step: expected 'max' or 'soft', found {self.m_step!r}")
+        if self.m_step not in ("max", "soft", "dd"):
+            raise ValueError(f"m_step: expected 'max', 'soft' or 'dd', found {self.m_step!r}")
         if not 0.0 < float(self.background_prior) < 1.0:
             raise ValueError(
                 f"background_prior: expected a value in (0, 1), found {self.background_prior}"
@@ -490,7 +671,7 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
             raise ValueError(f"shrinkage: expected a value in [0, 1], found {self.shrinkage}")
         if float(self.reg_covar) < 0:
             raise ValueError(f"reg_covar: expected >= 0, found {self.reg_covar}")
-        for name in ("n_init", "max_iter"):
+        for name in ("n_init", "max_iter", "dd_rounds"):
             v = getattr(self, name)
             if not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name}: expected an integer >= 1, found {v!r}")
@@ -560,6 +741,33 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
         )
         padded = pad_bags(pos_bags, pos_priors)
         rng = self._rng()
+        if self.m_step == "dd":
+            best = self._fit_dd(sb, pos, padded, background, rng)
+        else:
+            best = self._fit_em(pos_bags, padded, background, rng, kw)
+        self._background_ = background
+        self._positive_ = best.positive
+        self.n_iter_ = best.n_iter
+        self.converged_ = best.converged
+        self.lower_bounds_ = best.objective
+        self.responsibilities_ = best.responsibilities
+        sc = self._scale_
+        self.means_ = np.stack(
+            [background.mean * sc + self._shift_, best.positive.mean * sc + self._shift_]
+        )
+        self.covariances_ = np.stack(
+            [background.cov * np.outer(sc, sc), best.positive.cov * np.outer(sc, sc)]
+        )
+        scores = self._scores(sb)
+        if self.threshold == "auto":
+            self.threshold_ = _best_threshold(scores, pos)
+        else:
+            self.threshold_ = float(self.threshold)
+        return self
+
+    def _fit_em(self, pos_bags, padded, background, rng, kw) -> MILFit:  # noqa: ANN001
+        """The thesis's EM (:func:`fit_positive`): one start from the prior, the rest from
+        random positive instances; the best Eq. 4.2 objective is kept."""
         starts: list[Moment | None] = [None]
         for _ in range(self.n_init - 1):
             b = pos_bags[rng.integers(len(pos_bags))]
@@ -584,27 +792,32 @@ class MILGaussian(ClassifierMixin, BaseEstimator):
                 f"MILGaussian: EM did not converge in max_iter={self.max_iter} iterations "
                 f"(last relative change above tol={self.tol}); increase max_iter or tol",
                 ConvergenceWarning,
-                stacklevel=2,
+                stacklevel=3,
             )
-        self._background_ = background
-        self._positive_ = best.positive
-        self.n_iter_ = best.n_iter
-        self.converged_ = best.converged
-        self.lower_bounds_ = best.objective
-        self.responsibilities_ = best.responsibilities
-        sc = self._scale_
-        self.means_ = np.stack(
-            [background.mean * sc + self._shift_, best.positive.mean * sc + self._shift_]
-        )
-        self.covariances_ = np.stack(
-            [background.cov * np.outer(sc, sc), best.positive.cov * np.outer(sc, sc)]
-        )
-        scores = self._scores(sb)
-        if self.threshold == "auto":
-            self.threshold_ = _best_threshold(scores, pos)
-        else:
-            self.threshold_ = float(self.threshold)
-        return self
+        return best
+
+    def _fit_dd(self, sb, pos, padded, background, rng) -> MILFit:  # noqa: ANN001
+        """EM-DD (:func:`fit_positive_dd`) from ``n_init`` distinct positive instances, each
+        with the background's variances; the largest :func:`diverse_density` is kept."""
+        negative = pad_bags([b for b, p in zip(sb, pos, strict=True) if not p])
+        inst = padded.x[padded.mask]
+        picks = rng.choice(len(inst), size=min(self.n_init, len(inst)), replace=False)
+        bg_var = np.diag(np.diagonal(background.cov))
+        best: MILFit | None = None
+        for k in picks:
+            fit = fit_positive_dd(
+                padded,
+                negative,
+                background,
+                Moment(inst[k].copy(), bg_var),
+                background_prior=float(self.background_prior),
+                n_rounds=self.dd_rounds,
+                max_iter=self.max_iter,
+            )
+            if best is None or fit.objective[-1] > best.objective[-1]:
+                best = fit
+        assert best is not None
+        return best
 
     def _scores(self, scaled_bags: list[Array]) -> Array:
         padded = pad_bags(scaled_bags)
