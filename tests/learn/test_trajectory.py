@@ -346,3 +346,21 @@ def test_propagating_parameter_uncertainty_runs_and_vanishes_for_known_parameter
         model, prior, trial, noise, update="em", propagate_param_cov=True, max_iter=5, warn=False
     )
     assert np.all(np.isfinite(fit.posterior.mean))
+
+
+def test_batched_sweeps_equal_single_sweeps(rng):
+    from mirrorsim.learn.trajectory import state_sweeps
+
+    model, w, noise, t1 = random_linear_problem(rng, missing=(2, 9))
+    _, _, _, t2 = random_linear_problem(np.random.default_rng(99), missing=(0, 30, 31))
+    trials = [t1, t2]
+    lins = [linearise(model, w, tr, noise) for tr in trials]
+    both = state_sweeps(trials, noise, lins)
+    for tr, (b, _) in zip(trials, both, strict=True):
+        ms, Ps, _, ll = kalman_rts(
+            model.A(w), model.B(w), model.C_out, noise.state, noise.output, tr.x0.mean, tr.x0.cov,
+            tr.controls, tr.outputs,
+        )  # fmt: skip
+        assert_allclose(b.means, ms, rtol=RTS_TOL, atol=RTS_TOL)
+        assert_allclose(b.covs, Ps, rtol=RTS_TOL, atol=RTS_TOL)
+        assert_allclose(b.log_likelihood, ll, rtol=RTS_TOL)

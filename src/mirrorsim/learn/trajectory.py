@@ -106,6 +106,7 @@ __all__ = [
     "ConvergenceWarning",
     "learn_trajectory",
     "state_sweep",
+    "state_sweeps",
     "linearise",
     "Linearisation",
     "Messages",
@@ -418,7 +419,13 @@ def linearise(
     """
     w = np.asarray(w, dtype=float)
     if x_lin is None:
-        x_lin = _ekf_points(model, w, trial, noise)
+        # A linear model's linearisation does not depend on the point: skip the filter.
+        T1 = trial.outputs.shape[0]
+        x_lin = (
+            np.zeros((T1, model.state_dim))
+            if _is_linear(model)
+            else _ekf_points(model, w, trial, noise)
+        )
     u = trial.controls
     Jx, Jw, f = _transition_terms(model, w, x_lin[:-1], u)
     c = f - np.einsum("tij,tj->ti", Jx, x_lin[:-1])
@@ -446,90 +453,129 @@ def state_sweep(trial: Trial, noise: Noise, lin: Linearisation) -> tuple[StateBe
         ``b(x_t)`` of Eq. 2.46 and the filtered ``N(g_t, G_t)`` of Eq. 2.33-2.34.
     messages : Messages
     """
-    y = trial.outputs
-    T = trial.controls.shape[0]
-    n = trial.x0.mean.shape[0]
-    p = y.shape[1]
+    return state_sweeps([trial], noise, [lin])[0]
+
+
+def state_sweeps(
+    trials: Sequence[Trial], noise: Noise, lins: Sequence[Linearisation]
+) -> list[tuple[StateBeliefs, Messages]]:
+    """:func:`state_sweep` of several trials of the same length at once.
+
+    The recursions run over t with every step batched over the trials (numpy's per-call
+    cost, not arithmetic, dominates on these small matrices).
+    """
+    K = len(trials)
+    T = trials[0].controls.shape[0]
+    if any(tr.controls.shape[0] != T for tr in trials):
+        raise ValueError("state_sweeps needs trials of the same length")
+    n = trials[0].x0.mean.shape[0]
     Q = noise.output
+    p = Q.shape[0]
     Qinv = np.linalg.inv(Q)
-    observed = ~np.isnan(y).any(axis=1)
+    y = np.stack([tr.outputs for tr in trials])  # (K, T+1, p)
+    observed = ~np.isnan(y).any(axis=2)  # (K, T+1)
+    y = np.where(observed[:, :, None], y, 0.0)
+    Jx = np.stack([ln.Jx for ln in lins])  # (K, T, n, n)
+    c = np.stack([ln.c for ln in lins])
+    Cn = np.stack([ln.noise for ln in lins])
+    Jg = np.stack([ln.Jg for ln in lins])  # (K, T+1, p, n)
+    y_off = np.stack([ln.y_off for ln in lins])
     eye = np.eye(n)
-    log2pi = p * np.log(2.0 * np.pi)
+    obs_f = observed.astype(float)
 
     # Output messages, all t at once (Eq. 2.32, erratum confirmed: J_g^T Q^-1 (y - y~)).
-    JgtQ = np.swapaxes(lin.Jg, 1, 2) @ Qinv
-    resid = np.where(observed[:, None], y, 0.0) - lin.y_off
-    out_eta = np.einsum("tij,tj->ti", JgtQ, resid) * observed[:, None]
-    out_prec = _sym(JgtQ @ lin.Jg) * observed[:, None, None]
+    JgtQ = np.swapaxes(Jg, -1, -2) @ Qinv
+    out_eta = np.einsum("ktij,ktj->kti", JgtQ, y - y_off) * obs_f[:, :, None]
+    out_prec = _sym(JgtQ @ Jg) * obs_f[:, :, None, None]
 
-    f_m = np.empty((T + 1, n))
-    f_P = np.empty((T + 1, n, n))
-    g_m = np.empty((T + 1, n))
-    g_P = np.empty((T + 1, n, n))
-    loglik = 0.0
-    gains = np.zeros((T + 1, n, p))
-    innov_covs = np.broadcast_to(np.eye(p), (T + 1, p, p)).copy()
-    innovs = np.zeros((T + 1, p))
-    m, P = trial.x0.mean, trial.x0.cov
+    f_m = np.empty((K, T + 1, n))
+    f_P = np.empty((K, T + 1, n, n))
+    g_m = np.empty((K, T + 1, n))
+    g_P = np.empty((K, T + 1, n, n))
+    gains = np.zeros((K, T + 1, n, p))
+    innov_covs = np.broadcast_to(np.eye(p), (K, T + 1, p, p)).copy()
+    innovs = np.zeros((K, T + 1, p))
+    m = np.stack([tr.x0.mean for tr in trials])
+    P = np.stack([tr.x0.cov for tr in trials])
     for t in range(T + 1):
         if t > 0:
             # mu_{f_{t-1} -> x_t} = N(f_t, F_t): gaussian.predict_linear.
-            A = lin.Jx[t - 1]
-            m = A @ g_m[t - 1] + lin.c[t - 1]
-            P = A @ g_P[t - 1] @ A.T + lin.noise[t - 1]
-            P = 0.5 * (P + P.T)
-        f_m[t], f_P[t] = m, P
-        if observed[t]:
+            A = Jx[:, t - 1]
+            m = np.einsum("kij,kj->ki", A, g_m[:, t - 1]) + c[:, t - 1]
+            P = A @ g_P[:, t - 1] @ np.swapaxes(A, 1, 2) + Cn[:, t - 1]
+            P = 0.5 * (P + np.swapaxes(P, 1, 2))
+        f_m[:, t], f_P[:, t] = m, P
+        ob = observed[:, t]
+        if ob.any():
             # Eq. 2.33-2.36 (gaussian.condition_linear): g_t = f_t + J_g# (y_t - y^_t) with
             # J_g# = F_t J_g^T (J_g F_t J_g^T + Q)^-1 (Eq. 2.35, erratum confirmed) and
             # y^_t = y~_t + J_g f_t (Eq. 2.36); G_t = F_t - J_g# S J_g#^T (Eq. 2.34).
-            H = lin.Jg[t]
-            PHt = P @ H.T
+            # A trial without y_t gets a zero gain.
+            H = Jg[:, t]
+            PHt = P @ np.swapaxes(H, 1, 2)
             S = H @ PHt + Q
-            innov = y[t] - H @ m - lin.y_off[t]
-            gain = PHt @ np.linalg.inv(S)  # one small inverse: cheaper than three solves
-            m = m + gain @ innov
-            P = P - gain @ S @ gain.T
-            P = 0.5 * (P + P.T)
-            gains[t], innov_covs[t], innovs[t] = gain, S, innov
-        g_m[t], g_P[t] = m, P
+            innov = (y[:, t] - np.einsum("kij,kj->ki", H, m) - y_off[:, t]) * obs_f[:, t, None]
+            gain = (PHt @ np.linalg.inv(S)) * obs_f[:, t, None, None]  # one small inverse
+            m = m + np.einsum("kij,kj->ki", gain, innov)
+            P = P - gain @ S @ np.swapaxes(gain, 1, 2)
+            P = 0.5 * (P + np.swapaxes(P, 1, 2))
+            gains[:, t] = gain
+            innov_covs[:, t] = np.where(ob[:, None, None], S, np.eye(p))
+            innovs[:, t] = innov
+        g_m[:, t], g_P[:, t] = m, P
 
-    # log p(y | w^) of the linearised model: sum of log N(innovation | 0, S_t), all t at once.
-    Lc = np.linalg.cholesky(innov_covs[observed])
-    z = np.linalg.solve(Lc, innovs[observed][:, :, None])[:, :, 0]
-    loglik = float(
-        -0.5 * np.sum(z * z)
-        - 0.5 * log2pi * int(observed.sum())
-        - np.sum(np.log(np.diagonal(Lc, axis1=1, axis2=2)))
+    # log p(y | w^) of the linearised model: sum of log N(innovation | 0, S_t), all t at
+    # once (unobserved steps have innovation 0 and S = I and add nothing but the constant).
+    Lc = np.linalg.cholesky(innov_covs)
+    z = np.linalg.solve(Lc, innovs[..., None])[..., 0]
+    logliks = (
+        -0.5 * np.sum(z * z, axis=(1, 2))
+        - 0.5 * p * np.log(2.0 * np.pi) * observed.sum(axis=1)
+        - np.sum(np.log(np.diagonal(Lc, axis1=2, axis2=3)), axis=(1, 2))
     )
 
     # Backward messages mu_{f_{t+1} -> x_t} (the backward half of the extended Kalman
     # smoother): with beta+ = N[eta, Lambda] the message into x_{t+1} from everything after
     # it, int N(x' | J x + c, C) N[x' | eta, Lambda] dx' = N[x | J^T (v - K c), J^T K J],
     # K = (I + Lambda C)^-1 Lambda, v = (I + Lambda C)^-1 eta (valid for singular Lambda).
-    b_eta = np.zeros((T + 1, n))
-    b_prec = np.zeros((T + 1, n, n))
+    b_eta = np.zeros((K, T + 1, n))
+    b_prec = np.zeros((K, T + 1, n, n))
     for t in range(T - 1, -1, -1):
-        lam = b_prec[t + 1] + out_prec[t + 1]  # gaussian.product
-        eta = b_eta[t + 1] + out_eta[t + 1]
-        Minv = np.linalg.inv(eye + lam @ lin.noise[t])
-        K = Minv @ lam
-        K = 0.5 * (K + K.T)
-        v = Minv @ eta
-        J = lin.Jx[t]
-        b_eta[t] = J.T @ (v - K @ lin.c[t])
-        b_prec[t] = J.T @ K @ J
+        lam = b_prec[:, t + 1] + out_prec[:, t + 1]  # gaussian.product
+        eta = b_eta[:, t + 1] + out_eta[:, t + 1]
+        Minv = np.linalg.inv(eye + lam @ Cn[:, t])
+        Kg = Minv @ lam
+        Kg = 0.5 * (Kg + np.swapaxes(Kg, 1, 2))
+        v = np.einsum("kij,kj->ki", Minv, eta)
+        J = Jx[:, t]
+        JT = np.swapaxes(J, 1, 2)
+        b_eta[:, t] = np.einsum("kij,kj->ki", JT, v - np.einsum("kij,kj->ki", Kg, c[:, t]))
+        b_prec[:, t] = JT @ Kg @ J
 
     # b(x_t) = mu_{g_t -> x_t} mu_{f_{t-1} -> x_t} mu_{f_t -> x_t} (Eq. 2.46): the filtered
     # belief N(g_t, G_t) times the backward message, in moment form without inverting G_t:
     # (G^-1 + Lambda)^-1 = (I + G Lambda)^-1 G, mean (I + G Lambda)^-1 (g + G eta).
-    Mb = np.eye(n)[None] + g_P @ b_prec
-    rhs = np.concatenate([g_P, (g_m + np.einsum("tij,tj->ti", g_P, b_eta))[:, :, None]], axis=2)
+    Mb = eye + g_P @ b_prec
+    rhs = np.concatenate([g_P, (g_m + np.einsum("ktij,ktj->kti", g_P, b_eta))[..., None]], axis=3)
     sol = np.linalg.solve(Mb, rhs)
-    covs = _sym(sol[:, :, :n])
-    means = sol[:, :, n]
-    beliefs = StateBeliefs(means, covs, g_m, g_P, float(loglik))
-    return beliefs, Messages(out_eta, out_prec, b_eta, b_prec, f_m, f_P, gains, innov_covs)
+    covs = _sym(sol[..., :n])
+    means = sol[..., n]
+    return [
+        (
+            StateBeliefs(means[k], covs[k], g_m[k], g_P[k], float(logliks[k])),
+            Messages(
+                out_eta[k],
+                out_prec[k],
+                b_eta[k],
+                b_prec[k],
+                f_m[k],
+                f_P[k],
+                gains[k],
+                innov_covs[k],
+            ),
+        )
+        for k in range(K)
+    ]
 
 
 def _bp_messages(
@@ -685,24 +731,31 @@ def _one_pass(
     eta = np.zeros(s)
     prec = np.zeros((s, s))
     info = np.zeros((s, s)) if update == "scoring" else None
-    states, lins_out = [], []
+    states: list[StateBeliefs] = [None] * len(trials)  # type: ignore[list-item]
+    lins_out: list[Array] = [None] * len(trials)  # type: ignore[list-item]
     ll = 0.0
+    lins = [
+        linearise(model, w_hat, tr, noise, x_lins[k], belief.cov if propagate_param_cov else None)
+        for k, tr in enumerate(trials)
+    ]
+    groups: dict[int, list[int]] = {}
     for k, tr in enumerate(trials):
-        lin = linearise(
-            model, w_hat, tr, noise, x_lins[k], belief.cov if propagate_param_cov else None
-        )
-        beliefs, msgs = state_sweep(tr, noise, lin)
-        ll += beliefs.log_likelihood
-        if update == "bp":
-            e, p = _bp_messages(model, w_hat, tr, noise, beliefs, msgs)
-        else:
-            e, p = _em_statistics(model, w_hat, tr, noise, beliefs, lin, msgs)
-        if info is not None:
-            info += _sensitivity_information(model, w_hat, tr, lin, beliefs, msgs)
-        eta += e
-        prec += p
-        states.append(beliefs)
-        lins_out.append(beliefs.means)
+        groups.setdefault(tr.controls.shape[0], []).append(k)
+    for idx in groups.values():  # trials of one length are swept together
+        swept = state_sweeps([trials[k] for k in idx], noise, [lins[k] for k in idx])
+        for k, (beliefs, msgs) in zip(idx, swept, strict=True):
+            tr, lin = trials[k], lins[k]
+            ll += beliefs.log_likelihood
+            if update == "bp":
+                e, p = _bp_messages(model, w_hat, tr, noise, beliefs, msgs)
+            else:
+                e, p = _em_statistics(model, w_hat, tr, noise, beliefs, lin, msgs)
+            if info is not None:
+                info += _sensitivity_information(model, w_hat, tr, lin, beliefs, msgs)
+            eta += e
+            prec += p
+            states[k] = beliefs
+            lins_out[k] = beliefs.means
     d = w_hat - prior.mean
     log_prior = -0.5 * float(d @ prior_c.prec @ d)
     # Fisher's identity: the score of the marginal likelihood is the expected complete-data
