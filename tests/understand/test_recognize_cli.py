@@ -78,8 +78,13 @@ def test_recognize_writes_result_and_plot(files, capsys, monkeypatch):
     )
     assert code in (0, None)
     doc = json.loads((tmp / "RESULT.json").read_text())
-    assert set(doc) == {"labels", "t", "posterior", "decision", "segments"}
+    assert set(doc) == {"labels", "t", "posterior", "decision", "segments", "goal"}
     assert len(doc["labels"]) == 8 and len(doc["t"]) == 41
+    goal = doc["goal"]
+    assert goal["targets"] == ["cup-A", "cup-B"]
+    assert np.asarray(goal["posterior"]).shape == (41, 2)
+    assert goal["decision"]["label"] == "cup-B"
+    assert goal["decision"]["frame"] <= doc["decision"]["frame"]  # the goal is known no later
     assert np.asarray(doc["posterior"]).shape == (41, 8)
     assert np.allclose(np.sum(doc["posterior"], axis=1), 1.0, atol=1e-5)
     assert doc["decision"]["label"] == "cup-B/approach-from-right"

@@ -15,7 +15,9 @@ from mirrorsim.io import InputError
 __all__ = ["register", "recognize_command", "plot_recognition"]
 
 
-def plot_recognition(result, path: Path, *, threshold: float, max_lines: int = 10) -> Path:
+def plot_recognition(
+    result, path: Path, *, threshold: float, max_lines: int = 10, goal=None
+) -> Path:
     """Plot the posterior over time with the decision marked; returns the PNG path.
 
     Parameters
@@ -26,6 +28,8 @@ def plot_recognition(result, path: Path, *, threshold: float, max_lines: int = 1
         Drawn as a dashed line.
     max_lines : int
         Only the models whose posterior peaks highest are drawn (all if fewer).
+    goal : Decision, optional
+        The decision on the target marginal, marked with a dotted line.
     """
     import numpy as np
 
@@ -33,7 +37,7 @@ def plot_recognition(result, path: Path, *, threshold: float, max_lines: int = 1
 
     post = result.posterior
     order = np.argsort(-post.max(axis=0))[:max_lines]
-    fig, ax = new_figure(width=7.0, height=4.0)
+    fig, ax = new_figure(width=8.5, height=4.0)
     for m in order:
         ax.plot(result.t, post[:, m], label=result.labels[m], lw=1.6)
     ax.axhline(threshold, color="0.4", ls="--", lw=1, label=f"threshold {threshold:g}")
@@ -43,9 +47,20 @@ def plot_recognition(result, path: Path, *, threshold: float, max_lines: int = 1
         ax.annotate(
             f"decision: {d.label}\nt = {d.t:.2f} s (frame {d.frame})",
             xy=(d.t, threshold),
-            xytext=(6, -40),
+            xytext=(-8, 12),
+            ha="right",
             textcoords="offset points",
             fontsize=8,
+        )
+    if goal is not None:
+        ax.axvline(goal.t, color="k", ls=":", lw=1.2)
+        ax.annotate(
+            f"goal: {goal.label}\nt = {goal.t:.2f} s",
+            xy=(goal.t, 0.95),
+            xytext=(4, 0),
+            textcoords="offset points",
+            fontsize=8,
+            va="top",
         )
     for s in result.segments:
         ax.axvspan(s.start_t, s.end_t, color="0.9", zorder=0)
@@ -53,7 +68,7 @@ def plot_recognition(result, path: Path, *, threshold: float, max_lines: int = 1
     ax.set_ylabel("p(i_t | z_1:t)")
     ax.set_ylim(-0.02, 1.02)
     ax.set_title("posterior over internal models")
-    ax.legend(fontsize=7, loc="center right")
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0)
     return save_figure(fig, path)
 
 
@@ -145,10 +160,22 @@ def recognize_command(
         hold=hold,
     )
     doc = result.to_json()
+    # The goal (which object the partner reaches for) is often clear before the side of the
+    # approach is: decide on the target marginal too, and report it beside the model decision.
+    from mirrorsim.understand.decision import decide
+    from mirrorsim.understand.repertoire import target_marginal
+
+    ids, marg = target_marginal(result.posterior, rep)
+    goal = decide(marg, result.t, list(ids), threshold=threshold, hold=hold) if ids else None
+    doc["goal"] = {
+        "targets": list(ids),
+        "posterior": np.round(marg, 6).tolist(),
+        "decision": None if goal is None else goal.to_json(),
+    }
     if out is not None:
         atomic_write_json(out, doc)
     if plot is not None:
-        plot_recognition(result, plot, threshold=threshold)
+        plot_recognition(result, plot, threshold=threshold, goal=goal)
     if result.decision is None:
         typer.echo(f"no decision (no model above {threshold:g} for {hold} frames)")
     else:
@@ -156,6 +183,8 @@ def recognize_command(
         typer.echo(f"decision: {d.label} at t = {d.t:.3f} s (frame {d.frame})")
     for s in result.segments:
         typer.echo(f"  segment {s.label}: {s.start_t:.3f} .. {s.end_t:.3f} s")
+    if goal is not None:
+        typer.echo(f"goal: {goal.label} at t = {goal.t:.3f} s (frame {goal.frame})")
     if out is not None:
         typer.echo(f"wrote {out}")
 
