@@ -158,3 +158,59 @@ def test_sklearn_checks_subset():
         check_parameters_default_constructible("MILGaussian", est)
         check_get_params_invariance("MILGaussian", est)
         check_set_params("MILGaussian", est)
+
+
+# -- EM-DD (m_step="dd") ----------------------------------------------------------------
+
+
+def test_diverse_density_matches_brute_force(rng):
+    from mirrorsim.language.mil import diverse_density
+
+    bags, y = _mil_problem(rng, n=10)
+    pos_b = pad_bags([b for b, t in zip(bags, y, strict=True) if t])
+    neg_b = pad_bags([b for b, t in zip(bags, y, strict=True) if not t])
+    pos, bg = Moment(np.array([3.0, 0.5]), np.diag([0.5, 2.0])), Moment(np.zeros(2), np.eye(2))
+    want = 0.0
+    for b, t in zip(bags, y, strict=True):
+        q = []
+        for x in b:
+            a = 0.6 * np.exp(logpdf(x, pos.mean, pos.cov))
+            q.append(a / (a + 0.4 * np.exp(logpdf(x, bg.mean, bg.cov))))
+        p_neg = np.prod(1.0 - np.array(q))
+        want += np.log(1.0 - p_neg) if t else np.log(p_neg)
+    assert_allclose(diverse_density(pos_b, neg_b, pos, bg, 0.4), want, rtol=1e-9)
+
+
+def test_dd_m_step_gradient_matches_finite_differences(rng):
+    """The analytic gradient of the EM-DD M-step objective against scipy's check_grad."""
+    from scipy.optimize import check_grad
+
+    from mirrorsim.language.mil import _dd_negative_objective
+
+    x = np.concatenate([rng.normal(size=(6, 3)) + 2.0, rng.normal(size=(9, 3))])
+    const = rng.normal(size=15)
+
+    def fun(t):
+        return _dd_negative_objective(t, x, const, 6)
+
+    for theta in (np.zeros(6), rng.normal(size=6)):
+        err = check_grad(lambda t: fun(t)[0], lambda t: fun(t)[1], theta)
+        assert err < 1e-5 * max(1.0, np.linalg.norm(fun(theta)[1]))
+
+
+def test_dd_estimator_separates_and_improves_diverse_density(rng):
+    from mirrorsim.language.mil import diverse_density, fit_positive_dd
+
+    bags, y = _mil_problem(rng)
+    est = MILGaussian(m_step="dd", n_init=3, random_state=0).fit(bags, y)
+    assert np.mean(est.predict(bags) == y) >= 0.9
+    assert abs(est.means_[1][0] - 4.0) < 0.5  # the concept sits on the positives
+    assert np.count_nonzero(est.covariances_[1] - np.diag(np.diagonal(est.covariances_[1]))) == 0
+    # Each EM-DD round's M-step maximises the single-instance DD; the full DD of the result
+    # is higher than at the start.
+    pos_b = pad_bags([b for b, t in zip(bags, y, strict=True) if t])
+    neg_b = pad_bags([b for b, t in zip(bags, y, strict=True) if not t])
+    bg = fit_background([b for b, t in zip(bags, y, strict=True) if not t])
+    init = Moment(bags[0][0], bg.cov)
+    fit = fit_positive_dd(pos_b, neg_b, bg, init)
+    assert fit.objective[-1] > diverse_density(pos_b, neg_b, init, bg)

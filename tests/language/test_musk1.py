@@ -36,6 +36,21 @@ def test_short_cv_beats_chance(shared_data):
     assert acc > 0.6
 
 
+def test_short_cv_em_dd(shared_data):
+    """EM-DD (diagonal Gaussian concept fitted against the negatives) on 5 folds."""
+    bags, y, _ = read_musk1(shared_data / "musk1" / "musk1.data")
+    acc = _cv(bags, y, folds=5, repeats=1, m_step="dd", n_init=2, reg_covar=0.1)
+    assert acc > 0.75
+
+
+@pytest.mark.slow
+def test_full_cv_em_dd(shared_data):
+    """The benchmark's setting: bag-level 10-fold CV x 5 (measured 87-88 %, see docs)."""
+    bags, y, _ = read_musk1(shared_data / "musk1" / "musk1.data")
+    acc = _cv(bags, y, folds=10, repeats=5, m_step="dd", n_init=20, reg_covar=0.1)
+    assert acc > 0.84
+
+
 @pytest.mark.slow
 def test_full_cv(shared_data):
     bags, y, _ = read_musk1(shared_data / "musk1" / "musk1.data")

@@ -407,6 +407,27 @@ def diverse_density(
     )
 
 
+def _dd_negative_objective(theta: Array, x: Array, const: Array, n_pos: int) -> tuple[float, Array]:
+    """Minus the single-instance Diverse Density and its gradient (EM-DD's M-step).
+
+    ``theta = (mu^+, log diag Sigma^+)``; the first ``n_pos`` rows of ``x`` are the chosen
+    positive instances, the rest negative; ``const`` holds ``log(pi^+/pi^-) - d/2 log 2 pi
+    - log N(x|-)`` per row, so the log-odds are ``f = const - (|x - mu|^2_Sigma + log|Sigma|)/2``
+    and the objective ``sum_+ log sigmoid(f) + sum_- log sigmoid(-f)``.
+    """
+    d = x.shape[1]
+    mu, lv = theta[:d], theta[d:]
+    var = np.exp(lv)
+    diff = x - mu
+    z2 = diff * diff / var
+    f = const - 0.5 * (np.sum(z2, axis=1) + np.sum(lv))
+    obj = np.sum(log_expit(f[:n_pos])) + np.sum(log_expit(-f[n_pos:]))
+    gf = np.concatenate([expit(-f[:n_pos]), -expit(f[n_pos:])])
+    g_mu = gf @ (diff / var)
+    g_lv = 0.5 * (gf @ (z2 - 1.0))
+    return -float(obj), -np.concatenate([g_mu, g_lv])
+
+
 def _dd_m_step(
     xp: Array,
     xn: Array,
@@ -425,26 +446,12 @@ def _dd_m_step(
     """
     d = mean.shape[0]
     x = np.concatenate([xp, xn])
-    lb = np.concatenate([lb_p, lb_n])
-    n_pos = len(xp)
-    const = log_prior_odds - 0.5 * d * np.log(2.0 * np.pi) - lb
-
-    def neg_objective(theta: Array) -> tuple[float, Array]:
-        mu, lv = theta[:d], theta[d:]
-        var = np.exp(lv)
-        diff = x - mu
-        z2 = diff * diff / var
-        f = const - 0.5 * (np.sum(z2, axis=1) + np.sum(lv))
-        obj = np.sum(log_expit(f[:n_pos])) + np.sum(log_expit(-f[n_pos:]))
-        gf = np.concatenate([expit(-f[:n_pos]), -expit(f[n_pos:])])
-        g_mu = gf @ (diff / var)
-        g_lv = 0.5 * (gf @ (z2 - 1.0))
-        return -float(obj), -np.concatenate([g_mu, g_lv])
-
+    const = log_prior_odds - 0.5 * d * np.log(2.0 * np.pi) - np.concatenate([lb_p, lb_n])
     bounds = [(None, None)] * d + [(-10.0, 10.0)] * d
     res = minimize(
-        neg_objective,
+        _dd_negative_objective,
         np.concatenate([mean, np.clip(log_var, -10.0, 10.0)]),
+        args=(x, const, len(xp)),
         jac=True,
         method="L-BFGS-B",
         bounds=bounds,
