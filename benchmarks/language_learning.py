@@ -10,7 +10,8 @@
    the MIL EM and content words grounded in their true channel.
 3. MUSK1 (../shared/data/musk1): bag accuracy with bag-level 10-fold cross-validation
    repeated 5 times (stratified folds that split bags, never instances), ours
-   (``MILGaussian``) beside scikit-learn baselines on bag-level features (mean, min, max of
+   (``MILGaussian``: the thesis's M-step, the soft M-step, and EM-DD, ``m_step="dd"``,
+   whose M-step fits the diagonal Gaussian concept against the negative instances) beside scikit-learn baselines on bag-level features (mean, min, max of
    the instances) and misvm's mi-SVM / MI-SVM where misvm imports (``pip install misvm``
    in a throwaway environment; it is not a dependency), and beside the published table.
 
@@ -130,6 +131,9 @@ def musk1(folds: int, repeats: int) -> dict[str, float]:
         ),
         "ours: MILGaussian (diag, soft M-step)": lambda r: MILGaussian(
             random_state=r, reg_covar=0.1, m_step="soft"
+        ),
+        "ours: MILGaussian (EM-DD M-step, 20 starts)": lambda r: MILGaussian(
+            random_state=r, reg_covar=0.1, m_step="dd", n_init=20
         ),
         "sklearn: logistic regression on bag mean/min/max": lambda r: make_pipeline(
             StandardScaler(), LogisticRegression(C=0.1, max_iter=2000)
