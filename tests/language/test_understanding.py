@@ -51,6 +51,8 @@ def make_lexicon(synonyms: bool = False):
 
 
 LEX = make_lexicon()
+#: The thesis's fitting function alone: the argmin is the referent even when nothing fits well.
+THESIS_ARGMIN = UnderstandParams(nothing_fits_tail=0.0)
 
 
 def obj(colour, shape, size, xy, rng=None, noise=0.0):
@@ -115,7 +117,7 @@ def brute_force(lex, objects, target_words, relation=(), landmark_words=(), prio
 
 def test_score_is_the_thesis_fitting_function(rng):
     objects = random_objects(rng, 6)
-    it = understand(LEX, objects, "the small red circle")
+    it = understand(LEX, objects, "the small red circle", params=THESIS_ARGMIN)
     items = [(LEX.items[w].channel, LEX.items[w].gaussian) for w in ("small", "red", "circle")]
     expected = fitting_costs(items, objects)
     scores = np.array([c.score for c in sorted(it.candidates, key=lambda c: c.index)])
@@ -129,7 +131,7 @@ def test_score_is_the_thesis_fitting_function(rng):
 @pytest.mark.parametrize("temperature", [0.5, 1.0, 3.0])
 def test_probabilities_equal_brute_force_simple(rng, temperature):
     objects = random_objects(rng, 5)
-    params = UnderstandParams(temperature=temperature, min_probability=0.0)
+    params = UnderstandParams(temperature=temperature, min_probability=0.0, nothing_fits_tail=0.0)
     it = understand(LEX, objects, "a blue square", params=params)
     expected = brute_force(LEX, objects, ("blue", "square"), t=temperature)
     got = np.zeros(len(objects))
@@ -141,7 +143,7 @@ def test_probabilities_equal_brute_force_simple(rng, temperature):
 @pytest.mark.parametrize("temperature", [0.5, 2.0])
 def test_probabilities_equal_brute_force_pairs(rng, temperature):
     objects = random_objects(rng, 5)
-    params = UnderstandParams(temperature=temperature, min_probability=0.0)
+    params = UnderstandParams(temperature=temperature, min_probability=0.0, nothing_fits_tail=0.0)
     it = understand(LEX, objects, "the red one to the left of the green circle", params=params)
     assert it.reading.relation == ("left",)
     assert it.reading.target == ("red",)
@@ -238,7 +240,7 @@ def test_argmax_is_argmin_of_fitting_over_seeds():
         r = np.random.default_rng(seed)
         objects = random_objects(r, int(r.integers(2, 7)))
         words = [str(r.choice(list(COLOURS))), str(r.choice(list(SHAPES)))]
-        it = understand(LEX, objects, " ".join(words))
+        it = understand(LEX, objects, " ".join(words), params=THESIS_ARGMIN)
         items = [(LEX.items[w].channel, LEX.items[w].gaussian) for w in words]
         assert it.referent == int(np.argmin(fitting_costs(items, objects)))
 
@@ -295,3 +297,27 @@ def test_actions_change_only_spatial_facts():
     # a held object is no landmark
     und = held.understand("the square right of the circle")
     assert und.candidates == () or held.interpret("the square right of the circle").landmark != 0
+
+
+def test_a_word_that_fits_no_object_gives_no_referent():
+    objects = [
+        obj("red", "circle", "small", (100, 200)),
+        obj("blue", "square", "large", (300, 200)),
+    ]
+    it = understand(LEX, objects, "the green object")
+    assert it.candidates == () and it.error == "nothing here fits the word 'green'"
+    assert understand(LEX, objects, "the square left of the green circle").error.endswith("'green'")
+    # with the check off, the thesis's argmin still picks something
+    off = understand(
+        LEX, objects, "the green object", params=UnderstandParams(nothing_fits_tail=0.0)
+    )
+    assert off.referent is not None and not off.error
+    # objects with noisy but right features are never rejected
+    rng = np.random.default_rng(3)
+    for _ in range(50):
+        scene = random_objects(rng, 4)
+        target = scene[0]
+        colour = min(COLOURS, key=lambda c: np.linalg.norm(target["colour"] - COLOURS[c]))
+        assert not understand(LEX, scene, f"the {colour} object").error
+    lang = LexiconLanguage(LEX, tuple(objects))
+    assert lang.understand("the green object").candidates == ()

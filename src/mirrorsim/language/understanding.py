@@ -90,6 +90,11 @@ class UnderstandParams(NamedTuple):
     relation_gate : float
         A spatial fact ``rel(a, b)`` holds when ``v(a, b)`` is within this Mahalanobis
         distance of the term's Gaussian (2.45 = the 95 % ellipse in 2-D).
+    nothing_fits_tail : float
+        A word fits no object of the scene when every object lies outside its category's
+        ``1 - nothing_fits_tail`` ellipsoid (chi-square quantile in the channel's
+        dimension); the description then has no referent ("the green object" in a scene
+        with nothing green). 0 turns the check off.
     """
 
     temperature: float = 1.0
@@ -98,6 +103,7 @@ class UnderstandParams(NamedTuple):
     min_probability: float = 1e-4
     synonym_distance: float = 1.0
     relation_gate: float = 2.45
+    nothing_fits_tail: float = 1e-6
 
 
 class Reading(NamedTuple):
@@ -381,6 +387,25 @@ def _scores(
     return _softmax(logit), (best + 1e-9) / np.maximum(prior, 1e-6), best_b
 
 
+def _word_fitting_nothing(
+    lexicon: Any, words: Sequence[str], objects: Sequence[ObjectFeatures], p: UnderstandParams
+) -> str | None:
+    """The first word whose category no object of the scene falls in, or None."""
+    if p.nothing_fits_tail <= 0 or not objects:
+        return None
+    from scipy.stats import chi2
+
+    for w in dict.fromkeys(words):
+        it = lexicon.items.get(w)
+        if it is None:
+            continue
+        f = np.stack([np.asarray(o.channels[it.channel], dtype=float) for o in objects])
+        gate = float(np.sqrt(chi2.ppf(1.0 - p.nothing_fits_tail, f.shape[1])))
+        if float(np.min(distances(lexicon, w, f))) > gate:
+            return w
+    return None
+
+
 def understand(
     lexicon: Any,
     objects: Sequence[ObjectFeatures],
@@ -415,6 +440,9 @@ def understand(
         return Interpretation((), False, reading, None, reading.error)
     if len(objects) == 0:
         return Interpretation((), False, reading, None, "the scene has no objects")
+    misfit = _word_fitting_nothing(lexicon, (*reading.target, *reading.landmark), objects, p)
+    if misfit is not None:
+        return Interpretation((), False, reading, None, f"nothing here fits the word '{misfit}'")
     prior = _prior(objects, pointing, p.pointing_floor)
     prob, score, land = _scores(
         lexicon, reading, objects, prior, max(p.temperature, 1e-9), exclude_landmarks
