@@ -49,16 +49,10 @@ _NOISE = Noise()
 def _shape_vector(kind: str) -> tuple[float, ...]:
     """The superellipse shape vector of a kind (scale- and rotation-free), fitted once."""
     from mirrorsim.language.perception import fit_superellipse
-    from mirrorsim.language.scene import SceneObject, outline
+    from mirrorsim.language.scene import SceneObject, outline, resample_outline
 
     o = SceneObject(kind, "red", "large", np.array([0.0, 0.0]), 40.0, 0.0, (1.0, 0.0, 0.0))
-    poly = outline(o)
-    seg = np.roll(poly, -1, axis=0) - poly
-    lens = np.hypot(seg[:, 0], seg[:, 1])
-    per = np.concatenate([[0], np.cumsum(lens)])
-    s = np.linspace(0, per[-1], 200, endpoint=False)
-    k = np.searchsorted(per, s, side="right") - 1
-    pts = poly[k] + seg[k] * ((s - per[k]) / lens[k])[:, None]
+    pts = resample_outline(outline(o))
     return tuple(float(v) for v in fit_superellipse(pts).shape_vector())
 
 

@@ -23,6 +23,7 @@ __all__ = [
     "Scene",
     "SceneSpec",
     "outline",
+    "resample_outline",
     "random_scene",
     "render_scene",
     "true_features",
@@ -205,6 +206,21 @@ def render_scene(
     return render([outline(o) for o in scene.objects], [o.rgb for o in scene.objects], params, rng)
 
 
+def resample_outline(poly: np.ndarray, n: int = 200) -> np.ndarray:
+    """``n`` points equally spaced along a closed polygon's boundary, shape (n, 2).
+
+    A polygon with few vertices (a square, a triangle) then fits a superellipse the way a
+    dense image contour does.
+    """
+    poly = np.asarray(poly, dtype=float)
+    seg = np.roll(poly, -1, axis=0) - poly
+    lens = np.hypot(seg[:, 0], seg[:, 1])
+    per = np.concatenate([[0], np.cumsum(lens)])
+    s = np.linspace(0, per[-1], n, endpoint=False)
+    k = np.searchsorted(per, s, side="right") - 1
+    return poly[k] + seg[k] * ((s - per[k]) / lens[k])[:, None]
+
+
 def true_features(scene: Scene, objects: Sequence[int] | None = None):
     """Noise-free features of the scene's objects, measured on their exact outlines.
 
@@ -228,12 +244,7 @@ def true_features(scene: Scene, objects: Sequence[int] | None = None):
         o = scene.objects[i]
         poly = outline(o)
         # dense boundary samples, so polygons with few vertices fit like contours do
-        seg = np.roll(poly, -1, axis=0) - poly
-        lens = np.hypot(seg[:, 0], seg[:, 1])
-        per = np.concatenate([[0], np.cumsum(lens)])
-        s = np.linspace(0, per[-1], 200, endpoint=False)
-        k = np.searchsorted(per, s, side="right") - 1
-        pts = poly[k] + seg[k] * ((s - per[k]) / lens[k])[:, None]
+        pts = resample_outline(poly)
         x, y = poly[:, 0], poly[:, 1]
         cross = x * np.roll(y, -1) - np.roll(x, -1) * y
         area = 0.5 * cross.sum()
