@@ -132,8 +132,8 @@ def musk1(folds: int, repeats: int) -> dict[str, float]:
         "ours: MILGaussian (diag, soft M-step)": lambda r: MILGaussian(
             random_state=r, reg_covar=0.1, m_step="soft"
         ),
-        "ours: MILGaussian (EM-DD M-step, 20 starts)": lambda r: MILGaussian(
-            random_state=r, reg_covar=0.1, m_step="dd", n_init=20
+        "ours: MILGaussian (EM-DD M-step, 40 starts)": lambda r: MILGaussian(
+            random_state=r, reg_covar=0.1, m_step="dd", n_init=40
         ),
         "sklearn: logistic regression on bag mean/min/max": lambda r: make_pipeline(
             StandardScaler(), LogisticRegression(C=0.1, max_iter=2000)

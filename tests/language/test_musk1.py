@@ -45,10 +45,10 @@ def test_short_cv_em_dd(shared_data):
 
 @pytest.mark.slow
 def test_full_cv_em_dd(shared_data):
-    """The benchmark's setting: bag-level 10-fold CV x 5 (measured 87-88 %, see docs)."""
+    """The benchmark's setting: bag-level 10-fold CV x 5 (measured 88.3 %, see docs)."""
     bags, y, _ = read_musk1(shared_data / "musk1" / "musk1.data")
-    acc = _cv(bags, y, folds=10, repeats=5, m_step="dd", n_init=20, reg_covar=0.1)
-    assert acc > 0.84
+    acc = _cv(bags, y, folds=10, repeats=5, m_step="dd", n_init=40, reg_covar=0.1)
+    assert acc > 0.87
 
 
 @pytest.mark.slow
