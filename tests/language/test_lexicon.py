@@ -106,12 +106,14 @@ def test_cli_learn(tmp_path):
     assert "colour:" in r.output and Lexicon.load(tmp_path / "lex.json").items
     bad = tmp_path / "bad.jsonl"
     bad.write_text("{not json\n")
-    import shutil
     import subprocess
+    import sys
 
     r = subprocess.run(
         [
-            shutil.which("mirrorsim") or "mirrorsim",
+            sys.executable,
+            "-m",
+            "mirrorsim.cli",
             "ground",
             "learn",
             str(bad),
