@@ -107,3 +107,24 @@ def test_bad_arguments():
         decide(p, DT * np.arange(10), LABELS, hold=0)
     with pytest.raises(ValueError, match=r"\(T, M\)"):
         decide(p, DT * np.arange(9), LABELS)
+
+
+def test_pool_sums_the_models_of_a_group():
+    from mirrorsim.understand.decision import pool
+
+    labels = ("A/left", "A/right", "B/left", "stop")
+    rng = np.random.default_rng(0)
+    p = rng.dirichlet(np.ones(4), size=7)
+    names, pooled = pool(p, labels, lambda s: s.split("/")[0])
+    assert names == ("A", "B", "stop")
+    assert_allclose(pooled[:, 0], p[:, 0] + p[:, 1])
+    assert_allclose(pooled[:, 1:], p[:, 2:])
+    assert_allclose(pooled.sum(axis=1), 1.0)
+    # pooling then segmenting: a switch of side is no new segment
+    q = np.zeros((20, 4))
+    q[:10, 0], q[10:15, 1], q[15:, 3] = 1.0, 1.0, 1.0
+    names, pooled = pool(q, labels, lambda s: s.split("/")[0])
+    segs = segment(pooled, DT * np.arange(20), names, threshold=0.7, hold=5)
+    assert [(s.label, s.start_frame) for s in segs] == [("A", 0), ("stop", 15)]
+    with pytest.raises(ValueError, match="labels"):
+        pool(p, labels[:3], str)

@@ -7,7 +7,7 @@ times ``t`` of shape ``(T,)``; they are pure and vectorised over frames.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import NamedTuple
 
 import numpy as np
@@ -22,6 +22,7 @@ __all__ = [
     "response_time",
     "threshold_sensitivity",
     "segment",
+    "pool",
 ]
 
 Array = NDArray[np.float64]
@@ -232,6 +233,39 @@ def threshold_sensitivity(
         if times:
             mrt[k] = float(np.mean(times))
     return ThresholdCurve(thr, acc / R, dec / R, wrong / R, mrt)
+
+
+def pool(
+    posterior: ArrayLike, labels: Sequence[str], key: Callable[[str], str]
+) -> tuple[tuple[str, ...], Array]:
+    """Sum the posterior of the models that share ``key(label)`` (e.g. a goal, 3.4.1).
+
+    Deciding on a coarser question ("which object?") pools the models that answer it the
+    same way: the approaches to one cup become one column, ``stop`` and ``down`` stay
+    their own.
+
+    Parameters
+    ----------
+    posterior : array_like, shape (..., M)
+    labels : sequence of str, length M
+    key : callable, label -> group name
+
+    Returns
+    -------
+    names : tuple of str
+        The groups, in the order of their first model.
+    pooled : ndarray, shape (..., len(names))
+    """
+    post = np.asarray(posterior, dtype=float)
+    if post.shape[-1] != len(labels):
+        raise ValueError(f"posterior has {post.shape[-1]} models but {len(labels)} labels")
+    groups = [key(lab) for lab in labels]
+    names = tuple(dict.fromkeys(groups))
+    index = np.array([names.index(g) for g in groups], dtype=np.int64)
+    pooled = np.zeros((*post.shape[:-1], len(names)))
+    for j in range(len(names)):
+        pooled[..., j] = post[..., index == j].sum(axis=-1)
+    return names, pooled
 
 
 def segment(
