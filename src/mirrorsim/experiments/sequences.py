@@ -92,7 +92,17 @@ def score(rec, rep, posterior: np.ndarray, threshold: float, hold: int) -> dict:
     # the reach shows, may also read as one of them).
     first = next((k for k, s in enumerate(segs) if s.label not in ("stop", "down")), len(segs))
     after = segs[first:]
-    out = {"ok": ok, "reach_down": reach_down, "found": [(s.label, s.start_t) for s in segs]}
+    # The rule before: one segment per model (approach sides apart) at 0.5.
+    per_model = segment(posterior, rec.t, rep.labels, threshold=0.5, hold=hold)
+    ok_per_model = _collapse([_coarse(s.label) for s in per_model]) == [
+        _coarse(s[0]) for s in truth
+    ]
+    out = {
+        "ok": ok,
+        "ok_per_model_05": ok_per_model,
+        "reach_down": reach_down,
+        "found": [(s.label, s.start_t) for s in segs],
+    }
     for act in ("stop", "down"):
         starts = [s.start_frame for s in after if s.label == act]
         out[f"{act}_found"] = bool(starts)
@@ -177,6 +187,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     for name, r in rows.items():
         stats[name] = {
             "ordered": float(np.mean([x["ok"] for x in r])),
+            "ordered_per_model_05": float(np.mean([x["ok_per_model_05"] for x in r])),
             "exact": float(np.mean([x["exact"] for x in r])),
             "reach_down": float(np.mean([x["reach_down"] for x in r])),
             "stop_found": float(np.mean([x["stop_found"] for x in r])),
@@ -260,7 +271,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
                 "fraction",
                 "",
                 None,
-                f"stop / down response time {_ms(s['rt_stop'])} / {_ms(s['rt_down'])} ms; "
+                f"in order with per-model segments at 0.5: {s['ordered_per_model_05']:.2f}; stop / down response time {_ms(s['rt_stop'])} / {_ms(s['rt_down'])} ms; "
                 f"{s['ms_per_frame']:.2f} CPU ms per frame; {s['injected_per_frame']:.1f} injected "
                 f"per frame, injection on {s['inject_in_hold']:.2f} of the hold's frames",
             )
