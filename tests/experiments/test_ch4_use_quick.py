@@ -48,8 +48,14 @@ def test_gre3d3_quick(tmp_path, shared_data):
         pytest.skip("GRE3D3 not in ../shared/data")
     res = _check(tmp_path, "gre3d3")
     for r in res.figures["results"].values():
-        assert 0.0 <= r["dice"] <= 1.0
+        for k in ("describer", "content selection", "selected"):
+            assert 0.0 <= r[k]["dice"] <= 1.0 and 0.0 <= r[k]["exact"] <= 100.0
+            assert set(r[k]["per_attribute"]) >= {"tg_col", "tg_type", "tg_size", "rel"}
         assert r["understanding"] > 100 / 3  # better than a guess among three objects
+        # the learned content selection (first choice, before the lexicon's words) beats
+        # the Incremental Algorithm's 0.69 on held-out participants
+        assert r["selected"]["dice"] > 0.72
+        assert r["content selection"]["per_attribute"]["tg_type"] > 80
 
 
 def test_disambiguation_quick_with_perceived_variant(tmp_path):

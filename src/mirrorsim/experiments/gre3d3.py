@@ -10,10 +10,30 @@ by participant a lexicon is learned from the other participants' descriptions
   alone (no salience, no pointing), is the target;
 - **describing**: the Dice overlap between the attribute set of our description of the
   scene's target (``tg_col``, ``tg_type``, ``tg_size``, ``rel``, ``lm_*``, from the channels
-  our description names; the describer wants the clear margin of the ``describing``
-  experiment) and each held-out person's attribute set (the corpus's
-  ``PATTERN``), and the share of exact matches. The relational Incremental Algorithm of the
-  corpus's repository reaches a mean Dice of about 0.69 (24 % exact).
+  our description names, :func:`~mirrorsim.language.content_selection.attribute_set`) and
+  each held-out person's attribute set (the corpus's ``PATTERN``), the share of exact
+  matches and, per attribute, the share of descriptions where ours and the person's agree
+  on it. The relational Incremental Algorithm of the corpus's repository reaches a mean
+  Dice of about 0.69 (24 % exact).
+
+Two describers are compared: the scene-sensitive describer of the ``describing`` experiment
+(:func:`~mirrorsim.language.describe.describe`, with that experiment's clear margin), and
+the learned content selection (:mod:`mirrorsim.language.content_selection`): per fold, a
+per-attribute logistic model of which attributes the *training* participants said, given
+perceived features of the scene, and the sayable, resolving set with the highest expected
+Dice under it that the understanding (with its calibrated temperature and default margin)
+resolves to the target, else the describer's description. ``selected`` is the model's first choice before realisation (what the
+lexicon's words and the resolution check cost). ``new scenes`` fits the content model, in
+each fold, without the training participants' descriptions of any scene of the same design
+(:func:`designs`: the same features apart from the relation's direction; four scenes of the
+twenty): how the model does on a kind of scene it has never seen. Nothing of the held-out participants'
+descriptions is used for either.
+
+The attribute set of a description is the channels it names (as the describer and the
+content model see it); ``(read)`` is the set a reader annotates in its words
+(:func:`read_attributes`, GRE3D3's words for colours, types, sizes and relations), which
+differs where the lexicon says a channel with a word that is not the attribute's (a learned
+size channel of function words says "the").
 
 Two learners are compared: the lexicon learner's default two rounds (simple / complex
 decided by the learner, spatial terms from the complex samples) and one round on all
@@ -29,34 +49,94 @@ import numpy as np
 from mirrorsim.datasets import shared_data
 from mirrorsim.experiments.base import Comparison, ExperimentResult
 from mirrorsim.experiments.plotting import new_figure, save_figure
+from mirrorsim.language.content_selection import (
+    LANDMARK_ATTRIBUTES,
+    RELATION,
+    TARGET_ATTRIBUTES,
+    attribute_set,
+    dice,
+)
+
+__all__ = ["attribute_set", "designs", "dice", "main", "read_attributes", "scores"]
 
 NAME = "gre3d3"
 TITLE = "Understanding and describing people's referring expressions (GRE3D3)"
 THESIS = "4.5.3 (Tables 4.2, 4.3) on a real corpus"
 CHAPTER = 4
 
-_TG = {"colour": "tg_col", "shape": "tg_type", "size": "tg_size"}
-_LM = {"colour": "lm_col", "shape": "lm_type", "size": "lm_size"}
+#: The attributes whose per-attribute agreement is reported.
+ATTRIBUTES = (*TARGET_ATTRIBUTES.values(), RELATION, *LANDMARK_ATTRIBUTES.values(), "lm_loc")
+#: Reference: the relational Incremental Algorithm on GRE3D3 (the data README).
+IA_DICE, IA_EXACT = 0.69, 24.0
 
 
-def attribute_set(description) -> frozenset[str]:
-    """GRE3D3 attribute labels of one of our descriptions."""
-    out = {_TG[c] for c in description.channels if c in _TG}
-    if description.landmark is not None:
-        out.add("rel")
-        out |= {_LM[c] for c in description.landmark_channels if c in _LM}
+#: How a reader annotates our words by GRE3D3's scheme (the words people used, typos and all).
+_READ = {
+    "col": frozenset({"red", "green", "blue", "yellow", "orange", "yel"}),
+    "type": frozenset(
+        {"ball", "balls", "sphere", "spheres", "cube", "cubes", "box", "boxes", "square", "sqaure"}
+    ),
+    "size": frozenset(
+        {"small", "smaller", "smallest", "little", "large", "larger", "big", "bigger"}
+    ),
+    "loc": frozenset({"left", "right", "leftmost", "rightmost", "righthand"}),
+}
+_SPATIAL = frozenset(
+    {"on", "top", "ontop", "atop", "in", "front", "infront", "next", "beside", "behind", "under"}
+    | {"above", "below", "stacked", "sitting", "placed", "lying", "perched"}
+)
+
+
+def read_attributes(words) -> frozenset[str]:
+    """The attribute set a reader would annotate in our words (an independent check of the
+    channel-level :func:`attribute_set`): colour, type, size and location words of the
+    target, then, from the first spatial word on, ``rel`` and the landmark's."""
+    out, side = set(), "tg"
+    for w in words:
+        if w in _SPATIAL:
+            out.add(RELATION)
+            side = "lm"
+            continue
+        out |= {f"{side}_{a}" for a, vocab in _READ.items() if w in vocab}
     return frozenset(out)
 
 
-def dice(a: frozenset[str], b: frozenset[str]) -> float:
-    """Dice coefficient ``2 |a & b| / (|a| + |b|)`` (1 for two empty sets)."""
-    if not a and not b:
-        return 1.0
-    return 2.0 * len(a & b) / (len(a) + len(b))
+def designs(samples, trials) -> dict[int, int]:
+    """Scene number -> design: scenes whose content-selection features
+    (:func:`~mirrorsim.language.content_selection.scene_features`, perceived) are the same
+    apart from the relation's direction share one. GRE3D3's twenty scenes have five designs
+    (scenes ``s``, ``s + 5``, ``s + 10``, ``s + 15``)."""
+    from mirrorsim.language.content_selection import FEATURE_NAMES, feature_scales, scene_features
+
+    first = {}
+    for s, tr in zip(samples, trials, strict=True):
+        first.setdefault(tr.scene, s)
+    scales = feature_scales(s.objects for s in first.values())
+    keep = [k for k, n in enumerate(FEATURE_NAMES) if n != "target_above_landmark"]
+    keys: dict[tuple, int] = {}
+    out = {}
+    for scene, s in sorted(first.items()):
+        key = tuple(scene_features(s.objects, s.target, scales)[keep])
+        out[scene] = keys.setdefault(key, len(keys))
+    return out
+
+
+def scores(ours: list[frozenset[str]], people: list[frozenset[str]]) -> dict:
+    """Mean Dice, exact-match share (%) and per-attribute agreement (%) of paired sets."""
+    return {
+        "dice": float(np.mean([dice(a, b) for a, b in zip(ours, people, strict=True)])),
+        "exact": 100 * float(np.mean([a == b for a, b in zip(ours, people, strict=True)])),
+        "per_attribute": {
+            a: 100
+            * float(np.mean([(a in o) == (a in p) for o, p in zip(ours, people, strict=True)]))
+            for a in ATTRIBUTES
+        },
+    }
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
     from mirrorsim.experiments.describing import AMBIGUITY
+    from mirrorsim.language.content_selection import ContentSelector, select_description
     from mirrorsim.language.describe import describe
     from mirrorsim.language.gre3d3 import gre3d3_corpus, participant_folds
     from mirrorsim.language.lexicon import LearnParams, learn_lexicon
@@ -67,6 +147,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     g = gre3d3_corpus(root, rng)
     samples = g.corpus.samples
     trials = g.trials
+    design = designs(samples, trials)
     n_folds = 2 if quick else 5
     folds = participant_folds(samples, n_folds, rng)
     if quick:
@@ -74,10 +155,17 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     learners = {"one round": LearnParams(two_rounds=False)}
     if not quick:
         learners = {"two rounds (default)": LearnParams(), **learners}
+    describers = ("describer", "content selection")
     grid = np.geomspace(0.1, 10.0, 9 if quick else 21)
     results: dict[str, dict] = {}
     for name, lp in learners.items():
-        hits, rel_hits, rel_n, dices, exact, lex_words = [], [], 0, [], [], []
+        hits, rel_hits, rel_n, lex_words = [], [], 0, []
+        sets: dict[str, list[frozenset[str]]] = {
+            k: []
+            for k in (*describers, *(f"{d} (read)" for d in describers), "selected", "new scenes")
+        }
+        people: list[frozenset[str]] = []
+        texts: dict[str, dict[int, list[str]]] = {k: {} for k in describers}
         for train, test in folds:
             blind = [
                 s.__class__(
@@ -90,8 +178,18 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             params = UnderstandParams(temperature=calibrate_temperature(lex, labelled, grid))
             # the describer wants the margin of the describing experiment
             strict = params._replace(ambiguity_ratio=AMBIGUITY)
+
+            def selector_without(dz: int | None, train=train) -> ContentSelector:
+                rows = [i for i in train if dz is None or design[trials[i].scene] != dz]
+                return ContentSelector().fit(
+                    [(samples[i].objects, samples[i].target) for i in rows],
+                    [trials[i].pattern for i in rows],
+                )
+
+            selector = selector_without(None)
+            unseen = {dz: selector_without(dz) for dz in {design[trials[i].scene] for i in test}}
             lex_words.append({c: w for c, w in lex.categories().items()})
-            ours: dict[int, frozenset[str]] = {}
+            ours: dict[int, dict[str, frozenset[str]]] = {}
             for i in test:
                 s, tr = samples[i], trials[i]
                 it = understand(lex, s.objects, s.words, None, params)
@@ -101,64 +199,99 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
                     rel_hits.append(ok)
                     rel_n += 1
                 if tr.scene not in ours:
-                    ours[tr.scene] = attribute_set(describe(lex, s.objects, s.target, strict))
-                person = frozenset(tr.pattern)
-                dices.append(dice(ours[tr.scene], person))
-                exact.append(ours[tr.scene] == person)
+                    d0 = describe(lex, s.objects, s.target, strict)
+                    sel = select_description(
+                        lex, selector, s.objects, s.target, params, fallback_params=strict
+                    )
+                    new = select_description(
+                        lex,
+                        unseen[design[tr.scene]],
+                        s.objects,
+                        s.target,
+                        params,
+                        fallback_params=strict,
+                    )
+                    ours[tr.scene] = {
+                        "describer": attribute_set(d0),
+                        "content selection": sel.attributes,
+                        "selected": selector.rank(s.objects, s.target)[0][0],
+                        "new scenes": new.attributes,
+                        "describer (read)": read_attributes(d0.words),
+                        "content selection (read)": read_attributes(sel.description.words),
+                    }
+                    for k, d in (("describer", d0), ("content selection", sel.description)):
+                        texts[k].setdefault(tr.scene, []).append(d.text)
+                for k in sets:
+                    sets[k].append(ours[tr.scene][k])
+                people.append(frozenset(tr.pattern))
         results[name] = {
             "understanding": 100 * float(np.mean(hits)),
             "understanding_relational": 100 * float(np.mean(rel_hits))
             if rel_hits
             else float("nan"),
             "n_relational": rel_n,
-            "dice": float(np.mean(dices)),
-            "exact": 100 * float(np.mean(exact)),
             "n": len(hits),
+            **{k: scores(v, people) for k, v in sets.items()},
+            "texts": {k: {str(sc): t for sc, t in sorted(v.items())} for k, v in texts.items()},
             "lexicons": lex_words,
         }
-    best = max(results, key=lambda k: results[k]["dice"])
+    best = max(results, key=lambda k: results[k]["content selection"]["dice"])
     plots = []
     fig, ax = new_figure(width=6.5, height=3.6)
     names = list(results)
     xs = np.arange(len(names))
-    ax.bar(
-        xs - 0.2,
-        [results[k]["understanding"] / 100 for k in names],
-        0.4,
-        label="understanding (share)",
-    )
-    ax.bar(xs + 0.2, [results[k]["dice"] for k in names], 0.4, label="Dice with people")
-    ax.axhline(0.69, color="k", ls="--", lw=1, label="Incremental Algorithm Dice 0.69")
+    bars = [("understanding (share)", lambda r: r["understanding"] / 100)]
+    bars += [(f"Dice, {k}", lambda r, k=k: r[k]["dice"]) for k in describers]
+    w = 0.8 / len(bars)
+    for j, (label, f) in enumerate(bars):
+        ax.bar(xs + (j - (len(bars) - 1) / 2) * w, [f(results[k]) for k in names], w, label=label)
+    ax.axhline(IA_DICE, color="k", ls="--", lw=1, label=f"Incremental Algorithm Dice {IA_DICE}")
+    ax.axhline(0.75, color="r", ls=":", lw=1, label="goal 0.75")
     ax.set_xticks(xs, names)
     ax.set_ylim(0, 1.05)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7, loc="lower right")
     ax.set_title(f"GRE3D3, {len(folds)} fold(s) by participant")
     plots.append(save_figure(fig, Path(out) / "gre3d3.png"))
     comparisons = []
     for k, r in results.items():
-        comparisons += [
+        comparisons.append(
             Comparison(
                 f"understanding people's descriptions ({k})",
                 round(r["understanding"], 1),
                 None,
                 "%",
                 note=f"{r['n']} held-out descriptions; relational ones {r['understanding_relational']:.1f} % of {r['n_relational']}",
-            ),
-            Comparison(
-                f"Dice of our attribute sets with people's ({k})",
-                round(r["dice"], 3),
-                None,
-                goal="> 0.75",
-                met=bool(r["dice"] > 0.75),
-                note=f"reference: Incremental Algorithm 0.69; exact matches {r['exact']:.1f} % (IA 24 %)",
-            ),
-        ]
+            )
+        )
+        for d in (*describers, "new scenes"):
+            pa = ", ".join(f"{a} {v:.0f}" for a, v in r[d]["per_attribute"].items())
+            label = "content selection on scenes it has not seen" if d == "new scenes" else d
+            comparisons.append(
+                Comparison(
+                    f"Dice of our attribute sets with people's ({label}, {k} lexicon)",
+                    round(r[d]["dice"], 3),
+                    None,
+                    goal="> 0.75",
+                    met=bool(r[d]["dice"] > 0.75),
+                    note=f"reference: Incremental Algorithm {IA_DICE}; exact matches "
+                    f"{r[d]['exact']:.1f} % (IA {IA_EXACT:.0f} %); agreement per attribute (%): {pa}"
+                    + (
+                        f"; as a reader annotates our words: Dice {r[d + ' (read)']['dice']:.3f}, "
+                        f"{r[d + ' (read)']['exact']:.1f} % exact"
+                        if d in describers
+                        else ""
+                    ),
+                )
+            )
+    rb = results[best]
     summary = (
         f"GRE3D3 cross-validated by participant ({len(folds)} of {n_folds} folds): with the "
-        f"{best} learner, the referent of {results[best]['understanding']:.1f} % of held-out people's "
-        f"descriptions is found from their words, and our descriptions' attribute sets have a mean Dice "
-        f"of {results[best]['dice']:.3f} with theirs ({results[best]['exact']:.1f} % exact; the "
-        "Incremental Algorithm: about 0.69, 24 %)."
+        f"{best} learner, the referent of {rb['understanding']:.1f} % of held-out people's "
+        "descriptions is found from their words; the attribute sets of our descriptions have a "
+        f"mean Dice with theirs of {rb['content selection']['dice']:.3f} with the learned content "
+        f"selection ({rb['content selection']['exact']:.1f} % exact) and "
+        f"{rb['describer']['dice']:.3f} with the describer ({rb['describer']['exact']:.1f} % "
+        f"exact); the Incremental Algorithm: about {IA_DICE}, {IA_EXACT:.0f} %."
     )
     figures = {"results": results, "n_folds": n_folds, "folds_run": len(folds)}
     return ExperimentResult(NAME, TITLE, THESIS, summary, figures, comparisons, plots)

@@ -52,7 +52,14 @@ from mirrorsim.language.understanding import (
     understand,
 )
 
-__all__ = ["Description", "best_words", "phrase_path", "describe", "relation_surface"]
+__all__ = [
+    "Description",
+    "best_words",
+    "phrase_path",
+    "describe",
+    "relation_surface",
+    "nearest_relation",
+]
 
 _UNGROUNDED = "ungrounded"
 
@@ -247,6 +254,24 @@ def _subsets(
     return [(sub, phrase) for _, _, sub, phrase in rows]
 
 
+def nearest_relation(
+    lexicon: Any,
+    objects: Sequence[ObjectFeatures],
+    target: int,
+    landmark: int,
+    synonym_distance: float = 1.0,
+) -> tuple[str, float]:
+    """The spatial category that best fits ``v(target, landmark)`` and its Mahalanobis
+    distance (a category is said by its representative word)."""
+    cat = _fast(lexicon, synonym_distance).cats
+    v = spatial_features(objects[target], objects[landmark])
+    dists = {
+        r: float(distances(lexicon, r, v)[0]) for r in {cat.get(w, w) for w in lexicon.spatial}
+    }
+    rel = min(sorted(dists), key=dists.get)
+    return rel, dists[rel]
+
+
 def _resolves(lexicon, objects, words, target, params) -> bool:
     it = understand(lexicon, objects, words, None, params)
     return it.referent == target and not it.ambiguous and not it.error
@@ -303,15 +328,11 @@ def describe(
     full_sub, full = next((s, ph) for s, ph in subsets if len(s) == len(chans))
     if not spatial or n < 2 or not lexicon.spatial:
         return Description(" ".join(full), full, tuple(full_sub), None, None, False)
-    cat = _fast(lexicon, p.synonym_distance).cats
-    reps = sorted({cat.get(w, w) for w in lexicon.spatial})
     tries = []
     for b in range(n):
         if b == target:
             continue
-        v = spatial_features(objects[target], objects[b])
-        dists = {r: float(distances(lexicon, r, v)[0]) for r in reps}
-        rel = min(dists, key=dists.get)
+        rel, dist = nearest_relation(lexicon, objects, target, b, p.synonym_distance)
         bbest = best_words(lexicon, objects[b], p.synonym_distance)
         bchans = [c for c in _channel_order(lexicon) if c in bbest]
         lm_phrase = None
@@ -319,7 +340,7 @@ def describe(
             if sub and _resolves(lexicon, objects, phrase, b, p):
                 lm_phrase = (phrase, sub)
                 break
-        tries.append((lm_phrase is None, dists[rel], b, rel, lm_phrase))
+        tries.append((lm_phrase is None, dist, b, rel, lm_phrase))
     tries.sort(key=lambda t: (t[0], t[1]))
     for _, _, b, rel, lm in tries:
         if lm is None:
