@@ -263,24 +263,26 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
                 note=f"{r['n']} held-out descriptions; relational ones {r['understanding_relational']:.1f} % of {r['n_relational']}",
             )
         )
-        for d in (*describers, "new scenes"):
+        rows = {
+            "describer": "describer",
+            "describer (read)": "describer, as a reader annotates its words",
+            "content selection": "learned content selection",
+            "content selection (read)": "learned content selection, as a reader annotates its words",
+            "new scenes": "learned content selection on kinds of scene it has not seen",
+        }
+        if k == best:
+            rows["selected"] = "the content model's first choice, before the lexicon says it"
+        for d, label in rows.items():
             pa = ", ".join(f"{a} {v:.0f}" for a, v in r[d]["per_attribute"].items())
-            label = "content selection on scenes it has not seen" if d == "new scenes" else d
             comparisons.append(
                 Comparison(
-                    f"Dice of our attribute sets with people's ({label}, {k} lexicon)",
+                    f"Dice of our attribute sets with people's ({label}; {k} lexicon)",
                     round(r[d]["dice"], 3),
                     None,
                     goal="> 0.75",
                     met=bool(r[d]["dice"] > 0.75),
                     note=f"reference: Incremental Algorithm {IA_DICE}; exact matches "
-                    f"{r[d]['exact']:.1f} % (IA {IA_EXACT:.0f} %); agreement per attribute (%): {pa}"
-                    + (
-                        f"; as a reader annotates our words: Dice {r[d + ' (read)']['dice']:.3f}, "
-                        f"{r[d + ' (read)']['exact']:.1f} % exact"
-                        if d in describers
-                        else ""
-                    ),
+                    f"{r[d]['exact']:.1f} % (IA {IA_EXACT:.0f} %); agreement per attribute (%): {pa}",
                 )
             )
     rb = results[best]
@@ -289,7 +291,9 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         f"{best} learner, the referent of {rb['understanding']:.1f} % of held-out people's "
         "descriptions is found from their words; the attribute sets of our descriptions have a "
         f"mean Dice with theirs of {rb['content selection']['dice']:.3f} with the learned content "
-        f"selection ({rb['content selection']['exact']:.1f} % exact) and "
+        f"selection ({rb['content selection']['exact']:.1f} % exact; "
+        f"{rb['content selection (read)']['dice']:.3f} as a reader annotates our words; the "
+        f"model's first choice {rb['selected']['dice']:.3f}) and "
         f"{rb['describer']['dice']:.3f} with the describer ({rb['describer']['exact']:.1f} % "
         f"exact); the Incremental Algorithm: about {IA_DICE}, {IA_EXACT:.0f} %."
     )
