@@ -1,4 +1,4 @@
-"""Forward-kinematics network: iterations and wall time to an RMS error of 0.01 cm.
+"""Forward-kinematics network: iterations and CPU time to an RMS error of 0.01 cm.
 
     python benchmarks/fk_network.py [--quick] [--seed S] [--threads N] [--adam-seconds T]
 
@@ -17,9 +17,11 @@ initial weights for every method:
 * full-batch Adam (written here in numpy, backpropagation gradient), the best of three
   learning rates, stopped at the target or after ``--adam-seconds`` per learning rate.
 
-Time is wall time from the same start (weights given, data in memory) to the first
-iterate whose training RMS error is at or below 0.01 cm. BLAS runs single-threaded by
-default (``--threads``), so that the comparison does not depend on the machine's load.
+Time is CPU time of this process (``time.process_time``) from the same start (weights
+given, data in memory) to the first iterate whose training RMS error is at or below
+0.01 cm; the Adam budget is CPU time too. BLAS runs single-threaded by default
+(``--threads``), so CPU time is about the wall time of an idle machine and, unlike wall
+time, does not grow with the load of a shared one.
 Goals (issue #2): RMS 0.01 in at most 4 iterations; at least 5x faster than Adam.
 """
 
@@ -62,7 +64,7 @@ def adam(spec, w0, Q, X, lr, seconds, *, beta1=0.9, beta2=0.999, eps=1e-8, max_i
     m = [np.zeros_like(p) for p in params]
     v = [np.zeros_like(p) for p in params]
     n = Q.shape[0]
-    start = time.perf_counter()
+    start = time.process_time()
     rms = np.inf
     for it in range(1, max_iter + 1):
         a = Q @ W1.T + b1
@@ -70,8 +72,8 @@ def adam(spec, w0, Q, X, lr, seconds, *, beta1=0.9, beta2=0.999, eps=1e-8, max_i
         r = h @ W2.T + b2 - X
         rms = float(np.sqrt(np.sum(r * r) / n))  # RMS at the current weights (before this step)
         if rms <= TARGET:
-            return it - 1, time.perf_counter() - start, rms, it - 1
-        if time.perf_counter() - start > seconds:
+            return it - 1, time.process_time() - start, rms, it - 1
+        if time.process_time() - start > seconds:
             break
         g_out = (2.0 / n) * r
         dW2 = g_out.T @ h
@@ -85,7 +87,7 @@ def adam(spec, w0, Q, X, lr, seconds, *, beta1=0.9, beta2=0.999, eps=1e-8, max_i
             mhat = m[k] / (1 - beta1**it)
             vhat = v[k] / (1 - beta2**it)
             params[k] -= lr * mhat / (np.sqrt(vhat) + eps)
-    return None, time.perf_counter() - start, rms, it
+    return None, time.process_time() - start, rms, it
 
 
 def scipy_lm(spec, w0, Q, X, max_nfev):
@@ -96,7 +98,7 @@ def scipy_lm(spec, w0, Q, X, max_nfev):
 
     n = Q.shape[0]
     state = {"njev": 0, "hit": None, "t_hit": None, "best": np.inf}
-    start = time.perf_counter()
+    start = time.process_time()
 
     class Reached(Exception):
         pass
@@ -107,7 +109,7 @@ def scipy_lm(spec, w0, Q, X, max_nfev):
         state["best"] = min(state["best"], rms)
         if rms <= TARGET and state["hit"] is None:
             state["hit"] = state["njev"]
-            state["t_hit"] = time.perf_counter() - start
+            state["t_hit"] = time.process_time() - start
             raise Reached  # stop MINPACK at the target, as the other methods stop
         return r
 
@@ -121,7 +123,7 @@ def scipy_lm(spec, w0, Q, X, max_nfev):
         )
     except Reached:
         pass
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     t_hit = state["t_hit"] if state["t_hit"] is not None else elapsed
     return state["hit"], t_hit, state["best"], state["njev"]
 
@@ -129,11 +131,11 @@ def scipy_lm(spec, w0, Q, X, max_nfev):
 def ours(spec, w0, Q, X, separable, max_iter):
     from mirrorsim.learn.kinematics import LearnerConfig, fit_forward_kinematics
 
-    start = time.perf_counter()
+    start = time.process_time()
     fit = fit_forward_kinematics(
         spec, Q, X, w0, LearnerConfig(target_rms=TARGET, max_iter=max_iter, separable=separable)
     )
-    elapsed = time.perf_counter() - start
+    elapsed = time.process_time() - start
     hit = fit.n_iter if fit.converged else None
     return hit, elapsed, float(fit.rms[-1]), fit.n_iter, fit.n_rejected
 
@@ -141,10 +143,13 @@ def ours(spec, w0, Q, X, separable, max_iter):
 def sequential(spec, w0, Q, X, epochs):
     from mirrorsim.learn.kinematics import fit_sequential
 
+    start = time.process_time()
     fit = fit_sequential(spec, Q, X, w0, epochs=epochs, rng=np.random.default_rng(0))
+    cpu = time.process_time() - start
     hits = np.flatnonzero(fit.rms <= TARGET)
     hit = int(hits[0]) if hits.size else None
-    t = float(fit.seconds[hit]) if hit is not None else float(fit.seconds[-1])
+    # fit.seconds is wall time per epoch: scale it to the CPU time of the whole call
+    t = cpu if hit is None else cpu * float(fit.seconds[hit] / fit.seconds[-1])
     return hit, t, float(fit.rms.min()), epochs
 
 
@@ -199,7 +204,7 @@ def main(args: argparse.Namespace) -> int:
             best_adam = (key, hit, t, rms, lr)
 
     print(
-        f"\n{'method':38s} {'iters to 0.01':>14s} {'seconds':>9s} {'final RMS':>11s} {'time / ours':>12s}  notes"
+        f"\n{'method':38s} {'iters to 0.01':>14s} {'CPU s':>9s} {'final RMS':>11s} {'time / ours':>12s}  notes"
     )
     for name, hit, t, rms, note in rows:
         it_s = "not reached" if hit is None else str(hit)
