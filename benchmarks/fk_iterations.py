@@ -270,7 +270,7 @@ def _first(rms, level=TARGET):
     return int(hits[0]) if hits.size else None
 
 
-def _row(name: str, runs: list[Run]) -> None:
+def _row(name: str, runs: list[Run]) -> tuple[str, list[int | None], float]:
     its = [_first(r.rms) for r in runs]
     it_s = ", ".join("-" if i is None else str(i) for i in its)
     at4 = [r.rms[min(4, len(r.rms) - 1)] for r in runs]
@@ -285,6 +285,7 @@ def _row(name: str, runs: list[Run]) -> None:
         f"{name:34s} {it_s:>22s} {np.median(at4):9.3f} {to01_s:>18s} {fev:7.1f} {inner:7.1f} "
         f"{cpu:7.2f} {test_s}"
     )
+    return name, its, float(np.median(at4))
 
 
 def main(args: argparse.Namespace) -> int:
@@ -306,28 +307,44 @@ def main(args: argparse.Namespace) -> int:
     )
     problems = [problem(s, n) for s in seeds]
     library(*problem(0, 50)[:4])  # warm up (imports, first BLAS calls) before timing
-    _row("levenberg (library default)", [library(*pr[:4], rng=pr[4]) for pr in problems])
+    rows = [_row("levenberg (library default)", [library(*pr[:4], rng=pr[4]) for pr in problems])]
     for rule in ("nielsen", "geodesic", "line search", "oracle"):
-        _row(rule, [damped(*pr[:4], rule=rule) for pr in problems])
-    _row(
-        "first step = full MAP",
-        [damped(*pr[:4], rule="levenberg", first_block=False) for pr in problems],
+        rows.append(_row(rule, [damped(*pr[:4], rule=rule) for pr in problems]))
+    rows.append(
+        _row(
+            "first step = full MAP",
+            [damped(*pr[:4], rule="levenberg", first_block=False) for pr in problems],
+        )
     )
-    _row(
-        "passes of mini-batches of 200",
-        [minibatch_passes(*pr[:4], seed=100 + s) for s, pr in zip(seeds, problems, strict=True)],
+    rows.append(
+        _row(
+            "passes of mini-batches of 200",
+            [
+                minibatch_passes(*pr[:4], seed=100 + s)
+                for s, pr in zip(seeds, problems, strict=True)
+            ],
+        )
     )
     for m in (50, 500) if args.quick else (50, 500, 8000):
         runs = []
         for s in seeds:
             spec, Q, X, w0, rng = problem(s, m)
             runs.append(library(spec, Q, X, w0, rng=rng))
-        _row(f"levenberg, {m} samples", runs)
+        row = _row(f"levenberg, {m} samples", runs)
+        if m >= 500:  # enough samples to learn the map (held-out error near the training error)
+            rows.append(row)
     model_check(0, n)
     print(
         "\n'-': not reached within the iteration limit. fev: trial evaluations (forward pass + block), "
         "taken or not. MAPs: MAP updates (= iterations except for mini-batch passes). held-out: "
         "RMS cm on 5000 fresh configurations (library runs only)."
+    )
+    hits = [(name, its) for name, its, _ in rows if any(i is not None and i <= 4 for i in its)]
+    best = min(rows, key=lambda row: row[2])
+    print(
+        "\ngoal (issue #2): RMS 0.01 in <= 4 iterations, with >= 500 samples: "
+        + (f"met by {', '.join(h[0] for h in hits)}" if hits else "NOT met by any variant")
+        + f" (lowest median RMS after 4 iterations: {best[2]:.3f} cm, {best[0]})"
     )
     return 0
 
