@@ -125,3 +125,115 @@ def test_cli_learn(tmp_path):
     )
     assert r.returncode == 2, r.stderr
     assert "no usable" in " ".join((r.stderr + r.stdout).split())
+
+
+def _content_words(corpus, truth):
+    meanings = truth["meanings"]
+    return {
+        w: meanings[w]["channel"] for w in corpus.vocabulary() if meanings.get(w, {}).get("channel")
+    }
+
+
+def test_every_content_word_in_its_true_channel(lesson, learned):
+    """Issue #4's goal on the seed-0 teacher corpus: colour, shape, size and spatial words."""
+    corpus, truth = lesson
+    lex, _ = learned
+    wrong = {
+        w: lex.word_class(w)
+        for w, c in _content_words(corpus, truth).items()
+        if lex.word_class(w) != c
+    }
+    assert not wrong
+
+
+def test_size_words_separate_against_contrast_backgrounds(lesson, learned):
+    """The size words' distance in size reaches the threshold only against the samples
+    that name the other size (4.3.1's selected negative bags); against every sample without
+    the word, the many unnamed large objects keep "big" below it."""
+    from mirrorsim.language.lexicon import LearnParams
+
+    corpus, truth = lesson
+    lex, _ = learned
+    p = LearnParams()
+    for w, c in _content_words(corpus, truth).items():
+        if c == "size":
+            assert lex.items[w].distance >= p.threshold, w
+    plain = learn_lexicon(corpus, p._replace(contrast_passes=0))
+    d = dict(zip(plain.association["words"], plain.association["distances"], strict=True))
+    assert d["big"][plain.channels.index("size")] < p.threshold
+
+
+def test_contrast_rows_select_other_categories(lesson, learned):
+    """Synonyms share a category, function words name none; a category word's contrast
+    samples name another category of the channel and no synonym."""
+    from mirrorsim.language.lexicon import LearnParams, _banks, _Categories, _contrast_rows
+
+    corpus, truth = lesson
+    lex, rep = learned
+    wm = rep.word_models
+    samples = list(corpus.samples)
+    banks, _ = _banks(samples, wm.channels)
+    classes = np.array(
+        [
+            wm.channels.index(lex.word_class(w))
+            if lex.word_class(w) in wm.channels
+            else len(wm.channels)
+            for w in wm.words
+        ]
+    )
+    p = LearnParams()
+    size = [w for w in wm.words if lex.word_class(w) == "size"]
+    cat = _Categories(wm, "size", banks["size"], p)
+    assert cat.synonyms("big", size) == ["large"]
+    assert sorted(cat.synonyms("small", size)) == ["little"]
+    for w in ("the", "a", "is", "circle"):
+        assert cat.synonyms(w, size) is None, w
+    rows = np.flatnonzero(rep.simple)
+    sets = [set(samples[r].words) for r in rows]
+    mask = _contrast_rows(sets, wm, classes, banks, p)
+    assert "size" not in mask["the"]
+    chosen = [sets[i] for i in np.flatnonzero(mask["big"]["size"])]
+    assert len(chosen) >= p.min_contrast
+    assert all(ws & {"small", "little"} and not ws & {"big", "large"} for ws in chosen)
+    meanings = truth["meanings"]
+    for i in np.flatnonzero(mask["red"]["colour"]):
+        said = {
+            meanings[w]["category"]
+            for w in sets[i]
+            if meanings.get(w, {}).get("channel") == "colour"
+        }
+        assert said and "red" not in said
+
+
+def test_channel_scale_median_ignores_one_sharp_category():
+    from mirrorsim.language.lexicon import _channel_scale
+
+    d = np.array([[30.0, 0.1], [3.0, 0.0], [3.2, 1.0], [0.1, 1.4], [0.0, 0.05]])
+    classes = np.array([0, 0, 0, 1, 2])  # 2 = ungrounded
+    assert_allclose(_channel_scale(d, classes, "max"), [30.0, 1.4])
+    assert_allclose(_channel_scale(d, classes, "median"), [3.2, 1.4])
+    assert_allclose(_channel_scale(d, np.array([2, 2, 2, 2, 2]), "median"), [30.0, 1.4])
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+def test_teacher_corpora_every_content_word(tmp_path, seed):
+    """Issue #4 on the five teacher corpora of docs/lexicon-learning.md (benchmark section 2)."""
+    from mirrorsim.experiments.word_learning import isolation_rate
+    from mirrorsim.io import read_json
+    from mirrorsim.language.corpus import read_corpus
+    from mirrorsim.language.teacher import TeacherParams, write_lesson
+
+    paths = write_lesson(
+        tmp_path, np.random.default_rng(seed), TeacherParams(n_samples=266), images=False
+    )
+    corpus = read_corpus(paths["corpus"], truth=paths["truth"])
+    truth = read_json(paths["truth"])
+    lex, rep = learn_lexicon(corpus, return_report=True)
+    wrong = {
+        w: lex.word_class(w)
+        for w, c in _content_words(corpus, truth).items()
+        if lex.word_class(w) != c
+    }
+    assert not wrong
+    assert isolation_rate(corpus, rep)[0] > 0.95

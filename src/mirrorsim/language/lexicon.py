@@ -12,7 +12,11 @@
    not tell the learner, so the learner decides.
 3. **Round 2** (simple samples): MIL and bootstrap again, the referent of each sample by the
    fitting function, then the HMM of Fig. 4.5 trained by the modified Baum-Welch, which gives
-   each word its final class (Fig. 4.6 b).
+   each word its final class (Fig. 4.6 b). Then once more with *contrast* backgrounds: the
+   negative bags of a category word in a channel are the samples that name another
+   category of that channel (4.3.1's "carefully selected" negative bags, found with the
+   classes just learned), and the simple / complex decision is refined with the round-2
+   classes (step 2 again, adding complex samples only) and round 2 relearned.
 4. **Syntax**: the automaton over classes from the trained HMM (:mod:`~mirrorsim.language.syntax`).
 5. **Spatial terms**: complex samples are parsed into object phrases and a relation phrase;
    the focal objects are found by the fitting function and the relation words learned over
@@ -106,10 +110,10 @@ class LearnParams(NamedTuple):
         samples it occurs in as complex (a relation marker such as "left" or "of").
     candidate_ratio : float
         In the HMM a channel state may emit a word only if the word's distance in that
-        channel is at least ``candidate_ratio`` times the largest distance of any word in
-        the channel (a word with no semantic category in a channel cannot be explained by
-        it; relative, because a 1-D channel such as size separates less than colour); the
-        ungrounded state may emit any word.
+        channel is at least ``candidate_ratio`` times the channel's scale
+        (``candidate_scale``; a word with no semantic category in a channel cannot be
+        explained by it; relative, because a 1-D channel such as size separates less than
+        colour); the ungrounded state may emit any word.
     candidate_floor : float
         And at least this distance in absolute terms.
     two_rounds : bool
@@ -119,7 +123,23 @@ class LearnParams(NamedTuple):
         never a relation marker.
     refine : int
         Times the simple / complex decision is repeated with the round-2 classes (and
-        round 2 relearned) while it changes.
+        round 2 relearned) while it changes. It only adds complex samples (a size said
+        twice shows once the size words are grounded), with the words whose round-2
+        distance reaches ``threshold``; a sample is never made simple again, since the
+        first decision also sets aside samples where the pointing missed the referent.
+    contrast_passes : int
+        Round-2 passes with *contrast* backgrounds (:func:`_contrast_rows`): a category
+        word's background in a channel from the samples naming another category of that
+        channel, with the classes of the pass before (0: every background from all the
+        samples without the word, the first pass).
+    min_contrast : int
+        Fewest contrast samples for a contrast background (else all negatives are used).
+    synonym_share : float
+        A word names a category of a channel when at least this share of its referents is
+        most likely under its Gaussian or a synonym's (:func:`_contrast_rows`).
+    candidate_scale : {"median", "max"}
+        The channel distance that ``candidate_ratio`` multiplies: the median over the
+        words the bootstrap grounds in the channel, or the channel's largest distance.
     """
 
     min_count: int = 3
@@ -137,8 +157,12 @@ class LearnParams(NamedTuple):
     candidate_ratio: float = 0.1
     candidate_floor: float = 0.0
     two_rounds: bool = True
-    refine: int = 0
+    refine: int = 1
     object_word_count: int = 30
+    contrast_passes: int = 1
+    min_contrast: int = 10
+    synonym_share: float = 0.8
+    candidate_scale: str = "median"
 
 
 @dataclass(frozen=True)
@@ -429,6 +453,98 @@ def _banks(
     return banks, scalers
 
 
+def _contrast_rows(
+    word_sets: Sequence[set[str]],
+    previous: WordModels,
+    classes: np.ndarray,
+    banks: Mapping[str, _Bank],
+    params: LearnParams,
+) -> dict[str, dict[str, np.ndarray]]:
+    """Per word and channel, the samples that name *another category* of the channel (4.3.1).
+
+    The thesis: "to estimate the negative model of the word red, we can use examples that
+    describe green objects". Among the words grounded in channel ``c`` (``classes`` of
+    ``previous``), ``w``'s *synonyms* are those whose Gaussians are within
+    ``params.threshold`` (Bhattacharyya) of ``w``'s and of each other; ``w`` names a
+    category of ``c`` when it has such a set and at least ``params.synonym_share`` of its
+    referents (responsibility-weighted instances of its positive bags) are most likely
+    under its own Gaussian or a synonym's. A function word's Gaussian is near several
+    categories that are far from each other, and its referents spread over all of them, so
+    it names none. The category words are found by elimination (a word that names no
+    category is no category of the others). For a category word, a sample contrasts when it
+    holds another category word of ``c`` that is not a synonym, and no synonym. Returns
+    ``out[w][c]``, a boolean mask over ``word_sets``, for the category words ``w``.
+    """
+    out: dict[str, dict[str, np.ndarray]] = {w: {} for w in previous.words}
+    for j, c in enumerate(previous.channels):
+        cat = _Categories(previous, c, banks[c], params)
+        grounded = [v for i, v in enumerate(previous.words) if classes[i] == j]
+        namers = grounded
+        for _ in range(len(grounded)):
+            kept = [v for v in grounded if cat.synonyms(v, namers) is not None]
+            if kept == namers:
+                break
+            namers = kept
+        holds = {v: np.array([v in ws for ws in word_sets]) for v in namers}
+        for w in previous.words:
+            same = cat.synonyms(w, namers)
+            if same is None:
+                continue
+            other = np.zeros(len(word_sets), dtype=bool)
+            for v in namers:
+                if v != w and v not in same:
+                    other |= holds[v]
+            for v in same:
+                other &= ~holds[v]
+            out[w][c] = other
+    return out
+
+
+class _Categories:
+    """The words' Gaussians of one channel and the synonym test of :func:`_contrast_rows`."""
+
+    def __init__(self, models: WordModels, channel: str, bank: _Bank, params: LearnParams):
+        self.models, self.c, self.bank, self.params = models, channel, bank, params
+        self.pos = {w: models.positive[w][channel] for w in models.words}
+        self._d: dict[tuple[str, str], float] = {}
+
+    def distance(self, a: str, b: str) -> float:
+        from mirrorsim.gaussian import bhattacharyya_distance
+
+        key = (a, b) if a < b else (b, a)
+        if key not in self._d:
+            self._d[key] = bhattacharyya_distance(self.pos[a], self.pos[b])
+        return self._d[key]
+
+    def synonyms(self, w: str, cats: Sequence[str]) -> list[str] | None:
+        """``w``'s synonyms among ``cats`` if it names a category, else None.
+
+        ``w``'s own Gaussian competes for its referents only if ``w`` is in ``cats``.
+        """
+        thr = self.params.threshold
+        others = [v for v in cats if v != w]
+        same = [v for v in others if self.distance(w, v) < thr]
+        if any(self.distance(a, b) >= thr for a in same for b in same if a < b):
+            return None
+        own = [w] if w in cats else []
+        if not own and not same:
+            return None
+        gamma = self.models.fits[w][self.c].responsibilities
+        xs = self.bank.x[self.models.rows[w], : gamma.shape[1]]
+        order = [*own, *same, *(v for v in others if v not in same)]
+        lp = np.stack([gaussian_logpdf_padded(xs, self.pos[v]) for v in order])
+        near = np.argmax(lp, axis=0) < len(own) + len(same)  # w or a synonym
+        share = np.sum(gamma * near) / max(float(np.sum(gamma)), 1e-300)
+        return same if share >= self.params.synonym_share else None
+
+
+def _background(bank: _Bank, neg_rows: np.ndarray, reg_covar: float) -> Moment:
+    """The background Gaussian of the negative bags ``neg_rows``, instances weighted by salience."""
+    nx = bank.x[neg_rows][bank.mask[neg_rows]]
+    nw = bank.prior[neg_rows][bank.mask[neg_rows]]
+    return weighted_gaussian(nx, nw, reg_covar=reg_covar)
+
+
 def fit_word_models(
     samples: Sequence[Any],
     rows: np.ndarray,
@@ -436,12 +552,19 @@ def fit_word_models(
     params: LearnParams,
     *,
     progress: str | None = None,
+    contrast: tuple[WordModels, np.ndarray] | None = None,
 ) -> WordModels:
     """Multiple-instance models of every word and channel over the samples ``rows`` (4.3.1).
 
     Positive bags: the samples of ``rows`` whose utterance holds the word; negative bags: the
     others of ``rows`` with concentrated salience (:func:`~mirrorsim.language.mil.concentrated`),
     instances weighted by salience.
+
+    With ``contrast = (previous models, their classes)`` the negative bags of a word in a
+    channel are, further, only those that name another category of that channel
+    (:func:`_contrast_rows`), when at least ``params.min_contrast`` such bags exist: a word
+    said only sometimes (the teacher names the size of 40 % of the objects) otherwise has
+    many objects of its own category in its background.
     """
     channels = tuple(banks)
     counts = Counter(w for r in rows for w in set(samples[r].words))
@@ -455,6 +578,11 @@ def fit_word_models(
         ]
     )
     word_sets = [set(samples[r].words) for r in rows]
+    cmask = (
+        _contrast_rows(word_sets, contrast[0], contrast[1], banks, params)
+        if contrast is not None
+        else {}
+    )
     it: Sequence[str] | Any = words
     if progress:
         from mirrorsim.progress import track
@@ -470,13 +598,10 @@ def fit_word_models(
         neg_sel = ~has & conc
         if neg_sel.sum() < 2:
             neg_sel = ~has
-        neg_rows = rows[neg_sel]
         wrows[w] = pos_rows
         positive[w], background[w], fits[w] = {}, {}, {}
         for c, bank in banks.items():
-            nx = bank.x[neg_rows][bank.mask[neg_rows]]
-            nw = bank.prior[neg_rows][bank.mask[neg_rows]]
-            bg = weighted_gaussian(nx, nw, reg_covar=params.reg_covar)
+            bg = _background(bank, rows[neg_sel], params.reg_covar)
             padded = PaddedBags(bank.x[pos_rows], bank.mask[pos_rows], bank.log_prior[pos_rows])
             fit = fit_positive(
                 padded,
@@ -486,6 +611,10 @@ def fit_word_models(
                 tol=params.tol,
                 reg_covar=params.reg_covar,
             )
+            if c in cmask.get(w, {}) and (neg_sel & cmask[w][c]).sum() >= params.min_contrast:
+                # The association's background; the EM keeps all negatives (a narrow
+                # background makes any extreme instance look positive, against pointing).
+                bg = _background(bank, rows[neg_sel & cmask[w][c]], params.reg_covar)
             positive[w][c] = fit.positive
             background[w][c] = bg
             fits[w][c] = fit
@@ -636,10 +765,31 @@ def learn_lexicon(
         return _learn_lexicon(corpus, params, progress=progress, return_report=return_report)
 
 
-def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: bool):
+def _channel_scale(distances: np.ndarray, classes: np.ndarray, how: str) -> np.ndarray:
+    """Per channel, the distance scale of the emission candidates: the largest distance of
+    any word (``"max"``) or the median over the words grounded in the channel by the
+    bootstrap (``"median"``; the largest if none is), which one very sharp category (the
+    noise-free triangle) does not inflate."""
+    top = distances.max(axis=0)
+    if how == "max":
+        return top
+    out = top.copy()
+    for j in range(distances.shape[1]):
+        mine = distances[classes == j, j]
+        if len(mine):
+            out[j] = float(np.median(mine))
+    return out
+
+
+def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: bool, contrast=None):
     """Round 2: MIL and bootstrap on the simple samples, referents, then the HMM."""
     models = fit_word_models(
-        samples, simple_rows, banks, p, progress="lexicon: words (round 2)" if progress else None
+        samples,
+        simple_rows,
+        banks,
+        p,
+        progress="lexicon: words (round 2)" if progress else None,
+        contrast=contrast,
     )
     words, chan = models.words, models.channels
     k = len(chan) + 1
@@ -678,7 +828,7 @@ def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: b
     )  # OOV: ungrounded
     hmm0 = initial_hmm(sc)
     cand = np.ones((k, len(words) + 1), dtype=bool)
-    dmax = np.maximum(models.distances.max(axis=0), 1e-12)  # per channel
+    dmax = np.maximum(_channel_scale(models.distances, classes, p.candidate_scale), 1e-12)
     cand[: len(chan), : len(words)] = (
         models.distances >= np.maximum(p.candidate_ratio * dmax, p.candidate_floor)
     ).T
@@ -740,18 +890,34 @@ def _learn_lexicon(
     models, scores, known, referents, bw, after, final, cache = _round_two(
         samples, simple_rows, markers, banks, p, progress
     )
+    for _ in range(p.contrast_passes):
+        models, scores, known, referents, bw, after, final, cache = _round_two(
+            samples, simple_rows, markers, banks, p, progress, (models, final)
+        )
     for _ in range(p.refine if p.two_rounds else 0):
         # Decide simple / complex again with the round-2 classes (size words, say, are
         # often grounded only now) and relearn if the decision changed.
-        again, markers2 = _spread_complex(
-            samples, _classify_complex(samples, banks, models, final), p
+        # Only the words whose category separates from its background at the threshold:
+        # a word the HMM put in a channel with a weak Gaussian fits objects by chance.
+        nch = len(models.channels)
+        sure = np.array(
+            [f < nch and models.distances[i, f] >= p.threshold for i, f in enumerate(final)],
+            dtype=bool,
         )
+        judged = _classify_complex(samples, banks, models, np.where(sure, final, nch))
+        again, markers2 = _spread_complex(samples, complex_ | judged, p)
         if np.array_equal(again, complex_) or (~again).sum() < max(2 * p.min_count, 4):
             break
         complex_, markers = again, markers2
         simple_rows = all_rows[~complex_]
         models, scores, known, referents, bw, after, final, cache = _round_two(
-            samples, simple_rows, markers, banks, p, progress
+            samples,
+            simple_rows,
+            markers,
+            banks,
+            p,
+            progress,
+            (models, final) if p.contrast_passes else None,
         )
     words, chan = models.words, models.channels
 
