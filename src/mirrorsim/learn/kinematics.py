@@ -21,7 +21,10 @@ would raise the error, which is then not taken; x0.5 after one that lowers it), 
 natural-gradient metric. Because the network is linear in its output layer, the output
 weights can also be set to their exact conditional MAP after every step
 (``separable=True``, the default; variable projection): this cut the iterations to an RMS
-of 0.01 from about 120 to about 13 on the thesis's arm.
+of 0.01 cm from about 100 to 12-17 on the thesis's arm (2000 samples, five seeds). Other
+damping rules, line searches and mini-batch passes do not do better
+(``benchmarks/fk_iterations.py``): the Gauss-Newton model of this network is trusted only
+for short steps, so each iteration gains a factor of about 1.5.
 :func:`fit_sequential` is the other reading of 2.3.3, the incremental Fisher recursion:
 one single-slice update (Eq. 2.12) per sample, the posterior of one the prior of the next
 (an extended Kalman filter on ``w``).
