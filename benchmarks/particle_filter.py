@@ -17,9 +17,15 @@ Runs, side by side in one run:
 
    Both pin numpy < 2, so they run in their own interpreter (``--peer-python``, default
    ``/tmp/peers-venv/bin/python``; make it with
-   ``python -m venv /tmp/peers-venv && /tmp/peers-venv/bin/pip install particles pfilter``),
-   fed the same model and data through an ``.npz`` file. Without it the peer columns are
-   skipped and said so.
+   ``python -m venv /tmp/peers-venv && /tmp/peers-venv/bin/pip install particles pfilter
+   "numpy<2" scipy``), fed the same model and data through an ``.npz`` file. Without it the
+   peer columns are skipped and said so.
+
+   mirrorsim runs on numba's default threads (2 here) and on one thread; both are timed
+   by wall clock and CPU time. Unless ``OMP_WAIT_POLICY`` is set, the benchmark sets it to
+   ``PASSIVE`` before numba starts its OpenMP threads: threads that spin while they wait
+   took 8x longer by wall clock on the shared, loaded 2-core machine (the other jobs'
+   threads and ours took turns spinning).
 2. **1,000 internal models x 100 particles each** (the table-top repertoire of 333 objects,
    1,001 models, 100,000 particles): CPU time per frame on one core.
 3. **Decisions of 500 particles against the 100,000-particle ideal observer** on simple and
@@ -43,7 +49,10 @@ import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
+# before numba (imported below) starts its OpenMP threads; see the module docstring
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+import numpy as np  # noqa: E402
 
 PEER_SCRIPT = r"""
 import json, sys, time
@@ -200,7 +209,7 @@ def _peers(rep, rec, Ns, repeats: int, python: str) -> dict:
     if not Path(python).exists():
         return {
             "skipped": f"{python} not found; make it with: python -m venv /tmp/peers-venv && "
-            "/tmp/peers-venv/bin/pip install particles pfilter"
+            '/tmp/peers-venv/bin/pip install particles pfilter "numpy<2" scipy'
         }
     with tempfile.TemporaryDirectory() as tmp:
         npz = Path(tmp) / "model.npz"
@@ -260,10 +269,10 @@ def main(argv: list[str] | None = None) -> int:
     print(
         f"model: {rep.n_models} goal-directed models, {T} frames of a human-like reach, bootstrap filter; "
         f"{os.cpu_count()} CPUs, load average {load:.1f} at the start (timings are wall clock, best of "
-        f"{repeats})\n"
+        f"{repeats}); OMP_WAIT_POLICY={os.environ.get('OMP_WAIT_POLICY')}\n"
     )
 
-    ours2, _ = _ours(rep, rec, Ns, repeats, None)
+    ours2, ours2_cpu = _ours(rep, rec, Ns, repeats, None)
     ours1, ours1_cpu = _ours(rep, rec, Ns, repeats, 1)
     peers = _peers(rep, rec, Ns, repeats, args.peer_python)
     cols = ["mirrorsim (2 cores)", "mirrorsim (1 core)"]
@@ -309,6 +318,11 @@ def main(argv: list[str] | None = None) -> int:
             ratios_cpu[N] = ups / pp
             print(f"{N:9d} {ups:12.3g} {pp:12.3g} {pf:12.3g}   {ups / pp:6.1f}x / {ups / pf:6.1f}x")
     cpu_ups = max(N * T / ours1_cpu[N] for N in Ns)
+    print(
+        "\nmirrorsim on numba's default threads, updates per CPU second (all threads' time): "
+        + ", ".join(f"{N:,}: {N * T / ours2_cpu[N]:.3g}" for N in Ns)
+        + f"; load average now {os.getloadavg()[0]:.1f}"
+    )
 
     # 1,000 models x 100 particles each, one core.
     import numba

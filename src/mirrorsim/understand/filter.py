@@ -25,16 +25,24 @@ internal model that drives it and a log weight. One step of the filter is
 
 The filter state is per particle (model index and position), so the cost of a step is
 O(particles), whatever the number of models: the prior decides which models get
-particles (3.6.1). Steps 2-3 run in one numba kernel and step 4 in one fused pass, both
-parallel over particles above :data:`PARALLEL_MIN_PARTICLES` (serial below, where waking
-threads costs more than it saves); the resampling is an O(N) merge, also compiled. When every particle's likelihood underflows
-(all log-likelihoods below ``underflow_loglik``) the filter recovers by re-drawing all
-particles from ``p(i | c)`` around the observation, so the posterior is never NaN.
+particles (3.6.1). Steps 2-4 run fused in one numba kernel over chunks of
+:data:`STEP_CHUNK` particles: each chunk draws its own noise (a xoshiro256++ stream
+seeded from ``rng``), moves, weighs and sums its particles while they are in cache, and
+systematic resampling is a branch-free O(N) merge per chunk. The chunks are parallel above
+:data:`PARALLEL_MIN_PARTICLES` (serial below, where waking threads costs more than it
+saves) and depend on N only, so a seed gives the same numbers on any number of threads.
+The first frame (``dt = 0``), user pairs and the underflow recovery take the reference
+kernels (``_predict_*``, ``_weigh``, numpy noise), which the tests hold the fused kernel
+equal to. When every particle's likelihood underflows (all log-likelihoods below
+``underflow_loglik``) the filter recovers by re-drawing all particles from ``p(i | c)``
+around the observation, so the posterior is never NaN.
 """
 
 from __future__ import annotations
 
+import functools
 import math
+import threading
 from collections.abc import Sequence
 from typing import NamedTuple
 
@@ -448,6 +456,26 @@ def _weigh(logw_prev, ll, x, model, z, n_models):
     return _weigh_serial(logw_prev, ll, x, model, z, n_models)
 
 
+def _field_arrays(rep: Repertoire) -> tuple[Array, ...]:
+    """The potential fields' arrays in the kernels' order: goal, gain, vmax, obstacle, its gain, rho."""
+    return (
+        rep.goal,
+        rep.gain,
+        rep.max_speed,
+        rep.obstacle,
+        rep.obstacle_gain,
+        rep.obstacle_radius,
+    )
+
+
+def _weigh_at(logw_prev, x, model, z, inv_var_o, n_models):
+    """The step without the fused kernel: log-likelihoods of ``x``, :func:`_weigh`, the KL."""
+    e = x - z
+    ll = -0.5 * inv_var_o * np.einsum("ij,ij->i", e, e)
+    lw, w, posterior, mu, cov, sz, ess, max_ll = _weigh(logw_prev, ll, x, model, z, n_models)
+    return lw, w, posterior, mu, cov, ess, max_ll, _kl_small(mu, cov, z, sz)
+
+
 @njit(parallel=True, cache=True)
 def _gather_parallel(x, model, idx):  # pragma: no cover - compiled
     """``x[idx], model[idx]`` on all threads (the resampling copy)."""
@@ -461,6 +489,465 @@ def _gather_parallel(x, model, idx):  # pragma: no cover - compiled
         for j in range(d):
             xo[k, j] = x[a, j]
     return xo, mo
+
+
+# --------------------------------------------------------------------------- fused step
+#
+# The common step (dt > 0, no user pairs) runs in chunks of :data:`STEP_CHUNK` particles;
+# each chunk draws its own noise, moves and weighs its particles and adds up its partial
+# sums while they are in cache (one pass to move, one to exponentiate). The chunks depend
+# on N only, so a seed gives the same numbers on any number of threads.
+#
+# Normal deviates come from a per-chunk xoshiro256++ stream (Blackman and Vigna 2021)
+# seeded through splitmix64 from one 64-bit draw of the caller's Generator per chunk and
+# step, turned into N(0, 1) by numpy's own 256-layer ziggurat (the algorithm of
+# ``Generator.standard_normal``). Inline in the loop this costs ~3 ns a deviate here,
+# against ~10 ns for a call into a numpy bit generator (tested for the distribution).
+
+#: Particles per chunk of the fused step (serial below :data:`PARALLEL_MIN_PARTICLES`).
+STEP_CHUNK = 2048
+
+_ZIG_R = 3.6541528853610087963519472518  # the start of the ziggurat's tail
+
+
+def _ziggurat_tables() -> tuple[NDArray[np.uint64], Array, Array]:
+    """``ki, wi, fi`` of the 256-layer ziggurat for 52-bit magnitudes (Marsaglia and Tsang 2000).
+
+    Each layer, and the base with the tail beyond ``r``, has the area ``v`` under
+    ``f(x) = exp(-x^2 / 2)``; the tables match numpy's to 1e-13 (numpy rounded ``v``).
+    """
+    r = _ZIG_R
+
+    def f(x: float) -> float:
+        return math.exp(-0.5 * x * x)
+
+    v = r * f(r) + math.sqrt(math.pi / 2.0) * math.erfc(r / math.sqrt(2.0))
+    scale = 2.0**52
+    ki = np.zeros(256, dtype=np.uint64)
+    wi = np.zeros(256)
+    fi = np.zeros(256)
+    q = v / f(r)
+    ki[0] = int(r / q * scale)
+    wi[0], wi[255] = q / scale, r / scale
+    fi[0], fi[255] = 1.0, f(r)
+    dn = tn = r
+    for i in range(254, 0, -1):
+        dn = math.sqrt(-2.0 * math.log(v / dn + f(dn)))
+        ki[i + 1] = int(dn / tn * scale)
+        tn = dn
+        fi[i] = f(dn)
+        wi[i] = dn / scale
+    return ki, wi, fi
+
+
+_ZIG_KI, _ZIG_WI, _ZIG_FI = _ziggurat_tables()
+_U64 = np.uint64
+
+
+@njit(cache=True)
+def _splitmix64(z):  # pragma: no cover - compiled
+    """The next splitmix64 state and output."""
+    z = z + _U64(0x9E3779B97F4A7C15)
+    y = (z ^ (z >> _U64(30))) * _U64(0xBF58476D1CE4E5B9)
+    y = (y ^ (y >> _U64(27))) * _U64(0x94D049BB133111EB)
+    return z, y ^ (y >> _U64(31))
+
+
+@njit(cache=True)
+def _xoshiro_seed(seed):  # pragma: no cover - compiled
+    """A xoshiro256++ state from a 64-bit seed (four splitmix64 outputs, as its authors advise)."""
+    z, s0 = _splitmix64(_U64(seed))
+    z, s1 = _splitmix64(z)
+    z, s2 = _splitmix64(z)
+    z, s3 = _splitmix64(z)
+    return s0, s1, s2, s3
+
+
+@njit(inline="always")
+def _xoshiro_next(s0, s1, s2, s3):  # pragma: no cover - compiled
+    """xoshiro256++: ``(output, new state)``."""
+    a = s0 + s3
+    out = ((a << _U64(23)) | (a >> _U64(41))) + s0
+    t = s1 << _U64(17)
+    s2 ^= s0
+    s3 ^= s1
+    s1 ^= s2
+    s0 ^= s3
+    s2 ^= t
+    s3 = (s3 << _U64(45)) | (s3 >> _U64(19))
+    return out, s0, s1, s2, s3
+
+
+@njit(inline="always")
+def _xoshiro_uniform(s0, s1, s2, s3):  # pragma: no cover - compiled
+    """A uniform in [0, 1) with 53 random bits."""
+    r, s0, s1, s2, s3 = _xoshiro_next(s0, s1, s2, s3)
+    return (r >> _U64(11)) * (1.0 / 9007199254740992.0), s0, s1, s2, s3
+
+
+@njit(inline="always")
+def _xoshiro_normal(s0, s1, s2, s3):  # pragma: no cover - compiled
+    """A standard normal deviate by numpy's ziggurat; ``(value, new state)``."""
+    while True:
+        r, s0, s1, s2, s3 = _xoshiro_next(s0, s1, s2, s3)
+        idx = r & _U64(0xFF)
+        r >>= _U64(8)
+        rabs = (r >> _U64(1)) & _U64(0x000FFFFFFFFFFFFF)
+        # the sign as a factor: a branch on a random bit mispredicts half the time
+        x = rabs * _ZIG_WI[idx] * (1.0 - 2.0 * (r & _U64(1)))
+        if rabs < _ZIG_KI[idx]:
+            return x, s0, s1, s2, s3
+        if idx == 0:  # the tail beyond r (Marsaglia 1964)
+            while True:
+                u1, s0, s1, s2, s3 = _xoshiro_uniform(s0, s1, s2, s3)
+                u2, s0, s1, s2, s3 = _xoshiro_uniform(s0, s1, s2, s3)
+                xx = -math.log1p(-u1) / _ZIG_R
+                yy = -math.log1p(-u2)
+                if yy + yy > xx * xx:
+                    t = _ZIG_R + xx
+                    return (-t if (rabs >> _U64(8)) & _U64(1) else t), s0, s1, s2, s3
+        else:
+            u, s0, s1, s2, s3 = _xoshiro_uniform(s0, s1, s2, s3)
+            if (_ZIG_FI[idx - 1] - _ZIG_FI[idx]) * u + _ZIG_FI[idx] < math.exp(-0.5 * x * x):
+                return x, s0, s1, s2, s3
+
+
+@njit(cache=True)
+def _normals(seed, n):  # pragma: no cover - compiled
+    """``n`` deviates of the stream seeded by ``seed`` (for the tests)."""
+    s0, s1, s2, s3 = _xoshiro_seed(seed)
+    out = np.empty(n)
+    for k in range(n):
+        out[k], s0, s1, s2, s3 = _xoshiro_normal(s0, s1, s2, s3)
+    return out
+
+
+@njit(cache=True)
+def _step_chunk(p, out, c, seed, lo, hi):  # pragma: no cover - compiled
+    """Move, weigh and sum particles ``lo:hi`` (Eq. 3.9, 3.10, 3.11, 3.12); d = 2 or 3.
+
+    The arithmetic of :func:`_predict_serial` with the chunk's own noise, then
+    ``w = exp(lw - max_chunk lw)`` and the partial sums ``acc = [max lw, max ll, sum w,
+    sum w^2, sum w e, sum w e e^T, sum e e^T]`` (``e = x - z``; the d x d sums row-major,
+    lower triangle filled) and ``post[i] = sum w [model = i]``. Scalars throughout: sums
+    kept in arrays cost a store-to-load round trip per particle and term.
+
+    ``p = (x, model, logw, goal, gain, vmax, obst, kobs, rho, std, dt, z, inv_var_o)``
+    (``std`` per model, :func:`_model_std`); ``out = (x_out, lw, w, post, acc)``, the
+    last two with one row per chunk (``c``).
+    """
+    x, model, logw, goal, gain, vmax, obst, kobs, rho, std, dt, z, inv_var_o = p
+    x_out, lw, w, post, acc = out[0], out[1], out[2], out[3][c], out[4][c]
+    d = x.shape[1]
+    three = d == 3
+    z0, z1 = z[0], z[1]
+    z2 = z[2] if three else 0.0
+    s0, s1, s2, s3 = _xoshiro_seed(seed)
+    mx = -np.inf
+    mll = -np.inf
+    for k in range(lo, hi):
+        m = model[k]
+        x0, x1 = x[k, 0], x[k, 1]
+        x2 = x[k, 2] if three else 0.0
+        bump = 0.0
+        if kobs[m] != 0.0:
+            o0, o1 = x0 - obst[m, 0], x1 - obst[m, 1]
+            o2 = x2 - obst[m, 2] if three else 0.0
+            r2 = o0 * o0 + o1 * o1 + o2 * o2
+            bump = kobs[m] * np.exp(-r2 / (2.0 * rho[m] * rho[m])) / rho[m]
+        g = gain[m]
+        a0 = g * (goal[m, 0] - x0) + bump * (x0 - obst[m, 0])
+        a1 = g * (goal[m, 1] - x1) + bump * (x1 - obst[m, 1])
+        a2 = g * (goal[m, 2] - x2) + bump * (x2 - obst[m, 2]) if three else 0.0
+        sq = a0 * a0 + a1 * a1 + a2 * a2
+        step = dt
+        if sq > vmax[m] * vmax[m]:
+            step = dt * (vmax[m] / np.sqrt(sq))
+        sd = std[m]
+        e0, s0, s1, s2, s3 = _xoshiro_normal(s0, s1, s2, s3)
+        e1, s0, s1, s2, s3 = _xoshiro_normal(s0, s1, s2, s3)
+        v0 = x0 + step * a0 + sd * e0
+        v1 = x1 + step * a1 + sd * e1
+        x_out[k, 0] = v0
+        x_out[k, 1] = v1
+        r0, r1 = z0 - v0, z1 - v1
+        q = r0 * r0 + r1 * r1
+        if three:
+            e2, s0, s1, s2, s3 = _xoshiro_normal(s0, s1, s2, s3)
+            v2 = x2 + step * a2 + sd * e2
+            x_out[k, 2] = v2
+            q += (z2 - v2) * (z2 - v2)
+        ll = -0.5 * q * inv_var_o
+        v = logw[k] + ll
+        lw[k] = v
+        mx = max(mx, v)
+        mll = max(mll, ll)
+    t0 = t2 = m0 = m1 = m2 = 0.0
+    c00 = c10 = c11 = c20 = c21 = c22 = 0.0
+    q00 = q10 = q11 = q20 = q21 = q22 = 0.0
+    post[:] = 0.0
+    for k in range(lo, hi):
+        wk = np.exp(lw[k] - mx)
+        w[k] = wk
+        t0 += wk
+        t2 += wk * wk
+        post[model[k]] += wk
+        e0, e1 = x_out[k, 0] - z0, x_out[k, 1] - z1
+        e2 = x_out[k, 2] - z2 if three else 0.0
+        m0 += wk * e0
+        m1 += wk * e1
+        p00, p10, p11 = e0 * e0, e1 * e0, e1 * e1
+        c00 += wk * p00
+        c10 += wk * p10
+        c11 += wk * p11
+        q00 += p00
+        q10 += p10
+        q11 += p11
+        if three:
+            m2 += wk * e2
+            p20, p21, p22 = e2 * e0, e2 * e1, e2 * e2
+            c20 += wk * p20
+            c21 += wk * p21
+            c22 += wk * p22
+            q20 += p20
+            q21 += p21
+            q22 += p22
+    acc[:] = 0.0
+    acc[0], acc[1], acc[2], acc[3] = mx, mll, t0, t2
+    acc[4], acc[5] = m0, m1
+    c, q = acc[4 + d : 4 + d + d * d], acc[4 + d + d * d :]
+    c[0], c[d], c[d + 1] = c00, c10, c11
+    q[0], q[d], q[d + 1] = q00, q10, q11
+    if three:
+        acc[6] = m2
+        c[6], c[7], c[8] = c20, c21, c22
+        q[6], q[7], q[8] = q20, q21, q22
+
+
+@functools.lru_cache(maxsize=8)
+def _chunk_bounds(n: int) -> IntArray:
+    """The chunks of the fused step for ``n`` particles: ``ceil(n / STEP_CHUNK)`` near-equal."""
+    nc = -(-n // STEP_CHUNK)
+    bounds = np.arange(nc + 1, dtype=np.int64) * n // nc
+    bounds.flags.writeable = False
+    return bounds
+
+
+@njit(cache=True)
+def _model_std(sig_i, sig_f, dt):  # pragma: no cover - compiled
+    """``std_i = sqrt(dt^2 sigma_i^2 + sigma_f^2 dt / 0.04)`` per model."""
+    out = np.empty(sig_i.shape[0])
+    for m in range(sig_i.shape[0]):
+        out[m] = np.sqrt(dt * dt * sig_i[m] * sig_i[m] + sig_f[m] * sig_f[m] * (dt / 0.04))
+    return out
+
+
+@njit(parallel=True, cache=True)
+def _step_parallel(p, out, seeds, bounds):  # pragma: no cover - compiled
+    """All chunks of :func:`_step_chunk` on all threads."""
+    for c in prange(seeds.shape[0]):
+        _step_chunk(p, out, c, seeds[c], bounds[c], bounds[c + 1])
+
+
+@njit(cache=True)
+def _step_serial(p, out, seeds, bounds):  # pragma: no cover - compiled
+    """The serial twin of :func:`_step_parallel`."""
+    for c in range(seeds.shape[0]):
+        _step_chunk(p, out, c, seeds[c], bounds[c], bounds[c + 1])
+
+
+@njit(cache=True)
+def _cholesky_small(a):  # pragma: no cover - compiled
+    """The lower Cholesky factor of a small SPD matrix (NaN where it is not)."""
+    d = a.shape[0]
+    low = np.zeros((d, d))
+    for i in range(d):
+        for j in range(i + 1):
+            t = a[i, j]
+            for k in range(j):
+                t -= low[i, k] * low[j, k]
+            low[i, j] = np.sqrt(t) if i == j else t / low[j, j]
+    return low
+
+
+@njit(cache=True)
+def _kl_small(mu_p, cov_p, mu_q, cov_q):  # pragma: no cover - compiled
+    """:func:`gaussian_kl` compiled, with the floor ``_COV_FLOOR I`` added to both covariances.
+
+    ``KL = [|Lq^-1 Lp|_F^2 + |Lq^-1 (mu_q - mu_p)|^2 - d + 2 log(|Lq| / |Lp|)] / 2``
+    (tested equal to :func:`gaussian_kl`); numpy's linalg calls took ~60 us a frame.
+    """
+    d = mu_p.shape[0]
+    lp = _cholesky_small(cov_p + _COV_FLOOR * np.eye(d))
+    lq = _cholesky_small(cov_q + _COV_FLOOR * np.eye(d))
+    r = mu_q - mu_p
+    tr = 0.0
+    for c in range(d):  # column c of Lq^-1 Lp by forward substitution
+        col = np.zeros(d)
+        for i in range(d):
+            t = lp[i, c]
+            for k in range(i):
+                t -= lq[i, k] * col[k]
+            col[i] = t / lq[i, i]
+            tr += col[i] * col[i]
+    rr = 0.0
+    for i in range(d):
+        t = r[i]
+        for k in range(i):
+            t -= lq[i, k] * r[k]
+        r[i] = t / lq[i, i]
+        rr += r[i] * r[i]
+    ld = 0.0
+    for i in range(d):
+        ld += np.log(lq[i, i]) - np.log(lp[i, i])
+    return 0.5 * (tr + rr - d + 2.0 * ld)
+
+
+@njit(cache=True)
+def _combine_chunks(post, acc, z, n):  # pragma: no cover - compiled
+    """The chunks' partial sums of :func:`_step_chunk` added in chunk order.
+
+    Returns the posterior over models, the belief moments of Eq. 3.11, the ESS, the
+    largest log-likelihood, ``logsumexp(lw)``, the KL of Eq. 3.13 (:func:`_kl_small`),
+    each chunk's factor ``exp(max_c - max)`` (its weights times it are on one scale) and
+    its mass.
+    The covariance is taken about ``z``, ``sum w (x - z)(x - z)^T / sum w - (mu - z)(mu - z)^T``:
+    the cloud lies near the observation, so this loses no digits that matter (the
+    rounding is ``eps |mu - z|^2``, against the floor of 1e-12 m^2 added in the KL).
+    """
+    nc, n_models = post.shape
+    d = z.shape[0]
+    mx = -np.inf
+    mll = -np.inf
+    for c in range(nc):
+        mx = max(mx, acc[c, 0])
+        mll = max(mll, acc[c, 1])
+    f = np.exp(acc[:, 0] - mx)
+    mass = acc[:, 2] * f
+    sums = np.zeros(acc.shape[1])
+    p = np.zeros(n_models)
+    for c in range(nc):
+        fc = f[c]
+        sums[2] += acc[c, 2] * fc
+        sums[3] += acc[c, 3] * fc * fc
+        for i in range(4, 4 + d + d * d):
+            sums[i] += acc[c, i] * fc
+        for i in range(4 + d + d * d, acc.shape[1]):
+            sums[i] += acc[c, i]
+        for i in range(n_models):
+            p[i] += post[c, i] * fc
+    s0, s2 = sums[2], sums[3]
+    p /= p.sum()
+    dm = sums[4 : 4 + d] / s0
+    mu = z + dm
+    norm = 1.0 - s2 / (s0 * s0)
+    cov = np.zeros((d, d))
+    sz = np.zeros((d, d))
+    for i in range(d):
+        for j in range(i + 1):
+            cv = (sums[4 + d + i * d + j] / s0 - dm[i] * dm[j]) / norm if norm > 1e-12 else 0.0
+            cov[i, j] = cv
+            cov[j, i] = cv
+            q = sums[4 + d + d * d + i * d + j] / n
+            sz[i, j] = q
+            sz[j, i] = q
+    kl = _kl_small(mu, cov, z, sz)
+    return p, mu, cov, s0 * s0 / s2, mll, mx + np.log(s0), kl, f, mass
+
+
+@njit(cache=True)
+def _systematic_chunk(p, plan, c):  # pragma: no cover - compiled
+    """Outputs ``n_lo:n_hi`` of systematic resampling, all falling in chunk ``lo:hi``.
+
+    Output ``i`` copies the particle whose cumulative weight first exceeds
+    ``(u0 + i) / N * total`` (the chunk's weights times ``f[c]`` are on the common scale;
+    ``start[c]`` is the common-scale mass before the chunk). Without branches on the
+    weights: particle ``k`` owns outputs ``[e_{k-1}, e_k)``, ``e_k = ceil(C_k N / total - u0)``,
+    so each particle marks ``e_{k-1}`` (a later particle with the same ``e`` overwrites
+    the mark of one that owns nothing) and a running maximum over the marks spreads the
+    owners; a loop that walks the cumulative sum mispredicts about once a particle and
+    took three times as long. ``p = (w, x, model, bounds, x_res, m_res)``, ``plan`` from
+    :func:`_systematic_plan`.
+    """
+    w, x, model, bounds, x_res, m_res = p
+    start, first, total, f, u0 = plan
+    lo, hi, n_lo, n_hi = bounds[c], bounds[c + 1], first[c], first[c + 1]
+    if n_lo == n_hi:
+        return
+    n, d = x_res.shape
+    a = n / total * f[c]
+    b = start[c] * n / total - u0
+    for i in range(n_lo, n_hi):
+        m_res[i] = -1
+    cum = 0.0
+    e = n_lo
+    for k in range(lo, hi):
+        if e < n_hi:
+            m_res[e] = k
+        cum += w[k]
+        e = min(max(math.ceil(cum * a + b), e), n_hi)
+    k = lo
+    for i in range(n_lo, n_hi):
+        k = max(k, m_res[i])
+        m_res[i] = model[k]
+        for j in range(d):
+            x_res[i, j] = x[k, j]
+
+
+@njit(cache=True)
+def _systematic_plan(mass, f, u0, n):  # pragma: no cover - compiled
+    """Each chunk's mass before it, its first output index (``n`` outputs in all), the total."""
+    nc = mass.shape[0]
+    start = np.zeros(nc + 1)
+    for c in range(nc):
+        start[c + 1] = start[c] + mass[c]
+    total = start[nc]
+    first = np.empty(nc + 1, dtype=np.int64)
+    first[0] = 0
+    first[nc] = n
+    for c in range(1, nc):
+        v = math.ceil(start[c] / total * n - u0)
+        first[c] = min(max(v, first[c - 1]), n)
+    return start, first, total, f, u0
+
+
+@njit(parallel=True, cache=True)
+def _systematic_parallel(p, plan):  # pragma: no cover - compiled
+    """Systematic resampling of the fused step and the copy of the survivors, on all threads."""
+    for c in prange(plan[3].shape[0]):
+        _systematic_chunk(p, plan, c)
+
+
+@njit(cache=True)
+def _systematic_serial(p, plan):  # pragma: no cover - compiled
+    """The serial twin of :func:`_systematic_parallel`."""
+    for c in range(plan[3].shape[0]):
+        _systematic_chunk(p, plan, c)
+
+
+class _Scratch(threading.local):
+    """Per-thread work arrays of the fused step, reused from frame to frame.
+
+    Fresh multi-megabyte arrays each frame cost more than the arithmetic: freed at once,
+    glibc returns them to the system and the next frame page-faults them back (~3 us a
+    4-KiB page on this VM, 5 ns per particle for each 8-byte-per-particle array). Only
+    arrays that never leave :func:`filter_step` live here.
+    """
+
+    def __init__(self) -> None:
+        self.arrays: dict[str, Array] = {}
+
+
+_SCRATCH = _Scratch()
+
+
+def _scratch(name: str, shape: tuple[int, ...]) -> Array:
+    """The calling thread's work array ``name`` of ``shape`` (contents undefined)."""
+    a = _SCRATCH.arrays.get(name)
+    if a is None or a.shape != shape:
+        a = np.empty(shape)
+        _SCRATCH.arrays[name] = a
+    return a
 
 
 # --------------------------------------------------------------------------- pieces
@@ -656,7 +1143,7 @@ def filter_step(
     (FilterState, FilterStep)
     """
     z = np.asarray(z, dtype=float).reshape(rep.dim)
-    if not np.all(np.isfinite(z)) or not (dt >= 0 and math.isfinite(dt)):
+    if not np.isfinite(z).all() or not (dt >= 0 and math.isfinite(dt)):
         raise ValueError("z must be finite and dt finite and >= 0")
     N, d = state.x.shape
     M = rep.n_models
@@ -667,35 +1154,42 @@ def filter_step(
             model = model.copy()
             model[jump] = _draw_models(rep.prior, jump.size, rng, systematic=False)
     inv_var = 1.0 / (rep.sigma_o * rep.sigma_o)
-    if dt > 0:
+    parallel = N >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1
+    fused = dt > 0 and not rep.pairs
+    if fused:
+        bounds = _chunk_bounds(N)
+        nc = bounds.shape[0] - 1
+        # one raw 64-bit draw of the caller's generator per chunk (rng.integers: 15 us)
+        seeds = rng.bit_generator.random_raw(nc)
+        x, lw, w = _scratch("x", (N, d)), _scratch("lw", (N,)), _scratch("w", (N,))
+        cpost, acc = _scratch("post", (nc, M)), _scratch("acc", (nc, 4 + d + 2 * d * d))
+        field = _field_arrays(rep)
+        std = _model_std(rep.sigma_i, rep.sigma_f, float(dt))
+        args = (state.x, model, state.logw, *field, std, float(dt), z, inv_var)
+        (_step_parallel if parallel else _step_serial)(args, (x, lw, w, cpost, acc), seeds, bounds)
+        posterior, mu, cov, ess, max_ll, lse, kl, chunk_f, chunk_mass = _combine_chunks(
+            cpost, acc, z, N
+        )
+    elif dt > 0:
         noise = rng.standard_normal((N, d))
-        parallel = N >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1
         kernel = _predict_parallel if parallel else _predict_serial
         x, ll = kernel(
             state.x,
             model,
             noise,
-            rep.goal,
-            rep.gain,
-            rep.max_speed,
-            rep.obstacle,
-            rep.obstacle_gain,
-            rep.obstacle_radius,
+            *_field_arrays(rep),
             rep.sigma_i,
             rep.sigma_f,
             float(dt),
             z,
             inv_var,
         )
-        if rep.pairs:  # user-supplied coupled pairs: one vectorised call per pair
-            propagate_pairs(rep, state.x, model, x, float(dt), rng)
-            e = x - z
-            ll = -0.5 * inv_var * np.einsum("ij,ij->i", e, e)
+        # user-supplied coupled pairs: one vectorised call per pair
+        propagate_pairs(rep, state.x, model, x, float(dt), rng)
+        lw, w, posterior, mu, cov, ess, max_ll, kl = _weigh_at(state.logw, x, model, z, inv_var, M)
     else:
         x = state.x
-        e = x - z
-        ll = -0.5 * inv_var * np.einsum("ij,ij->i", e, e)
-    lw, w, posterior, mu, cov, sz, ess, max_ll = _weigh(state.logw, ll, x, model, z, M)
+        lw, w, posterior, mu, cov, ess, max_ll, kl = _weigh_at(state.logw, x, model, z, inv_var, M)
     underflow = not max_ll > config.underflow_loglik
     if underflow:
         # Every likelihood is 0 in float64: the particles have lost the hand. Recover by
@@ -703,14 +1197,10 @@ def filter_step(
         # (the belief itself is what failed).
         model = _draw_models(rep.prior, N, rng, systematic=True)
         x = z + rep.sigma_o * rng.standard_normal((N, d))
-        e = x - z
-        ll = -0.5 * inv_var * np.einsum("ij,ij->i", e, e)
         flat = np.full(N, -math.log(N))
-        lw, w, posterior, mu, cov, sz, ess, max_ll = _weigh(flat, ll, x, model, z, M)
-    logw = lw
-    floor = _COV_FLOOR * np.eye(d)
+        lw, w, posterior, mu, cov, ess, max_ll, kl = _weigh_at(flat, x, model, z, inv_var, M)
+        fused = False
     bel = Moment(mu, cov)
-    kl = gaussian_kl(Moment(mu, cov + floor), Moment(z, sz + floor))
 
     n_inject = 0
     if not underflow:
@@ -720,13 +1210,25 @@ def filter_step(
             # stochastic rounding keeps the expected rate exact for small N
             n_inject = int(math.floor(config.inject_rate * N + rng.random()))
     resampled = ess < config.ess_fraction * N or n_inject > 0
-    if resampled:
+    if resampled and fused and config.resampling == "systematic":
+        plan = _systematic_plan(chunk_mass, chunk_f, rng.random(), N)
+        x_res, m_res = np.empty((N, d)), np.empty(N, dtype=np.int64)
+        (_systematic_parallel if parallel else _systematic_serial)(
+            (w, x, model, bounds, x_res, m_res), plan
+        )
+        x, model = x_res, m_res
+    elif resampled:
+        if fused:  # the chunks' weights on one scale
+            w = w * np.repeat(chunk_f, np.diff(bounds))
         idx = resample_indices(w, N, config.resampling, rng)
-        if N >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1:
-            x, model = _gather_parallel(x, model, idx)
-        else:
-            x, model = x[idx], model[idx]
+        x, model = _gather_parallel(x, model, idx) if parallel else (x[idx], model[idx])
+    if resampled:
         logw = np.full(N, -math.log(N))
+    elif fused:
+        logw = lw - lse
+        del _SCRATCH.arrays["x"]  # the new state owns it now
+    else:
+        logw = lw
     if n_inject > 0:
         slots = rng.choice(N, size=n_inject, replace=False)
         x = x.copy() if x is state.x else x
