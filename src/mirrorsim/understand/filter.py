@@ -941,6 +941,18 @@ class _Scratch(threading.local):
 _SCRATCH = _Scratch()
 
 
+@functools.lru_cache(maxsize=8)
+def _uniform_logw(n: int) -> Array:
+    """``log(1/n)`` n times, read-only and shared by every state of ``n`` equal weights.
+
+    States are never changed in place, and a fresh 8-byte-per-particle array each frame
+    page-faults (see :class:`_Scratch`).
+    """
+    logw = np.full(n, -math.log(n))
+    logw.flags.writeable = False
+    return logw
+
+
 def _scratch(name: str, shape: tuple[int, ...]) -> Array:
     """The calling thread's work array ``name`` of ``shape`` (contents undefined)."""
     a = _SCRATCH.arrays.get(name)
@@ -1114,7 +1126,7 @@ def init_state(rep: Repertoire, config: FilterConfig, rng: np.random.Generator) 
     N, d = int(config.n_particles), rep.dim
     model = _draw_models(rep.prior, N, rng, systematic=True)
     x = rep.start + rep.start_std * rng.standard_normal((N, d))
-    return FilterState(x, model, np.full(N, -math.log(N)))
+    return FilterState(x, model, _uniform_logw(N))
 
 
 def filter_step(
@@ -1197,7 +1209,7 @@ def filter_step(
         # (the belief itself is what failed).
         model = _draw_models(rep.prior, N, rng, systematic=True)
         x = z + rep.sigma_o * rng.standard_normal((N, d))
-        flat = np.full(N, -math.log(N))
+        flat = _uniform_logw(N)
         lw, w, posterior, mu, cov, ess, max_ll, kl = _weigh_at(flat, x, model, z, inv_var, M)
         fused = False
     bel = Moment(mu, cov)
@@ -1223,7 +1235,7 @@ def filter_step(
         idx = resample_indices(w, N, config.resampling, rng)
         x, model = _gather_parallel(x, model, idx) if parallel else (x[idx], model[idx])
     if resampled:
-        logw = np.full(N, -math.log(N))
+        logw = _uniform_logw(N)
     elif fused:
         logw = lw - lse
         del _SCRATCH.arrays["x"]  # the new state owns it now
