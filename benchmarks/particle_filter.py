@@ -190,8 +190,9 @@ def _ours(
             cfg = FilterConfig(
                 n_particles=N, switching="none", resampling="systematic", ess_fraction=0.5
             )
-            # load the compiled kernels for N before timing
-            recognize(rep, rec.z[:4], rec.t[:4], cfg, rng=np.random.default_rng(0))
+            # load the compiled kernels for N before timing (the whole recording: every
+            # kernel and argument type a run meets, so no cache load is timed)
+            recognize(rep, rec.z, rec.t, cfg, rng=np.random.default_rng(0))
             best, best_cpu = np.inf, np.inf
             for r in range(repeats):
                 t0, c0 = time.perf_counter(), time.process_time()
