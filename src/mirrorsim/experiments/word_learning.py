@@ -88,9 +88,10 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     paths = write_lesson(folder, rng, images=not quick)
     corpus = read_corpus(paths["corpus"], truth=paths["truth"])
     truth = read_json(paths["truth"])
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     lex, report = learn_lexicon(corpus, return_report=True)
-    seconds = time.perf_counter() - t0
+    # CPU time: on a loaded machine the wall clock measures the other processes too
+    seconds, wall = time.process_time() - c0, time.perf_counter() - t0
     meanings = truth["meanings"]
     iso, n_bags = isolation_rate(corpus, report)
     vocab = [w for w in corpus.vocabulary() if lex.word_class(w) != "unknown"]
@@ -140,13 +141,13 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             "the thesis's teacher labelled them; ours decides",
         ),
         Comparison(
-            "learning time, thesis-sized corpus",
+            "learning time, thesis-sized corpus (CPU)",
             round(seconds, 2),
             None,
             "s",
             "< 5",
             seconds < 5.0,
-            f"{len(corpus)} samples, one process",
+            f"{len(corpus)} samples, one process; {wall:.2f} s wall",
         ),
     ]
     for c in CLASSES:
@@ -167,7 +168,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         f"joint-attention spread test); the learner judged {lex.meta['n_simple']} simple and "
         f"{lex.meta['n_complex']} complex, isolated {100 * iso:.1f} % of the positive instances (thesis: more "
         f"than 80 %) and grounded {len(right)} of {len(content)} content words in their true channel in "
-        f"{seconds:.2f} s. Categories: "
+        f"{seconds:.2f} s CPU. Categories: "
         + "; ".join(f"{k}: {' '.join(v)}" for k, v in lex.categories().items())
         + f"; ungrounded: {' '.join(lex.ungrounded)}."
     )
@@ -186,6 +187,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             "isolation": iso,
             "simple_accuracy": simple_acc,
             "seconds": seconds,
+            "wall_seconds": wall,
             "spatial_distances": dict(lex.spatial_distances),
         },
         comparisons=comps,

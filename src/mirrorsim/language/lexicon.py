@@ -124,9 +124,10 @@ class LearnParams(NamedTuple):
     refine : int
         Times the simple / complex decision is repeated with the round-2 classes (and
         round 2 relearned) while it changes. It only adds complex samples (a size said
-        twice shows once the size words are grounded), with the words whose round-2
-        distance reaches ``threshold``; a sample is never made simple again, since the
-        first decision also sets aside samples where the pointing missed the referent.
+        twice shows once the size words are grounded): the words grounded in round 1 keep
+        their round-1 class, the others count with their round-2 class where their
+        distance in it reaches ``threshold``. A sample is never made simple again, since
+        the first decision also sets aside samples where the pointing missed the referent.
     contrast_passes : int
         Round-2 passes with *contrast* backgrounds (:func:`_contrast_rows`): a category
         word's background in a channel from the samples naming another category of that
@@ -583,6 +584,7 @@ def fit_word_models(
         if contrast is not None
         else {}
     )
+    warm = contrast is not None
     it: Sequence[str] | Any = words
     if progress:
         from mirrorsim.progress import track
@@ -606,6 +608,8 @@ def fit_word_models(
             fit = fit_positive(
                 padded,
                 bg,
+                # the pass before as the start: on the same samples its fit is the fixed point
+                init=contrast[0].positive[w][c] if warm and w in contrast[0].positive else None,
                 background_prior=params.background_prior,
                 max_iter=params.max_iter,
                 tol=params.tol,
@@ -870,6 +874,8 @@ def _learn_lexicon(
             f"no word occurs in at least min_count={p.min_count} samples (and not in all of them)"
         )
     _, classes = bootstrap_classes(models.distances, p.threshold)
+    first_class = dict(zip(models.words, classes, strict=True))
+    frequent: set[str] = set()
     if p.two_rounds:
         complex_ = _classify_complex(samples, banks, models, classes)
         frequent = {
@@ -904,8 +910,15 @@ def _learn_lexicon(
             [f < nch and models.distances[i, f] >= p.threshold for i, f in enumerate(final)],
             dtype=bool,
         )
-        judged = _classify_complex(samples, banks, models, np.where(sure, final, nch))
-        again, markers2 = _spread_complex(samples, complex_ | judged, p)
+        # A word grounded in round 1 keeps that class here: a word that round 2 moved to
+        # another channel (GRE3D3's "yellow" to shape) would make its own samples complex
+        # ("yellow ball": shape twice) and itself a relation marker.
+        prev = np.array([first_class.get(w, nch) for w in models.words])
+        use = np.where(prev < nch, prev, np.where(sure, final, nch))
+        judged = _classify_complex(samples, banks, models, use)
+        again, markers2 = _spread_complex(
+            samples, complex_ | judged, p, object_words=frozenset(frequent)
+        )
         if np.array_equal(again, complex_) or (~again).sum() < max(2 * p.min_count, 4):
             break
         complex_, markers = again, markers2
