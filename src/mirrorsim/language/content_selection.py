@@ -14,8 +14,9 @@ those regularities from the attribute sets of people's descriptions (the corpus'
    their features are nearer than the channel's spread over the training scenes' objects
    (:func:`feature_scales`).
 2. **Inclusion model** (:class:`ContentSelector`): one logistic regression per attribute,
-   ``P(a in S | features)``; the landmark's attributes conditional on the relation being
-   used (trained on the descriptions that use one). The distribution of a person's set
+   ``P(a in S | features)``, the target's on the target's own distinctiveness, the
+   relation's and the landmark's on all features; the landmark's attributes conditional
+   on the relation being used (trained on the descriptions that use one). The distribution of a person's set
    is the product ``P(S) = prod_t P(t) * [P(rel) prod_l P(l | rel) or (1 - P(rel))]``,
    enumerated exactly (:meth:`ContentSelector.distribution`).
 3. **Bayes-optimal choice** (:meth:`ContentSelector.rank`): the candidate sets ranked by
@@ -188,8 +189,27 @@ def _is_landmark(label: str) -> bool:
     return label.startswith("lm_")
 
 
+#: The features a target attribute is modelled on: how distinctive the target itself is.
+_TARGET_COLUMNS = tuple(
+    k
+    for k, n in enumerate(FEATURE_NAMES)
+    if n.startswith("target_shared") or n == "min_distinguishing"
+)
+
+
+def _columns(label: str) -> tuple[int, ...]:
+    if label == RELATION or _is_landmark(label):
+        return tuple(range(len(FEATURE_NAMES)))
+    return _TARGET_COLUMNS
+
+
 class ContentSelector:
     """Which attributes people say, learned per attribute by logistic regression.
+
+    A target attribute is modelled on how distinctive the target is (the
+    ``target_shared_*`` features and ``min_distinguishing``), the relation and the
+    landmark's attributes on all of :data:`FEATURE_NAMES`: fewer inputs for the target's
+    attributes carry over better to kinds of scene the training lacks.
 
     Parameters
     ----------
@@ -248,7 +268,10 @@ class ContentSelector:
             if y.all() or not y.any():
                 self.models_[a] = float(y.mean())
             else:
-                self.models_[a] = LogisticRegression(C=self.C, max_iter=1000).fit(X[rows], y)
+                cols = list(_columns(a))
+                self.models_[a] = LogisticRegression(C=self.C, max_iter=1000).fit(
+                    X[np.ix_(rows, cols)], y
+                )
         self.n_train_ = len(sets)
         return self
 
@@ -258,7 +281,7 @@ class ContentSelector:
         """``P(a in S)`` for each modelled attribute (the landmark's given ``rel``)."""
         x = scene_features(objects, target, self.scales_, landmark)[None, :]
         return {
-            a: m if isinstance(m, float) else float(m.predict_proba(x)[0, 1])
+            a: m if isinstance(m, float) else float(m.predict_proba(x[:, list(_columns(a))])[0, 1])
             for a, m in self.models_.items()
         }
 
