@@ -160,7 +160,9 @@ DEFAULT_CONFIG = FilterConfig()
 
 
 class FilterState(NamedTuple):
-    """The particle set.
+    """The particle set; the filter never changes its arrays in place.
+
+    After resampling, ``logw`` is one read-only array shared by all states of that size.
 
     Attributes
     ----------
