@@ -26,7 +26,8 @@ resolves to the target, else the describer's description. ``selected`` is the mo
 lexicon's words and the resolution check cost). ``new scenes`` fits the content model, in
 each fold, without the training participants' descriptions of any scene of the same design
 (:func:`designs`: the same features apart from the relation's direction; four scenes of the
-twenty): how the model does on a kind of scene it has never seen. Nothing of the held-out participants'
+twenty): how the model does on a kind of scene it has never seen (``selected (new scenes)``:
+its first choice there, before realisation). Nothing of the held-out participants'
 descriptions is used for either.
 
 The attribute set of a description is the channels it names (as the describer and the
@@ -162,7 +163,13 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         hits, rel_hits, rel_n, lex_words = [], [], 0, []
         sets: dict[str, list[frozenset[str]]] = {
             k: []
-            for k in (*describers, *(f"{d} (read)" for d in describers), "selected", "new scenes")
+            for k in (
+                *describers,
+                *(f"{d} (read)" for d in describers),
+                "selected",
+                "new scenes",
+                "selected (new scenes)",
+            )
         }
         people: list[frozenset[str]] = []
         texts: dict[str, dict[int, list[str]]] = {k: {} for k in describers}
@@ -216,6 +223,9 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
                         "content selection": sel.attributes,
                         "selected": selector.rank(s.objects, s.target)[0][0],
                         "new scenes": new.attributes,
+                        "selected (new scenes)": unseen[design[tr.scene]].rank(s.objects, s.target)[
+                            0
+                        ][0],
                         "describer (read)": read_attributes(d0.words),
                         "content selection (read)": read_attributes(sel.description.words),
                     }
@@ -272,6 +282,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         }
         if k == best:
             rows["selected"] = "the content model's first choice, before the lexicon says it"
+            rows["selected (new scenes)"] = "the same, on kinds of scene it has not seen"
         for d, label in rows.items():
             pa = ", ".join(f"{a} {v:.0f}" for a, v in r[d]["per_attribute"].items())
             comparisons.append(
