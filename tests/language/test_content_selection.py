@@ -16,6 +16,7 @@ from mirrorsim.language.content_selection import (
     attribute_set,
     dice,
     feature_scales,
+    likely_words,
     nearest_landmark,
     realise,
     scene_features,
@@ -243,3 +244,16 @@ def test_gre3d3_by_participant_beats_the_constant_choice(gre3d3):
         for c in ({"tg_col", "tg_type"}, {"tg_col", "tg_size", "tg_type"}, {"tg_type"})
     )
     assert learned > constant + 0.03 and learned > 0.74
+
+
+def test_likely_words_prefer_a_tight_word_to_a_broad_near_one():
+    from mirrorsim.language.describe import best_words
+
+    meanings = {w: (c, m, SPREAD[c]) for c, vs in WORLD.items() for w, m in vs.items()}
+    meanings["thing"] = ("colour", [0.5, 0.3, 0.3], np.eye(3))  # a function word's broad fit
+    lex = hand_lexicon(meanings)
+    o = ObjectFeatures(
+        [0, 0], [0, 0, 1, 1], {"colour": [0.75, 0.15, 0.15], "shape": [1, 1, 0, 0], "size": [0.01]}
+    )
+    assert best_words(lex, o)["colour"][0] == "thing"  # the least Mahalanobis distance
+    assert likely_words(lex, o) == {"colour": "red", "shape": "circle", "size": "small"}

@@ -399,7 +399,8 @@ def likely_words(lexicon: Any, obj: ObjectFeatures) -> dict[str, str]:
     for w, it in lexicon.items.items():
         if it.channel not in obj.channels:
             continue
-        prior = emit.get(it.channel, {}).get(w, 1.0) if emit else 1.0
+        # a word the automaton never emits in its channel is not said there
+        prior = emit[it.channel].get(w, 0.0) if it.channel in emit else 1.0
         if prior <= 0:
             continue
         f = np.asarray(obj.channels[it.channel], dtype=float)
