@@ -252,6 +252,9 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     xs = np.arange(len(names))
     bars = [("understanding (share)", lambda r: r["understanding"] / 100)]
     bars += [(f"Dice, {k}", lambda r, k=k: r[k]["dice"]) for k in describers]
+    bars.append(
+        ("Dice, content selection as read", lambda r: r["content selection (read)"]["dice"])
+    )
     w = 0.8 / len(bars)
     for j, (label, f) in enumerate(bars):
         ax.bar(xs + (j - (len(bars) - 1) / 2) * w, [f(results[k]) for k in names], w, label=label)
