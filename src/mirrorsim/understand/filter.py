@@ -162,7 +162,8 @@ DEFAULT_CONFIG = FilterConfig()
 class FilterState(NamedTuple):
     """The particle set; the filter never changes its arrays in place.
 
-    After resampling, ``logw`` is one read-only array shared by all states of that size.
+    The filter's ``logw`` is read-only; after resampling it is one array shared by all
+    states of that size.
 
     Attributes
     ----------
@@ -588,17 +589,32 @@ def _xoshiro_uniform(s0, s1, s2, s3):  # pragma: no cover - compiled
 
 
 @njit(inline="always")
+def _ziggurat_decode(r):  # pragma: no cover - compiled
+    """Layer, 52-bit magnitude and signed candidate of one 64-bit draw (numpy's layout)."""
+    idx = r & _U64(0xFF)
+    r >>= _U64(8)
+    rabs = (r >> _U64(1)) & _U64(0x000FFFFFFFFFFFFF)
+    # the sign as a factor: a branch on a random bit mispredicts half the time
+    return idx, rabs, rabs * _ZIG_WI[idx] * (1.0 - 2.0 * (r & _U64(1)))
+
+
+@njit(inline="always")
 def _xoshiro_normal(s0, s1, s2, s3):  # pragma: no cover - compiled
-    """A standard normal deviate by numpy's ziggurat; ``(value, new state)``."""
+    """A standard normal deviate by numpy's ziggurat; ``(value, new state)``.
+
+    The common case (98.8 % of draws) inline, the rest in :func:`_xoshiro_normal_rare`.
+    """
+    r, s0, s1, s2, s3 = _xoshiro_next(s0, s1, s2, s3)
+    idx, rabs, x = _ziggurat_decode(r)
+    if rabs < _ZIG_KI[idx]:
+        return x, s0, s1, s2, s3
+    return _xoshiro_normal_rare(idx, rabs, x, s0, s1, s2, s3)
+
+
+@njit(cache=True)
+def _xoshiro_normal_rare(idx, rabs, x, s0, s1, s2, s3):  # pragma: no cover - compiled
+    """The ziggurat's tail and wedges for a draw outside its rectangles; redraws on rejection."""
     while True:
-        r, s0, s1, s2, s3 = _xoshiro_next(s0, s1, s2, s3)
-        idx = r & _U64(0xFF)
-        r >>= _U64(8)
-        rabs = (r >> _U64(1)) & _U64(0x000FFFFFFFFFFFFF)
-        # the sign as a factor: a branch on a random bit mispredicts half the time
-        x = rabs * _ZIG_WI[idx] * (1.0 - 2.0 * (r & _U64(1)))
-        if rabs < _ZIG_KI[idx]:
-            return x, s0, s1, s2, s3
         if idx == 0:  # the tail beyond r (Marsaglia 1964)
             while True:
                 u1, s0, s1, s2, s3 = _xoshiro_uniform(s0, s1, s2, s3)
@@ -608,10 +624,13 @@ def _xoshiro_normal(s0, s1, s2, s3):  # pragma: no cover - compiled
                 if yy + yy > xx * xx:
                     t = _ZIG_R + xx
                     return (-t if (rabs >> _U64(8)) & _U64(1) else t), s0, s1, s2, s3
-        else:
-            u, s0, s1, s2, s3 = _xoshiro_uniform(s0, s1, s2, s3)
-            if (_ZIG_FI[idx - 1] - _ZIG_FI[idx]) * u + _ZIG_FI[idx] < math.exp(-0.5 * x * x):
-                return x, s0, s1, s2, s3
+        u, s0, s1, s2, s3 = _xoshiro_uniform(s0, s1, s2, s3)
+        if (_ZIG_FI[idx - 1] - _ZIG_FI[idx]) * u + _ZIG_FI[idx] < math.exp(-0.5 * x * x):
+            return x, s0, s1, s2, s3
+        r, s0, s1, s2, s3 = _xoshiro_next(s0, s1, s2, s3)
+        idx, rabs, x = _ziggurat_decode(r)
+        if rabs < _ZIG_KI[idx]:
+            return x, s0, s1, s2, s3
 
 
 @njit(cache=True)
@@ -1259,6 +1278,7 @@ def filter_step(
         resampled=bool(resampled),
         underflow=bool(underflow),
     )
+    logw.flags.writeable = False  # one array type for the kernels, and states stay as they are
     return FilterState(x, model, logw), report
 
 
