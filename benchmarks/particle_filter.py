@@ -23,9 +23,9 @@ Runs, side by side in one run:
 
    mirrorsim runs on numba's default threads (2 here) and on one thread; both are timed
    by wall clock and CPU time. Unless ``OMP_WAIT_POLICY`` is set, the benchmark sets it to
-   ``PASSIVE`` before numba starts its OpenMP threads: threads that spin while they wait
-   took 8x longer by wall clock on the shared, loaded 2-core machine (the other jobs'
-   threads and ours took turns spinning).
+   ``PASSIVE`` before numba starts its OpenMP threads: on the shared 2-core machine (load
+   average 4, 100,000 particles) threads that spun while they waited made the 2-thread run
+   8x slower by wall clock in one measurement (2.6e6 against 2.2e7 updates/s).
 2. **1,000 internal models x 100 particles each** (the table-top repertoire of 333 objects,
    1,001 models, 100,000 particles): CPU time per frame on one core.
 3. **Decisions of 500 particles against the 100,000-particle ideal observer** on simple and
