@@ -561,11 +561,14 @@ def fit_word_models(
     others of ``rows`` with concentrated salience (:func:`~mirrorsim.language.mil.concentrated`),
     instances weighted by salience.
 
-    With ``contrast = (previous models, their classes)`` the negative bags of a word in a
-    channel are, further, only those that name another category of that channel
+    With ``contrast = (previous models, their classes)`` the background of a category word
+    in a channel (the one the distances are measured against and that is returned) is
+    fitted to those negative bags only that name another category of that channel
     (:func:`_contrast_rows`), when at least ``params.min_contrast`` such bags exist: a word
     said only sometimes (the teacher names the size of 40 % of the objects) otherwise has
-    many objects of its own category in its background.
+    many objects of its own category in its background. The EM for the positive Gaussian
+    keeps the background of all negatives (a narrow background makes any extreme instance
+    look positive, against the pointing) and starts from the previous models.
     """
     channels = tuple(banks)
     counts = Counter(w for r in rows for w in set(samples[r].words))
