@@ -30,10 +30,8 @@ def learned(lesson):
 
 
 def test_teacher_words_in_their_true_channel(lesson, learned):
-    """Colour and shape words exactly; size and spatial words mostly; function words not.
-
-    Size words separate weakly (the teacher names the size of 40 % of the objects, so the
-    background holds many large objects too) and spatial words have few examples each;
+    """Colour and shape words exactly; size and spatial words and function words at least
+    70 % (``test_every_content_word_in_its_true_channel`` asks for all content words);
     docs/lexicon-learning.md lists what was measured.
     """
     corpus, truth = lesson
