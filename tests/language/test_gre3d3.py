@@ -103,3 +103,48 @@ def test_corpus_targets_landmarks_and_folds(root, tmp_path):
 def test_missing_folder_is_an_input_error(tmp_path):
     with pytest.raises(InputError, match="scenes file not found"):
         load_gre3d3(tmp_path)
+
+
+def test_sizes_are_relative_to_the_comparison_class(root):
+    # the size channel: smaller than another object of the same type (negative), larger
+    # (positive), 0 where no other object of its type has another size
+    g = gre3d3_corpus(root, np.random.default_rng(0))
+    kinds = Counter()
+    for s, tr in zip(g.corpus.samples, g.trials, strict=True):
+        sc = g.data.scenes[tr.scene]
+        for idx, oid in ((s.target, sc.target), (s.landmark, sc.landmark)):
+            if idx is None:
+                continue
+            o = sc.objects[sc.index(oid)]
+            sizes = {p.size for p in sc.objects if p.type == o.type and p.id != o.id}
+            v = float(s.objects[idx]["size"][0])
+            if sizes - {o.size}:
+                assert (v < -1.0) if o.size == "small" else (v > 1.0), (tr.id, oid, v)
+                kinds[o.size] += 1
+            else:
+                assert abs(v) < 0.3, (tr.id, oid, v)
+                kinds["same"] += 1
+    assert min(kinds.values()) > 20  # every case is checked
+    area = gre3d3_corpus(root, np.random.default_rng(0), size="area")
+    assert all(float(s.objects[s.target]["size"][0]) > 0 for s in area.corpus.samples)
+    with pytest.raises(ValueError, match="size"):
+        gre3d3_corpus(root, np.random.default_rng(0), size="volume")
+
+
+def test_size_words_are_grounded_against_the_comparison_class(root):
+    """Half the participants teach "small" in the size channel; with the area as size
+    (every target small) no size word is grounded there."""
+    from mirrorsim.language.features import Corpus
+    from mirrorsim.language.lexicon import LearnParams, learn_lexicon
+
+    classes = {}
+    for size in ("comparison", "area"):
+        g = gre3d3_corpus(root, np.random.default_rng(0), size=size)
+        train, _ = participant_folds(g.corpus.samples, 2, np.random.default_rng(0))[0]
+        lex = learn_lexicon(
+            Corpus(tuple(g.corpus.samples[i] for i in train)), LearnParams(two_rounds=False)
+        )
+        classes[size] = {w: lex.word_class(w) for w in ("small", "smaller", "the", "cube")}
+    assert classes["comparison"]["small"] == classes["comparison"]["smaller"] == "size"
+    assert classes["comparison"]["the"] != "size" and classes["comparison"]["cube"] == "shape"
+    assert "size" not in {classes["area"]["small"], classes["area"]["smaller"]}

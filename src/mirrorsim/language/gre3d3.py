@@ -13,6 +13,10 @@ many with a spatial relation to a landmark. This module
   its support, ``in-front-of`` puts it below the other in the picture (nearer the camera,
   lower on the table) and ``behind`` above. Objects keep a small gap so that each is seen
   as one region;
+- gives each perceived object a ``size`` relative to its *comparison class*, the other
+  objects of its type in the scene (:func:`comparison_sizes`): every GRE3D3 target is a
+  small object, so the area alone would be the same for every target and no size word
+  could be told from "the";
 - turns the descriptions into :class:`~mirrorsim.language.features.Sample` s whose objects
   are perceived from the rendered pictures, with the salience concentrated on the target
   (the target was marked for the people), the landmark (the object the target stands
@@ -50,6 +54,7 @@ __all__ = [
     "layout_scene",
     "render_scenes",
     "gre3d3_corpus",
+    "comparison_sizes",
     "participant_folds",
 ]
 
@@ -361,6 +366,7 @@ def gre3d3_corpus(
     *,
     text: str = "original",
     target_salience: float = 0.9,
+    size: str = "comparison",
     out: str | Path | None = None,
 ) -> Gre3d3Corpus:
     """GRE3D3 as a grounded corpus, objects perceived from the rendered scenes.
@@ -374,9 +380,13 @@ def gre3d3_corpus(
         Which string to use: as typed (typos and all) or the corpus's cleaned version.
     target_salience : float
         Salience of the target; the other two share the rest.
+    size : {"comparison", "area"}
+        The ``size`` channel: the object's size relative to its comparison class
+        (:func:`comparison_sizes`, the default) or the perceived area as such.
     out : folder, optional
         Also write the images and ``corpus.jsonl`` (image lines with ``salience`` and
-        ``speaker``) there, readable by :func:`~mirrorsim.language.corpus.read_corpus`.
+        ``speaker``) there, readable by :func:`~mirrorsim.language.corpus.read_corpus`
+        (which perceives the pictures anew: its ``size`` is the area).
 
     Returns
     -------
@@ -390,6 +400,8 @@ def gre3d3_corpus(
 
     if text not in ("original", "cleaned"):
         raise ValueError(f"text: expected 'original' or 'cleaned', found {text!r}")
+    if size not in ("comparison", "area"):
+        raise ValueError(f"size: expected 'comparison' or 'area', found {size!r}")
     data = load_gre3d3(root)
     rendered = render_scenes(data, rng, out)
     perceived: dict[int, tuple[ObjectFeatures, ...]] = {}
@@ -398,6 +410,8 @@ def gre3d3_corpus(
         objs = perceive(img)
         perceived[number] = objs
         index_map[number] = [nearest_object(objs, o.center, max_dist=30.0) for o in layout.objects]
+    if size == "comparison":
+        perceived = dict(zip(perceived, comparison_sizes(list(perceived.values())), strict=True))
     source = str(Path(root) / "descriptions.xml")
     samples, trials, skipped, records = [], [], [], []
     for k, tr in enumerate(data.trials, start=1):
@@ -446,6 +460,46 @@ def gre3d3_corpus(
     if out is not None:
         write_corpus(Path(out) / "corpus.jsonl", records)
     return Gre3d3Corpus(Corpus(tuple(samples), tuple(skipped), source), tuple(trials), data)
+
+
+def comparison_sizes(
+    scenes: list[tuple[ObjectFeatures, ...]],
+) -> list[tuple[ObjectFeatures, ...]]:
+    """The scenes' objects with a ``size`` channel relative to each object's comparison class.
+
+    A size word is said of an object against the objects of its kind: "the small ball" is
+    small for a ball in this scene. The comparison class of an object is the other objects
+    of its scene with the same shape (their ``shape`` features nearer than the channel's
+    spread over all the scenes' objects, as
+    :func:`~mirrorsim.language.content_selection.feature_scales` measures it), and its size
+    is the log ratio of its area to that of the member of the class whose area differs most
+    from its own (negative: smaller than it; the same for a small ball and a small cube,
+    about -1.3 in GRE3D3's pictures); 0 (neither small nor large for its kind) when no
+    other object has its shape. Every GRE3D3 target is a small object, so the area alone
+    is the same in every description and cannot tell a size word from "the"; against the
+    comparison class, the targets that people call small (a large object of the same type
+    is in the scene: 90 % say the size there, 10 % elsewhere) are the ones that are small.
+    """
+    from mirrorsim.language.content_selection import feature_scales
+
+    scale = feature_scales(scenes)["shape"]
+    out = []
+    for objs in scenes:
+        shape = np.array([o["shape"] for o in objs])
+        area = np.array([float(o["size"][0]) for o in objs])
+        new = []
+        for i, o in enumerate(objs):
+            near = np.linalg.norm(shape - shape[i], axis=1) < scale
+            near[i] = False
+            ratios = np.log(area[i] / area[near])
+            rel = float(ratios[np.argmax(np.abs(ratios))]) if near.any() else 0.0
+            new.append(
+                ObjectFeatures(
+                    o.centroid, o.bbox, {**o.channels, "size": [rel]}, superellipse=o.superellipse
+                )
+            )
+        out.append(tuple(new))
+    return out
 
 
 def participant_folds(
