@@ -213,6 +213,26 @@ def test_channel_scale_median_ignores_one_sharp_category():
     assert_allclose(_channel_scale(d, np.array([2, 2, 2, 2, 2]), "median"), [30.0, 1.4])
 
 
+def test_first_classes_relative_to_the_channel_scale():
+    from mirrorsim.language.lexicon import LearnParams, _first_classes
+
+    # channels colour, shape, size; "small" 0.41 / 0.45 / 0.39 as on GRE3D3
+    d = np.array(
+        [
+            [5.0, 0.2, 0.0],  # red
+            [0.3, 2.0, 0.0],  # ball
+            [0.1, 2.2, 0.1],  # cube
+            [0.0, 0.1, 0.7],  # smaller
+            [0.41, 0.45, 0.39],  # small
+            [0.1, 0.2, 0.25],  # the: ungrounded
+            [0.0, 0.31, 0.29],  # below the threshold in size: shape
+        ]
+    )
+    raw = _first_classes(d, LearnParams(first_scale=None))
+    assert raw.tolist() == [0, 1, 1, 2, 1, 3, 1]
+    assert _first_classes(d, LearnParams()).tolist() == [0, 1, 1, 2, 2, 3, 1]
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
 def test_teacher_corpora_every_content_word(tmp_path, seed):

@@ -6,7 +6,8 @@
    (:mod:`~mirrorsim.language.mil`) and the Bhattacharyya bootstrap association
    (:mod:`~mirrorsim.language.association`).
 2. **Simple or complex**: a sample is *complex* (it names two objects) when a grounded class
-   occurs twice in it, or when no single object fits all its grounded words (some word's
+   (a word's round-1 channel, relative to the channels' scales: ``first_scale``) occurs
+   twice in it, or when no single object fits all its grounded words (some word's
    likelihood ratio is negative on the best-fitting, salience-weighted object). The thesis
    learns the first phase from simple utterances only; its teacher labelled them, ours does
    not tell the learner, so the learner decides.
@@ -141,6 +142,14 @@ class LearnParams(NamedTuple):
     candidate_scale : {"median", "max"}
         The channel distance that ``candidate_ratio`` multiplies: the median over the
         words the bootstrap grounds in the channel, or the channel's largest distance.
+    first_scale : {"median", "max"} or None
+        The round-1 class of a grounded word (which decides simple / complex) is the channel
+        where its distance is largest relative to this scale of the channel, among those
+        where it reaches ``threshold`` (None: the largest distance, as the bootstrap). A
+        1-D channel such as size separates less than 4-D shape, and a word said in some
+        scenes only has colour and shape distances from those scenes' targets: GRE3D3's
+        "small", said in eight of the twenty scenes, has 0.45 in shape and 0.39 in size,
+        and as round-1 shape made every "small ball" name two shapes (complex).
     """
 
     min_count: int = 3
@@ -164,6 +173,7 @@ class LearnParams(NamedTuple):
     min_contrast: int = 10
     synonym_share: float = 0.8
     candidate_scale: str = "median"
+    first_scale: str | None = "median"
 
 
 @dataclass(frozen=True)
@@ -788,6 +798,19 @@ def _channel_scale(distances: np.ndarray, classes: np.ndarray, how: str) -> np.n
     return out
 
 
+def _first_classes(distances: np.ndarray, p: LearnParams) -> np.ndarray:
+    """Round-1 classes: the bootstrap's (:func:`bootstrap_classes`), a word grounded when
+    its largest distance reaches ``p.threshold``; with ``p.first_scale``, its channel is
+    the one where its distance is largest relative to the channel's scale
+    (:func:`_channel_scale`), among those where it reaches the threshold."""
+    _, classes = bootstrap_classes(distances, p.threshold)
+    if p.first_scale is None or not len(classes):
+        return classes
+    scale = np.maximum(_channel_scale(distances, classes, p.first_scale), 1e-12)
+    rel = np.where(distances >= p.threshold, distances / scale, -np.inf)
+    return np.where(classes < distances.shape[1], np.argmax(rel, axis=1), classes)
+
+
 def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: bool, contrast=None):
     """Round 2: MIL and bootstrap on the simple samples, referents, then the HMM."""
     models = fit_word_models(
@@ -876,7 +899,7 @@ def _learn_lexicon(
         raise ValueError(
             f"no word occurs in at least min_count={p.min_count} samples (and not in all of them)"
         )
-    _, classes = bootstrap_classes(models.distances, p.threshold)
+    classes = _first_classes(models.distances, p)
     first_class = dict(zip(models.words, classes, strict=True))
     frequent: set[str] = set()
     if p.two_rounds:
