@@ -560,3 +560,19 @@ def test_large_sets_give_the_same_numbers_on_any_number_of_threads():
         numba.set_num_threads(before)
     for r in runs[1:]:  # to rounding: compiled loops may use vectorised exp/sqrt
         assert_allclose(r, runs[0], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [1001, 1006, 1009])
+def test_segments_follow_the_decision_rule_so_a_slow_start_is_no_down_segment(seed):
+    # A minimum-jerk reach creeps for its first ~0.2 s: at a segmentation threshold of 0.5
+    # the still hand reads as `down`; at the decision's 0.7 (the default) it does not.
+    from mirrorsim.sim.demonstrator import make_recording
+
+    rec = make_recording("simple", np.random.default_rng(seed))
+    rep = build_repertoire(rec.scene.to_dict())
+    loose = recognize(
+        rep, rec.z, rec.t, FilterConfig(), rng=np.random.default_rng(0), segment_threshold=0.5
+    )
+    default = recognize(rep, rec.z, rec.t, FilterConfig(), rng=np.random.default_rng(0))
+    assert [s.label for s in loose.segments][0] == "down"
+    assert [s.label for s in default.segments] == [rec.labels[0]]

@@ -109,7 +109,9 @@ class FilterConfig(NamedTuple):
         (``mirrorsim.sim.demonstrator``, 500 particles; target decisions, or segments in
         the right order): 0.7 scored simple 17/20, complex 16/20, sequences 14/16,
         switches followed 20/20; 1.0 scored 19/20, 14/20, 7/16, 20/20; 2.0 followed
-        only 14/20 switches. A cloud that explains the hand well but with the wrong model
+        only 14/20 switches (the reference kernels' random stream, per-model segments at
+        0.5; the fused step's stream gives 0.7: 20/20, 18/20, 16/16 by the goal-level
+        segments of docs/understanding.md, 20/20; 2.0: 17/20). A cloud that explains the hand well but with the wrong model
         (an approach holding still on its cup, where ``stop`` is right) is only noticed at
         a low threshold.
     inject_fraction : float
@@ -1380,7 +1382,7 @@ def recognize(
     rng: np.random.Generator,
     threshold: float = 0.7,
     hold: int = 5,
-    segment_threshold: float = 0.5,
+    segment_threshold: float | None = None,
     snapshots: Sequence[int] = (),
 ) -> Recognition:
     """Run the filter over a recording and decide (3.4.1) and segment (3.5.2).
@@ -1394,7 +1396,11 @@ def recognize(
     config : FilterConfig
     rng : numpy.random.Generator
     threshold, hold : the decision rule (0.7, 5 frames in the thesis)
-    segment_threshold : threshold of the segmentation
+    segment_threshold : float, optional
+        Threshold of the segmentation; by default the decision's ``threshold``, so that
+        segments follow the rule of 3.4.1 (at 0.5 the still hand at the start of half the
+        simple reaches made a ``stop``/``down`` segment; sequences in order 15/20 against 18/20
+        at 0.7, seeds 3000-3019).
     snapshots : frame indices whose particle sets to keep
 
     Returns
@@ -1435,5 +1441,7 @@ def recognize(
         if f in keep:
             snaps[f] = state
     dec = decide(post, tt, repertoire.labels, threshold=threshold, hold=hold)
+    if segment_threshold is None:
+        segment_threshold = threshold
     segs = segment(post, tt, repertoire.labels, threshold=segment_threshold, hold=hold)
     return Recognition(repertoire.labels, tt, post, dec, segs, mean, ess, kl, injected, snaps)
