@@ -33,6 +33,7 @@ import numpy as np
 from numba import njit
 
 from mirrorsim.language.features import ObjectFeatures, Superellipse
+from mirrorsim.small_linalg import solve_spd_small
 
 __all__ = [
     "TABLE_WHITE",
@@ -417,35 +418,6 @@ def _jacobian_nb(
 
 
 @njit(cache=True)
-def _solve_spd(m: np.ndarray, rhs: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """Cholesky solve of a small symmetric positive definite system."""
-    n = m.shape[0]
-    low = np.zeros((n, n))
-    for i in range(n):
-        for j in range(i + 1):
-            acc = m[i, j]
-            for k in range(j):
-                acc -= low[i, k] * low[j, k]
-            if i == j:
-                low[i, i] = np.sqrt(max(acc, 1e-300))
-            else:
-                low[i, j] = acc / low[j, j]
-    y = np.empty(n)
-    for i in range(n):
-        acc = rhs[i]
-        for k in range(i):
-            acc -= low[i, k] * y[k]
-        y[i] = acc / low[i, i]
-    x = np.empty(n)
-    for i in range(n - 1, -1, -1):
-        acc = y[i]
-        for k in range(i + 1, n):
-            acc -= low[k, i] * x[k]
-        x[i] = acc / low[i, i]
-    return x
-
-
-@njit(cache=True)
 def _lm_nb(
     q0: np.ndarray, pts: np.ndarray, lam: float, lo: np.ndarray, hi: np.ndarray, max_iter: int
 ) -> tuple[np.ndarray, float, int]:  # pragma: no cover - compiled
@@ -475,7 +447,7 @@ def _lm_nb(
             m = a.copy()
             for j in range(npar):
                 m[j, j] += mu * (a[j, j] + 1e-9)
-            step = _solve_spd(m, -g)
+            step = solve_spd_small(m, -g, 1e-300)
             qn = np.minimum(np.maximum(q + step, lo), hi)
             rn = _residuals_nb(qn, pts, lam)
             cn = (rn * rn).sum()

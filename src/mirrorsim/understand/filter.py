@@ -53,6 +53,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.gaussian import Moment
 from mirrorsim.progress import track
+from mirrorsim.small_linalg import cholesky_small
 from mirrorsim.understand.decision import Decision, Segment, decide, segment
 from mirrorsim.understand.repertoire import DT_REF, Repertoire, propagate_pairs
 
@@ -780,20 +781,6 @@ def _step_serial(p, out, seeds, bounds):  # pragma: no cover - compiled
 
 
 @njit(cache=True)
-def _cholesky_small(a):  # pragma: no cover - compiled
-    """The lower Cholesky factor of a small SPD matrix (NaN where it is not)."""
-    d = a.shape[0]
-    low = np.zeros((d, d))
-    for i in range(d):
-        for j in range(i + 1):
-            t = a[i, j]
-            for k in range(j):
-                t -= low[i, k] * low[j, k]
-            low[i, j] = np.sqrt(t) if i == j else t / low[j, j]
-    return low
-
-
-@njit(cache=True)
 def _kl_small(mu_p, cov_p, mu_q, cov_q):  # pragma: no cover - compiled
     """:func:`gaussian_kl` compiled, with the floor ``_COV_FLOOR I`` added to both covariances.
 
@@ -801,8 +788,8 @@ def _kl_small(mu_p, cov_p, mu_q, cov_q):  # pragma: no cover - compiled
     (tested equal to :func:`gaussian_kl`); numpy's linalg calls took ~60 us a frame.
     """
     d = mu_p.shape[0]
-    lp = _cholesky_small(cov_p + _COV_FLOOR * np.eye(d))
-    lq = _cholesky_small(cov_q + _COV_FLOOR * np.eye(d))
+    lp = cholesky_small(cov_p + _COV_FLOOR * np.eye(d), -np.inf)
+    lq = cholesky_small(cov_q + _COV_FLOOR * np.eye(d), -np.inf)
     r = mu_q - mu_p
     tr = 0.0
     for c in range(d):  # column c of Lq^-1 Lp by forward substitution
