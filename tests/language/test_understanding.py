@@ -213,7 +213,9 @@ def test_unknown_words_empty_scene_and_nonsense():
     it = understand(LEX, objects, "the red spaceship")
     assert it.reading.unknown == ("spaceship",)
     assert it.referent == 0  # the known words still fit
-    assert understand(LEX, objects, "xyzzy plugh").error.startswith("unknown words")
+    nonsense = understand(LEX, objects, "xyzzy plugh")
+    assert nonsense.error.startswith("none of the words is known")
+    assert "'xyzzy'" in nonsense.error and nonsense.reading.unknown == ("xyzzy", "plugh")
     assert understand(LEX, objects, "").error
     anyone = understand(LEX, [*objects, obj("blue", "square", "large", (300, 200))], "the one")
     assert not anyone.error and anyone.ambiguous and len(anyone.candidates) == 2
@@ -321,3 +323,37 @@ def test_a_word_that_fits_no_object_gives_no_referent():
         assert not understand(LEX, scene, f"the {colour} object").error
     lang = LexiconLanguage(LEX, tuple(objects))
     assert lang.understand("the green object").candidates == ()
+
+
+def test_unknown_words_are_skipped_and_the_known_ones_decide():
+    objects = [
+        obj("red", "circle", "small", (100, 200)),
+        obj("blue", "square", "large", (300, 200)),
+        obj("blue", "circle", "small", (500, 200)),
+    ]
+    # "which" and "crimson" are unknown: the known words single out the blue square
+    it = understand(LEX, objects, "the object which is large and blue")
+    assert it.reading.unknown == ("which", "and")
+    assert it.referent == 1 and not it.ambiguous and not it.error
+    # an unknown content word leaves every object possible: ambiguous, no error
+    crimson = understand(LEX, objects, "the crimson one")
+    assert crimson.reading.unknown == ("crimson",) and not crimson.error
+    assert crimson.ambiguous and len(crimson.candidates) == 3
+    # unknown words in a relative clause with a multi-word relation
+    rel = understand(LEX, objects, "the one that sits to the left of the big blue square")
+    assert "sits" in rel.reading.unknown and rel.reading.relation == ("left",)
+    assert rel.referent == 0 and rel.landmark == 1
+
+
+def test_a_gesture_that_passes_no_object_is_set_aside_with_a_note():
+    objects = [
+        obj("red", "circle", "small", (100, 200)),
+        obj("red", "circle", "small", (300, 200)),
+    ]
+    away = Pointing.make([200, 400], [0.0, 1.0])  # down, off the table
+    it = understand(LEX, objects, "the red circle", away)
+    assert it.notes and "passes no object" in it.notes[0]
+    assert it.ambiguous  # the words alone cannot tell the two circles apart
+    at_second = Pointing.make([300, 400], [0.0, -1.0])
+    it = understand(LEX, objects, "the red circle", at_second)
+    assert it.notes == () and it.referent == 1

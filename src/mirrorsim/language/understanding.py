@@ -151,6 +151,9 @@ class Interpretation(NamedTuple):
         The most probable landmark of the best candidate (spatial clauses).
     error : str
         Why there is no answer ("" when there is one).
+    notes : tuple of str
+        What the listener set aside and why (a pointing that passes no object), for the
+        person; empty when nothing was.
     """
 
     candidates: tuple[Candidate, ...]
@@ -158,6 +161,7 @@ class Interpretation(NamedTuple):
     reading: Reading
     landmark: int | None = None
     error: str = ""
+    notes: tuple[str, ...] = ()
 
     @property
     def referent(self) -> int | None:
@@ -291,8 +295,12 @@ def read_utterance(lexicon: Any, utterance: str | Sequence[str]) -> Reading:
     the words of a phrase the automaton rejects, e.g. "the red" when the learned phrases
     always end in a shape.)
     With no spatial term, every grounded object word describes the target; with no grounded
-    word at all ("the object") every object fits equally (the query ``object(X)``).
-    ``error`` is set for an empty utterance, and when the only content words are unknown.
+    word at all ("the object", or "the crimson one" when "crimson" is unknown) every object
+    fits equally (the query ``object(X)``): the words that are known say nothing against
+    any object, and the dialogue asks. Relative clauses and conjunctions ("the one that is
+    big and green", "the object which is to the left of the blue one") need no rule of
+    their own: their function words are known-ungrounded or unknown, and are skipped.
+    ``error`` is set for an empty utterance, and for one in which no word is known.
     """
     words = tokenize(utterance) if isinstance(utterance, str) else tuple(utterance)
     if not words:
@@ -301,10 +309,13 @@ def read_utterance(lexicon: Any, utterance: str | Sequence[str]) -> Reading:
     unknown = tuple(dict.fromkeys(w for w in words if w not in known))
     kept = tuple(w for w in words if w in known)
     items, spatial = lexicon.items, lexicon.spatial
+    if not kept:  # nothing known to go on
+        quoted = ", ".join(f"'{w}'" for w in unknown)
+        return Reading(
+            words, (), (), (), unknown, f"none of the words is known to me: {quoted}"
+        )
     if not any(w in items or w in spatial for w in kept):
-        if unknown:  # nothing known to go on
-            return Reading(words, (), (), (), unknown, "unknown words: " + ", ".join(unknown))
-        return Reading(words, (), (), (), ())  # "the object": any object (object(X))
+        return Reading(words, (), (), (), unknown)  # "the object": any object (object(X))
     spatial_pos = [i for i, w in enumerate(kept) if w in spatial]
     if not spatial_pos:
         return Reading(words, tuple(w for w in kept if w in items), (), (), unknown)
@@ -431,8 +442,10 @@ def understand(
     Returns
     -------
     Interpretation
-        With ``error`` set (and no candidates) for an empty scene, unknown words or an
-        utterance that names nothing the lexicon grounds; never raises for user text.
+        With ``error`` set (and no candidates) for an empty utterance, one of unknown words
+        only, an empty scene, or a word that fits no object of the scene; unknown words
+        among known ones are skipped (``reading.unknown``); a gesture whose ray passes no
+        object is set aside with a note (``notes``). Never raises for user text.
     """
     p = UnderstandParams() if params is None else params
     reading = read_utterance(lexicon, utterance)
@@ -443,6 +456,12 @@ def understand(
     misfit = _word_fitting_nothing(lexicon, (*reading.target, *reading.landmark), objects, p)
     if misfit is not None:
         return Interpretation((), False, reading, None, f"nothing here fits the word '{misfit}'")
+    notes: tuple[str, ...] = ()
+    if pointing is not None:
+        miss = _pointing_miss(objects, pointing)
+        if miss is not None:
+            notes = (miss,)
+            pointing = None
     prior = _prior(objects, pointing, p.pointing_floor)
     prob, score, land = _scores(
         lexicon, reading, objects, prior, max(p.temperature, 1e-9), exclude_landmarks
@@ -455,7 +474,26 @@ def understand(
     )
     ambiguous = len(cands) > 1 and cands[1].probability >= p.ambiguity_ratio * cands[0].probability
     lm = int(land[order[0]]) if reading.spatial and land[order[0]] >= 0 else None
-    return Interpretation(cands, bool(ambiguous), reading, lm, "")
+    return Interpretation(cands, bool(ambiguous), reading, lm, "", notes)
+
+
+def _pointing_miss(objects: Sequence[ObjectFeatures], pointing: Pointing) -> str | None:
+    """Why a gesture says nothing about the objects (its ray passes none), or None.
+
+    The ray misses when every object is more than the attention's ``max_miss_deg`` off it
+    (:func:`~mirrorsim.language.attention.attend`): then the words alone decide.
+    """
+    from mirrorsim.language.attention import AttentionParams, pointing_angles
+
+    cents = np.array([o.centroid for o in objects], dtype=float).reshape(-1, 2)
+    ang = np.rad2deg(pointing_angles(pointing, cents))
+    limit = AttentionParams().max_miss_deg
+    if ang.size and float(ang.min()) > limit:
+        return (
+            f"the pointing passes no object (the nearest is {float(ang.min()):.0f} degrees "
+            f"off the ray, more than {limit:g}): I go by the words alone"
+        )
+    return None
 
 
 def calibrate_temperature(
