@@ -7,6 +7,7 @@ import json
 import numpy as np
 import pytest
 
+import mirrorsim
 from mirrorsim.io import InputError, atomic_write, atomic_write_json, read_csv_table, read_json
 
 
@@ -55,10 +56,25 @@ def test_read_json_reports_line(tmp_path):
 def test_atomic_write_leaves_old_file_on_failure(tmp_path):
     p = tmp_path / "model.json"
     atomic_write_json(p, {"w": np.arange(3), "x": np.float64("nan"), "ok": np.bool_(True)})
-    assert json.loads(p.read_text()) == {"w": [0, 1, 2], "x": None, "ok": True}
+    assert json.loads(p.read_text()) == {
+        "mirrorsim_version": mirrorsim.__version__,
+        "w": [0, 1, 2],
+        "x": None,
+        "ok": True,
+    }
     with pytest.raises(RuntimeError):
         with atomic_write(p) as fh:
             fh.write("half")
             raise RuntimeError("crash mid-write")
     assert json.loads(p.read_text())["w"] == [0, 1, 2]
     assert [f.name for f in tmp_path.iterdir()] == ["model.json"]
+
+
+def test_atomic_write_json_stamps_the_version_first_and_only_on_objects(tmp_path):
+    p = tmp_path / "doc.json"
+    atomic_write_json(p, {"a": 1, "mirrorsim_version": "0.0.1-old"})
+    text = p.read_text()
+    assert list(json.loads(text)) == ["mirrorsim_version", "a"]
+    assert json.loads(text)["mirrorsim_version"] == mirrorsim.__version__ != "0.0.1-old"
+    atomic_write_json(p, [1, 2])  # a list has no top level to carry it
+    assert json.loads(p.read_text()) == [1, 2]

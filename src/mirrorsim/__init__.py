@@ -13,4 +13,12 @@ to human-robot interaction"):
 :mod:`mirrorsim.models` the internal models, and :mod:`mirrorsim.sim` the simulated world.
 """
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    #: The installed distribution's version (pyproject.toml), the one ``mirrorsim --version``
+    #: prints and every JSON file the tool writes carries as ``"mirrorsim_version"``.
+    __version__ = version("mirrorsim")
+except PackageNotFoundError:  # run from a source tree that was never installed
+    __version__ = "0+unknown"
+del PackageNotFoundError, version

@@ -29,6 +29,29 @@ app = typer.Typer(
 )
 err = Console(stderr=True)
 
+
+def _print_version(value: bool) -> None:
+    if value:
+        from mirrorsim import __version__
+
+        typer.echo(f"mirrorsim {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _options(
+    version: Annotated[
+        bool,
+        typer.Option(
+            "--version",
+            callback=_print_version,
+            is_eager=True,
+            help="Print the version of mirrorsim and exit.",
+        ),
+    ] = False,
+) -> None:
+    del version
+
 #: Wing modules that contribute commands; each has ``register(app: typer.Typer)``.
 #: The ``ground`` group is shared by the language modules (``mirrorsim.language.cli_group``).
 WINGS = (

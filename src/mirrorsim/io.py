@@ -15,7 +15,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -28,6 +28,8 @@ __all__ = [
     "atomic_write",
     "atomic_write_text",
     "atomic_write_json",
+    "stamp_version",
+    "VERSION_KEY",
     "read_json",
     "CsvTable",
     "read_csv_table",
@@ -119,9 +121,31 @@ def to_jsonable(obj: Any) -> Any:
     return obj
 
 
-def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, indent: int = 2) -> None:
-    """Write ``obj`` as JSON atomically; numpy values are converted, NaN becomes null."""
-    atomic_write_text(path, json.dumps(to_jsonable(obj), indent=indent) + "\n")
+#: The top-level key of every JSON object written by :func:`atomic_write_json`: the version
+#: of mirrorsim that wrote it. Readers accept files with or without it.
+VERSION_KEY = "mirrorsim_version"
+
+
+def stamp_version(obj: Any) -> Any:
+    """``obj`` with ``"mirrorsim_version"`` first at its top level, if it is a mapping.
+
+    A version already there (a file read and written again) is replaced by this one; lists
+    and scalars are returned unchanged (they have no top level to carry it).
+    """
+    if not isinstance(obj, Mapping):
+        return obj
+    from mirrorsim import __version__
+
+    return {VERSION_KEY: __version__, **{k: v for k, v in obj.items() if k != VERSION_KEY}}
+
+
+def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | None = 2) -> None:
+    """Write ``obj`` as JSON atomically; numpy values are converted, NaN becomes null.
+
+    A mapping gets ``"mirrorsim_version"`` (the writing package's version) as its first
+    key, see :func:`stamp_version`.
+    """
+    atomic_write_text(path, json.dumps(to_jsonable(stamp_version(obj)), indent=indent) + "\n")
 
 
 def read_json(path: str | os.PathLike[str]) -> Any:
