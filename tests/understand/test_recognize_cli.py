@@ -78,7 +78,15 @@ def test_recognize_writes_result_and_plot(files, capsys, monkeypatch):
     )
     assert code in (0, None)
     doc = json.loads((tmp / "RESULT.json").read_text())
-    assert set(doc) == {"labels", "t", "posterior", "decision", "segments", "goal"}
+    assert set(doc) == {
+        "mirrorsim_version",
+        "labels",
+        "t",
+        "posterior",
+        "decision",
+        "segments",
+        "goal",
+    }
     assert len(doc["labels"]) == 8 and len(doc["t"]) == 41
     goal = doc["goal"]
     assert goal["targets"] == ["cup-A", "cup-B"]

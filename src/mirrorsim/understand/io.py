@@ -168,7 +168,8 @@ def scene_from_dict(data: Any, path: str | os.PathLike[str] | None = None) -> Sc
     """
     if not isinstance(data, dict):
         raise InputError(f"expected a JSON object, found {type(data).__name__}", path=path)
-    unknown = set(data) - {"start", "targets", "actions", "prior"}
+    # "mirrorsim_version": the version of mirrorsim that wrote the file (any, or none)
+    unknown = set(data) - {"start", "targets", "actions", "prior", "mirrorsim_version"}
     if unknown:
         raise InputError(
             f"unknown field(s) {', '.join(sorted(unknown))}; expected start, targets, "
