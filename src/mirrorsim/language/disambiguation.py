@@ -28,6 +28,12 @@ Three rules choose the questions:
 ``"optimal"``
     The tree with the least expected number of questions, by exhaustive search with
     memoisation over candidate subsets (small scenes only).
+``"balanced"``
+    The tree with the fewest questions on its longest path, then the least expected number
+    of questions, then the least cost C(q) (exhaustive, memoised, small scenes only). When
+    the questions can halve every group it asks at most ``ceil(log2 N)`` questions; the
+    dialogue uses it, with "is it this one?" among the questions, so that a person is never
+    asked more than that.
 
 The expected number of questions of any tree is at least the entropy of the prior over
 the candidates, ``log2(N)`` for N equally likely candidates.
@@ -53,6 +59,7 @@ __all__ = [
     "questions_from_kb",
     "build_tree",
     "expected_questions",
+    "depth",
     "leaves",
     "entropy_bound",
     "tree_to_json",
@@ -60,7 +67,7 @@ __all__ = [
     "draw_tree",
 ]
 
-Rule = Literal["thesis", "information", "optimal"]
+Rule = Literal["thesis", "information", "optimal", "balanced"]
 
 
 @dataclass(frozen=True)
@@ -215,14 +222,20 @@ def build_tree(
     if not cands:
         raise ValueError("no candidates to disambiguate")
     pri = _normalised_prior(cands, prior)
-    if rule == "optimal":
+    if rule in ("optimal", "balanced"):
         if len(cands) > max_optimal:
             raise ValueError(
-                f"optimal search over {len(cands)} candidates refused (max {max_optimal})"
+                f"{rule} search over {len(cands)} candidates refused (max {max_optimal})"
+            )
+        if rule == "balanced":
+            return _balanced(
+                frozenset(cands), tuple(questions), pri, cands, word_cost, ambiguity_cost
             )
         return _optimal(frozenset(cands), tuple(questions), pri, cands)
     if rule not in ("thesis", "information"):
-        raise ValueError(f"unknown rule {rule!r}: expected 'thesis', 'information' or 'optimal'")
+        raise ValueError(
+            f"unknown rule {rule!r}: expected 'thesis', 'information', 'optimal' or 'balanced'"
+        )
     return _greedy(
         frozenset(cands), tuple(questions), frozenset(), rule, pri, cands, word_cost, ambiguity_cost
     )
@@ -303,6 +316,47 @@ def _optimal(objs: frozenset[str], questions: tuple[Question, ...], prior, order
         return Node(q, build(s & q.yes), build(s - q.yes))
 
     return build(objs)
+
+
+def _balanced(
+    objs: frozenset[str], questions: tuple[Question, ...], prior, order, word_cost, ambiguity_cost
+) -> Tree:
+    """Least depth, then least expected questions, then least cost (lexicographic)."""
+
+    @cache
+    def best(s: frozenset[str]) -> tuple[tuple[int, float, float], int]:
+        if len(s) <= 1:
+            return (0, 0.0, 0.0), -1
+        mass = _prob(s, prior)
+        result: tuple[tuple[int, float, float], int] = ((0, 0.0, 0.0), -1)
+        best_key = (math.inf, math.inf, math.inf)
+        for i, q in enumerate(questions):
+            if not _splits(s, q):
+                continue
+            (dy, ey, cy), _ = best(s & q.yes)
+            (dn, en, cn), _ = best(s - q.yes)
+            key = (
+                1 + max(dy, dn),
+                mass + ey + en,
+                q.cost(word_cost, ambiguity_cost) + cy + cn,
+            )
+            if key < tuple(b - 1e-12 for b in best_key):
+                best_key, result = key, (key, i)
+        return result
+
+    def build(s: frozenset[str]) -> Tree:
+        _, i = best(s)
+        if i < 0:
+            return Leaf(_order(s, order))
+        q = questions[i]
+        return Node(q, build(s & q.yes), build(s - q.yes))
+
+    return build(objs)
+
+
+def depth(tree: Tree) -> int:
+    """The number of questions on the tree's longest path."""
+    return max(d for _, d in _leaves(tree))
 
 
 def _leaves(tree: Tree, depth: int = 0):
