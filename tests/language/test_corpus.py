@@ -123,10 +123,28 @@ def test_spread_salience_is_discarded_or_kept(tmp_path):
         "pointing": {"origin": [110, 400], "direction": [0, -1]},
     }
     (tmp_path / "c.jsonl").write_text(json.dumps(rec) + "\n")
-    c = read_corpus(tmp_path / "c.jsonl")
+    c = read_corpus(tmp_path / "c.jsonl", discard_spread=True)  # the thesis's discard
     assert len(c) == 0 and c.skipped[0][1].startswith("salience too spread")
-    kept = read_corpus(tmp_path / "c.jsonl", discard_spread=False)
+    # default: kept as a bag over the salient objects, and listed as such
+    kept = read_corpus(tmp_path / "c.jsonl")
     assert len(kept) == 1 and kept.samples[0].salience.max() < 0.5
+    assert kept.spread == (1,) and kept.skipped == ()
+
+
+def test_pointing_at_nothing_is_skipped_even_when_spread_is_kept(tmp_path):
+    objs = [
+        {"centroid": [100, 100], "colour": [1, 0, 0], "shape": [1, 1, 0, 0], "size": [0.01]},
+        {"centroid": [140, 100], "colour": [0, 1, 0], "shape": [1, 1, 0, 0], "size": [0.01]},
+    ]
+    rec = {
+        "objects": objs,
+        "utterance": "the red one",
+        "pointing": {"origin": [120, 400], "direction": [0, 1]},  # away from every object
+    }
+    (tmp_path / "c.jsonl").write_text(json.dumps(rec) + "\n")
+    c = read_corpus(tmp_path / "c.jsonl")
+    assert len(c) == 0 and c.skipped[0][0] == 1
+    assert c.skipped[0][1].startswith("points at no object")
 
 
 def test_round_trip_objects_lines(tmp_path, rng):

@@ -23,8 +23,12 @@ One sample per line, a JSON object::
 Lines that cannot be used are skipped with their 1-based line number and a reason whose
 kind comes before the first colon: ``bad JSON``, ``bad record``, ``missing utterance``,
 ``no scene``, ``missing image``, ``unreadable image``, ``no objects found``, ``bad objects``,
-``bad pointing``, ``pointing outside the image``, ``bad salience``, ``salience too spread``,
-``points at no object``. Blank lines are ignored.
+``bad pointing``, ``pointing outside the image``, ``bad salience``, ``points at no object``
+and, only with ``discard_spread=True`` (the thesis's discard), ``salience too spread``. Blank
+lines are ignored. By default a gesture whose salience spreads over several objects is kept:
+the sample is a multiple-instance bag over the scene's objects weighted by that salience
+(the learner's EM decides which object is meant), and its line is listed in
+:attr:`~mirrorsim.language.features.Corpus.spread`.
 
 Ground truth kept apart (the teacher's sidecar, ``truth.json``) can be merged by line with
 ``truth=``: its ``lines`` map ``"<line>"`` to ``{"target_xy": [x, y], "landmark_xy": ...}``,
@@ -243,7 +247,7 @@ def read_corpus(
     path: str | Path,
     *,
     attention: AttentionParams | None = None,
-    discard_spread: bool = True,
+    discard_spread: bool = False,
     perception=None,
     truth: str | Path | Mapping[str, Any] | None = None,
     progress: bool = False,
@@ -258,8 +262,10 @@ def read_corpus(
     attention : AttentionParams, optional
         Joint attention settings for lines with ``pointing``.
     discard_spread : bool
-        Skip samples whose salience fails the spread test (thesis 4.3); if False they are
-        kept with their spread salience.
+        Skip samples whose salience fails the spread test (the thesis's discard, 4.3); by
+        default (False) they are kept with their spread salience, as multiple-instance bags
+        over the salient objects, and their lines listed in ``Corpus.spread``. A gesture
+        that points at no object is skipped either way.
     perception : PerceptionParams, optional
     truth : path or mapping, optional
         A teacher's sidecar whose ``lines`` give ``target_xy`` / ``landmark_xy`` per line.
@@ -311,17 +317,23 @@ def read_corpus(
     seen = perceive_images(path, images, perception, cache=cache, jobs=jobs, progress=progress)
     samples: list[Sample] = []
     skipped: list[tuple[int, str]] = []
+    spread: list[int] = []
     for lineno, raw in enumerate(lines, start=1):
         if not raw.strip():
             continue
         try:
-            samples.append(_read_line(raw, lineno, path, att, discard_spread, truth_lines, seen))
+            sample, focused = _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen)
         except _Skip as exc:
             skipped.append((lineno, str(exc)))
-    return Corpus(tuple(samples), tuple(skipped), str(path))
+            continue
+        samples.append(sample)
+        if not focused:
+            spread.append(lineno)
+    return Corpus(tuple(samples), tuple(skipped), str(path), tuple(spread))
 
 
-def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> Sample:
+def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> tuple[Sample, bool]:
+    """One line's sample, and False when it was kept with a spread salience (a bag)."""
     try:
         rec = json.loads(raw)
     except json.JSONDecodeError as exc:
@@ -373,11 +385,12 @@ def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> Sam
                 f"bad salience: expected {n} non-negative numbers (one per object), found {rec['salience']!r}"
             )
         sal = sal / sal.sum()
-    elif pointing is not None:
+    focused = True
+    if sal is None and pointing is not None:
         a = attend(pointing, objects, att)
-        if not a.focused and discard_spread:
+        if not a.focused and (discard_spread or a.reason.startswith("points at no object")):
             raise _Skip(a.reason)
-        sal = a.salience
+        sal, focused = a.salience, a.focused
     target = _index(rec, "target", n) if "objects" in rec else None
     landmark = _index(rec, "landmark", n) if "objects" in rec else None
     tl = truth_lines.get(str(lineno))
@@ -387,7 +400,7 @@ def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> Sam
         if landmark is None:
             landmark = nearest_object(objects, tl.get("landmark_xy"))
     speaker = rec.get("speaker")
-    return Sample(
+    sample = Sample(
         utt,
         tokenize(utt),
         objects,
@@ -400,6 +413,7 @@ def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> Sam
         speaker=None if speaker is None else str(speaker),
         image=image_rel if isinstance(image_rel, str) else None,
     )
+    return sample, focused
 
 
 def sample_record(

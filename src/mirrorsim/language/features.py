@@ -301,15 +301,20 @@ class Corpus:
     skipped : tuple of (int, str)
         (1-based line, reason) for each line that was skipped.
     source : str
+    spread : tuple of int
+        1-based lines of the samples kept although their pointing's salience spreads over
+        several objects (they are multiple-instance bags over the salient objects).
     """
 
     samples: tuple[Sample, ...]
     skipped: tuple[tuple[int, str], ...] = ()
     source: str = ""
+    spread: tuple[int, ...] = ()
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "samples", tuple(self.samples))
         object.__setattr__(self, "skipped", tuple((int(a), str(b)) for a, b in self.skipped))
+        object.__setattr__(self, "spread", tuple(int(a) for a in self.spread))
 
     def __len__(self) -> int:
         return len(self.samples)
