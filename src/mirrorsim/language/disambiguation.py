@@ -308,14 +308,7 @@ def _optimal(objs: frozenset[str], questions: tuple[Question, ...], prior, order
                 best_cost, result = cost, (cost, i)
         return result if result[1] >= 0 else (0.0, -1)
 
-    def build(s: frozenset[str]) -> Tree:
-        _, i = best(s)
-        if i < 0:
-            return Leaf(_order(s, order))
-        q = questions[i]
-        return Node(q, build(s & q.yes), build(s - q.yes))
-
-    return build(objs)
+    return _build(objs, questions, order, lambda s: best(s)[1])
 
 
 def _balanced(
@@ -344,14 +337,20 @@ def _balanced(
                 best_key, result = key, (key, i)
         return result
 
-    def build(s: frozenset[str]) -> Tree:
-        _, i = best(s)
-        if i < 0:
-            return Leaf(_order(s, order))
-        q = questions[i]
-        return Node(q, build(s & q.yes), build(s - q.yes))
+    return _build(objs, questions, order, lambda s: best(s)[1])
 
-    return build(objs)
+
+def _build(objs: frozenset[str], questions, order, choose) -> Tree:
+    """The tree that asks ``questions[choose(s)]`` at each group ``s`` (a leaf at -1)."""
+    i = choose(objs)
+    if i < 0:
+        return Leaf(_order(objs, order))
+    q = questions[i]
+    return Node(
+        q,
+        _build(objs & q.yes, questions, order, choose),
+        _build(objs - q.yes, questions, order, choose),
+    )
 
 
 def depth(tree: Tree) -> int:
