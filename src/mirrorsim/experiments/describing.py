@@ -38,30 +38,10 @@ _CHANNEL_ATTR = {"colour": "colour", "shape": "kind", "size": "size"}
 
 def _read(utterance: str):
     """(target categories, relation, landmark categories) by the teacher's true meanings."""
+    from mirrorsim.language.evaluation import read_by_meanings
     from mirrorsim.language.features import tokenize
-    from mirrorsim.language.teacher import word_meanings
 
-    meanings = word_meanings()
-    words = tokenize(utterance)
-    rel_pos = [
-        i for i, w in enumerate(words) if (meanings.get(w) or {}).get("channel") == "spatial"
-    ]
-
-    def cats(ws):
-        out = {}
-        for w in ws:
-            m = meanings.get(w)
-            if m and m["channel"] in _CHANNEL_ATTR:
-                out[m["channel"]] = m["category"]
-        return out
-
-    if not rel_pos:
-        return cats(words), None, {}
-    return (
-        cats(words[: rel_pos[0]]),
-        meanings[words[rel_pos[0]]]["category"],
-        cats(words[rel_pos[-1] + 1 :]),
-    )
+    return read_by_meanings(tokenize(utterance))
 
 
 def _fits(obj_cats: dict, wanted: dict) -> bool:

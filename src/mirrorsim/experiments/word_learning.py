@@ -19,48 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from mirrorsim.experiments.base import Comparison, ExperimentResult
+from mirrorsim.language.evaluation import CLASSES, class_scores, isolation_rate
 
 NAME = "word-learning"
 TITLE = "Learning grounded word meanings from pointing and descriptions"
 THESIS = "Fig. 4.6, 4.5.1"
 CHAPTER = 4
 
-CLASSES = ("colour", "shape", "size", "spatial", "ungrounded")
-
-
-def isolation_rate(corpus, report) -> tuple[float, int]:
-    """Share of positive bags whose most responsible instance is the true target.
-
-    Over every grounded word, in its grounded channel (round-2 multiple-instance fits).
-    """
-    hits = total = 0
-    for w, arg in report.isolation.items():
-        rows = report.isolation_rows[w]
-        tg = np.array(
-            [-1 if corpus.samples[r].target is None else corpus.samples[r].target for r in rows]
-        )
-        hits += int(np.sum(arg == tg))
-        total += len(rows)
-    return (hits / total if total else float("nan")), total
-
-
-def class_scores(lexicon, meanings: dict, words) -> dict[str, dict[str, float]]:
-    """Precision and recall of the learned word class against the teacher's meanings."""
-    out = {}
-    pairs = [
-        (lexicon.word_class(w), meanings.get(w, {}).get("channel") or "ungrounded") for w in words
-    ]
-    for c in CLASSES:
-        tp = sum(1 for a, b in pairs if a == c and b == c)
-        npred = sum(1 for a, _ in pairs if a == c)
-        ntrue = sum(1 for _, b in pairs if b == c)
-        out[c] = {
-            "precision": tp / npred if npred else float("nan"),
-            "recall": tp / ntrue if ntrue else float("nan"),
-            "n_true": ntrue,
-            "n_predicted": npred,
-        }
-    return out
+__all__ = ["CLASSES", "class_scores", "isolation_rate", "main"]
 
 
 def _heatmap(ax, matrix, words, classes, title):

@@ -1,0 +1,680 @@
+"""Word learning and language use across teachers (thesis 4.3-4.5; issue 8, part 4).
+
+A lexicon is learned on each teacher style (the project's own teacher,
+:data:`mirrorsim.language.evaluation.PROJECT`, and the independently written styles of
+:mod:`mirrorsim.language.teachers`) and used on the new scenes of every style. The result is a
+learn-style x test-style matrix of
+
+- understanding: the referent found (the perceived object nearest the item's ``target_xy``)
+  for the test style's simple and complex items, from the words alone;
+- describing: our describer (:func:`mirrorsim.language.describe.describe`) describes each
+  simple / complex test target with the learned lexicon, and the test style's own
+  ``listen()`` resolves the description (a word of the learn style that the test style does
+  not use is a word its listener cannot read: that is what the off-diagonal shows);
+- dialogue: for the test style's command items, the dialogue manager
+  (:func:`mirrorsim.language.dialogue.respond`) with an oracle that answers each yes/no
+  question from the truth (yes iff the target is in the set the question designates);
+  success is acting on the target, and the number of questions is set beside
+  ``ceil(log2 n)``, ``n`` the objects the command's words fit (``matching``);
+
+and, per learn style (they depend on the corpus only): the positive instances the
+multiple-instance EM isolates, the content words grounded in their true channel and the
+function words grounded at all, against the learn style's ``truth.json``. A learning curve per
+style (25 to 2,000 utterances; quick: 25, 100, 270) gives the content words right and the
+understanding on the same style's new scenes.
+
+The held-out style (``teachers.HELD_OUT``) runs only when the environment variable
+``MIRRORSIM_HELDOUT=1`` is set; by default the project's teacher and the development styles
+(``teachers.DEVELOPMENT``) run, and every comparison says whether its style is one the
+learner was developed on.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import time
+from collections.abc import Sequence
+from dataclasses import replace
+from pathlib import Path
+from types import ModuleType
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from mirrorsim.experiments.base import Comparison, ExperimentResult
+from mirrorsim.experiments.plotting import new_figure, save_figure
+from mirrorsim.language.evaluation import (
+    PROJECT,
+    Style,
+    TestItem,
+    content_words,
+    function_words_grounded,
+    isolation_rate,
+    nearest_index,
+    read_tests,
+)
+
+NAME = "teacher-transfer"
+TITLE = "Word learning and language use across teachers"
+THESIS = "4.3-4.5 (issue 8)"
+CHAPTER = 4
+#: Seconds the quick version takes on a loaded 2-core machine (the demo starts it first).
+QUICK_SECONDS = 60.0
+
+#: The environment variable that adds the held-out style.
+HELDOUT_ENV = "MIRRORSIM_HELDOUT"
+#: Utterances of the lexicon of the matrix (the thesis-sized corpus of issue 8).
+N_MATRIX = 270
+CURVE = (25, 50, 100, 200, 500, 1000, 2000)
+QUICK_CURVE = (25, 100, 270)
+N_TEST, N_TEST_QUICK = 200, 30
+#: The describer's margin (as the describing experiment): no other object at least this
+#: share as probable as the target under the calibrated understanding.
+DESCRIBE_AMBIGUITY = 0.1
+
+__all__ = [
+    "CURVE",
+    "HELDOUT_ENV",
+    "QUICK_CURVE",
+    "StyleData",
+    "dialogue_trial",
+    "evaluate",
+    "main",
+    "prepare",
+    "styles_to_run",
+]
+
+
+def _heldout_requested() -> bool:
+    return os.environ.get(HELDOUT_ENV, "0").strip().lower() not in ("", "0", "false", "no")
+
+
+def styles_to_run(include_heldout: bool | None = None) -> tuple[list[Style], list[str]]:
+    """The styles of a run: the project's teacher, the development styles, the held-out one.
+
+    Parameters
+    ----------
+    include_heldout : bool, optional
+        Add ``teachers.HELD_OUT`` (default: when ``MIRRORSIM_HELDOUT=1``).
+
+    Returns
+    -------
+    (styles, missing)
+        The styles, and the names of development styles whose module is not there (yet).
+
+    Raises
+    ------
+    ModuleNotFoundError
+        If the held-out style is asked for and its module is missing.
+    """
+    from mirrorsim.language import teachers
+
+    if include_heldout is None:
+        include_heldout = _heldout_requested()
+    styles, missing = [PROJECT], []
+    for name in teachers.DEVELOPMENT:
+        try:
+            styles.append(Style.from_module(teachers.load(name), development=True))
+        except ModuleNotFoundError as exc:
+            if exc.name != f"{teachers.__name__}.{name}":
+                raise
+            missing.append(name)
+    if include_heldout:
+        styles.append(Style.from_module(teachers.load(teachers.HELD_OUT), development=False))
+    return styles, missing
+
+
+def _as_style(s: Style | ModuleType | str) -> Style:
+    if isinstance(s, Style):
+        return s
+    if isinstance(s, ModuleType):
+        return Style.from_module(s)
+    if s == PROJECT.name:
+        return PROJECT
+    from mirrorsim.language import teachers
+
+    return Style.from_module(teachers.load(s), development=s in teachers.DEVELOPMENT)
+
+
+class StyleData(NamedTuple):
+    """One style's training corpus and test items, perceived.
+
+    Attributes
+    ----------
+    style : Style
+    corpus : Corpus
+        Samples with ``target`` / ``landmark`` from the truth (for evaluation only).
+    meanings : dict
+        ``truth.json``'s word meanings.
+    tests : tuple of TestItem
+    perceived : tuple
+        Per test item, the perceived objects of its image (empty where none were found).
+    """
+
+    style: Style
+    corpus: Any
+    meanings: dict
+    tests: tuple[TestItem, ...]
+    perceived: tuple[tuple[Any, ...], ...]
+
+
+def prepare(style: Style, folder: Path, n_train: int, n_test: int, seed: int) -> StyleData:
+    """Write a style's corpus (seed ``2 seed``) and test items (seed ``2 seed + 1``), perceive
+    them, and read them back.
+
+    Raises
+    ------
+    InputError
+        If the style's ``truth.json`` has no ``meanings`` or a file is malformed.
+    """
+    from mirrorsim.io import InputError, read_json
+    from mirrorsim.language.corpus import perceive_images, read_corpus
+
+    folder = Path(folder)
+    paths = style.write_corpus(folder / "train", n=n_train, seed=2 * seed)
+    truth = read_json(paths["truth"])
+    if not isinstance(truth, dict) or not isinstance(truth.get("meanings"), dict):
+        raise InputError(
+            "expected an object with 'meanings'", path=paths["truth"], field="meanings"
+        )
+    corpus = read_corpus(paths["corpus"], truth=truth)
+    tests_path = Path(style.write_tests(folder / "test", n=n_test, seed=2 * seed + 1))
+    items = read_tests(tests_path)
+    seen = perceive_images(tests_path, [it.image for it in items])
+    perceived = []
+    for it in items:
+        objs, size = seen.get((tests_path.parent / it.image).resolve(), (None, None))
+        perceived.append(tuple(objs) if objs and size is not None else ())
+    return StyleData(style, corpus, truth["meanings"], items, tuple(perceived))
+
+
+class Learned(NamedTuple):
+    """A lexicon learned on a prefix of a style's corpus, with its measures."""
+
+    lexicon: Any
+    report: Any
+    samples: tuple  # with targets, for calibration and isolation
+    seconds: float  # CPU
+
+
+def learn(data: StyleData, n: int) -> Learned | None:
+    """Learn on the samples of the first ``n`` corpus lines (None if the learner refuses)."""
+    from mirrorsim.language.lexicon import learn_lexicon
+
+    samples = tuple(s for s in data.corpus.samples if s.line <= n)
+    blind = [replace(s, target=None, landmark=None) for s in samples]  # the learner never sees them
+    c0 = time.process_time()
+    try:
+        lex, rep = learn_lexicon(blind, return_report=True)
+    except ValueError:
+        return None
+    return Learned(lex, rep, samples, time.process_time() - c0)
+
+
+def _params(learned: Learned, quick: bool):
+    from mirrorsim.language.understanding import UnderstandParams, calibrate_temperature
+
+    grid = np.geomspace(0.1, 10.0, 9 if quick else 21)
+    t = calibrate_temperature(learned.lexicon, learned.samples, grid)
+    return UnderstandParams(temperature=t)
+
+
+def _designated(reply: dict, objects) -> set[int]:
+    """The perceived objects a question designates (``points_at``: one point or a list)."""
+    pts = reply.get("points_at")
+    if pts is None:
+        return set()
+    arr = np.asarray(pts, dtype=float).reshape(-1, 2)
+    xy = [o.centroid for o in objects]
+    return {nearest_index(xy, p) for p in arr}
+
+
+def dialogue_trial(lexicon, objects, utterance: str, target: int, params, max_questions: int):
+    """Run one command through the dialogue manager with an oracle answering from the truth.
+
+    Parameters
+    ----------
+    lexicon : Lexicon
+    objects : sequence of ObjectFeatures, length n
+    utterance : str
+        The command ("please grasp the object which is blue").
+    target : int
+        Index into ``objects`` of the true referent.
+    params : UnderstandParams
+    max_questions : int
+        Give up after this many questions.
+
+    Returns
+    -------
+    (bool, int, str)
+        Whether the robot acted on the target, the questions asked, and its last reply.
+    """
+    from mirrorsim.language.dialogue import DialogueState, respond
+    from mirrorsim.language.understanding import LexiconLanguage
+
+    state = DialogueState(LexiconLanguage(lexicon, tuple(objects), params))
+    state, replies = respond(state, {"say": utterance})
+    asked = 0
+    while replies:
+        r = replies[-1]
+        if "ask" in r:
+            asked += 1
+            if asked > max_questions:
+                return False, asked, str(r["ask"])
+            yes = target in _designated(r, objects)
+            state, replies = respond(state, {"answer": "yes" if yes else "no"})
+        elif "act" in r:
+            xy = [o.centroid for o in objects]
+            return nearest_index(xy, r["target"]) == target, asked, str(r["act"])
+        else:
+            return False, asked, str(r.get("say") or r.get("error") or r)
+    return False, asked, ""
+
+
+def _rate(xs) -> float:
+    return float(np.mean(xs)) if len(xs) else float("nan")
+
+
+def evaluate(learned: Learned, test: StyleData, params, *, describe_too: bool = True) -> dict:
+    """Understanding, describing and dialogue of one lexicon on one style's test items.
+
+    Returns
+    -------
+    dict with ``simple``, ``complex`` (referent found), ``resolved``, ``dialogue``,
+    ``dialogue_in_bound``, ``questions``, ``bound`` (means) and the counts ``n_*``.
+    """
+    from mirrorsim.language.describe import describe
+    from mirrorsim.language.understanding import understand
+
+    lex = learned.lexicon
+    dparams = params._replace(ambiguity_ratio=DESCRIBE_AMBIGUITY)
+    found: dict[str, list[bool]] = {"simple": [], "complex": []}
+    resolved, listener_errors, examples = [], 0, []
+    dia, dia_bound, questions, bounds, last_says = [], [], [], [], {}
+    for item, objs in zip(test.tests, test.perceived, strict=True):
+        if not objs:  # nothing perceived: every measure fails on it
+            if item.kind == "command":
+                dia.append(False)
+                dia_bound.append(False)
+            else:
+                found[item.kind].append(False)
+                resolved.append(False)
+            continue
+        target = nearest_index([o.centroid for o in objs], item.target_xy)
+        if item.kind == "command":
+            n = max(1, len(item.matching))
+            bound = math.ceil(math.log2(n)) if n > 1 else 0
+            ok, asked, last = dialogue_trial(
+                lex, objs, item.utterance, target, params, len(objs) + 1
+            )
+            dia.append(ok)
+            dia_bound.append(ok and asked <= bound)
+            questions.append(asked)
+            bounds.append(bound)
+            if not ok:
+                last_says[last] = last_says.get(last, 0) + 1
+            continue
+        it = understand(lex, objs, item.utterance, None, params)
+        found[item.kind].append(it.referent == target)
+        if not describe_too:
+            continue
+        d = describe(lex, objs, target, dparams)
+        try:
+            picked = test.style.listen([dict(o) for o in item.objects], d.text)
+        except Exception:  # a listener that fails on foreign words resolves nothing
+            picked, listener_errors = None, listener_errors + 1
+        resolved.append(picked is not None and int(picked) == item.target)
+        if len(examples) < 6:
+            examples.append({"utterance": item.utterance, "ours": d.text, "resolved": resolved[-1]})
+    return {
+        "simple": _rate(found["simple"]),
+        "complex": _rate(found["complex"]),
+        "resolved": _rate(resolved),
+        "dialogue": _rate(dia),
+        "dialogue_in_bound": _rate(dia_bound),
+        "questions": _rate(questions),
+        "bound": _rate(bounds),
+        "n_simple": len(found["simple"]),
+        "n_complex": len(found["complex"]),
+        "n_described": len(resolved),
+        "n_commands": len(dia),
+        "n_unperceived": sum(1 for p in test.perceived if not p),
+        "listener_errors": listener_errors,
+        "dialogue_failures": last_says,
+        "examples": examples,
+    }
+
+
+def _words(learned: Learned, data: StyleData) -> dict:
+    """The per-learn-style measures: isolation, content words, function words."""
+    from mirrorsim.language.features import Corpus
+
+    lex = learned.lexicon
+    iso, n_bags = isolation_rate(Corpus(learned.samples, (), data.corpus.source), learned.report)
+    vocab = sorted({w for s in learned.samples for w in s.words})
+    content, right, wrong = content_words(lex, data.meanings, vocab)
+    grounded = function_words_grounded(lex, data.meanings, vocab)
+    return {
+        "isolated": iso,
+        "n_bags": n_bags,
+        "content_right": len(right),
+        "content_total": len(content),
+        "content_wrong": wrong,
+        "function_grounded": grounded,
+        "learn_seconds": learned.seconds,
+        "n_samples": len(learned.samples),
+    }
+
+
+def _label(s: Style) -> str:
+    return f"{s.name} (dev)" if s.development else s.name
+
+
+def _annotated(ax, m, rows, cols, title, vmax=1.0, fmt="{:.0%}"):
+    arr = np.asarray(m, dtype=float)
+    im = ax.imshow(arr, cmap="viridis", vmin=0.0, vmax=vmax)
+    ax.set_xticks(range(len(cols)), cols, rotation=30, fontsize=8)
+    ax.set_yticks(range(len(rows)), rows, fontsize=8)
+    ax.set_xlabel("test style", fontsize=8)
+    ax.set_ylabel("learn style", fontsize=8)
+    ax.set_title(title, fontsize=9)
+    for i in range(arr.shape[0]):
+        for j in range(arr.shape[1]):
+            v = arr[i, j]
+            txt = "n/a" if not np.isfinite(v) else fmt.format(v)
+            ax.text(
+                j,
+                i,
+                txt,
+                ha="center",
+                va="center",
+                fontsize=8,
+                color="w" if np.isfinite(v) and v < 0.6 * vmax else "k",
+            )
+    return im
+
+
+def _pct(v: float) -> float | str:
+    return "n/a" if not np.isfinite(v) else round(100 * v, 1)
+
+
+def _met(v: float, goal: float) -> bool | None:
+    return None if not np.isfinite(v) else bool(100 * v >= goal)
+
+
+def main(
+    seed: int = 0,
+    out: Path = Path("out"),
+    quick: bool = False,
+    *,
+    styles: Sequence[Style | ModuleType | str] | None = None,
+    sizes: Sequence[int] | None = None,
+    n_test: int | None = None,
+) -> ExperimentResult:
+    """Run the transfer matrix and the learning curves.
+
+    Parameters
+    ----------
+    seed : int
+    out : Path
+    quick : bool
+        The demo's version: learning curve 25, 100, 270 and 30 test items per style.
+    styles : sequence of Style, style module or name, optional
+        Default :func:`styles_to_run` (the held-out style only with ``MIRRORSIM_HELDOUT=1``).
+    sizes : sequence of int, optional
+        The learning curve (corpus sizes); the matrix uses ``min(N_MATRIX, max(sizes))``.
+    n_test : int, optional
+        Test items per style.
+    """
+    from mirrorsim.progress import track
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    missing: list[str] = []
+    if styles is None:
+        run_styles, missing = styles_to_run()
+    else:
+        run_styles = [_as_style(s) for s in styles]
+    names = [s.name for s in run_styles]
+    if len(set(names)) != len(names):
+        raise ValueError(f"styles: each style once, found {names}")
+    sizes = tuple(sorted(set(int(n) for n in (sizes or (QUICK_CURVE if quick else CURVE)))))
+    n_matrix = min(N_MATRIX, sizes[-1])
+    n_test = int(n_test or (N_TEST_QUICK if quick else N_TEST))
+    data = [
+        prepare(s, out / "teacher-transfer-data" / s.name, sizes[-1], n_test, seed)
+        for s in track(run_styles, "teacher-transfer: writing and perceiving the styles")
+    ]
+    k = len(data)
+    learned = [learn(d, n_matrix) for d in data]
+    params = [None if lr is None else _params(lr, quick) for lr in learned]
+    words = [None if lr is None else _words(lr, d) for lr, d in zip(learned, data, strict=True)]
+    keys = ("simple", "complex", "resolved", "dialogue", "dialogue_in_bound", "questions", "bound")
+    mats = {key: np.full((k, k), np.nan) for key in keys}
+    cells: dict[str, dict] = {}
+    pairs = [(i, j) for i in range(k) for j in range(k)]
+    for i, j in track(pairs, "teacher-transfer: learn style x test style"):
+        if learned[i] is None:
+            continue
+        r = evaluate(learned[i], data[j], params[i])
+        cells[f"{names[i]}->{names[j]}"] = r
+        for key in keys:
+            mats[key][i, j] = r[key]
+    # learning curves: content words right (of the style's content words in the largest
+    # corpus) and understanding on the same style's new scenes
+    curves: dict[str, dict[str, list]] = {}
+    jobs = [(i, n) for i in range(k) for n in sizes]
+    for i, n in track(jobs, "teacher-transfer: learning curves"):
+        d = data[i]
+        c = curves.setdefault(names[i], {"n": [], "content_right": [], "understanding": []})
+        lr = learned[i] if n == n_matrix else learn(d, n)
+        if lr is None:
+            c["n"].append(n)
+            c["content_right"].append(float("nan"))
+            c["understanding"].append(float("nan"))
+            continue
+        if n == n_matrix and f"{names[i]}->{names[i]}" in cells:
+            r = cells[f"{names[i]}->{names[i]}"]
+        else:
+            r = evaluate(lr, d, _params(lr, quick), describe_too=False)
+        vocab_all = sorted({w for s in d.corpus.samples for w in s.words})
+        content_all, _, _ = content_words(lr.lexicon, d.meanings, vocab_all)
+        right = sum(lr.lexicon.word_class(w) == d.meanings[w]["channel"] for w in content_all)
+        ns, nc = r["n_simple"], r["n_complex"]
+        und = (
+            (np.nan_to_num(r["simple"]) * ns + np.nan_to_num(r["complex"]) * nc) / (ns + nc)
+            if ns + nc
+            else float("nan")
+        )
+        c["n"].append(n)
+        c["content_right"].append(right / len(content_all) if content_all else float("nan"))
+        c["understanding"].append(float(und))
+
+    labels = [_label(s) for s in run_styles]
+    plots = []
+    fig, axes = new_figure(2, 3, width=4.3, height=3.8)
+    panels = (
+        ("simple", "understanding, simple"),
+        ("complex", "understanding, complex"),
+        ("resolved", "descriptions resolved (test style's listener)"),
+        ("dialogue", "dialogue success"),
+        ("dialogue_in_bound", "dialogue success within ceil(log2 n)"),
+    )
+    for ax, (key, title) in zip(axes.flat, panels, strict=False):
+        _annotated(ax, mats[key], labels, labels, title)
+    ax = axes.flat[5]
+    x = np.arange(k)
+    iso = [np.nan if w is None else w["isolated"] for w in words]
+    cw = [
+        np.nan if w is None or not w["content_total"] else w["content_right"] / w["content_total"]
+        for w in words
+    ]
+    fw = [np.nan if w is None else len(w["function_grounded"]) for w in words]
+    ax.bar(x - 0.2, iso, 0.4, label="positive instances isolated")
+    ax.bar(x + 0.2, cw, 0.4, label="content words in true channel")
+    for xi, f in zip(x, fw, strict=True):
+        ax.text(
+            xi, 1.02, f"{f:.0f} fn grounded" if np.isfinite(f) else "n/a", ha="center", fontsize=7
+        )
+    ax.set_xticks(x, labels, rotation=30, fontsize=8)
+    ax.set_ylim(0, 1.15)
+    ax.axhline(0.95, color="k", ls="--", lw=0.8)
+    ax.legend(fontsize=7, loc="lower left")
+    ax.set_title(f"per learn style ({n_matrix} utterances)", fontsize=9)
+    plots.append(save_figure(fig, out / "teacher-transfer-matrix.png"))
+
+    fig, axes = new_figure(1, 2, width=5.0, height=3.8)
+    for name, c in curves.items():
+        axes[0].plot(c["n"], c["content_right"], "o-", label=name)
+        axes[1].plot(c["n"], c["understanding"], "o-", label=name)
+    for ax, yl in zip(
+        axes,
+        ("content words in their true channel", "understanding, same style (new scenes)"),
+        strict=True,
+    ):
+        ax.set_xscale("log")
+        ax.set_xlabel("utterances learned from")
+        ax.set_ylabel(yl)
+        ax.set_ylim(0, 1.05)
+        ax.legend(fontsize=8)
+    plots.append(save_figure(fig, out / "teacher-transfer-curves.png"))
+
+    comps = []
+    for i, s in enumerate(run_styles):
+        dev = (
+            "development style (the learner was developed on it)"
+            if s.development
+            else "not a development style"
+        )
+        w = words[i]
+        if w is None:
+            comps.append(
+                Comparison(
+                    f"{s.name}: lexicon learned",
+                    "no",
+                    note=f"the learner refused {n_matrix} utterances; {dev}",
+                )
+            )
+            continue
+        r = cells[f"{s.name}->{s.name}"]
+        comps += [
+            Comparison(
+                f"{s.name}: positive instances isolated",
+                _pct(w["isolated"]),
+                None,
+                "%",
+                ">= 95",
+                _met(w["isolated"], 95),
+                f"{w['n_bags']} positive bags; {dev}",
+            ),
+            Comparison(
+                f"{s.name}: content words in their true channel",
+                f"{w['content_right']}/{w['content_total']}",
+                None,
+                "words",
+                "all",
+                w["content_right"] == w["content_total"],
+                "wrong: "
+                + (", ".join(f"{a}->{b}" for a, b in sorted(w["content_wrong"].items())) or "none")
+                + f"; {dev}",
+            ),
+            Comparison(
+                f"{s.name}: function words grounded",
+                len(w["function_grounded"]),
+                None,
+                "words",
+                "0",
+                not w["function_grounded"],
+                (
+                    ", ".join(f"{a}->{b}" for a, b in sorted(w["function_grounded"].items()))
+                    or "none"
+                )
+                + f"; {dev}",
+            ),
+            Comparison(
+                f"{s.name}: understanding on new scenes, simple",
+                _pct(r["simple"]),
+                None,
+                "%",
+                ">= 95",
+                _met(r["simple"], 95),
+                f"{r['n_simple']} items; {dev}",
+            ),
+            Comparison(
+                f"{s.name}: understanding on new scenes, complex",
+                _pct(r["complex"]),
+                None,
+                "%",
+                ">= 90",
+                _met(r["complex"], 90),
+                f"{r['n_complex']} items; {dev}",
+            ),
+            Comparison(
+                f"{s.name}: our descriptions resolved by its own listener",
+                _pct(r["resolved"]),
+                None,
+                "%",
+                ">= 90",
+                _met(r["resolved"], 90),
+                f"{r['n_described']} targets; {dev}",
+            ),
+            Comparison(
+                f"{s.name}: dialogue success within ceil(log2 n) questions",
+                _pct(r["dialogue_in_bound"]),
+                None,
+                "%",
+                ">= 95",
+                _met(r["dialogue_in_bound"], 95),
+                f"{r['n_commands']} commands; success at any count {_pct(r['dialogue'])} %; "
+                f"mean questions {r['questions']:.2f} vs mean ceil(log2 n) {r['bound']:.2f}; {dev}",
+            ),
+        ]
+    if k > 1:
+        off = ~np.eye(k, dtype=bool)
+        for key, what in (
+            ("simple", "understanding, simple"),
+            ("resolved", "descriptions resolved"),
+        ):
+            v = mats[key][off]
+            v = v[np.isfinite(v)]
+            comps.append(
+                Comparison(
+                    f"transfer (learn style != test style): {what}, mean",
+                    _pct(float(np.mean(v))) if len(v) else "n/a",
+                    None,
+                    "%",
+                    note=f"{len(v)} pairs",
+                )
+            )
+    summary = (
+        f"Lexicons learned on {n_matrix} utterances of each of {k} teacher styles ({', '.join(labels)}; "
+        f"'dev' = the learner was developed on it) and tested on {n_test} items of new scenes per style. "
+        + "Diagonal (same style): "
+        + "; ".join(
+            f"{names[i]} simple {_pct(mats['simple'][i, i])} %, complex {_pct(mats['complex'][i, i])} %, "
+            f"resolved {_pct(mats['resolved'][i, i])} %, dialogue {_pct(mats['dialogue_in_bound'][i, i])} %"
+            for i in range(k)
+        )
+        + "."
+        + (f" Development styles not available yet: {', '.join(missing)}." if missing else "")
+        + (
+            ""
+            if any(not s.development for s in run_styles)
+            else " Every style of this run is a development style; the held-out one runs with MIRRORSIM_HELDOUT=1."
+        )
+    )
+    figures = {
+        "styles": names,
+        "development": [s.development for s in run_styles],
+        "missing_styles": missing,
+        "n_matrix": n_matrix,
+        "n_test": n_test,
+        "matrices": {key: mats[key].tolist() for key in keys},
+        "per_learn_style": dict(zip(names, words, strict=True)),
+        "cells": cells,
+        "curves": curves,
+    }
+    return ExperimentResult(
+        NAME, TITLE, THESIS, summary, figures, comps, plots, seed=seed, quick=quick
+    )
