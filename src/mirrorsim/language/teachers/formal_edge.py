@@ -37,7 +37,7 @@ import cv2
 import numpy as np
 
 NAME = "formal_edge"
-DESCRIPTION = " ".join(__doc__.split("\n\n")[0].split())
+DESCRIPTION = " ".join(" ".join(__doc__.split("\n\n")[:2]).split())
 
 WIDTH, HEIGHT = 640, 480
 
@@ -104,7 +104,7 @@ _SPATIAL_WORDS = {
     "close": "near",
 }
 _FUNCTION_WORDS = (
-    "a an the this that which is it one object there here we have and to of on in you "
+    "a an the this that which is one object there here we have and to of on in you "
     "please grasp take could pick up hand me would give"
 ).split()
 
@@ -112,7 +112,7 @@ _FUNCTION_WORDS = (
 _LISTEN_DEG = 30.0
 #: Stricter angle the teacher keeps to when it chooses a relation (so it holds clearly).
 _SPEAK_DEG = 22.0
-_P_COMPLEX = 0.4
+_P_COMPLEX = 0.44  # about one try in ten finds no clear relation and says a simple line
 _P_UNDERSPECIFY = 0.17
 _P_WRONG_POINT = 0.05
 _MARGIN = 20  # px kept free between two objects
@@ -688,11 +688,13 @@ def _parse(utterance):
         return None
     i = spatial[0]
     before, after = tokens[:i], tokens[i + 1:]
-    t, lm = _attrs_of(before), _attrs_of(after)
-    if t == {} and lm and "is" in after:
+    t = _attrs_of(before)
+    if t == {} and "is" in after:
         # inverted order: "to the left of the yellow one is the red circle"
         k = len(after) - 1 - after[::-1].index("is")
         t, lm = _attrs_of(after[k + 1:]), _attrs_of(after[:k])
+    else:
+        lm = _attrs_of(after)
     if t is None or lm is None:
         return None
     return t, _SPATIAL_WORDS[tokens[i]], lm
@@ -878,7 +880,8 @@ def _simple_sentence(attrs, unique, rng):
             f"this is the {h} that is {p.clause}",
             f"the {h} which is {p.clause}",
             f"this one is the {h} that is {p.clause}",
-            f"here we have {_article(h)} {h} which is {p.clause}",
+            f"here we have {_article(p.shape or 'object')} {p.shape or 'object'} which is "
+            f"{p.clause}",
             f"this {p.shape or _pick(rng, ('one', 'object'))} is {p.clause}",
         ]
     return _pick(rng, forms)
