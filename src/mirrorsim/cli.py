@@ -60,6 +60,7 @@ WINGS = (
     "mirrorsim.understand.cli_repertoire",
     "mirrorsim.language.cli_learning",
     "mirrorsim.language.cli_use",
+    "mirrorsim.studies.cli",
 )
 
 

@@ -1,4 +1,7 @@
-"""Shared figure helpers: the Agg backend, one style, atomic PNG saving."""
+"""Figure helpers shared by the experiments, the studies and the command line.
+
+The Agg backend, one style, atomic PNG saving.
+"""
 
 from __future__ import annotations
 

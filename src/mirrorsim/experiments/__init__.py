@@ -48,13 +48,26 @@ def load(name: str) -> ModuleType:
         raise
 
 
-def run(name: str, *, seed: int = 0, out: Path, quick: bool = False) -> ExperimentResult:
-    """Run experiment ``name``, write its JSON next to its plots, and return the result."""
-    mod = load(name)
+def run(
+    name: str,
+    *,
+    seed: int = 0,
+    out: Path,
+    quick: bool = False,
+    module: ModuleType | None = None,
+    **settings: object,
+) -> ExperimentResult:
+    """Run experiment ``name``, write its JSON next to its plots, and return the result.
+
+    ``settings`` are passed to the experiment's ``main`` (its keyword parameters besides
+    ``seed``, ``out`` and ``quick``); ``module`` runs a module that follows the contract of
+    :mod:`mirrorsim.experiments.base` but is not in this package (a user's own experiment).
+    """
+    mod = load(name) if module is None else module
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     start = time.perf_counter()
-    result: ExperimentResult = mod.main(seed=seed, out=out, quick=quick)
+    result: ExperimentResult = mod.main(seed=seed, out=out, quick=quick, **settings)
     result.seconds = time.perf_counter() - start
     result.seed = seed
     result.quick = quick

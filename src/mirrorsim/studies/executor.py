@@ -1,0 +1,149 @@
+"""The executor of studies: Dask distributed, on this machine or on any running cluster.
+
+A study names its work as tasks with stable keys (a hash of the inputs) and hands them here.
+:func:`connect` gives a ``distributed.Client``: with no address, a ``LocalCluster`` of worker
+processes bound to the loopback address (one thread each, BLAS on one thread); with an address
+(``tcp://host:8786``, from ``dask scheduler``, dask-jobqueue or Dask on Kubernetes), that cluster,
+after checking it answers. :func:`run_tasks` submits, follows them with a progress bar, and yields
+each result as it completes; a worker that dies is replaced by Dask and only its running task is
+resubmitted (``distributed.scheduler.allowed-failures``).
+"""
+
+from __future__ import annotations
+
+import os
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
+from typing import Any
+
+from mirrorsim.io import InputError
+
+__all__ = ["connect", "run_tasks", "worker_setup"]
+
+#: How long to wait for a given scheduler before calling it unreachable (seconds).
+CONNECT_TIMEOUT_S = 10.0
+
+
+def worker_setup() -> None:
+    """Make a worker process behave like one core: BLAS on one thread, no progress bars.
+
+    Several workers share the machine's cores; multi-threaded BLAS on top of them slows the
+    small solves of the learners by orders of magnitude.
+    """
+    os.environ["MIRRORSIM_PROGRESS"] = "0"
+    for var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS", "NUMBA_NUM_THREADS"):
+        os.environ.setdefault(var, "1")
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(limits=1, user_api="blas")
+
+
+@contextmanager
+def connect(
+    scheduler: str | None = None,
+    workers: int | None = None,
+    *,
+    timeout: float = CONNECT_TIMEOUT_S,
+) -> Iterator[Any]:
+    """A ``distributed.Client`` for the duration of the block.
+
+    Parameters
+    ----------
+    scheduler : str, optional
+        The address of a running scheduler; None starts a ``LocalCluster`` here.
+    workers : int, optional
+        Worker processes of the local cluster (default: the number of cores). Ignored with
+        ``scheduler``.
+    timeout : float
+        Seconds to wait for the scheduler to answer.
+
+    Raises
+    ------
+    InputError
+        If ``workers < 1`` or the scheduler does not answer within ``timeout`` (field
+        ``--scheduler``), before any work is submitted.
+    """
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        try:
+            client = Client(scheduler, timeout=f"{timeout}s", set_as_default=False)
+        except (OSError, TimeoutError, ValueError) as exc:  # refused, timed out, bad address
+            raise InputError(
+                f"cannot reach the Dask scheduler at {scheduler!r} ({type(exc).__name__}: {exc}); "
+                "expected the address of a running scheduler such as tcp://127.0.0.1:8786",
+                field="--scheduler",
+            ) from None
+        try:
+            client.run(worker_setup)
+            client.register_worker_callbacks(worker_setup)
+            yield client
+        finally:
+            client.close()
+        return
+    n = (os.cpu_count() or 1) if workers is None else workers
+    if n < 1:
+        raise InputError(f"expected an integer >= 1, found {workers}", field="--workers")
+    cluster = LocalCluster(
+        n_workers=n,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=40,  # logging.ERROR: a worker that dies is reported by the study itself
+    )
+    try:
+        client = Client(cluster, set_as_default=False)
+        client.register_worker_callbacks(worker_setup)
+        try:
+            yield client
+        finally:
+            client.close()
+    finally:
+        cluster.close()
+
+
+def run_tasks(
+    client: Any,
+    fn: Callable[..., Any],
+    items: Sequence[Any],
+    keys: Sequence[str],
+    description: str,
+) -> Iterator[tuple[int, Any]]:
+    """Run ``fn(item)`` for every item on the cluster; yield ``(index, result)`` as they finish.
+
+    Parameters
+    ----------
+    client : distributed.Client
+    fn : callable
+        Importable on the workers (a module-level function of an installed package).
+    items : sequence
+        One argument tuple per task (``fn(*item)``).
+    keys : sequence of str
+        A stable, unique key per task (the hash of its inputs), so that Dask never runs the
+        same task twice at once and its logs name it.
+    description : str
+        The progress bar's label.
+
+    Raises
+    ------
+    Exception
+        The first task's exception, re-raised once the other running tasks are cancelled.
+    """
+    from distributed import as_completed
+
+    from mirrorsim.progress import track
+
+    if len(items) != len(keys):
+        raise ValueError("one key per item expected")
+    if not items:
+        return
+    futures = [
+        client.submit(fn, *item, key=key, pure=False) for item, key in zip(items, keys, strict=True)
+    ]
+    index = {f.key: i for i, f in enumerate(futures)}
+    try:
+        for fut in track(as_completed(futures, loop=client.loop), description, total=len(futures)):
+            yield index[fut.key], fut.result()
+    finally:
+        client.cancel([f for f in futures if not f.done()])
