@@ -142,7 +142,12 @@ def demo(
     with Progress(console=err, transient=True, disable=not err.is_terminal) as bar:
         task = bar.add_task("experiments", total=len(names))
         with ProcessPoolExecutor(max_workers=max(1, jobs)) as pool:
-            futures = {pool.submit(_run_one, n, seed, str(out / n), True): n for n in names}
+            # the longest quick experiments first (QUICK_SECONDS, default 10), so that no long
+            # one starts last and holds the report back
+            longest = sorted(
+                names, key=lambda n: -getattr(experiments.load(n), "QUICK_SECONDS", 10.0)
+            )
+            futures = {pool.submit(_run_one, n, seed, str(out / n), True): n for n in longest}
             for fut in as_completed(futures):
                 n = futures[fut]
                 try:
