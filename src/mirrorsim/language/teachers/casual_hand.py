@@ -41,7 +41,7 @@ import cv2
 import numpy as np
 
 NAME = "casual_hand"
-DESCRIPTION = " ".join((__doc__ or "").split("\n\n")[0].split())
+DESCRIPTION = " ".join(" ".join((__doc__ or "").split("\n\n")[:2]).split())
 
 # --------------------------------------------------------------------------------------------
 # The world: colours, shapes, sizes and the words for them
