@@ -12,7 +12,7 @@ import typer
 
 from mirrorsim.io import InputError
 
-__all__ = ["register", "recognize_command", "plot_recognition"]
+__all__ = ["register", "recognize_command", "recognition_document", "plot_recognition"]
 
 
 def plot_recognition(
@@ -33,7 +33,7 @@ def plot_recognition(
     """
     import numpy as np
 
-    from mirrorsim.experiments.plotting import new_figure, save_figure
+    from mirrorsim.plotting import new_figure, save_figure
 
     post = result.posterior
     order = np.argsort(-post.max(axis=0))[:max_lines]
@@ -108,45 +108,40 @@ def _repertoire(scene_path: Path | None, repertoire_path: Path | None, dim: int,
     return rep
 
 
-def recognize_command(
-    scene: Annotated[
-        Path | None, typer.Option(help="SCENE.json: start, targets, actions, prior.")
-    ] = None,
-    observations: Annotated[
-        Path | None, typer.Option(help="OBS.csv with header t,x,y (optional z).")
-    ] = None,
-    particles: Annotated[int, typer.Option(help="Number of particles.")] = 500,
-    threshold: Annotated[float, typer.Option(help="Decision threshold (3.4.1).")] = 0.7,
-    hold: Annotated[int, typer.Option(help="Frames the posterior must stay above it.")] = 5,
-    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
-    out: Annotated[Path | None, typer.Option(help="RESULT.json to write.")] = None,
-    plot: Annotated[Path | None, typer.Option(help="PNG plot of the posterior.")] = None,
-    repertoire: Annotated[
-        Path | None,
-        typer.Option(
-            help="REPERTOIRE.json from `mirrorsim repertoire learn` (replaces the scene's models)."
-        ),
-    ] = None,
-) -> None:
-    """Recognise the demonstrated action in a recording with the particle filter of 3.3."""
-    if observations is None:
-        raise InputError("missing option --observations OBS.csv", field="--observations")
-    if scene is None and repertoire is None:
-        raise InputError(
-            "give --scene SCENE.json (or --repertoire REPERTOIRE.json)", field="--scene"
-        )
-    if particles < 1:
-        raise InputError(f"expected an integer >= 1, found {particles}", field="--particles")
-    if not 0.0 < threshold < 1.0:
-        raise InputError(f"expected a value in (0, 1), found {threshold}", field="--threshold")
-    if hold < 1:
-        raise InputError(f"expected an integer >= 1, found {hold}", field="--hold")
+def recognition_document(
+    observations: Path,
+    *,
+    scene: Path | None = None,
+    repertoire: Path | None = None,
+    particles: int = 500,
+    threshold: float = 0.7,
+    hold: int = 5,
+    seed: int = 0,
+):
+    """Recognise one recording: the RESULT.json document, the recognition and the goal decision.
 
+    The one code path of ``mirrorsim recognize``, for a single file and for ``--batch`` (where
+    each recording is a task on the studies' executor, :mod:`mirrorsim.studies.batch`).
+
+    Returns
+    -------
+    doc : dict
+        ``labels``, ``t``, ``posterior``, ``decision``, ``segments`` and ``goal``.
+    result : mirrorsim.understand.filter.Recognition
+    goal : Decision or None
+        The decision on the target marginal.
+
+    Raises
+    ------
+    InputError
+        For a bad recording, scene or repertoire (file, line, field).
+    """
     import numpy as np
 
-    from mirrorsim.io import atomic_write_json
+    from mirrorsim.understand.decision import decide
     from mirrorsim.understand.filter import FilterConfig, recognize
     from mirrorsim.understand.io import read_observations
+    from mirrorsim.understand.repertoire import target_marginal
 
     obs = read_observations(observations)
     rep = _repertoire(scene, repertoire, obs.z.shape[1], observations)
@@ -162,9 +157,6 @@ def recognize_command(
     doc = result.to_json()
     # The goal (which object the partner reaches for) is often clear before the side of the
     # approach is: decide on the target marginal too, and report it beside the model decision.
-    from mirrorsim.understand.decision import decide
-    from mirrorsim.understand.repertoire import target_marginal
-
     ids, marg = target_marginal(result.posterior, rep)
     goal = decide(marg, result.t, list(ids), threshold=threshold, hold=hold) if ids else None
     doc["goal"] = {
@@ -172,6 +164,99 @@ def recognize_command(
         "posterior": np.round(marg, 6).tolist(),
         "decision": None if goal is None else goal.to_json(),
     }
+    return doc, result, goal
+
+
+def recognize_command(
+    scene: Annotated[
+        Path | None, typer.Option(help="SCENE.json: start, targets, actions, prior.")
+    ] = None,
+    observations: Annotated[
+        Path | None, typer.Option(help="OBS.csv with header t,x,y (optional z).")
+    ] = None,
+    particles: Annotated[int, typer.Option(help="Number of particles.")] = 500,
+    threshold: Annotated[float, typer.Option(help="Decision threshold (3.4.1).")] = 0.7,
+    hold: Annotated[int, typer.Option(help="Frames the posterior must stay above it.")] = 5,
+    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    out: Annotated[
+        Path | None, typer.Option(help="RESULT.json to write (with --batch: a folder).")
+    ] = None,
+    plot: Annotated[Path | None, typer.Option(help="PNG plot of the posterior.")] = None,
+    repertoire: Annotated[
+        Path | None,
+        typer.Option(
+            help="REPERTOIRE.json from `mirrorsim repertoire learn` (replaces the scene's models)."
+        ),
+    ] = None,
+    batch: Annotated[
+        Path | None,
+        typer.Option(help="A folder of OBS*.csv recordings: each a task; --out is then a folder."),
+    ] = None,
+    scheduler: Annotated[
+        str | None, typer.Option(help="With --batch: a running Dask scheduler's address.")
+    ] = None,
+    workers: Annotated[
+        int | None, typer.Option(help="With --batch: local worker processes (default: cores).")
+    ] = None,
+    serial: Annotated[
+        bool, typer.Option(help="With --batch: recognise here, one after the other.")
+    ] = False,
+) -> None:
+    """Recognise the demonstrated action in a recording with the particle filter of 3.3."""
+    if observations is None and batch is None:
+        raise InputError("missing option --observations OBS.csv", field="--observations")
+    if scene is None and repertoire is None:
+        raise InputError(
+            "give --scene SCENE.json (or --repertoire REPERTOIRE.json)", field="--scene"
+        )
+    if particles < 1:
+        raise InputError(f"expected an integer >= 1, found {particles}", field="--particles")
+    if not 0.0 < threshold < 1.0:
+        raise InputError(f"expected a value in (0, 1), found {threshold}", field="--threshold")
+    if hold < 1:
+        raise InputError(f"expected an integer >= 1, found {hold}", field="--hold")
+
+    from mirrorsim.io import atomic_write_json
+
+    if batch is not None:
+        from mirrorsim.studies.batch import recognize_batch
+
+        if observations is not None:
+            raise InputError("give --observations or --batch, not both", field="--batch")
+        if out is None:
+            raise InputError("--batch needs --out RESULTS_DIR", field="--out")
+        summary = recognize_batch(
+            batch,
+            out,
+            scene=scene,
+            repertoire=repertoire,
+            particles=particles,
+            threshold=threshold,
+            hold=hold,
+            seed=seed,
+            scheduler=scheduler,
+            workers=workers,
+            serial=serial,
+        )
+        typer.echo(
+            f"{summary.done} recordings recognised ({summary.resumed} resumed), "
+            f"{len(summary.errors)} set aside; wrote {summary.path}"
+        )
+        for name, message in summary.errors.items():
+            typer.echo(f"  {name}: {message}", err=True)
+        if summary.errors:
+            raise typer.Exit(2)
+        return
+    assert observations is not None
+    doc, result, goal = recognition_document(
+        observations,
+        scene=scene,
+        repertoire=repertoire,
+        particles=particles,
+        threshold=threshold,
+        hold=hold,
+        seed=seed,
+    )
     if out is not None:
         atomic_write_json(out, doc)
     if plot is not None:
