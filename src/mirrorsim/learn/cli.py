@@ -110,88 +110,104 @@ def read_trials(path: Path, dt: float) -> list[RecordedTrial]:
     return trials
 
 
-def _noise_variance(trials: list[RecordedTrial]) -> np.ndarray:
-    """Output noise variance per column from second differences (white noise: 6 sigma^2)."""
-    d2 = [np.diff(tr.y, n=2, axis=0) for tr in trials if tr.y.shape[0] >= 3]
-    if not d2:
-        return np.array([1e-2, 1e-2])
-    v = np.concatenate(d2).var(axis=0) / 6.0
-    return np.maximum(v, 1e-12)
-
-
 def learn_object(
     trials: list[RecordedTrial],
     dt: float,
     *,
     output_var: np.ndarray | None = None,
     state_var: float = 1e-6,
+    max_iter: int = 100,
 ) -> dict[str, Any]:
     """Learn M, B, K from recorded trials with the trajectory learner (thesis 2.4, Eq. 2.75).
+
+    The checks of :func:`mirrorsim.learn.identification.identify_object` decide whether the
+    answer can be believed: a consistent start, several starts when the first answer is
+    suspicious, innovation diagnostics, physical and identifiability checks.
 
     Parameters
     ----------
     trials : list of RecordedTrial
     dt : float
     output_var : ndarray, shape (2,), optional
-        Output noise variances of ``y`` and ``ydot``; estimated from the data's second
-        differences if not given.
+        Output noise variances of ``y`` and ``ydot``; estimated from the data if not given.
     state_var : float
         Forward-model covariance ``C`` (times the identity).
+    max_iter : int
+        Passes of the learner per start.
 
     Returns
     -------
     dict
         ``M, B, K`` and their standard deviations, the weights and their covariance, the
-        noise used, and the learner's convergence report.
-    """
-    from mirrorsim.gaussian import Moment
-    from mirrorsim.learn.trajectory import Noise, learn_trajectory, make_trial
-    from mirrorsim.models.linear import msd_model, params_to_mbk
+        noise used, the convergence report (``converged``, ``n_iter``, ``monotone``,
+        ``start``), the innovation diagnostics, ``physical``, ``undetermined`` and
+        ``problems`` (each with ``kind``, ``message``, ``parameters``).
 
-    q = _noise_variance(trials) if output_var is None else np.asarray(output_var, dtype=float)
-    Q = np.diag(q)
-    model = msd_model(dt)
-    data = [
-        make_trial(tr.u[:-1, None], tr.y, Moment(tr.y[0], 100.0 * Q + 1e-9 * np.eye(2)))
-        for tr in trials
-    ]
-    # Start from ordinary least squares of the velocity row on the noisy outputs (biased by
-    # the noise in the regressors, but a sensible first linearisation point).
-    X = np.concatenate([np.column_stack([tr.y[:-1], tr.u[:-1]]) for tr in trials])
-    target = np.concatenate([tr.y[1:, 1] for tr in trials])
-    w_ols = np.linalg.lstsq(X, target, rcond=None)[0]
-    if not w_ols[2] > 0:
-        w_ols = np.array([-dt, 1.0 - dt, dt])  # M = B = K = 1
-    prior = Moment(w_ols, np.diag([1.0, 1.0, 1.0]))
-    fit = learn_trajectory(model, prior, data, Noise(state_var * np.eye(2), Q), warn=False)
-    w, W = fit.posterior
-    if not w[2] > 0:
-        raise ValueError(
-            f"the data do not determine a positive mass (learned dt/M = {w[2]:.3g}); "
-            "check the units of u and that the force excites the object"
-        )
-    mbk = params_to_mbk(w, dt, W)
+    Raises
+    ------
+    mirrorsim.learn.identification.NotExcited
+        The data do not determine M, B, K (the message says what is missing).
+    """
+    from mirrorsim.learn.identification import identify_object
+    from mirrorsim.models.linear import msd_model
+
+    fit = identify_object(
+        [tr.u[:-1] for tr in trials],
+        [tr.y for tr in trials],
+        dt,
+        output_var=output_var,
+        state_var=state_var,
+        max_iter=max_iter,
+    )
+    d = fit.diagnostics
     return {
-        "M": mbk.M,
-        "B": mbk.B,
-        "K": mbk.K,
-        "M_std": float(mbk.std[0]),
-        "B_std": float(mbk.std[1]),
-        "K_std": float(mbk.std[2]),
-        "std": {"M": float(mbk.std[0]), "B": float(mbk.std[1]), "K": float(mbk.std[2])},
-        "mbk_cov": mbk.cov,
-        "weights": w,
-        "weights_names": list(model.names),
-        "weights_cov": W,
+        "M": fit.M,
+        "B": fit.B,
+        "K": fit.K,
+        "M_std": float(fit.std[0]),
+        "B_std": float(fit.std[1]),
+        "K_std": float(fit.std[2]),
+        "std": {"M": float(fit.std[0]), "B": float(fit.std[1]), "K": float(fit.std[2])},
+        "mbk_cov": fit.cov,
+        "weights": fit.weights,
+        "weights_names": list(msd_model(dt).names),
+        "weights_cov": fit.weights_cov,
         "dt": dt,
-        "output_noise_var": q,
+        "output_noise_var": fit.output_noise_var,
         "state_noise_var": state_var,
         "n_trials": len(trials),
         "n_steps": int(sum(tr.t.shape[0] for tr in trials)),
-        "converged": bool(fit.converged),
-        "n_iter": int(fit.n_iter),
+        "converged": fit.converged,
+        "n_iter": fit.n_iter,
+        "monotone": fit.monotone,
+        "log_posterior": fit.log_posterior,
+        "starts": list(fit.starts),
+        "start": fit.start,
+        "innovations": {
+            "n": d.n,
+            "ljung_box": d.ljung_box,
+            "ljung_box_lags": d.lags,
+            "ljung_box_p": d.ljung_box_p,
+            "white": d.white,
+            "nis": d.nis,
+            "nis_interval": list(d.nis_interval),
+            "nis_ok": d.nis_ok,
+        },
+        "relative_std": {n: float(v) for n, v in zip("MBK", fit.relative_std, strict=True)},
+        "information_condition": fit.relative_cond,
+        "physical": fit.physical,
+        "undetermined": list(fit.undetermined),
+        "problems": [
+            {"kind": p.kind, "message": p.message, "parameters": list(p.parameters)}
+            for p in fit.problems
+        ],
         "model": "mass-spring-damper, thesis Eq. 2.75-2.76; learner: mirrorsim.learn.trajectory",
     }
+
+
+#: Exit code of ``learn object`` when it refuses an estimate (non-physical, M or K not
+#: determined, not converged); bad or non-exciting input is exit code 2.
+EXIT_REFUSED = 3
 
 
 @learn_app.command("object")
@@ -210,14 +226,28 @@ def object_command(
     state_var: Annotated[
         float, typer.Option("--state-var", help="Forward-model covariance C.")
     ] = 1e-6,
+    allow_nonphysical: Annotated[
+        bool,
+        typer.Option(
+            "--allow-nonphysical",
+            help="Write a non-physical estimate (M <= 0, B < 0 or K < 0) anyway, flagged.",
+        ),
+    ] = False,
 ) -> None:
-    """Learn an object's M, B, K (Eq. 2.75) from recorded trials and print them."""
+    """Learn an object's M, B, K (Eq. 2.75) from recorded trials and print them.
+
+    Exit codes: 0 the estimate is accepted; 2 bad input, or data that do not excite the
+    object (the message says what is missing); 3 the estimate is refused: non-physical
+    (unless --allow-nonphysical), M or K not determined by the data, or not converged
+    (the JSON, when written, carries the flags).
+    """
     from mirrorsim.io import atomic_write_json
+    from mirrorsim.learn.identification import NotExcited
 
     trials = read_trials(data, dt)
-    if noise_var is not None and not noise_var > 0:
+    if noise_var is not None and not (noise_var > 0 and np.isfinite(noise_var)):
         raise InputError(f"--noise-var must be positive, found {noise_var}", field="--noise-var")
-    if not state_var > 0:
+    if not (state_var > 0 and np.isfinite(state_var)):
         raise InputError(f"--state-var must be positive, found {state_var}", field="--state-var")
     try:
         result = learn_object(
@@ -226,22 +256,53 @@ def object_command(
             output_var=None if noise_var is None else np.array([noise_var, noise_var]),
             state_var=state_var,
         )
+    except NotExcited as exc:
+        raise InputError(str(exc), path=data) from None
     except ValueError as exc:
         raise InputError(str(exc), path=data) from None
     q = result["output_noise_var"]
     typer.echo(
         f"{result['n_trials']} trial(s), {result['n_steps']} steps; output noise var {q[0]:.3g} (y), {q[1]:.3g} (ydot)"
     )
+    flags = {n: "" for n in "MBK"}
+    for p in result["problems"]:
+        for n in p["parameters"]:
+            flags[n] += f"  [{p['kind']}]"
     for name, unit in (("M", "kg"), ("B", "N s/m"), ("K", "N/m")):
-        typer.echo(f"{name} = {result[name]:.4f} +- {result[name + '_std']:.4f} {unit}")
-    if not result["converged"]:
         typer.echo(
-            f"warning: the learner stopped after {result['n_iter']} passes without converging",
+            f"{name} = {result[name]:.4f} +- {result[name + '_std']:.4f} {unit}{flags[name]}"
+        )
+    inn = result["innovations"]
+    lo, hi = inn["nis_interval"]
+    typer.echo(
+        f"learner: {'converged' if result['converged'] else 'NOT converged'} after "
+        f"{result['n_iter']} passes (start {result['start']}, {len(result['starts'])} tried); "
+        f"innovations: Ljung-Box p = {inn['ljung_box_p']:.3g} "
+        f"({'white' if inn['white'] else 'NOT white'}), NIS {inn['nis']:.3f} "
+        f"(expected {lo:.3f}-{hi:.3f}{'' if inn['nis_ok'] else ', OUTSIDE'})"
+    )
+    refused = [
+        p
+        for p in result["problems"]
+        if p["kind"] in ("undetermined", "not-converged")
+        and (p["kind"] != "undetermined" or set(p["parameters"]) & {"M", "K"})
+    ]
+    nonphysical = [p for p in result["problems"] if p["kind"] == "nonphysical"]
+    for p in result["problems"]:
+        typer.echo(f"{p['kind']}: {p['message']}", err=True)
+    if nonphysical and not allow_nonphysical:
+        typer.echo(
+            "refused (exit 3): the estimate is non-physical; nothing written "
+            "(--allow-nonphysical writes it, flagged)",
             err=True,
         )
+        raise typer.Exit(EXIT_REFUSED)
     if out is not None:
         atomic_write_json(out, result)
-        typer.echo(f"wrote {out}")
+        typer.echo(f"wrote {out}" + (" (flagged)" if result["problems"] else ""))
+    if refused:
+        typer.echo(f"refused (exit 3): {'; '.join(p['kind'] for p in refused)}", err=True)
+        raise typer.Exit(EXIT_REFUSED)
 
 
 @learn_app.command("simulate-object")

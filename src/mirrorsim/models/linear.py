@@ -307,7 +307,13 @@ def mbk_jacobian(w: ArrayLike, dt: float = 0.01) -> Array:
     )
 
 
-def params_to_mbk(w: ArrayLike, dt: float = 0.01, cov: ArrayLike | None = None) -> MBK:
+def params_to_mbk(
+    w: ArrayLike,
+    dt: float = 0.01,
+    cov: ArrayLike | None = None,
+    *,
+    require_positive_mass: bool = True,
+) -> MBK:
     """M, B, K from the weights of :func:`msd_model`, with delta-method standard deviations.
 
     Parameters
@@ -318,24 +324,31 @@ def params_to_mbk(w: ArrayLike, dt: float = 0.01, cov: ArrayLike | None = None) 
     cov : array_like, shape (3, 3), optional
         Covariance of a Gaussian belief over ``w``; the returned covariance of (M, B, K)
         is ``G cov G^T`` with ``G = d(M, B, K)/dw`` at ``w`` (first-order delta method).
+    require_positive_mass : bool
+        Refuse ``w[2] <= 0`` (default). With False a negative ``w[2]`` gives the negative
+        (non-physical) M it implies, for reports that flag it; ``w[2] = 0`` gives infinite
+        values.
 
     Raises
     ------
     ValueError
-        If ``w[2]`` (``dt/M``) is not positive: no positive mass corresponds.
+        If ``w[2]`` (``dt/M``) is not positive and ``require_positive_mass``: no positive
+        mass corresponds.
     """
     w = np.asarray(w, dtype=float)
     if w.shape != (3,):
         raise ValueError(f"w must have shape (3,), found {w.shape}")
-    if not w[2] > 0:
+    if require_positive_mass and not w[2] > 0:
         raise ValueError(f"w[2] = dt/M must be positive for a physical mass, found {w[2]}")
-    M = dt / w[2]
-    Bd = (1.0 - w[1]) / w[2]
-    K = -w[0] / w[2]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        M = dt / w[2]
+        Bd = (1.0 - w[1]) / w[2]
+        K = -w[0] / w[2]
     if cov is None:
         S = np.zeros((3, 3))
     else:
-        G = mbk_jacobian(w, dt)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            G = mbk_jacobian(w, dt)
         S = G @ np.asarray(cov, dtype=float) @ G.T
         S = 0.5 * (S + S.T)
     return MBK(float(M), float(Bd), float(K), np.sqrt(np.clip(np.diag(S), 0.0, None)), S)

@@ -1,0 +1,737 @@
+"""Identifying the object of Eq. 2.75 so that the answer is right or refused (thesis 2.4, 2.6.1).
+
+:func:`identify_object` wraps the trajectory learner (:func:`mirrorsim.learn.trajectory.
+learn_trajectory`, thesis 2.4.3) on the mass-spring-damper model of Eq. 2.75-2.76 with what
+a user's recordings need before its M, B, K can be believed:
+
+1. **A consistent start.** Ordinary least squares of the velocity row
+   ``ydot_{t+1} = w0 y_t + w1 ydot_t + w2 u_t`` on the noisy outputs is biased (errors in
+   variables: the regressors ``y_t, ydot_t`` carry the output noise). Two consistent
+   starts replace it: the bias-compensated least squares
+   ``w = (X^T X - N diag(q_y, q_v, 0))^-1 X^T ydot_+`` with the noise variances estimated
+   from the data (:func:`estimate_output_noise`), and instrumental variables with the
+   lagged outputs ``y_{t-1}, ydot_{t-1}`` (independent of the noise at ``t`` and ``t+1``)
+   and ``u_t`` as instruments. OLS is kept as a third start.
+2. **Several starts, convergence monitored.** The learner runs from the first start; the
+   others are tried when the first answer is suspicious (not converged, non-physical,
+   innovations that the model does not explain); the fit with the largest log posterior
+   (``log p(y | w) + log P(w)``, one common prior) is kept. Whether the objective ever
+   decreased along the passes is reported (``monotone``).
+3. **How well the model explains the data** (:func:`innovation_diagnostics`): the one-step
+   innovations ``e_t = y_t - E[y_t | y_<t]`` standardised by their covariance ``S_t``
+   must be white (Ljung-Box test) and their normalised squares ``e_t^T S_t^-1 e_t`` must
+   average ``p`` (NIS, within the chi-square interval).
+4. **What the data determine** (:func:`check_data`, :func:`excitation`): too few samples or
+   no motion are refused before fitting; after fitting, the information matrix of
+   ``(log M, log B, log K)`` (the inverse posterior covariance in relative units) must be
+   well conditioned, or the data do not excite the object, and the reason names the force
+   band missing (below, near or above the resonance ``f0``).
+5. **Physical checks** (:func:`problems_of`): ``M <= 0``, ``B < 0`` or ``K < 0`` for a
+   passive object, and a parameter whose posterior standard deviation exceeds its estimate.
+
+The command line (``mirrorsim learn object``) maps a refusal of kind ``"data"`` to exit
+code 2 and the other problems to exit code 3 (docs/object-learning.md).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy import stats
+
+from mirrorsim.gaussian import Moment
+
+__all__ = [
+    "NotExcited",
+    "Problem",
+    "InnovationDiagnostics",
+    "ObjectFit",
+    "estimate_output_noise",
+    "consistent_starts",
+    "innovation_diagnostics",
+    "check_data",
+    "excitation",
+    "problems_of",
+    "identify_object",
+    "EXCITATION_MAX_COND",
+    "MIN_EQUATIONS_PER_UNKNOWN",
+]
+
+Array = NDArray[np.float64]
+
+#: Largest condition number of the relative information matrix of (M, B, K) for which the
+#: data are said to excite the object: above it one combination of the parameters is
+#: determined more than 1000 times worse (in relative standard deviation) than another.
+EXCITATION_MAX_COND = 1e6
+#: A data set must have at least this many observed values per unknown (M, B, K and the
+#: initial state of every trial).
+MIN_EQUATIONS_PER_UNKNOWN = 2.0
+#: The posterior standard deviation of a relative combination above which it is not
+#: determined (100 %), used by the excitation check together with the conditioning.
+UNDETERMINED_REL_STD = 1.0
+
+
+class NotExcited(ValueError):
+    """The data cannot determine M, B and K; the message says what is missing."""
+
+
+class Problem(NamedTuple):
+    """Something wrong with an estimate.
+
+    Attributes
+    ----------
+    kind : str
+        ``"data"`` (the data do not excite the object: exit 2), ``"nonphysical"``,
+        ``"undetermined"`` or ``"not-converged"`` (exit 3).
+    message : str
+    parameters : tuple of str
+        The parameters concerned (``"M"``, ``"B"``, ``"K"``).
+    """
+
+    kind: str
+    message: str
+    parameters: tuple[str, ...] = ()
+
+
+class InnovationDiagnostics(NamedTuple):
+    """How well the fitted model explains the data through its one-step innovations.
+
+    Attributes
+    ----------
+    n : int
+        Innovations used (observed steps over all trials).
+    lags : int
+        Lags of the Ljung-Box test.
+    ljung_box : float
+        ``Q = N (N + 2) sum_k r_k^2 / (N - k)`` summed over the output components.
+    ljung_box_p : float
+        Its p-value (chi-square with ``p * lags`` degrees of freedom); small: the
+        innovations are correlated, the model misses part of the dynamics.
+    nis : float
+        Mean normalised innovation squared ``e_t^T S_t^-1 e_t`` (``p`` when the model and
+        the noise are right).
+    nis_interval : tuple of float
+        The central 95 % interval of the mean NIS under the model (chi-square with ``p N``
+        degrees of freedom, divided by ``N``).
+    """
+
+    n: int
+    lags: int
+    ljung_box: float
+    ljung_box_p: float
+    nis: float
+    nis_interval: tuple[float, float]
+
+    @property
+    def white(self) -> bool:
+        """Ljung-Box p-value at least 0.01."""
+        return bool(self.ljung_box_p >= 0.01)
+
+    @property
+    def nis_ok(self) -> bool:
+        """Mean NIS inside its 95 % interval."""
+        return bool(self.nis_interval[0] <= self.nis <= self.nis_interval[1])
+
+
+@dataclass(frozen=True)
+class ObjectFit:
+    """M, B, K learned from recorded trials, with everything needed to judge them.
+
+    Attributes
+    ----------
+    M, B, K : float
+        Estimates (``M = dt / w2``, ``B = (1 - w1) / w2``, ``K = -w0 / w2``; may be
+        non-physical, see ``problems``).
+    std : ndarray, shape (3,)
+        Posterior standard deviations of (M, B, K) (delta method).
+    cov : ndarray, shape (3, 3)
+    weights : ndarray, shape (3,)
+        ``w = [-K/M dt, 1 - B/M dt, dt/M]`` of Eq. 2.75.
+    weights_cov : ndarray, shape (3, 3)
+    output_noise_var : ndarray, shape (2,)
+        ``Q`` diagonal used (y, ydot).
+    converged : bool
+    n_iter : int
+        Passes of the kept start.
+    monotone : bool
+        The log posterior never decreased between accepted passes of the kept start.
+    log_posterior : float
+        ``log p(y | w) + log P(w)`` at the estimate.
+    starts : tuple of str
+        The starts tried, in order; ``start`` is the one kept.
+    start : str
+    diagnostics : InnovationDiagnostics
+    relative_cond : float
+        Condition number of the information matrix of (log M, log B, log K).
+    relative_std : ndarray, shape (3,)
+        ``std / |estimate|``.
+    problems : tuple of Problem
+    """
+
+    M: float
+    B: float
+    K: float
+    std: Array
+    cov: Array
+    weights: Array
+    weights_cov: Array
+    output_noise_var: Array
+    converged: bool
+    n_iter: int
+    monotone: bool
+    log_posterior: float
+    starts: tuple[str, ...]
+    start: str
+    diagnostics: InnovationDiagnostics
+    relative_cond: float
+    relative_std: Array
+    problems: tuple[Problem, ...]
+
+    @property
+    def physical(self) -> bool:
+        return not any(p.kind == "nonphysical" for p in self.problems)
+
+    @property
+    def undetermined(self) -> tuple[str, ...]:
+        return tuple(n for p in self.problems if p.kind == "undetermined" for n in p.parameters)
+
+
+# --------------------------------------------------------------------------- inputs
+
+
+def _as_trials(
+    controls: Sequence[ArrayLike], outputs: Sequence[ArrayLike]
+) -> list[tuple[Array, Array]]:
+    if len(controls) != len(outputs):
+        raise ValueError(f"{len(controls)} control sequences for {len(outputs)} output sequences")
+    out = []
+    for k, (u, y) in enumerate(zip(controls, outputs, strict=True)):
+        u = np.asarray(u, dtype=float).reshape(-1)
+        y = np.asarray(y, dtype=float)
+        if y.ndim != 2 or y.shape[1] != 2 or y.shape[0] != u.shape[0] + 1:
+            raise ValueError(
+                f"trial {k}: T controls need outputs of shape (T + 1, 2) (y, ydot); found "
+                f"{u.shape[0]} controls and outputs {y.shape}"
+            )
+        if not (np.all(np.isfinite(u)) and np.all(np.isfinite(y))):
+            raise ValueError(f"trial {k}: controls and outputs must be finite")
+        out.append((u, y))
+    if not out:
+        raise ValueError("at least one trial is needed")
+    return out
+
+
+def estimate_output_noise(trials: Sequence[tuple[Array, Array]], dt: float) -> Array:
+    """Output noise variances ``(q_y, q_v)`` (2,) from the data alone.
+
+    ``q_y`` from the kinematic row of Eq. 2.75, which has no unknown:
+    ``r_t = y_{t+1} - y_t - dt ydot_t`` has variance ``2 q_y + dt^2 q_v`` (exact for the
+    Euler object). ``q_v`` from the second differences of ``ydot`` (variance ``6 q_v``
+    plus the motion's own, small at 100 Hz for smooth forces; an over-estimate for
+    forces that jump, which :func:`identify_object` corrects by the EM update of ``Q``).
+    """
+    r = [y[1:, 0] - y[:-1, 0] - dt * y[:-1, 1] for _, y in trials]
+    d2 = [np.diff(y[:, 1], n=2) for _, y in trials if y.shape[0] >= 3]
+    qv = float(np.mean(np.concatenate(d2) ** 2) / 6.0) if d2 else 0.0
+    r_all = np.concatenate(r)
+    qy = float((np.mean(r_all**2) - dt * dt * qv) / 2.0)
+    floor = 1e-12
+    return np.array([max(qy, floor), max(qv, floor)])
+
+
+def _regression(trials: Sequence[tuple[Array, Array]], lag: int = 0):
+    X, Z, target = [], [], []
+    for u, y in trials:
+        T = u.shape[0]
+        if T <= lag:
+            continue
+        X.append(np.column_stack([y[lag:T, 0], y[lag:T, 1], u[lag:]]))
+        target.append(y[lag + 1 :, 1])
+        if lag:
+            Z.append(np.column_stack([y[: T - lag, 0], y[: T - lag, 1], u[lag:]]))
+    if not X:
+        return None
+    return (
+        np.concatenate(X),
+        np.concatenate(Z) if Z else None,
+        np.concatenate(target),
+    )
+
+
+def consistent_starts(
+    trials: Sequence[tuple[Array, Array]], q: Array
+) -> dict[str, Array]:
+    """Starting weights (3,) for the learner: bias-compensated LS, instrumental variables, OLS.
+
+    Parameters
+    ----------
+    trials : sequence of (u (T,), y (T + 1, 2))
+    q : ndarray, shape (2,)
+        Output noise variances of ``y`` and ``ydot``.
+
+    Returns
+    -------
+    dict
+        ``{"bcls": w, "iv": w, "ols": w}`` in that order, leaving out the ones that are
+        not defined (singular systems, or no positive ``dt/M``).
+    """
+    starts: dict[str, Array] = {}
+    reg = _regression(trials)
+    if reg is None:
+        return starts
+    X, _, target = reg
+    N = X.shape[0]
+    XtX = X.T @ X
+    Xty = X.T @ target
+    try:
+        w = np.linalg.solve(XtX - N * np.diag([q[0], q[1], 0.0]), Xty)
+        starts["bcls"] = w
+    except np.linalg.LinAlgError:
+        pass
+    iv = _regression(trials, lag=1)
+    if iv is not None:
+        Xl, Z, tl = iv
+        try:
+            starts["iv"] = np.linalg.solve(Z.T @ Xl, Z.T @ tl)
+        except np.linalg.LinAlgError:
+            pass
+    try:
+        starts["ols"] = np.linalg.lstsq(X, target, rcond=None)[0]
+    except np.linalg.LinAlgError:
+        pass
+    return {k: v for k, v in starts.items() if np.all(np.isfinite(v)) and v[2] > 0}
+
+
+# --------------------------------------------------------------------------- diagnostics
+
+
+def innovation_diagnostics(
+    innovations: Sequence[Array], covs: Sequence[Array], *, lags: int = 20
+) -> InnovationDiagnostics:
+    """Ljung-Box whiteness test and mean NIS of one-step innovations.
+
+    Parameters
+    ----------
+    innovations : sequence of ndarray, shape (T_k, p)
+        ``e_t = y_t - E[y_t | y_<t]`` of each trial (observed steps only).
+    covs : sequence of ndarray, shape (T_k, p, p)
+        Their covariances ``S_t``.
+    lags : int
+        Ljung-Box lags ``h`` (fewer when the trials are short).
+
+    Returns
+    -------
+    InnovationDiagnostics
+    """
+    zs, nis = [], []
+    for e, S in zip(innovations, covs, strict=True):
+        L = np.linalg.cholesky(S)
+        z = np.linalg.solve(L, e[..., None])[..., 0]
+        zs.append(z)
+        nis.append(np.sum(z * z, axis=1))
+    n = int(sum(z.shape[0] for z in zs))
+    p = zs[0].shape[1]
+    nis_all = np.concatenate(nis)
+    mean_nis = float(nis_all.mean())
+    lo, hi = stats.chi2.ppf([0.025, 0.975], p * n) / n
+    h = int(max(1, min(lags, min(z.shape[0] for z in zs) // 4)))
+    Q = 0.0
+    for j in range(p):
+        denom = sum(float(np.sum((z[:, j] - 0.0) ** 2)) for z in zs)
+        for k in range(1, h + 1):
+            num = sum(float(np.sum(z[k:, j] * z[:-k, j])) for z in zs if z.shape[0] > k)
+            r = num / denom if denom > 0 else 0.0
+            Q += r * r / (n - k * len(zs))
+    Q *= n * (n + 2)
+    pval = float(stats.chi2.sf(Q, p * h))
+    return InnovationDiagnostics(n, h, float(Q), pval, mean_nis, (float(lo), float(hi)))
+
+
+def _innovations(model, w, data, noise):
+    """One state sweep at ``w``: innovations, their covariances and ``log p(y | w)``."""
+    from mirrorsim.learn.trajectory import linearise, state_sweeps
+
+    lins = [linearise(model, w, tr, noise) for tr in data]
+    es, Ss, ll = [], [], 0.0
+    groups: dict[int, list[int]] = {}
+    for k, tr in enumerate(data):
+        groups.setdefault(tr.controls.shape[0], []).append(k)
+    for idx in groups.values():
+        swept = state_sweeps([data[k] for k in idx], noise, [lins[k] for k in idx])
+        for k, (beliefs, msgs) in zip(idx, swept, strict=True):
+            lin, tr = lins[k], data[k]
+            obs = ~np.isnan(tr.outputs).any(axis=1)
+            pred = np.einsum("tij,tj->ti", lin.Jg, msgs.pred_means) + lin.y_off
+            es.append((tr.outputs - pred)[obs])
+            Ss.append(msgs.innov_covs[obs])
+            ll += beliefs.log_likelihood
+    return es, Ss, ll
+
+
+# --------------------------------------------------------------------------- checks
+
+
+def check_data(trials: Sequence[tuple[Array, Array]]) -> None:
+    """Refuse data that cannot determine M, B, K whatever the learner does.
+
+    Raises
+    ------
+    NotExcited
+        Fewer than :data:`MIN_EQUATIONS_PER_UNKNOWN` observed values per unknown (M, B, K
+        and the two initial-state values of each trial); outputs that never change (the
+        object does not move); a force that never changes.
+    """
+    n_obs = sum(2 * y.shape[0] for _, y in trials)
+    unknowns = 3 + 2 * len(trials)
+    if n_obs < MIN_EQUATIONS_PER_UNKNOWN * unknowns:
+        n_steps = sum(y.shape[0] for _, y in trials)
+        raise NotExcited(
+            f"{n_steps} samples in {len(trials)} trial(s) are too few: {n_obs} observed values "
+            f"for {unknowns} unknowns (M, B, K and the initial state of each trial); at least "
+            f"{int(np.ceil(MIN_EQUATIONS_PER_UNKNOWN * unknowns / 2))} samples are needed, "
+            "and many more to determine them well"
+        )
+    if all(np.ptp(y, axis=0).max() == 0.0 for _, y in trials):
+        raise NotExcited(
+            "the object does not move: y and ydot are constant in every trial, so the data say "
+            "nothing about M, B and K; record trials in which the force moves the object"
+        )
+    if all(np.ptp(u) == 0.0 for u, _ in trials):
+        raise NotExcited(
+            f"the force is constant (u = {trials[0][0][0]:g}) in every trial: M, B and K cannot "
+            "be told apart; use a force that varies (a multisine, a chirp, steps)"
+        )
+
+
+def _bands(trials: Sequence[tuple[Array, Array]], dt: float, f0: float) -> Array:
+    """Fraction (3,) of the force's variance below f0/2, in [f0/2, 2 f0], above 2 f0."""
+    power = np.zeros(3)
+    for u, _ in trials:
+        if u.shape[0] < 4:
+            continue
+        U = np.abs(np.fft.rfft(u - u.mean())) ** 2
+        f = np.fft.rfftfreq(u.shape[0], dt)
+        power += [
+            U[f < 0.5 * f0].sum(),
+            U[(f >= 0.5 * f0) & (f <= 2.0 * f0)].sum(),
+            U[f > 2.0 * f0].sum(),
+        ]
+    tot = power.sum()
+    return power / tot if tot > 0 else power
+
+
+def excitation(
+    mbk: Array, cov: Array, trials: Sequence[tuple[Array, Array]], dt: float
+) -> tuple[float, Array, str | None]:
+    """The conditioning of the relative information matrix and, if poor, what is missing.
+
+    Parameters
+    ----------
+    mbk : ndarray, shape (3,)
+        Estimates of M, B, K.
+    cov : ndarray, shape (3, 3)
+        Their posterior covariance.
+    trials : sequence of (u, y)
+    dt : float
+
+    Returns
+    -------
+    cond : float
+        Condition number of ``R^-1``, ``R = diag(1/|theta|) cov diag(1/|theta|)`` (the
+        information of (log M, log B, log K)); ``inf`` when singular.
+    worst : ndarray, shape (3,)
+        The least determined direction (unit vector in relative units).
+    reason : str or None
+        Why the data do not excite the object, or ``None`` when they do: the worst
+        direction's relative standard deviation exceeds :data:`UNDETERMINED_REL_STD` and
+        the conditioning exceeds :data:`EXCITATION_MAX_COND`.
+    """
+    scale = np.abs(mbk)
+    scale = np.where(scale > 0, scale, np.inf)
+    R = cov / np.outer(scale, scale)
+    if not np.all(np.isfinite(R)):
+        return np.inf, np.array([1.0, 0.0, 0.0]), (
+            "the estimate is at a boundary (a parameter is zero or infinite): the data do "
+            "not determine M, B and K"
+        )
+    lam, vec = np.linalg.eigh(0.5 * (R + R.T))
+    lam = np.clip(lam, 1e-300, None)
+    cond = float(lam[-1] / lam[0])
+    worst = vec[:, -1]
+    worst_std = float(np.sqrt(lam[-1]))
+    if not (cond > EXCITATION_MAX_COND and worst_std > UNDETERMINED_REL_STD):
+        return cond, worst, None
+    names = ("M", "B", "K")
+    involved = [names[i] for i in np.flatnonzero(np.abs(worst) > 0.3)]
+    combo = " and ".join(involved)
+    if mbk[0] > 0 and mbk[2] > 0:
+        f0 = float(np.sqrt(mbk[2] / mbk[0]) / (2 * np.pi))
+        frac = _bands(trials, dt, f0)
+        band_of = {
+            "K": (0, f"below the resonance (under {0.5 * f0:.3g} Hz)"),
+            "B": (1, f"near the resonance f0 = {f0:.3g} Hz ({0.5 * f0:.3g}-{2 * f0:.3g} Hz)"),
+            "M": (2, f"above the resonance (over {2 * f0:.3g} Hz)"),
+        }
+        missing = [
+            f"{100 * frac[i]:.2g} % of the force's power {where}"
+            for name in involved
+            for i, where in (band_of[name],)
+        ]
+        detail = "; ".join(missing)
+        hint = (
+            f"the data do not excite the object: the combination of {combo} is not "
+            f"determined (relative std {100 * worst_std:.3g} %, information matrix condition "
+            f"number {cond:.3g}); the force has {detail}; add force content there "
+            "(e.g. a chirp or multisine through those frequencies)"
+        )
+    else:
+        hint = (
+            f"the data do not excite the object: the combination of {combo} is not determined "
+            f"(relative std {100 * worst_std:.3g} %, information matrix condition number "
+            f"{cond:.3g}); use forces that move the object at several frequencies"
+        )
+    return cond, worst, hint
+
+
+def problems_of(
+    mbk: Array, std: Array, converged: bool, n_iter: int
+) -> tuple[Problem, ...]:
+    """Non-physical values, undetermined parameters and non-convergence of an estimate.
+
+    Parameters
+    ----------
+    mbk, std : ndarrays, shape (3,)
+    converged : bool
+    n_iter : int
+
+    Returns
+    -------
+    tuple of Problem
+        ``nonphysical`` for ``M <= 0``, ``B < 0`` or ``K < 0``; ``undetermined`` for each
+        parameter whose posterior std exceeds ``|estimate|``; ``not-converged``.
+    """
+    names = ("M", "B", "K")
+    out = []
+    bad = []
+    if not mbk[0] > 0:
+        bad.append(f"M = {mbk[0]:.4g} kg <= 0")
+    if mbk[1] < 0:
+        bad.append(f"B = {mbk[1]:.4g} N s/m < 0")
+    if mbk[2] < 0:
+        bad.append(f"K = {mbk[2]:.4g} N/m < 0")
+    if bad:
+        bad_names = tuple(s.split(" ", 1)[0] for s in bad)
+        out.append(
+            Problem(
+                "nonphysical",
+                "non-physical estimate for a passive object: " + ", ".join(bad)
+                + "; check the units and sign of u, y and ydot and that the force excites "
+                "the object",
+                bad_names,
+            )
+        )
+    und = tuple(n for n, m, s in zip(names, mbk, std, strict=True) if not s <= abs(m))
+    if und:
+        out.append(
+            Problem(
+                "undetermined",
+                "not determined by the data (posterior std larger than the estimate): "
+                + ", ".join(
+                    f"{n} = {mbk[i]:.4g} +- {std[i]:.3g}" for i, n in enumerate(names) if n in und
+                ),
+                und,
+            )
+        )
+    if not converged:
+        out.append(
+            Problem(
+                "not-converged",
+                f"the learner stopped after {n_iter} passes without converging; the estimate "
+                "is not a maximum of the likelihood",
+            )
+        )
+    return tuple(out)
+
+
+# --------------------------------------------------------------------------- the fit
+
+
+class _Run(NamedTuple):
+    name: str
+    fit: object
+    w: Array
+    W: Array
+    log_post: float
+    diag: InnovationDiagnostics
+    monotone: bool
+
+
+def _mbk(w: Array, dt: float, W: Array) -> tuple[Array, Array, Array]:
+    from mirrorsim.models.linear import params_to_mbk
+
+    m = params_to_mbk(w, dt, W, require_positive_mass=False)
+    return np.array([m.M, m.B, m.K]), m.std, m.cov
+
+
+def _suspicious(run: _Run, dt: float) -> bool:
+    mbk, std, _ = _mbk(run.w, dt, run.W)
+    return bool(
+        not run.fit.converged
+        or problems_of(mbk, std, True, 0)
+        or not run.diag.white
+        or not run.diag.nis_ok
+    )
+
+
+def identify_object(
+    controls: Sequence[ArrayLike],
+    outputs: Sequence[ArrayLike],
+    dt: float,
+    *,
+    output_var: ArrayLike | None = None,
+    state_var: float = 1e-6,
+    max_iter: int = 100,
+    multistart: bool | None = None,
+    noise_updates: int = 3,
+) -> ObjectFit:
+    """Learn M, B, K of Eq. 2.75 from recorded trials, with the checks of this module.
+
+    Parameters
+    ----------
+    controls : sequence of array_like, shape (T_k,)
+        Forces ``u_0 .. u_{T-1}`` of each trial (``u_t`` acts from ``t`` to ``t + dt``).
+    outputs : sequence of array_like, shape (T_k + 1, 2)
+        Observed ``(y, ydot)`` at ``t = 0 .. T``.
+    dt : float
+    output_var : array_like, shape (2,) or scalar, optional
+        Noise variances of ``y`` and ``ydot``; when not given they are estimated
+        (:func:`estimate_output_noise`) and refined by up to ``noise_updates`` EM updates
+        ``Q = mean_t E[(y_t - x_t)^2]`` under the smoothed states.
+    state_var : float
+        The forward model's covariance ``C`` (times the identity, Eq. 2.7).
+    max_iter : int
+        Passes of the learner per start.
+    multistart : bool, optional
+        Always (True) or never (False) try every start; by default (None) the other starts
+        are tried only when the first answer is suspicious.
+    noise_updates : int
+
+    Returns
+    -------
+    ObjectFit
+
+    Raises
+    ------
+    NotExcited
+        The data cannot determine M, B, K (:func:`check_data`, :func:`excitation`).
+    ValueError
+        Malformed arrays.
+    """
+    from mirrorsim.learn.trajectory import Noise, learn_trajectory, make_trial
+    from mirrorsim.models.linear import msd_model
+
+    trials = _as_trials(controls, outputs)
+    if not (dt > 0 and np.isfinite(dt)):
+        raise ValueError(f"dt must be a positive number of seconds, found {dt}")
+    check_data(trials)
+    fixed_q = output_var is not None
+    if fixed_q:
+        q = np.broadcast_to(np.asarray(output_var, dtype=float), (2,)).copy()
+        if not np.all(q > 0):
+            raise ValueError(f"output_var must be positive, found {q}")
+    else:
+        q = estimate_output_noise(trials, dt)
+    model = msd_model(dt)
+    starts = consistent_starts(trials, q)
+    if not starts:
+        starts = {"unit": np.array([-dt, 1.0 - dt, dt])}  # M = B = K = 1
+    first = next(iter(starts.values()))
+    # One prior for every start (so that their log posteriors compare): vague, centred on
+    # the first consistent start, ten times its magnitude wide.
+    s = 10.0 * np.maximum(np.abs(first), 0.1)
+    prior = Moment(first, np.diag(s * s))
+
+    def fit_from(name: str, w0: Array, Q: Array) -> _Run:
+        noise = Noise(state_var * np.eye(2), np.diag(Q))
+        data = [
+            make_trial(u[:, None], y, Moment(y[0], 100.0 * np.diag(Q) + 1e-9 * np.eye(2)))
+            for u, y in trials
+        ]
+        fit = learn_trajectory(
+            model,
+            prior,
+            data,
+            noise,
+            max_iter=max_iter,
+            init=Moment(w0, prior.cov),
+            warn=False,
+        )
+        w, W = fit.posterior
+        es, Ss, ll = _innovations(model, w, data, noise)
+        d = w - prior.mean
+        log_post = ll - 0.5 * float(d @ np.linalg.solve(prior.cov, d))
+        lls = fit.log_likelihoods
+        monotone = bool(np.all(np.diff(np.maximum.accumulate(lls)) >= 0))
+        return _Run(name, fit, w, W, log_post, innovation_diagnostics(es, Ss), monotone)
+
+    def smoothed_noise(run: _Run) -> Array:
+        qs = np.zeros(2)
+        cnt = 0
+        for (_u, y), st in zip(trials, run.fit.states, strict=True):
+            r = y - st.means
+            qs += np.sum(r * r, axis=0) + np.einsum("tii->i", st.covs)
+            cnt += y.shape[0]
+        return np.maximum(qs / cnt, 1e-12)
+
+    names = list(starts)
+    runs = [fit_from(names[0], starts[names[0]], q)]
+    if not fixed_q:
+        for _ in range(noise_updates):
+            q_new = smoothed_noise(runs[-1])
+            if np.all(np.abs(q_new / q - 1.0) < 0.05):
+                break
+            q = q_new
+            runs[-1] = fit_from(names[0], runs[-1].w, q)
+    do_all = multistart if multistart is not None else _suspicious(runs[0], dt)
+    if do_all:
+        for name in names[1:]:
+            runs.append(fit_from(name, starts[name], q))
+        # and a physical start: the first one with |B| and |K| reflected to be positive
+        mbk0, _, _ = _mbk(runs[0].w, dt, runs[0].W)
+        if mbk0[0] > 0:
+            from mirrorsim.models.linear import mbk_to_params
+
+            phys = mbk_to_params(mbk0[0], abs(mbk0[1]), abs(mbk0[2]) + 1e-3, dt)
+            runs.append(fit_from("physical", phys, q))
+    best = max(runs, key=lambda r: r.log_post if np.isfinite(r.log_post) else -np.inf)
+    mbk, std, cov = _mbk(best.w, dt, best.W)
+    problems = list(problems_of(mbk, std, best.fit.converged, best.fit.n_iter))
+    cond, _, reason = excitation(mbk, cov, trials, dt)
+    if reason is not None:
+        raise NotExcited(reason)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = std / np.abs(mbk)
+    return ObjectFit(
+        float(mbk[0]),
+        float(mbk[1]),
+        float(mbk[2]),
+        std,
+        cov,
+        best.w,
+        best.W,
+        q,
+        bool(best.fit.converged),
+        int(best.fit.n_iter),
+        best.monotone,
+        float(best.log_post),
+        tuple(r.name for r in runs),
+        best.name,
+        best.diag,
+        cond,
+        rel,
+        tuple(problems),
+    )
