@@ -86,11 +86,17 @@ def test_understand_spatial_and_pointing(files):
 def test_understand_unknown_words_and_empty_scene(files):
     root, _ = files
     base = ["ground", "understand", "--lexicon", str(root / "lexicon.json")]
+    # an unknown content word is skipped: "the" says nothing against any object (issue 8)
     res = run([*base, "--image", str(root / "scene.png"), "the flibbertigibbet"])
+    assert res.exit_code == 0
+    doc = json.loads(res.output)
+    assert doc["ambiguous"] is True and len(doc["candidates"]) == 3
+    assert doc["unknown_words"] == ["flibbertigibbet"] and "error" not in doc
+    res = run([*base, "--image", str(root / "scene.png"), "flibbertigibbet"])
     assert res.exit_code == 1
     doc = json.loads(res.output)
     assert doc["referent"] is None and doc["unknown_words"] == ["flibbertigibbet"]
-    assert "unknown" in doc["error"]
+    assert "none of the words is known" in doc["error"]
     res = run([*base, "--image", str(root / "empty.png"), "the red circle"])
     assert res.exit_code == 1 and "no objects" in json.loads(res.output)["error"]
 
@@ -152,7 +158,7 @@ def test_dialogue_jsonl_subprocess(files):
         {"answer": "no"},
         "this is not json",
         {"say": "point at the blue square"},
-        {"say": "point at the purple unicorn"},
+        {"say": "point at purple unicorns"},  # no known word: a message, nothing pending
         {"say": "grasp the red one", "pointing": {"origin": [20, 380], "direction": [1, -0.14]}},
         {"answer": "yes"},
     ]

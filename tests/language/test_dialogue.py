@@ -117,7 +117,12 @@ def test_yes_answer_acts_on_the_asked_candidate(lang):
 
 def test_unknown_words_and_nothing_fits(lang):
     _, replies = respond(DialogueState(lang), {"say": "grasp the purple thing"})
-    assert replies == [{"say": "I do not know the words 'purple', 'thing'."}]
+    assert replies == [
+        {
+            "say": "I do not know the words 'purple', 'thing'.",
+            "unknown_words": ["purple", "thing"],
+        }
+    ]
     _, replies = respond(DialogueState(lang), {"say": "grasp the red rectangle"})
     assert replies == [{"say": "Nothing here fits that description."}]
     _, replies = respond(DialogueState(lang), {"say": "the red circle"})

@@ -19,11 +19,39 @@ command line::
 
 The language itself (understanding and naming objects) is any object that satisfies
 :class:`SceneLanguage`; the verbs ``point`` and ``grasp`` are fixed (thesis footnote 2).
+
+**What the robot does not know** (issue 8). Words the language does not know are skipped;
+the robot acts when the rest singles out the referent and asks when it does not, and its
+first reply then lists them (``"unknown_words"``); when it has to ask, it also says which
+words it did not know. A command of unknown words only gets a message that names them, and
+the session goes on.
+
+**Questions** (4.4). When several candidates remain, the robot asks the questions of a
+:func:`~mirrorsim.language.disambiguation.build_tree` tree with the ``"balanced"`` rule:
+"is it this one?" while pointing at a candidate (``{"ask", "points_at"}``) and, when the
+language offers them (an optional ``questions()`` method), questions about attributes and
+relations ("Is it blue?", ``{"ask", "about": {"atom", "words", "landmark_at"}}``), so that
+at most ``ceil(log2 n)`` questions single out one of n candidates wherever the questions
+can halve them.
+
+**Teaching a word**: "this is crimson" while pointing (or about the object just acted on),
+or "crimson is a colour" (then pointing, or about the object just acted on) teaches the
+word on the spot through the language's optional ``learn(word, index, channel)`` method
+(:mod:`~mirrorsim.language.lexicon_update`); the reply carries ``"learned"``, and
+:func:`run_jsonl`'s ``on_learn`` saves the new lexicon. Teaching messages::
+
+    person -> robot   {"say": "crimson is a colour"}
+    robot -> person   {"say": "Show me something crimson: point at it.", "teaching": "crimson"}
+    person -> robot   {"pointing": {...}}            (or {"say": "this one", "pointing": {...}})
+    robot -> person   {"say": "Now I know 'crimson' (a colour word).",
+                       "learned": {"word": "crimson", "channel": "colour", "inferred": false,
+                                   "object": [x, y]}}
 """
 
 from __future__ import annotations
 
 import json
+import math
 import re
 import shutil
 import subprocess
@@ -32,6 +60,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
+from mirrorsim.language.disambiguation import Leaf, Question, build_tree, depth
 from mirrorsim.language.features import Pointing
 
 __all__ = [
@@ -40,7 +69,10 @@ __all__ = [
     "SceneLanguage",
     "DialogueState",
     "parse_command",
+    "parse_teaching",
     "respond",
+    "converse",
+    "Conversation",
     "run_jsonl",
     "Speaker",
 ]
@@ -89,13 +121,16 @@ class Understanding(NamedTuple):
     ambiguous : bool
         Whether the best candidates are too close to call.
     unknown_words : tuple of str
-        Words the lexicon does not know (the robot says so rather than guess).
+        Words the lexicon does not know (skipped; the robot says so when it must ask).
+    notes : tuple of str
+        What the language set aside and why (a gesture that points at no object).
     """
 
     candidates: tuple[Candidate, ...]
     query: str = ""
     ambiguous: bool = False
     unknown_words: tuple[str, ...] = ()
+    notes: tuple[str, ...] = ()
 
 
 @runtime_checkable
@@ -122,7 +157,15 @@ class SceneLanguage(Protocol):
 class _Pending(NamedTuple):
     verb: str
     candidates: tuple[Candidate, ...]
-    asked: int  # index of the object the last question was about
+    asked: int | None  # the object the last question pointed at (None: an attribute question)
+    node: Any  # the disambiguation tree's node whose question was asked
+    asked_so_far: int  # questions asked about this command, this one included
+    about: Mapping[str, Mapping[str, Any]]  # question atom -> what it is about (for "about")
+
+
+class _Teaching(NamedTuple):
+    word: str
+    channel: str | None
 
 
 class DialogueState(NamedTuple):
@@ -135,11 +178,17 @@ class DialogueState(NamedTuple):
         The command being resolved, with the candidates still possible.
     sure : float
         The probability above which the robot acts without asking.
+    last : int or None
+        The object just acted on ("crimson is a colour" is then about it).
+    teaching : object or None
+        A word explained without an object, waiting for the person to point.
     """
 
     language: Any
     pending: _Pending | None = None
     sure: float = 0.9
+    last: int | None = None
+    teaching: _Teaching | None = None
 
 
 def parse_command(text: str) -> tuple[str | None, str]:
@@ -160,6 +209,76 @@ def parse_command(text: str) -> tuple[str | None, str]:
             j += 1
         return verb, " ".join(words[j:])
     return None, " ".join(words)
+
+
+_TEACH_SUBJECT = {"this", "that", "it", "here", "these"}
+_TEACH_NOUN = {"one", "object", "thing", "item", "piece", "block"}
+_TEACH_FILLER = {"a", "an", "the", "called", "named", "some", "really", "very"}
+_CHANNEL_WORDS = {
+    "colour": "colour",
+    "color": "colour",
+    "shape": "shape",
+    "form": "shape",
+    "size": "size",
+}
+
+
+class Teaching(NamedTuple):
+    """A word the person explains (see :func:`parse_teaching`).
+
+    Attributes
+    ----------
+    words : tuple of str
+        The words that may be the one taught ("crimson"; several when the person said more,
+        "this is a crimson circle": the unknown one among them is taught).
+    channel : str or None
+        The channel the person named ("colour", "shape", "size"), None when not named.
+    """
+
+    words: tuple[str, ...]
+    channel: str | None
+
+
+def parse_teaching(text: str) -> Teaching | None:
+    """Read an explanation of a word, or None when ``text`` is none.
+
+    ``"this is crimson"``, ``"this one is a crimson circle"``, ``"that is called teal"``
+    name the object shown; ``"crimson is a colour"``, ``"the word crimson means a
+    colour"``, ``"teal is the name of a colour"``, ``"this colour is crimson"`` also name
+    the channel.
+    """
+    words = re.findall(r"[A-Za-z0-9']+", text.lower())
+    while words and words[0] in _LEADING:
+        words = words[1:]
+    words = [w[:-2] if w.endswith("'s") and w[:-2] in _TEACH_SUBJECT else w for w in words]
+    if "'s" in text.lower() and words and words[0] in _TEACH_SUBJECT:
+        words = [words[0], "is", *words[1:]]
+    if len(words) < 3:
+        return None
+    if words[0] in _TEACH_SUBJECT:
+        i, channel = 1, None
+        while i < len(words) and (words[i] in _TEACH_NOUN or words[i] in _CHANNEL_WORDS):
+            channel = _CHANNEL_WORDS.get(words[i], channel)
+            i += 1
+        if i >= len(words) or words[i] != "is":
+            return None
+        rest = [w for w in words[i + 1 :] if w not in _TEACH_FILLER]
+        if rest and rest[-1] in _CHANNEL_WORDS:  # "this is crimson coloured" is not read
+            channel = channel or _CHANNEL_WORDS[rest[-1]]
+            rest = rest[:-1]
+        rest = [w for w in rest if w not in _TEACH_NOUN]
+        return Teaching(tuple(rest), channel) if rest else None
+    if words[:2] == ["the", "word"]:
+        words = words[2:]
+    if len(words) >= 3 and words[1] in ("is", "means"):
+        tail = [
+            w
+            for w in words[2:]
+            if w not in _TEACH_FILLER and w not in ("name", "of", "word", "for")
+        ]
+        if len(tail) == 1 and tail[0].rstrip("s") in _CHANNEL_WORDS:
+            return Teaching((words[0],), _CHANNEL_WORDS[tail[0].rstrip("s")])
+    return None
 
 
 def _parse_pointing(value: Any) -> Pointing | None:
@@ -186,21 +305,146 @@ def _normalise(cands: Sequence[Candidate]) -> tuple[Candidate, ...]:
     return tuple(c._replace(probability=float(q)) for c, q in ranked)
 
 
-def _next(state: DialogueState, verb: str, cands: tuple[Candidate, ...], ambiguous: bool):
-    """Act when sure, otherwise ask about the most probable candidate."""
+#: Candidates less probable than this share of the best one are not asked about.
+PLAUSIBLE = 0.02
+#: The most candidates the question tree is built over (the most probable ones).
+MAX_ASKED = 10
+
+
+def _quote(words: Sequence[str]) -> str:
+    return ", ".join(f"'{w}'" for w in words)
+
+
+def _act(state: DialogueState, verb: str, index: int, extra: Mapping[str, Any]):
     lang = state.language
+    reply = {"act": verb, "target": _point(lang, index), **extra}
+    new = state._replace(
+        language=lang.after_action(verb, index), pending=None, last=int(index), teaching=None
+    )
+    return new, [reply]
+
+
+def _ask(state: DialogueState, pend: _Pending, extra: Mapping[str, Any]):
+    q = pend.node.question
+    info = pend.about.get(q.atom)
+    if q.atom.startswith("this("):
+        index = next(iter(q.yes))
+        reply = {"ask": q.text, "points_at": _point(state.language, index), **extra}
+        pend = pend._replace(asked=index)
+    else:
+        reply = {"ask": q.text, "about": dict(info or {"atom": q.atom}), **extra}
+        pend = pend._replace(asked=None)
+    return state._replace(pending=pend), [reply]
+
+
+def _questions(lang: SceneLanguage, cands: Sequence[Candidate]):
+    """ "Is it this one?" about each candidate, and the language's own questions."""
+    qs = [
+        Question(f"this({c.index})", f"Is it {lang.name(c.index)}?", frozenset({c.index}), 3)
+        for c in cands
+    ]
+    about: dict[str, Mapping[str, Any]] = {}
+    more = getattr(lang, "questions", None)
+    if callable(more):
+        for q, info in more():
+            qs.append(q)
+            about[q.atom] = info
+    return qs, about
+
+
+def _next(
+    state: DialogueState,
+    verb: str,
+    cands: tuple[Candidate, ...],
+    ambiguous: bool,
+    extra: Mapping[str, Any] | None = None,
+    unknown: Sequence[str] = (),
+):
+    """Act when sure, otherwise ask the first question of a balanced tree."""
+    lang = state.language
+    extra = dict(extra or {})
     if not cands:
-        return state._replace(pending=None), [{"say": "Then I do not know which object you mean."}]
+        return state._replace(pending=None), [
+            {"say": "Then I do not know which object you mean.", **extra}
+        ]
     best = cands[0]
     if len(cands) == 1 or (best.probability >= state.sure and not ambiguous):
-        target = _point(lang, best.index)
-        new_lang = lang.after_action(verb, best.index)
-        return DialogueState(new_lang, None, state.sure), [{"act": verb, "target": target}]
-    question = f"Is it {lang.name(best.index)}?"
-    return (
-        state._replace(pending=_Pending(verb, cands, best.index)),
-        [{"ask": question, "points_at": _point(lang, best.index)}],
-    )
+        return _act(state, verb, best.index, extra)
+    plausible = tuple(c for c in cands if c.probability >= PLAUSIBLE * best.probability)
+    plausible = plausible[:MAX_ASKED]
+    if len(plausible) == 1:
+        return _act(state, verb, best.index, extra)
+    qs, about = _questions(lang, plausible)
+    prior = {c.index: c.probability for c in plausible}
+    idx = [c.index for c in plausible]
+    # relations are asked only where the attributes and pointing cannot halve the candidates
+    # (a person and the robot judge "left of" less alike than "blue")
+    plain = [q for q in qs if "relation" not in about.get(q.atom, {})]
+    tree = build_tree(idx, plain, "balanced", prior=prior, max_optimal=MAX_ASKED)
+    if len(plain) < len(qs) and depth(tree) > math.ceil(math.log2(len(idx))):
+        full = build_tree(idx, qs, "balanced", prior=prior, max_optimal=MAX_ASKED)
+        if depth(full) < depth(tree):
+            tree = full
+    pre: list[dict[str, Any]] = []
+    if unknown:
+        s = "s" if len(unknown) > 1 else ""
+        pre = [{"say": f"I do not know the word{s} {_quote(unknown)}."}]
+    pend = _Pending(verb, plausible, None, tree, 1, about)
+    new, replies = _ask(state, pend, extra)
+    return new, pre + replies
+
+
+def _answer(state: DialogueState, yes: bool):
+    pend = state.pending
+    node = pend.node.yes if yes else pend.node.no
+    if isinstance(node, Leaf):
+        chosen = [c for c in pend.candidates if c.index in node.objects]
+        return _act(state, pend.verb, chosen[0].index, {})
+    return _ask(state, pend._replace(node=node, asked_so_far=pend.asked_so_far + 1), {})
+
+
+def _pointed(lang: SceneLanguage, pointing: Pointing) -> tuple[int | None, str]:
+    find = getattr(lang, "pointed", None)
+    if not callable(find):
+        return None, "I cannot see where you are pointing."
+    return find(pointing)
+
+
+def _teach(state: DialogueState, teaching: _Teaching, pointing: Pointing | None):
+    lang = state.language
+    learn = getattr(lang, "learn", None)
+    if not callable(learn):
+        return state._replace(teaching=None), [{"say": "I cannot learn new words here."}]
+    index = None
+    if pointing is not None:
+        index, why = _pointed(lang, pointing)
+        if index is None:
+            return state._replace(teaching=teaching), [
+                {"say": f"{why} Point at something {teaching.word}.", "teaching": teaching.word}
+            ]
+    elif state.last is not None:
+        index = state.last
+    if index is None:
+        return state._replace(teaching=teaching), [
+            {"say": f"Show me something {teaching.word}: point at it.", "teaching": teaching.word}
+        ]
+    try:
+        new_lang, info = learn(teaching.word, index, teaching.channel)
+    except ValueError as exc:
+        return state._replace(teaching=None), [{"say": f"I cannot learn '{teaching.word}': {exc}."}]
+    ch = info.get("channel", teaching.channel)
+    kind = f"a {ch} word" if ch else "a word"
+    said = f"Now I know '{teaching.word}' ({kind})."
+    if info.get("synonym_of"):
+        said = f"Now I know '{teaching.word}' ({kind}, like '{info['synonym_of']}')."
+    learned = {"word": teaching.word, **info, "object": _point(lang, index)}
+    new = state._replace(language=new_lang, teaching=None, last=int(index))
+    return new, [{"say": said, "learned": learned}]
+
+
+def _known(lang: SceneLanguage, words: Sequence[str]) -> tuple[bool, ...]:
+    knows = getattr(lang, "knows", None)
+    return tuple(bool(knows(w)) for w in words) if callable(knows) else (False,) * len(words)
 
 
 def respond(
@@ -208,17 +452,22 @@ def respond(
 ) -> tuple[DialogueState, list[dict[str, Any]]]:
     """The robot's replies to one message, and the dialogue's next state.
 
+    This is the dialogue's step function: every caller (the terminal, :func:`run_jsonl`,
+    :func:`converse`, the experiments) drives the dialogue through it.
+
     Parameters
     ----------
     state : DialogueState
     message : mapping
-        ``{"say": ..., "pointing": ...}`` or, while a question is pending,
-        ``{"answer": "yes" | "no"}``.
+        ``{"say": ..., "pointing": ...}``; while a question is pending,
+        ``{"answer": "yes" | "no"}``; while a taught word waits for its object,
+        ``{"pointing": ...}`` (with or without ``"say"``).
 
     Returns
     -------
     (DialogueState, list of dict)
-        Malformed messages get ``{"error": ...}`` and leave the state as it was.
+        Malformed messages get ``{"error": ...}`` and leave the state as it was; nothing
+        ends the session.
     """
     if not isinstance(message, Mapping):
         return state, [{"error": "expected a JSON object"}]
@@ -228,41 +477,122 @@ def respond(
             return state, [
                 {"error": 'a question is pending: expected {"answer": "yes"} or {"answer": "no"}'}
             ]
-        pend = state.pending
-        if answer.strip().lower() in ("yes", "y"):
-            chosen = next(c for c in pend.candidates if c.index == pend.asked)
-            return _next(state, pend.verb, (chosen,), False)
-        rest = _normalise([c for c in pend.candidates if c.index != pend.asked])
-        return _next(state, pend.verb, rest, False)
+        return _answer(state, answer.strip().lower() in ("yes", "y"))
     if "answer" in message and "say" not in message:
         return state, [
             {
                 "error": 'no question is pending: send a command such as {"say": "point at the red one"}'
             }
         ]
-    say = message.get("say")
-    if not isinstance(say, str) or not say.strip():
-        return state, [{"error": 'expected {"say": "<command>"} with a non-empty string'}]
     try:
         pointing = _parse_pointing(message.get("pointing"))
     except (ValueError, TypeError) as exc:
         return state, [{"error": f"bad pointing: {exc}"}]
+    say = message.get("say")
+    if say is None and pointing is not None and state.teaching is not None:
+        return _teach(state, state.teaching, pointing)
+    if not isinstance(say, str) or not say.strip():
+        return state, [{"error": 'expected {"say": "<command>"} with a non-empty string'}]
     verb, description = parse_command(say)
     if verb is None:
+        taught = parse_teaching(say)
+        if taught is not None:
+            known = _known(state.language, taught.words)
+            new = [w for w, k in zip(taught.words, known, strict=True) if not k]
+            if len(taught.words) > 1 and len(new) != 1:
+                return state, [
+                    {"say": "Which word should I learn? Say 'this is WORD' with one new word."}
+                ]
+            word = new[0] if new else taught.words[0]
+            return _teach(state, _Teaching(word, taught.channel), pointing)
+        if state.teaching is not None and pointing is not None:
+            return _teach(state, state.teaching, pointing)
         return state, [
             {"say": "I can point at or grasp objects: say 'point at ...' or 'grasp ...'."}
         ]
+    state = state._replace(teaching=None)
     if not description:
         return state, [{"say": f"What should I {verb}?"}]
     und = state.language.understand(description, pointing)
-    if und.unknown_words:
-        words = ", ".join(f"'{w}'" for w in und.unknown_words)
-        return state, [
-            {"say": f"I do not know the word{'s' if len(und.unknown_words) > 1 else ''} {words}."}
-        ]
+    unknown = tuple(und.unknown_words)
     if not und.candidates:
+        if unknown:
+            s = "s" if len(unknown) > 1 else ""
+            return state, [
+                {
+                    "say": f"I do not know the word{s} {_quote(unknown)}.",
+                    "unknown_words": list(unknown),
+                }
+            ]
         return state, [{"say": "Nothing here fits that description."}]
-    return _next(state, verb, _normalise(und.candidates), und.ambiguous)
+    extra: dict[str, Any] = {"unknown_words": list(unknown)} if unknown else {}
+    pre = [{"say": n[0].upper() + n[1:] + "."} for n in und.notes]
+    state, replies = _next(state, verb, _normalise(und.candidates), und.ambiguous, extra, unknown)
+    return state, pre + replies
+
+
+class Conversation(NamedTuple):
+    """The outcome of :func:`converse`.
+
+    Attributes
+    ----------
+    state : DialogueState
+        The state after the last reply.
+    target : int or None
+        The object the robot acted on (None if it did not act).
+    questions : int
+        How many yes/no questions it asked.
+    replies : tuple of dict
+        Every reply, in order.
+    """
+
+    state: DialogueState
+    target: int | None
+    questions: int
+    replies: tuple[dict[str, Any], ...]
+
+
+def converse(
+    state: DialogueState,
+    command: str,
+    answer: Callable[[Mapping[str, Any]], bool],
+    pointing: Pointing | None = None,
+    *,
+    max_questions: int = 32,
+) -> Conversation:
+    """Give one command and answer the robot's questions with ``answer`` until it acts.
+
+    Parameters
+    ----------
+    state : DialogueState
+    command : str
+        "grasp the object which is blue".
+    answer : callable
+        ``answer(question_reply) -> bool``: the person (or an oracle that knows the
+        target) answering ``{"ask", "points_at"}`` or ``{"ask", "about"}`` questions.
+    pointing : Pointing, optional
+    max_questions : int
+        Stop after this many questions (the conversation then has ``target`` None).
+
+    Returns
+    -------
+    Conversation
+    """
+    message: dict[str, Any] = {"say": command}
+    if pointing is not None:
+        message["pointing"] = {
+            "origin": [float(v) for v in pointing.origin],
+            "direction": [float(v) for v in pointing.direction],
+        }
+    state, replies = respond(state, message)
+    log = list(replies)
+    asked = 0
+    while state.pending is not None and asked < max_questions:
+        asked += 1
+        state, replies = respond(state, {"answer": "yes" if answer(log[-1]) else "no"})
+        log.extend(replies)
+    acted = any("act" in r for r in log)
+    return Conversation(state, state.last if acted else None, asked, tuple(log))
 
 
 class Speaker:

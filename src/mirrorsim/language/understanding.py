@@ -311,9 +311,7 @@ def read_utterance(lexicon: Any, utterance: str | Sequence[str]) -> Reading:
     items, spatial = lexicon.items, lexicon.spatial
     if not kept:  # nothing known to go on
         quoted = ", ".join(f"'{w}'" for w in unknown)
-        return Reading(
-            words, (), (), (), unknown, f"none of the words is known to me: {quoted}"
-        )
+        return Reading(words, (), (), (), unknown, f"none of the words is known to me: {quoted}")
     if not any(w in items or w in spatial for w in kept):
         return Reading(words, (), (), (), unknown)  # "the object": any object (object(X))
     spatial_pos = [i for i, w in enumerate(kept) if w in spatial]
@@ -668,7 +666,87 @@ class LexiconLanguage:
             query_of(self.lexicon, it.reading, self.params.synonym_distance),
             it.ambiguous,
             it.reading.unknown,
+            it.notes,
         )
+
+    def knows(self, word: str) -> bool:
+        """Whether the lexicon has seen ``word`` (grounded or not)."""
+        return word in _fast(self.lexicon).known
+
+    def pointed(self, pointing: Pointing) -> tuple[int | None, str]:
+        """The object a gesture singles out (the most salient one), or None and why not."""
+        if not self.objects:
+            return None, "I see no objects."
+        miss = _pointing_miss(self.objects, pointing)
+        if miss is not None:
+            return None, miss[0].upper() + miss.split(":")[0][1:] + "."
+        from mirrorsim.language.attention import salience
+
+        sal = salience(pointing, np.array([o.centroid for o in self.objects], dtype=float))
+        return int(np.argmax(sal)), ""
+
+    def questions(self) -> list[tuple[Any, dict[str, Any]]]:
+        """Yes/no questions about the scene's objects, for the dialogue (4.4).
+
+        Returns
+        -------
+        list of (Question, dict)
+            :func:`~mirrorsim.language.disambiguation.questions_from_kb` questions whose
+            ``yes`` holds object indices, each with what it is about: ``atom``, ``words``
+            (the lexicon's words of the asked category, synonyms included), and for a
+            relation ``relation`` (its words) and ``landmark_at`` (pixels), so that a
+            program that knows the scene can answer it.
+        """
+        from mirrorsim.language.describe import relation_surface
+        from mirrorsim.language.disambiguation import questions_from_kb
+
+        cats = _fast(self.lexicon, self.params.synonym_distance).cats
+        words_of: dict[str, list[str]] = {}
+        for w, c in sorted(cats.items()):
+            words_of.setdefault(predicate_name(c), []).append(w)
+        say = {
+            predicate_name(c): " ".join(relation_surface(self.lexicon, c))
+            for c in {cats[w] for w in self.lexicon.spatial}
+        }
+        index = {name: i for i, name in enumerate(self.kb.objects)}
+        out = []
+        for q in questions_from_kb(self.kb, relation_words=say):
+            pred, _, args = q.atom.partition("(")
+            names = [a.strip() for a in args.rstrip(")").split(",")]
+            about: dict[str, Any] = {"atom": q.atom}
+            if len(names) == 2:
+                about["relation"] = words_of.get(pred, [pred])
+                about["landmark_at"] = [round(float(v), 2) for v in self.position(index[names[1]])]
+                lm_attrs = self.kb.attributes_of(names[1])
+                about["landmark_words"] = [words_of.get(a, [a])[0] for a in lm_attrs]
+            else:
+                about["words"] = words_of.get(pred, [pred])
+            yes = frozenset(index[o] for o in q.yes)
+            out.append((q.__class__(q.atom, q.text, yes, q.words, q.ambiguity), about))
+        return out
+
+    def learn(
+        self, word: str, index: int, channel: str | None = None
+    ) -> tuple[LexiconLanguage, dict[str, Any]]:
+        """This scene with ``word`` taught on object ``index`` (a one-shot update).
+
+        See :func:`~mirrorsim.language.lexicon_update.teach_word`; raises ValueError as it
+        does. Returns the new language (its lexicon has the word) and ``{"channel",
+        "inferred", "synonym_of"}``.
+        """
+        from mirrorsim.language.lexicon_update import teach_word
+
+        if not 0 <= int(index) < len(self.objects):
+            raise ValueError(f"no object {index} in a scene of {len(self.objects)}")
+        taught = teach_word(self.lexicon, word, self.objects[int(index)], channel)
+        info = {"channel": taught.channel, "inferred": taught.inferred}
+        if taught.synonym_of:
+            info["synonym_of"] = taught.synonym_of
+        return self.with_lexicon(taught.lexicon), info
+
+    def with_lexicon(self, lexicon: Any) -> LexiconLanguage:
+        """The same scene (and held objects) through another lexicon."""
+        return LexiconLanguage(lexicon, self.objects, self.params, self.held)
 
     def query(self, description: str) -> list[str]:
         """The objects (``o1`` ...) that the knowledge base gives for the description's query."""
