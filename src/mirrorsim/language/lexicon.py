@@ -57,6 +57,7 @@ from mirrorsim.language.mil import (
     concentrated,
     fit_positive,
     gaussian_logpdf_padded,
+    held_out_lift,
     weighted_gaussian,
 )
 from mirrorsim.language.spatial import SPATIAL, SpatialTerm, ground_from_costs, learn_spatial_terms
@@ -150,6 +151,16 @@ class LearnParams(NamedTuple):
         scenes only has colour and shape distances from those scenes' targets: GRE3D3's
         "small", said in eight of the twenty scenes, has 0.45 in shape and 0.39 in size,
         and as round-1 shape made every "small ball" name two shapes (complex).
+    min_evidence : float or None
+        Least held-out evidence (:func:`~mirrorsim.language.mil.held_out_lift`, a z score)
+        that the samples saying a word attend to an object of its concept more often than
+        the samples without it; below it the word's distance in that channel counts as 0
+        (the bootstrap, the HMM's emission candidates and the simple / complex decision do
+        not see it). The MIL EM finds a tight concept for any word whose bags all hold some
+        object of a category, which with bags of 3-6 objects and spread pointing is almost
+        every word ("the", "which", "and" measured 0.4-0.7 in colour and shape); the
+        held-out lift of such a word is about 0. 3.0 is a one-sided test at about 0.1 %.
+        None: the thesis's distances alone.
     """
 
     min_count: int = 3
@@ -174,6 +185,7 @@ class LearnParams(NamedTuple):
     synonym_share: float = 0.8
     candidate_scale: str = "median"
     first_scale: str | None = "median"
+    min_evidence: float | None = 3.0
 
 
 @dataclass(frozen=True)
@@ -409,7 +421,13 @@ class WordModels(NamedTuple):
     fits : dict word -> channel -> MILFit
     rows : dict word -> ndarray of sample indices of its positive bags
     distances : ndarray, shape (W, M)
+        Bhattacharyya distances, 0 where the held-out evidence is below
+        ``LearnParams.min_evidence``.
     counts : dict word -> int
+    raw_distances : ndarray, shape (W, M), or None
+        The distances before that test.
+    evidence : ndarray, shape (W, M), or None
+        The held-out lift's z score (:func:`~mirrorsim.language.mil.held_out_lift`).
     """
 
     words: tuple[str, ...]
@@ -420,6 +438,8 @@ class WordModels(NamedTuple):
     rows: dict[str, np.ndarray]
     distances: np.ndarray
     counts: dict[str, int]
+    raw_distances: np.ndarray | None = None
+    evidence: np.ndarray | None = None
 
 
 class _Bank(NamedTuple):
@@ -607,6 +627,7 @@ def fit_word_models(
     background: dict[str, dict[str, Moment]] = {}
     fits: dict[str, dict[str, MILFit]] = {}
     wrows: dict[str, np.ndarray] = {}
+    evidence: dict[tuple[str, str], float] = {}
     for w in it:
         has = np.array([w in ws for ws in word_sets])
         pos_rows = rows[has]
@@ -616,7 +637,7 @@ def fit_word_models(
         wrows[w] = pos_rows
         positive[w], background[w], fits[w] = {}, {}, {}
         for c, bank in banks.items():
-            bg = _background(bank, rows[neg_sel], params.reg_covar)
+            bg = fit_bg = _background(bank, rows[neg_sel], params.reg_covar)
             padded = PaddedBags(bank.x[pos_rows], bank.mask[pos_rows], bank.log_prior[pos_rows])
             fit = fit_positive(
                 padded,
@@ -628,20 +649,50 @@ def fit_word_models(
                 tol=params.tol,
                 reg_covar=params.reg_covar,
             )
+            neg_rows = rows[~has]
             if c in cmask.get(w, {}) and (neg_sel & cmask[w][c]).sum() >= params.min_contrast:
                 # The association's background; the EM keeps all negatives (a narrow
                 # background makes any extreme instance look positive, against pointing).
                 bg = _background(bank, rows[neg_sel & cmask[w][c]], params.reg_covar)
+                # the evidence against the same selected samples (those naming another
+                # category of the channel): a word said only sometimes ("big" for 40 % of
+                # the objects) has many objects of its category unnamed among the others
+                neg_rows = rows[~has & cmask[w][c]]
+            if params.min_evidence is not None:
+                evidence[(w, c)] = held_out_lift(
+                    padded,
+                    PaddedBags(bank.x[neg_rows], bank.mask[neg_rows], bank.log_prior[neg_rows]),
+                    fit_bg,
+                    fit.positive,
+                    background_prior=params.background_prior,
+                    max_iter=min(params.max_iter, 15),  # from the full fit: a few steps
+                    tol=params.tol,
+                    reg_covar=params.reg_covar,
+                )[1]
             positive[w][c] = fit.positive
             background[w][c] = bg
             fits[w][c] = fit
-    dist = (
+    raw = (
         bhattacharyya_matrix(positive, background, words, channels)
         if words
         else np.zeros((0, len(channels)))
     )
+    z = None
+    dist = raw
+    if params.min_evidence is not None:
+        z = np.array([[evidence[(w, c)] for c in channels] for w in words]).reshape(raw.shape)
+        dist = np.where(z >= params.min_evidence, raw, 0.0)
     return WordModels(
-        words, channels, positive, background, fits, wrows, dist, {w: counts[w] for w in words}
+        words,
+        channels,
+        positive,
+        background,
+        fits,
+        wrows,
+        dist,
+        {w: counts[w] for w in words},
+        raw,
+        z,
     )
 
 

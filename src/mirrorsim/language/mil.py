@@ -63,6 +63,8 @@ __all__ = [
     "gaussian_logpdf_padded",
     "bag_log_likelihoods",
     "fit_positive",
+    "attended_score",
+    "held_out_lift",
     "diverse_density",
     "fit_positive_dd",
     "MILGaussian",
@@ -364,6 +366,74 @@ def fit_positive(
             break
         positive = _m_step(bags, gamma, m_step, cov_kw)
     return MILFit(positive, gamma, len(objective), converged, np.asarray(objective))
+
+
+def attended_score(
+    bags: PaddedBags, positive: Moment, background: Moment, background_prior: float = 0.5
+) -> Array:
+    """Per bag, the probability that the *attended* instance fits the positive concept.
+
+    ``s_n = sum_i phi_ni q_ni`` with ``q = pi+ N(x|+) / (pi+ N(x|+) + pi- N(x|-))`` (the
+    well-defined factor of Eq. 4.2) and ``phi`` the salience prior; shape (n_bags,).
+    """
+    q = 1.0 / (1.0 + np.exp(-np.clip(_log_odds(bags.x, positive, background, background_prior), -50, 50)))
+    return np.sum(np.where(bags.mask, np.exp(bags.log_prior) * q, 0.0), axis=1)
+
+
+def held_out_lift(
+    positive_bags: PaddedBags,
+    negative_bags: PaddedBags,
+    background: Moment,
+    init: Moment,
+    *,
+    background_prior: float = 0.5,
+    max_iter: int = 50,
+    tol: float = 1e-6,
+    reg_covar: float = 1e-6,
+) -> tuple[float, float]:
+    """Whether the word's bags hold its concept more often than the bags without it.
+
+    Cross-situational evidence that does not depend on the phrasing: a word that names a
+    category of the channel has an attended object that fits its concept more often in
+    the samples that say it than in the others; a function word, whose samples' objects are
+    those of any sample, does not. The positive bags are split in two (alternately, in
+    order); each half's concept is fitted by :func:`fit_positive` (started at ``init``, the
+    fit on all of them) and scored (:func:`attended_score`) on the *other* half, so the EM's
+    own choice of the best instance in each bag (which makes any word's concept fit its
+    bags a little) does not count; the negative bags are scored with both concepts.
+
+    Returns
+    -------
+    lift : float
+        Mean held-out score of the positive bags minus the mean score of the negative bags.
+    z : float
+        ``lift / sqrt(s^2 (1 / n+ + 1 / n-))``, ``s^2`` the pooled variance of the scores;
+        0 with fewer than two bags on either side.
+    """
+    n_pos, n_neg = len(positive_bags.x), len(negative_bags.x)
+    if n_pos < 2 or n_neg < 2:
+        return 0.0, 0.0
+    halves = (np.arange(0, n_pos, 2), np.arange(1, n_pos, 2))
+    held = np.zeros(n_pos)
+    neg = np.zeros(n_neg)
+    for a, b in (halves, halves[::-1]):
+        part = PaddedBags(positive_bags.x[a], positive_bags.mask[a], positive_bags.log_prior[a])
+        other = PaddedBags(positive_bags.x[b], positive_bags.mask[b], positive_bags.log_prior[b])
+        fit = fit_positive(
+            part,
+            background,
+            init=init,
+            background_prior=background_prior,
+            max_iter=max_iter,
+            tol=tol,
+            reg_covar=reg_covar,
+        )
+        held[b] = attended_score(other, fit.positive, background, background_prior)
+        neg += 0.5 * attended_score(negative_bags, fit.positive, background, background_prior)
+    lift = float(held.mean() - neg.mean())
+    s2 = float(np.var(np.concatenate([held, neg])))
+    z = lift / np.sqrt(max(s2, 1e-12) * (1.0 / n_pos + 1.0 / n_neg))
+    return lift, float(z)
 
 
 def _log1m_exp(a: Array) -> Array:
