@@ -490,10 +490,12 @@ class _Renderer:
         lx, ly = math.cos(light), math.sin(light)
         dist = rng.uniform(5.0, 9.0)
         sh_dx, sh_dy = -lx * dist, -ly * dist
-        shadow = np.zeros((HEIGHT, WIDTH), np.uint8)
+        # the soft drop shadow is smooth, so it is drawn and blurred at half resolution
+        shadow = np.zeros((HEIGHT // 2, WIDTH // 2), np.uint8)
         for _, _, _, poly in things:
-            _fill(shadow, poly + (sh_dx, sh_dy))
-        shadow = cv2.GaussianBlur(shadow, (0, 0), rng.uniform(4.5, 7.0))
+            _fill(shadow, (poly + (sh_dx + 0.5, sh_dy + 0.5)) / 2.0 - 0.5)
+        shadow = cv2.GaussianBlur(shadow, (0, 0), rng.uniform(2.25, 3.5))
+        shadow = cv2.resize(shadow, (WIDTH, HEIGHT), interpolation=cv2.INTER_LINEAR)
         # lens vignetting: a little lighter in the middle, darker in the corners
         vignette = 1.04 - rng.uniform(0.16, 0.28) * self._r2
         factor = vignette * (1.0 - rng.uniform(0.3, 0.42) / 255.0 * shadow.astype(np.float32))
@@ -526,7 +528,7 @@ class _Renderer:
             bbox = (int(xs_.min() + x0), int(ys_.min() + y0),
                     int(xs_.max() + x0), int(ys_.max() + y0))
             out.append(_Thing(colour, shape, size, poly, xy, bbox))
-        img = cv2.GaussianBlur(img, (0, 0), 0.7)  # optics
+        img = cv2.GaussianBlur(img, (3, 3), 0.7)  # optics
         oy, ox = rng.integers(0, 256, size=2)
         img = cv2.scaleAdd(self._noise[oy:oy + HEIGHT, ox:ox + WIDTH], rng.uniform(2.0, 4.0), img)
         np.clip(img, 0, 255, out=img)
