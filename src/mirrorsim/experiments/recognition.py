@@ -99,15 +99,15 @@ def _summary_stats(ours: list[Trial], ideal: list[Trial]) -> dict[str, Any]:
     both = np.isfinite(diffs)
     return {
         "n": len(ours),
-        "accuracy_500": float(np.mean([tr.decision == tr.true_target for tr in ours])),
+        "accuracy_ours": float(np.mean([tr.decision == tr.true_target for tr in ours])),
         "accuracy_ideal": float(np.mean([tr.decision == tr.true_target for tr in ideal])),
-        "side_accuracy_500": float(
+        "side_accuracy_ours": float(
             np.mean([tr.labels[int(np.argmax(tr.post[-1]))] == tr.true_label for tr in ours])
         ),
         "side_accuracy_ideal": float(
             np.mean([tr.labels[int(np.argmax(tr.post[-1]))] == tr.true_label for tr in ideal])
         ),
-        "rt_500_s": float(np.nanmean([tr.rt_target for tr in ours])),
+        "rt_ours_s": float(np.nanmean([tr.rt_target for tr in ours])),
         "rt_ideal_s": float(np.nanmean([tr.rt_target for tr in ideal])),
         "rt_diff_mean_ms": float(np.mean(diffs[both]) * 1000) if both.any() else float("nan"),
         "rt_diff_std_ms": float(np.std(diffs[both], ddof=1) * 1000)
@@ -133,7 +133,10 @@ def _curve(trials: list[Trial]):
     )
 
 
-def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
+def main(
+    seed: int = 0, out: Path = Path("out"), quick: bool = False, particles: int = 500
+) -> ExperimentResult:
+    """Fig. 3.1-3.2 and Table 3.2; ``particles`` is our filter's size (a sweep's setting)."""
     from mirrorsim.experiments.plotting import new_figure, save_figure
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import make_recording
@@ -142,7 +145,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     out = Path(out)
     n_rec = 5 if quick else 15
     n_ideal = 10_000 if quick else 100_000
-    n_ours = 500
+    n_ours = int(particles)
     rng = np.random.default_rng(seed)
     trials: dict[str, tuple[list[Trial], list[Trial]]] = {"simple": ([], []), "complex": ([], [])}
     jobs = [(kind, k) for kind in trials for k in range(n_rec)]
@@ -157,7 +160,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
 
     stats = {kind: _summary_stats(*trials[kind]) for kind in trials}
     curves = {
-        kind: {"500": _curve(trials[kind][0]), "ideal": _curve(trials[kind][1])} for kind in trials
+        kind: {"ours": _curve(trials[kind][0]), "ideal": _curve(trials[kind][1])} for kind in trials
     }
 
     # Fig. 3.1: posterior of the true target over time, one complex recording.
@@ -195,7 +198,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     # Fig. 3.2: threshold sensitivity, simple and complex.
     fig, axes = new_figure(1, 2, width=5, height=4)
     for ax, kind in zip(axes, ("simple", "complex"), strict=True):
-        for who, style in (("500", "r-o"), ("ideal", "k--s")):
+        for who, style in (("ours", "r-o"), ("ideal", "k--s")):
             c = curves[kind][who]
             ax.plot(c.thresholds, c.accuracy, style, ms=4, label=f"correct ({who})")
             ax.plot(
@@ -208,10 +211,10 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             )
         ax2 = ax.twinx()
         ax2.plot(
-            curves[kind]["500"].thresholds,
-            curves[kind]["500"].mean_response_time,
+            curves[kind]["ours"].thresholds,
+            curves[kind]["ours"].mean_response_time,
             "b:",
-            label="response time (500)",
+            label=f"response time ({n_ours})",
         )
         ax2.set_ylabel("mean response time [s]", color="b")
         ax.set_xlabel("decision threshold")
@@ -227,27 +230,29 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         th_mean, th_std = THESIS_TABLE[kind]
         comparisons.append(
             Comparison(
-                f"{kind}: response-time difference, 500 particles - ideal observer (mean)",
+                f"{kind}: response-time difference, our filter - ideal observer (mean)",
                 round(s["rt_diff_mean_ms"], 1),
                 f"{th_mean:g} (system - humans)",
                 "ms",
                 "|mean| <= 40 (one frame)",
                 bool(abs(s["rt_diff_mean_ms"]) <= 40.0),
-                f"std {s['rt_diff_std_ms']:.1f} ms (thesis {th_std:.1f}); mean |difference| "
+                f"{n_ours} particles; std {s['rt_diff_std_ms']:.1f} ms (thesis {th_std:.1f}); "
+                f"mean |difference| "
                 f"{s['rt_diff_abs_mean_ms']:.1f} ms; {s['both_decided']}/{s['n']} recordings decided by both",
             )
         )
         comparisons.append(
             Comparison(
-                f"{kind}: target recognised (decision at 0.7 held 5 frames), 500 particles",
-                round(s["accuracy_500"], 3),
+                f"{kind}: target recognised (decision at 0.7 held 5 frames), our filter",
+                round(s["accuracy_ours"], 3),
                 None,
                 "fraction",
                 "",
                 None,
-                f"ideal observer {s['accuracy_ideal']:.3f}; final approach side correct "
-                f"{s['side_accuracy_500']:.2f} (ideal {s['side_accuracy_ideal']:.2f}); "
-                f"mean response time {s['rt_500_s']:.2f} s of {s['length_s']:.2f} s recordings",
+                f"{n_ours} particles; ideal observer {s['accuracy_ideal']:.3f}; final approach side "
+                f"correct "
+                f"{s['side_accuracy_ours']:.2f} (ideal {s['side_accuracy_ideal']:.2f}); "
+                f"mean response time {s['rt_ours_s']:.2f} s of {s['length_s']:.2f} s recordings",
             )
         )
     summary = (
@@ -255,7 +260,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         f"reaches with via points, trial-to-trial variability, 4 mm sensor noise) were recognised by "
         f"the filter with {n_ours} particles and by an ideal observer with {n_ideal:,}. Decisions "
         f"are taken on the target posterior (threshold {THRESHOLD}, held {HOLD} frames). "
-        f"Response-time difference (500 - ideal): simple {stats['simple']['rt_diff_mean_ms']:.0f} ± "
+        f"Response-time difference ({n_ours} - ideal): simple {stats['simple']['rt_diff_mean_ms']:.0f} ± "
         f"{stats['simple']['rt_diff_std_ms']:.0f} ms, complex {stats['complex']['rt_diff_mean_ms']:.0f} ± "
         f"{stats['complex']['rt_diff_std_ms']:.0f} ms (thesis, system - humans: -70 ± 151 and 40 ± 57 ms)."
     )
@@ -268,12 +273,12 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             "t": ex_ours.t,
             "targets": ex_ours.targets,
             "true": ex_ours.true_label,
-            "posterior_500": ex_ours.target_post,
+            "posterior_ours": ex_ours.target_post,
             "posterior_ideal": ex_ideal.target_post,
         },
         "response_times": {
             kind: {
-                "500": [tr.rt_target for tr in trials[kind][0]],
+                "ours": [tr.rt_target for tr in trials[kind][0]],
                 "ideal": [tr.rt_target for tr in trials[kind][1]],
                 "true": [tr.true_label for tr in trials[kind][0]],
             }
