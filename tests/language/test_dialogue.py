@@ -153,3 +153,23 @@ def test_malformed_messages_get_errors_and_the_session_goes_on(lang):
         "act",
     ]
     assert "line 1" in replies[0]["error"]
+
+
+def test_where_nothing_halves_the_candidates_the_robot_points_at_half_of_them():
+    """Four red circles and no attribute question: 'is it one of these?' about the more
+    probable half, so ceil(log2 4) = 2 questions find each of them."""
+    four = FakeLanguage(
+        tuple(frozenset({"red", "circle"}) for _ in range(4)),
+        tuple((100.0 * (i + 1), 100.0) for i in range(4)),
+    )
+    for target in range(4):
+        state, replies = respond(DialogueState(four), {"say": "point at the red circle"})
+        asked = 0
+        while state.pending is not None:
+            pts = np.asarray(replies[-1]["points_at"], dtype=float).reshape(-1, 2)
+            shown = {int(round(x / 100.0)) - 1 for x, _ in pts}
+            if asked == 0:
+                assert len(shown) == 2 and "one of these" in replies[-1]["ask"]
+            state, replies = respond(state, {"answer": "yes" if target in shown else "no"})
+            asked += 1
+        assert asked == 2 and replies[-1]["target"] == [100.0 * (target + 1), 100.0]

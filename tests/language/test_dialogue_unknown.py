@@ -71,15 +71,24 @@ def state_of(objects):
     return DialogueState(LexiconLanguage(LEX, objects))
 
 
+def designated(objects, reply):
+    """The objects a question points at (one point or a list of points)."""
+    pts = np.asarray(reply["points_at"], dtype=float).reshape(-1, 2)
+    return {int(np.argmin([np.hypot(*(o.centroid - p)) for o in objects])) for p in pts}
+
+
+def by_pointing(objects, target):
+    """A person who answers by what the robot points at: is the target among them?"""
+    return lambda reply: target in designated(objects, reply)
+
+
 def truthful(objects, names, target):
     """A person who knows the target: answers pointing questions by position, attribute
     questions by the target's true attribute names, relations by the true geometry."""
 
     def answer(reply):
-        if "points_at" in reply:
-            xy = np.asarray(reply["points_at"])
-            near = int(np.argmin([np.hypot(*(o.centroid - xy)) for o in objects]))
-            return near == target
+        if "about" not in reply:
+            return target in designated(objects, reply)
         about = reply["about"]
         if "words" in about:
             return bool(set(about["words"]) & set(names[target]))
@@ -165,11 +174,10 @@ def test_random_scenes_resolve_within_log2_n_questions():
         objects = tuple(obj(c, s, z, xy, rng, 0.02) for c, s, z, xy in spec)
         names = [{c, s, z} for c, s, z, _ in spec]
         for target in range(n):
-            conv = converse(
-                state_of(objects), "grasp the unknown thing", truthful(objects, names, target)
-            )
-            total += 1
-            ok += conv.target == target and conv.questions <= math.ceil(math.log2(n))
+            for person in (truthful(objects, names, target), by_pointing(objects, target)):
+                conv = converse(state_of(objects), "grasp the unknown thing", person)
+                total += 1
+                ok += conv.target == target and conv.questions <= math.ceil(math.log2(n))
     assert ok / total >= 0.95, f"{ok}/{total}"
 
 

@@ -30,9 +30,11 @@ the session goes on.
 :func:`~mirrorsim.language.disambiguation.build_tree` tree with the ``"balanced"`` rule:
 "is it this one?" while pointing at a candidate (``{"ask", "points_at"}``) and, when the
 language offers them (an optional ``questions()`` method), questions about attributes and
-relations ("Is it blue?", ``{"ask", "about": {"atom", "words", "landmark_at"}}``), so that
-at most ``ceil(log2 n)`` questions single out one of n candidates wherever the questions
-can halve them.
+relations ("Is it blue?" while pointing at the candidates it takes to be blue:
+``{"ask", "points_at": [[x, y], ...], "about": {"atom", "words" | "relation",
+"landmark_at"}}``); where neither halves the candidates, "is it one of these?" while
+pointing at the more probable half. So at most ``ceil(log2 n)`` questions single out one
+of n candidates.
 
 **Teaching a word**: "this is crimson" while pointing (or about the object just acted on),
 or "crimson is a colour" (then pointing, or about the object just acted on) teaches the
@@ -60,7 +62,7 @@ from typing import Any, NamedTuple, Protocol, runtime_checkable
 
 import numpy as np
 
-from mirrorsim.language.disambiguation import Leaf, Question, build_tree, depth
+from mirrorsim.language.disambiguation import Leaf, Node, Question, Tree, build_tree, depth, leaves
 from mirrorsim.language.features import Pointing
 
 __all__ = [
@@ -332,9 +334,36 @@ def _ask(state: DialogueState, pend: _Pending, extra: Mapping[str, Any]):
         reply = {"ask": q.text, "points_at": _point(state.language, index), **extra}
         pend = pend._replace(asked=index)
     else:
-        reply = {"ask": q.text, "about": dict(info or {"atom": q.atom}), **extra}
+        # the robot points at the candidates it takes the answer yes to mean, as it asks
+        group = [o for leaf in leaves(pend.node) for o in leaf.objects]
+        shown = [_point(state.language, o) for o in group if o in q.yes]
+        reply = {
+            "ask": q.text,
+            "points_at": shown,
+            "about": dict(info or {"atom": q.atom}),
+            **extra,
+        }
         pend = pend._replace(asked=None)
     return state._replace(pending=pend), [reply]
+
+
+def _halving(lang: SceneLanguage, cands: Sequence[Candidate]) -> Tree:
+    """A tree of "is it one of these?" questions, each about the more probable half.
+
+    The last resort when no attribute or relation halves the candidates: pointing at a group
+    is a yes/no question about any subset, so ``ceil(log2 n)`` questions always suffice.
+    """
+    if len(cands) == 1:
+        return Leaf((cands[0].index,))
+    half = cands[: (len(cands) + 1) // 2]
+    if len(half) == 1:
+        text = f"Is it {lang.name(half[0].index)}?"
+        atom = f"this({half[0].index})"
+    else:
+        text = "Is it one of these: " + ", ".join(lang.name(c.index) for c in half) + "?"
+        atom = "among(" + ",".join(str(c.index) for c in half) + ")"
+    q = Question(atom, text, frozenset(c.index for c in half), len(text.split()))
+    return Node(q, _halving(lang, half), _halving(lang, cands[len(half) :]))
 
 
 def _questions(lang: SceneLanguage, cands: Sequence[Candidate]):
@@ -385,6 +414,8 @@ def _next(
         full = build_tree(idx, qs, "balanced", prior=prior, max_optimal=MAX_ASKED)
         if depth(full) < depth(tree):
             tree = full
+    if depth(tree) > math.ceil(math.log2(len(idx))):
+        tree = _halving(lang, plausible)
     pre: list[dict[str, Any]] = []
     if unknown:
         s = "s" if len(unknown) > 1 else ""
