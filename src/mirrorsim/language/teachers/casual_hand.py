@@ -86,7 +86,7 @@ _SIZES = ("tiny", "small", "big", "huge")
 _SIZE_P = (0.1, 0.4, 0.4, 0.1)
 #: Radius of each size class in table units (one unit is one pixel at the bottom edge of a
 #: 640-px-wide picture); classes differ by a factor of about 1.5, more than the perspective.
-_SIZE_RADIUS = {"tiny": 13.0, "small": 20.0, "big": 31.0, "huge": 44.0}
+_SIZE_RADIUS = {"tiny": 15.0, "small": 23.0, "big": 35.0, "huge": 49.0}
 _SIZE_WORDS: dict[str, tuple[str, ...]] = {
     "tiny": ("tiny",),
     "small": ("small", "little"),
@@ -636,6 +636,10 @@ class _Hand:
     sleeve_rgb : tuple of int
     edge : str
         The picture edge the arm enters from.
+    creases : tuple of (ndarray, ndarray)
+        Short dark lines between the curled fingers and along the thumb (pixel end points).
+    finger_width : float
+        Width of the index finger in pixels.
     """
 
     origin: np.ndarray
@@ -645,6 +649,8 @@ class _Hand:
     skin: tuple[int, int, int]
     sleeve_rgb: tuple[int, int, int]
     edge: str
+    creases: tuple = ()
+    finger_width: float = 11.0
 
 
 def _rot(v: np.ndarray, deg: float) -> np.ndarray:
@@ -718,14 +724,16 @@ def _hand_geometry(rng: np.random.Generator, cam: _Camera, aim: np.ndarray) -> _
     d = _rot(true_dir, noise)
     perp = np.array([-d[1], d[0]])
     side = 1 if rng.random() < 0.5 else -1
-    finger_w = 11 * s * rng.uniform(0.9, 1.1)
-    finger_len = 40 * s * rng.uniform(0.9, 1.1)
+    hs = s * rng.uniform(1.35, 1.6)  # hand scale: a hand is about two tokens wide
+    finger_w = 11 * hs * rng.uniform(0.9, 1.1)
+    finger_len = 40 * hs * rng.uniform(0.9, 1.1)
     knuckle = tip - d * finger_len
-    palm = knuckle - d * 22 * s + perp * side * 4 * s
+    away = -side * perp  # the curled fingers lie on this side of the index, the thumb on the other
+    palm = knuckle - d * 22 * hs + away * 12 * hs
     if not (0 <= palm[0] <= W and 0 <= palm[1] <= H):
         return None
     a = _rot(d, rng.uniform(-20, 20))
-    wrist = palm - a * 30 * s
+    wrist = palm - a * 26 * hs
     edge = _exit_edge(np.clip(wrist, 1, [W - 1, H - 1]), -a, W, H)
     if edge == "top":
         return None
@@ -740,26 +748,32 @@ def _hand_geometry(rng: np.random.Generator, cam: _Camera, aim: np.ndarray) -> _
     def arr(ps: Sequence[np.ndarray]) -> np.ndarray:
         return np.array([pt(p) for p in ps], np.int32)
 
-    arm = arr([wrist + pa * 21 * s, wrist - pa * 21 * s, far - pa * 33 * s, far + pa * 33 * s])
+    arm = arr([wrist + pa * 19 * hs, wrist - pa * 19 * hs, far - pa * 31 * hs, far + pa * 31 * hs])
     cv2.fillPoly(mask, [arm], 255, cv2.LINE_AA, 4)
     ang = math.degrees(math.atan2(d[1], d[0]))
-    cv2.ellipse(mask, pt(palm), pt(np.array([31 * s, 25 * s])), ang, 0, 360, 255, -1, cv2.LINE_AA, 4)
-    curl = knuckle - d * 6 * s - perp * side * 15 * s
-    cv2.ellipse(mask, pt(curl), pt(np.array([19 * s, 14 * s])), ang, 0, 360, 255, -1, cv2.LINE_AA, 4)
-    thumb0 = palm + perp * side * 20 * s
-    thumb1 = thumb0 + _rot(d, side * 25) * 24 * s
-    cv2.line(mask, pt(thumb0), pt(thumb1), 255, int(round(12 * s)), cv2.LINE_AA, 4)
+    cv2.ellipse(mask, pt(palm), pt(np.array([28 * hs, 24 * hs])), ang, 0, 360, 255, -1, cv2.LINE_AA, 4)
+    creases = []
+    for k in (1, 2, 3):  # the three curled fingers, as knuckle bumps beside the index
+        c = knuckle - d * (5 + 2 * k) * hs + away * 10 * k * hs
+        cv2.circle(mask, pt(c), int(round(8.5 * hs * 16)), 255, -1, cv2.LINE_AA, 4)
+        b = knuckle + away * (10 * k - 5) * hs
+        if k < 3:
+            creases.append((b - d * (2 + 2 * k) * hs, b - d * (9 + 2 * k) * hs))
+    thumb0 = knuckle - d * 28 * hs - away * 9 * hs
+    thumb1 = knuckle - d * 6 * hs - away * 11 * hs
+    cv2.line(mask, pt(thumb0), pt(thumb1), 255, int(round(11 * hs)), cv2.LINE_AA, 4)
+    creases.append((thumb1 - d * 3 * hs + away * 4 * hs, thumb1 - d * 12 * hs + away * 5 * hs))
     cv2.line(mask, pt(knuckle), pt(tip - d * finger_w / 2), 255, int(round(finger_w)), cv2.LINE_AA, 4)
     if rng.random() < 0.55:
-        cuff = wrist - a * rng.uniform(110, 220) * s
-        sl = arr([cuff + pa * 40 * s, cuff - pa * 40 * s, far - pa * 40 * s, far + pa * 40 * s])
+        cuff = wrist - a * rng.uniform(80, 150) * hs
+        sl = arr([cuff + pa * 36 * hs, cuff - pa * 36 * hs, far - pa * 40 * hs, far + pa * 40 * hs])
         cv2.fillPoly(sleeve, [sl], 255, cv2.LINE_AA, 4)
         cv2.fillPoly(mask, [sl], 255, cv2.LINE_AA, 4)
         sleeve_rgb = _SLEEVE[rng.integers(len(_SLEEVE))]
     else:
         sleeve_rgb = (0, 0, 0)
     skin = _SKIN[rng.integers(len(_SKIN))]
-    return _Hand(tip, d, mask, sleeve, skin, sleeve_rgb, edge)
+    return _Hand(tip, d, mask, sleeve, skin, sleeve_rgb, edge, tuple(creases), float(finger_w))
 
 
 def _draw_hand(img: np.ndarray, hand: _Hand, light: np.ndarray, scale: float) -> None:
@@ -783,7 +797,7 @@ def _draw_hand(img: np.ndarray, hand: _Hand, light: np.ndarray, scale: float) ->
     ys, xs = np.nonzero(hand.mask)
     y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
     m = hand.mask[y0:y1, x0:x1].astype(np.float32) / 255
-    round_ = cv2.GaussianBlur(m, (0, 0), 6 * scale)
+    round_ = cv2.GaussianBlur(m, (0, 0), 9 * scale)
     yy = np.arange(y0, y1, dtype=np.float32)[:, None] / H - 0.5
     xx = np.arange(x0, x1, dtype=np.float32)[None, :] / W - 0.5
     shade = (0.5 + 0.6 * round_) * (1 + 0.25 * (xx * light[0] + yy * light[1]))
@@ -792,13 +806,17 @@ def _draw_hand(img: np.ndarray, hand: _Hand, light: np.ndarray, scale: float) ->
     if hand.sleeve_rgb != (0, 0, 0):
         sm = (hand.sleeve[y0:y1, x0:x1].astype(np.float32) / 255)[..., None]
         col = col * (1 - sm) + np.array(hand.sleeve_rgb[::-1], np.float32) * shade[..., None] * sm
-    # a paler fingernail at the tip
     roi = img[y0:y1, x0:x1]
     roi[:] = roi * (1 - m[..., None]) + col * m[..., None]
-    nail = hand.origin - hand.direction * 6 * scale
+    dark = tuple(float(v * 0.55) for v in skin)
+    for p, q in hand.creases:
+        cv2.line(img, (int(round(p[0] * 16)), int(round(p[1] * 16))), (int(round(q[0] * 16)), int(round(q[1] * 16))),
+                 dark, max(1, int(round(1.5 * scale))), cv2.LINE_AA, 4)
+    # a paler fingernail at the tip
+    nail = hand.origin - hand.direction * 0.55 * hand.finger_width
     ang = math.degrees(math.atan2(hand.direction[1], hand.direction[0]))
     cv2.ellipse(img, (int(round(nail[0] * 16)), int(round(nail[1] * 16))),
-                (int(round(4.5 * scale * 16)), int(round(3.2 * scale * 16))), ang, 0, 360,
+                (int(round(0.4 * hand.finger_width * 16)), int(round(0.28 * hand.finger_width * 16))), ang, 0, 360,
                 tuple(float(min(255, v * 1.15 + 20)) for v in skin), -1, cv2.LINE_AA, 4)
 
 
