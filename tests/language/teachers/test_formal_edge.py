@@ -267,6 +267,8 @@ OBJECTS = [
         ("to the left of the blue circle is the red square", 1),
         ("this is the red blue square", None),  # contradicts itself
         ("the square next to the small red square", 0),
+        ("the blue square near the red one", 0),  # "near": a word of other programs
+        ("the red circle left of the blue square", None),  # no red circle
     ],
 )
 def test_listen(utterance, expected):

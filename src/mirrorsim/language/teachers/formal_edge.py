@@ -103,6 +103,8 @@ _SPATIAL_WORDS = {
     "next": "near",
     "close": "near",
 }
+#: Words the listener also understands though the teacher never says them (so not in meanings).
+_LISTEN_ONLY_SPATIAL = {"near": "near", "beside": "near"}
 _FUNCTION_WORDS = (
     "a an the this that which is one object there here we have and to of on in you "
     "please grasp take could pick up hand me would give"
@@ -682,7 +684,8 @@ def _parse(utterance):
         when the utterance contradicts itself or states more than one relation.
     """
     tokens = _TOKEN.findall(utterance.lower())
-    spatial = [i for i, w in enumerate(tokens) if w in _SPATIAL_WORDS]
+    rel_words = {**_SPATIAL_WORDS, **_LISTEN_ONLY_SPATIAL}
+    spatial = [i for i, w in enumerate(tokens) if w in rel_words]
     if not spatial:
         t = _attrs_of(tokens)
         return None if t is None else (t, None, None)
@@ -699,7 +702,7 @@ def _parse(utterance):
         lm = _attrs_of(after)
     if t is None or lm is None:
         return None
-    return t, _SPATIAL_WORDS[tokens[i]], lm
+    return t, rel_words[tokens[i]], lm
 
 
 def _check_objects(objects):
