@@ -453,35 +453,15 @@ def _place_objects(rng: np.random.Generator, cam: _Camera, k: int) -> list[_Obje
 # Rendering
 # --------------------------------------------------------------------------------------------
 
-_GRID_CACHE: dict[tuple[int, int], tuple[np.ndarray, np.ndarray]] = {}
-
-
-def _grid(width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
-    """Normalised pixel coordinates in [-1, 1] (cached per picture size).
-
-    Parameters
-    ----------
-    width, height : int
-
-    Returns
-    -------
-    xx, yy : ndarray, shape (height, width), float32
-    """
-    key = (width, height)
-    if key not in _GRID_CACHE:
-        xs = np.linspace(-1, 1, width, dtype=np.float32)
-        ys = np.linspace(-1, 1, height, dtype=np.float32)
-        _GRID_CACHE[key] = np.meshgrid(xs, ys)
-    return _GRID_CACHE[key]
-
-
-def _render_table(rng: np.random.Generator, cam: _Camera) -> tuple[np.ndarray, np.ndarray]:
+def _render_table(rng: np.random.Generator, cam: _Camera, bank: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """The dark textured table under uneven light.
 
     Parameters
     ----------
     rng : numpy.random.Generator
     cam : _Camera
+    bank : ndarray, shape (664, 864, 3), float32
+        Unit normal noise (see :func:`_noise_bank`); random crops of it give the fine texture.
 
     Returns
     -------
@@ -493,9 +473,12 @@ def _render_table(rng: np.random.Generator, cam: _Camera) -> tuple[np.ndarray, n
     tw, td = cam.table_size
     step = 3.0
     th, twp = int(td / step) + 2, int(tw / step) + 2
+    oy = int(rng.integers(bank.shape[0] - th + 1))
+    ox = int(rng.integers(bank.shape[1] - twp + 1))
+    crop = bank[oy:oy + th, ox:ox + twp]
     if rng.random() < 0.5:  # green felt: fine fuzz and soft blotches
         base = np.array([48, 86, 32], np.float32) * rng.uniform(0.8, 1.15)  # BGR
-        fine = rng.standard_normal((th, twp), dtype=np.float32)
+        fine = crop[..., 0]
         blot = cv2.resize(rng.standard_normal((th // 24 + 2, twp // 24 + 2), dtype=np.float32), (twp, th),
                           interpolation=cv2.INTER_CUBIC)
         tex = 1 + 0.07 * fine + 0.06 * blot
@@ -503,9 +486,8 @@ def _render_table(rng: np.random.Generator, cam: _Camera) -> tuple[np.ndarray, n
         base = np.array([76, 70, 64], np.float32) * rng.uniform(0.75, 1.1)
         streak = cv2.resize(rng.standard_normal((th, twp // 16 + 2), dtype=np.float32), (twp, th),
                             interpolation=cv2.INTER_LINEAR)
-        fine = rng.standard_normal((th, twp), dtype=np.float32)
-        tex = 1 + 0.06 * streak + 0.04 * fine
-        tex += 0.25 * (rng.random((th, twp), dtype=np.float32) > 0.996)
+        tex = 1 + 0.06 * streak + 0.04 * crop[..., 1]
+        tex += 0.25 * (crop[..., 2] > 2.65)  # pale speckles, about 4 in 1000 texels
         if rng.random() < 0.5:
             tex = cv2.rotate(cv2.resize(tex, (th, twp)), cv2.ROTATE_90_CLOCKWISE)
     to_tab = np.diag([step, step, 1.0])
@@ -514,15 +496,18 @@ def _render_table(rng: np.random.Generator, cam: _Camera) -> tuple[np.ndarray, n
     side = rng.integers(3)  # 0 left, 1 right, 2 far side brighter
     ang = {0: math.pi, 1: 0.0, 2: -math.pi / 2}[int(side)] + rng.uniform(-0.5, 0.5)
     light = np.array([math.cos(ang), math.sin(ang)])
-    xx, yy = _grid(cam.width, cam.height)
+    # smooth light: a gradient toward the light and a vignette, made small and enlarged
+    xx, yy = np.meshgrid(np.linspace(-1, 1, cam.width // 8, dtype=np.float32),
+                         np.linspace(-1, 1, cam.height // 8, dtype=np.float32))
     gain = rng.uniform(0.25, 0.45)
     lum = 1 + gain * (xx * light[0] + yy * light[1]) - rng.uniform(0.15, 0.3) * (xx * xx + yy * yy) / 2
+    lum = cv2.resize(lum, (cam.width, cam.height), interpolation=cv2.INTER_LINEAR)
     tint = np.array([rng.uniform(0.95, 1.05), 1.0, rng.uniform(0.95, 1.05)], np.float32)
-    img = (warped * lum)[..., None] * (base * tint)
-    return img.astype(np.float32), light
+    img = cv2.multiply(warped, lum)[..., None] * (base * tint).astype(np.float32)
+    return img, light
 
 
-def _render_scene(rng: np.random.Generator, k: int) -> _Scene:
+def _render_scene(rng: np.random.Generator, k: int, bank: np.ndarray) -> _Scene:
     """Draw a camera, place ``k`` tokens and render the table with them.
 
     Parameters
@@ -530,6 +515,8 @@ def _render_scene(rng: np.random.Generator, k: int) -> _Scene:
     rng : numpy.random.Generator
     k : int
         Number of tokens wanted (3 to 6).
+    bank : ndarray, shape (664, 864, 3), float32
+        Unit normal noise for the table's texture.
 
     Returns
     -------
@@ -540,7 +527,7 @@ def _render_scene(rng: np.random.Generator, k: int) -> _Scene:
     while len(objects) < 3:  # crowded by chance: another view
         cam = _make_camera(rng)
         objects = _place_objects(rng, cam, k)
-    img, light = _render_table(rng, cam)
+    img, light = _render_table(rng, cam, bank)
     W, H, s = cam.width, cam.height, cam.scale
     # Soft shadows, drawn at half resolution and blurred once.
     sh = np.zeros((H // 2, W // 2), np.float32)
@@ -787,17 +774,24 @@ def _draw_hand(img: np.ndarray, hand: _Hand, light: np.ndarray, scale: float) ->
     scale : float
     """
     H, W = img.shape[:2]
-    small = cv2.resize(hand.mask, (W // 4, H // 4), interpolation=cv2.INTER_AREA).astype(np.float32) / 255
-    off = (-light * 22 * scale + np.array([0, 14 * scale])) / 4
-    mshift = np.float32([[1, 0, off[0]], [0, 1, off[1]]])
-    sh = cv2.warpAffine(small, mshift, (W // 4, H // 4))
+    x0, y0, bw, bh = cv2.boundingRect(hand.mask)
+    x1, y1 = x0 + bw, y0 + bh
+    # the soft shadow, at a quarter of the resolution, in the hand's box grown by the offset and blur
+    off = -light * 22 * scale + np.array([0, 14 * scale])
+    pad = int(abs(off).max() + 12 * scale) + 4
+    sx0, sy0 = max(0, x0 - pad) // 4 * 4, max(0, y0 - pad) // 4 * 4
+    sx1, sy1 = min(W, x1 + pad), min(H, y1 + pad)
+    sw, sh_ = max(1, (sx1 - sx0) // 4), max(1, (sy1 - sy0) // 4)
+    sx1, sy1 = sx0 + 4 * sw, sy0 + 4 * sh_
+    small = cv2.resize(hand.mask[sy0:sy1, sx0:sx1], (sw, sh_), interpolation=cv2.INTER_AREA).astype(np.float32) / 255
+    mshift = np.float32([[1, 0, off[0] / 4], [0, 1, off[1] / 4]])
+    sh = cv2.warpAffine(small, mshift, (sw, sh_))
     sh = cv2.GaussianBlur(sh, (0, 0), 3.0 * scale)
-    sh = cv2.resize(sh, (W, H), interpolation=cv2.INTER_LINEAR)
-    img *= (1 - 0.45 * sh)[..., None]
-    ys, xs = np.nonzero(hand.mask)
-    y0, y1, x0, x1 = ys.min(), ys.max() + 1, xs.min(), xs.max() + 1
+    sh = cv2.resize(sh, (4 * sw, 4 * sh_), interpolation=cv2.INTER_LINEAR)[: H - sy0, : W - sx0]
+    img[sy0:sy0 + sh.shape[0], sx0:sx0 + sh.shape[1]] *= (1 - 0.45 * sh)[..., None]
     m = hand.mask[y0:y1, x0:x1].astype(np.float32) / 255
-    round_ = cv2.GaussianBlur(m, (0, 0), 9 * scale)
+    half = cv2.resize(m, (max(1, bw // 2), max(1, bh // 2)), interpolation=cv2.INTER_AREA)
+    round_ = cv2.resize(cv2.GaussianBlur(half, (0, 0), 4.5 * scale), (bw, bh), interpolation=cv2.INTER_LINEAR)
     yy = np.arange(y0, y1, dtype=np.float32)[:, None] / H - 0.5
     xx = np.arange(x0, x1, dtype=np.float32)[None, :] / W - 0.5
     shade = (0.5 + 0.6 * round_) * (1 + 0.25 * (xx * light[0] + yy * light[1]))
@@ -1464,7 +1458,10 @@ def _write_png(path: pathlib.Path, img: np.ndarray) -> None:
     ------
     OSError
     """
-    if not cv2.imwrite(str(path), img, [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]):
+    params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
+    if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # one fixed filter: as small, twice as fast as trying all
+        params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_AVG]
+    if not cv2.imwrite(str(path), img, params):
         raise OSError(f"could not write {path}")
 
 
@@ -1523,7 +1520,7 @@ def write_corpus(out, n: int = 270, seed: int = 0) -> dict[str, pathlib.Path]:
         scenes: dict[str, list] = {}
         i = 0
         while i < n:
-            scene = _render_scene(rng, int(rng.integers(3, 7)))
+            scene = _render_scene(rng, int(rng.integers(3, 7)), noise)
             k = len(scene.objects)
             m = min(n - i, int(rng.integers(1, min(3, k) + 1)))
             for t in rng.choice(k, size=m, replace=False):
@@ -1615,7 +1612,7 @@ def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
         items: list[str] = []
         n_img = 0
         while len(items) < n:
-            scene = _render_scene(rng, int(rng.integers(3, 7)))
+            scene = _render_scene(rng, int(rng.integers(3, 7)), noise)
             objs = [_clean(o) for o in _visible(scene, None)]
             made = []
             for _ in range(int(rng.integers(1, 4))):
