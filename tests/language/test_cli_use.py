@@ -150,6 +150,21 @@ def test_describe(files):
     assert isinstance(res.exception, InputError) and res.exception.field == "--target"
 
 
+def dialogue_jsonl(lexicon, image, lines):
+    """The replies of ``mirrorsim dialogue --jsonl`` (a subprocess) to ``lines``."""
+    stdin = "\n".join(x if isinstance(x, str) else json.dumps(x) for x in lines) + "\n"
+    proc = subprocess.run(
+        [sys.executable, "-m", "mirrorsim.cli", "dialogue", "--lexicon", str(lexicon)]
+        + ["--image", str(image), "--jsonl"],
+        input=stdin,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 0, proc.stderr
+    return [json.loads(x) for x in proc.stdout.splitlines()]
+
+
 def test_dialogue_jsonl_subprocess(files):
     root, xy = files
     lines = [
@@ -162,17 +177,7 @@ def test_dialogue_jsonl_subprocess(files):
         {"say": "grasp the red one", "pointing": {"origin": [20, 380], "direction": [1, -0.14]}},
         {"answer": "yes"},
     ]
-    stdin = "\n".join(x if isinstance(x, str) else json.dumps(x) for x in lines) + "\n"
-    proc = subprocess.run(
-        [sys.executable, "-m", "mirrorsim.cli", "dialogue", "--lexicon", str(root / "lexicon.json")]
-        + ["--image", str(root / "scene.png"), "--jsonl"],
-        input=stdin,
-        capture_output=True,
-        text=True,
-        timeout=120,
-    )
-    assert proc.returncode == 0, proc.stderr
-    replies = [json.loads(x) for x in proc.stdout.splitlines()]
+    replies = dialogue_jsonl(root / "lexicon.json", root / "scene.png", lines)
     assert "ask" in replies[0] and replies[0]["ask"].startswith("Is it the red")
     assert len(replies[0]["points_at"]) == 2
     assert "error" in replies[1]  # "maybe" is no answer; the question is still pending
@@ -187,3 +192,44 @@ def test_dialogue_jsonl_subprocess(files):
     tail = replies[6:]
     acted = [r for r in tail if "act" in r]
     assert acted and np.allclose(acted[-1]["target"], xy[2], atol=0.01)
+
+
+def test_dialogue_jsonl_unknown_words_teaching_and_saving(files, tmp_path):
+    """Issue 8: act on the known words, learn a word explained on the spot, save it as a new
+    version of the lexicon file (the old one kept), reject a hand far outside the image."""
+    from mirrorsim.language.lexicon import Lexicon
+
+    root, xy = files
+    lex = tmp_path / "LEXICON.json"
+    lex.write_text((root / "lexicon.json").read_text())
+    lines = [
+        {"say": "please grasp the object which is blue"},
+        {"say": "crimson is a colour"},
+        {"say": "point at the crimson square"},
+        {"say": "point at the red one", "pointing": {"origin": [5000, 20], "direction": [-1, 0]}},
+        {"say": "grasp flibbertigibbet"},
+        {"say": "point at the blue square"},
+    ]
+    replies = dialogue_jsonl(lex, root / "scene.png", lines)
+    blue = [round(float(v), 2) for v in xy[1]]
+    assert replies[0] == {"act": "grasp", "target": blue, "unknown_words": ["which"]}
+    learned = replies[1]["learned"]
+    assert learned["word"] == "crimson" and learned["channel"] == "colour"
+    assert learned["saved"] == str(lex) and learned["previous"] == str(tmp_path / "LEXICON.v1.json")
+    assert replies[2] == {"act": "point", "target": blue}  # the word is used at once
+    assert "error" in replies[3] and "line 4" in replies[3]["error"]
+    assert "outside" in replies[3]["error"]
+    assert replies[4]["say"] == "I do not know the word 'flibbertigibbet'."
+    assert replies[5] == {"act": "point", "target": blue}  # the session went on
+    assert "crimson" in Lexicon.load(lex).items
+    assert "crimson" not in Lexicon.load(tmp_path / "LEXICON.v1.json").items
+    assert Lexicon.load(lex).meta["revision"] == 2
+
+
+def test_understand_rejects_a_hand_far_outside_the_image(files):
+    root, _ = files
+    args = ["ground", "understand", "--lexicon", str(root / "lexicon.json")]
+    args += ["--image", str(root / "scene.png"), "the red circle", "--pointing", "9000,9000,1,0"]
+    res = run(args)
+    assert isinstance(res.exception, InputError) and res.exception.field == "--pointing"
+    assert "outside the 640x480 image" in str(res.exception)

@@ -29,9 +29,7 @@ def _load_lexicon(path: Path):  # noqa: ANN202 - Lexicon
     return Lexicon.load(path)
 
 
-def load_scene(path: Path):  # noqa: ANN201 - tuple of ObjectFeatures
-    """Perceive the objects of a PNG/JPEG image (InputError if it cannot be read)."""
-    from mirrorsim.language.perception import perceive
+def _read_image(path: Path):  # noqa: ANN202 - ndarray (h, w, 3)
     from mirrorsim.sim.shapes_render import read_png
 
     if not path.is_file():
@@ -43,7 +41,20 @@ def load_scene(path: Path):  # noqa: ANN201 - tuple of ObjectFeatures
             path=path,
             field="--image",
         )
-    return perceive(img)
+    return img
+
+
+def load_scene(path: Path, *, with_size: bool = False):  # noqa: ANN201
+    """Perceive the objects of a PNG/JPEG image (InputError if it cannot be read).
+
+    Returns the objects (a list of ObjectFeatures), and with ``with_size`` also the image's
+    ``(width, height)``.
+    """
+    from mirrorsim.language.perception import perceive
+
+    img = _read_image(path)
+    objects = perceive(img)
+    return (objects, (int(img.shape[1]), int(img.shape[0]))) if with_size else objects
 
 
 def _numbers(text: str, n: int, name: str) -> list[float]:
@@ -118,8 +129,9 @@ def understand_json(lexicon: Any, objects: Any, utterance: str, pointing: Any = 
         doc["landmark"] = _object_json(objects[it.landmark])
     if und.query:
         doc["kb_answers"] = [int(o[1:]) - 1 for o in lang.kb.referents(und.query)]
-    if it.reading.unknown:
-        doc["unknown_words"] = list(it.reading.unknown)
+    doc["unknown_words"] = list(it.reading.unknown)
+    if it.notes:
+        doc["notes"] = list(it.notes)
     if it.error:
         doc["error"] = it.error
     return doc
@@ -144,9 +156,14 @@ def understand_command(
     ] = None,
 ) -> None:
     """Find the object of IMAGE that UTTERANCE describes (thesis 4.3.5); prints JSON."""
+    from mirrorsim.language.dialogue import pointing_note
+
     lex = _load_lexicon(lexicon)
     pt = parse_pointing(pointing)
-    objects = load_scene(image)
+    objects, size = load_scene(image, with_size=True)
+    far = pointing_note(pt, size)
+    if far is not None:
+        raise InputError(far, field="--pointing")
     _emit(understand_json(lex, objects, utterance, pt))
 
 
@@ -216,16 +233,30 @@ def dialogue_command(
     sure: Annotated[
         float, typer.Option("--sure", help="Probability above which the robot acts at once.")
     ] = 0.9,
+    save: Annotated[
+        bool,
+        typer.Option(
+            "--save/--no-save",
+            help="Save words taught in the dialogue as a new version of the lexicon file "
+            "(the previous one kept as NAME.vK.json).",
+        ),
+    ] = True,
 ) -> None:
     """Talk with the robot about IMAGE: "point at the green object", "grasp the one left of
     the yellow circle"; it asks yes/no questions until it is sure (thesis 4.5.2)."""
-    from mirrorsim.language.dialogue import DialogueState, Speaker, respond, run_jsonl
+    from mirrorsim.language.dialogue import (
+        DialogueState,
+        Speaker,
+        pointing_note,
+        respond,
+        run_jsonl,
+    )
     from mirrorsim.language.understanding import LexiconLanguage
 
     if not 0.0 < sure <= 1.0:
         raise InputError(f"--sure: expected a probability in (0, 1], found {sure}", field="--sure")
     lex = _load_lexicon(lexicon)
-    objects = load_scene(image)
+    objects, size = load_scene(image, with_size=True)
     speaker = Speaker(enabled=speak)
     if not objects:
         msg = {"say": "I see no objects on the table."}
@@ -233,13 +264,30 @@ def dialogue_command(
         raise typer.Exit(1)
     lang = LexiconLanguage(lex, tuple(objects))
 
+    def on_learn(state: Any) -> dict:
+        """Save the lexicon with the word just taught as a new version of its file."""
+        if not save:
+            return {"saved": None}
+        from mirrorsim.language.lexicon_update import save_version
+
+        saved, kept = save_version(state.language.lexicon, lexicon)
+        return {"saved": str(saved), "previous": None if kept is None else str(kept)}
+
     if jsonl:
 
         def emit(reply: dict) -> None:
             sys.stdout.write(json.dumps(reply) + "\n")
             sys.stdout.flush()
 
-        run_jsonl(lang, sys.stdin, emit, sure=sure, on_reply=speaker if speak else None)
+        run_jsonl(
+            lang,
+            sys.stdin,
+            emit,
+            sure=sure,
+            on_reply=speaker if speak else None,
+            on_learn=on_learn,
+            image_size=size,
+        )
         return
 
     typer.echo(
@@ -263,16 +311,28 @@ def dialogue_command(
                     typer.echo(f"robot: {exc}")
                     continue
                 message = {
-                    "say": say.strip(),
-                    "pointing": {"origin": p.origin.tolist(), "direction": p.direction.tolist()},
+                    "pointing": {"origin": p.origin.tolist(), "direction": p.direction.tolist()}
                 }
+                if say.strip():  # "@ ..." alone shows the object of a word being taught
+                    message["say"] = say.strip()
+        far = pointing_note(p if "pointing" in message else None, size)
+        if far is not None:
+            typer.echo(f"robot: {far[0].upper()}{far[1:]}.")
+            continue
         state, replies = respond(state, message)
         for r in replies:
+            if "learned" in r:
+                try:
+                    r["learned"].update(on_learn(state))
+                except (InputError, OSError) as exc:
+                    r["say"] += f" (I could not save it: {exc})"
             if speak:
                 speaker(r)
             if "ask" in r:
-                x, y = r["points_at"]
-                typer.echo(f"robot (pointing at {x:.0f}, {y:.0f}): {r['ask']}")
+                pts = r["points_at"]
+                pts = pts if pts and isinstance(pts[0], list) else [pts]
+                where = "; ".join(f"{x:.0f}, {y:.0f}" for x, y in pts)
+                typer.echo(f"robot (pointing at {where}): {r['ask']}")
             elif "act" in r:
                 x, y = r["target"]
                 typer.echo(f"robot: I {r['act']} the object at ({x:.0f}, {y:.0f}).")

@@ -76,6 +76,7 @@ __all__ = [
     "converse",
     "Conversation",
     "run_jsonl",
+    "pointing_note",
     "Speaker",
 ]
 
@@ -644,6 +645,24 @@ class Speaker:
             subprocess.run([self.path, str(text)], check=False, capture_output=True, timeout=30)
 
 
+def pointing_note(pointing: Pointing | None, size: tuple[int, int] | None) -> str | None:
+    """Why a gesture cannot be one over the table seen (its hand far outside the image).
+
+    A hand at or beyond the image's edge (an arm entering the view) is fine; one farther out
+    than the image's own width or height is not where any person stands. None when fine.
+    """
+    if pointing is None or size is None:
+        return None
+    w, h = size
+    x, y = (float(v) for v in pointing.origin)
+    if -w <= x <= 2 * w and -h <= y <= 2 * h:
+        return None
+    return (
+        f"the pointing's hand at ({x:g}, {y:g}) is far outside the {w}x{h} image: "
+        "expected the hand in or near the picture"
+    )
+
+
 def run_jsonl(
     language: SceneLanguage,
     lines: Iterable[str],
@@ -651,10 +670,16 @@ def run_jsonl(
     *,
     sure: float = 0.9,
     on_reply: Callable[[dict[str, Any]], None] | None = None,
+    on_learn: Callable[[DialogueState], Mapping[str, Any] | None] | None = None,
+    image_size: tuple[int, int] | None = None,
 ) -> DialogueState:
     """Run a JSON Lines session until the input ends; returns the final state.
 
-    Blank lines are ignored; a line that is not JSON gets ``{"error": ...}``.
+    Blank lines are ignored; a line that is not JSON, or whose pointing's hand is far
+    outside the ``image_size`` (width, height) picture, gets ``{"error": ...}`` naming the
+    line. After a word is taught, ``on_learn(state)`` (e.g. saving the lexicon) is called
+    and what it returns is added to the reply's ``"learned"``; if it fails with an OSError
+    or ValueError the reply says so and the word stays learned for the session.
     """
     state = DialogueState(language, None, sure)
     for lineno, raw in enumerate(lines, start=1):
@@ -665,8 +690,22 @@ def run_jsonl(
         except json.JSONDecodeError as exc:
             replies = [{"error": f"line {lineno}: not JSON ({exc.msg})"}]
         else:
-            state, replies = respond(state, message)
+            far = None
+            if isinstance(message, Mapping) and message.get("pointing") is not None:
+                try:
+                    far = pointing_note(_parse_pointing(message["pointing"]), image_size)
+                except (ValueError, TypeError):
+                    far = None  # respond() reports the malformed pointing
+            if far is not None:
+                replies = [{"error": f"line {lineno}: {far}"}]
+            else:
+                state, replies = respond(state, message)
         for r in replies:
+            if "learned" in r and on_learn is not None:
+                try:
+                    r["learned"].update(on_learn(state) or {})
+                except (OSError, ValueError) as exc:
+                    r["error"] = f"line {lineno}: the word is learned but not saved: {exc}"
             emit(r)
             if on_reply is not None:
                 on_reply(r)
