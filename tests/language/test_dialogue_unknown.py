@@ -8,6 +8,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 
 from mirrorsim.language.dialogue import DialogueState, converse, parse_teaching, respond, run_jsonl
 from mirrorsim.language.features import ObjectFeatures
@@ -351,3 +353,37 @@ def test_save_version_keeps_the_previous_file_and_counts_revisions(tmp_path):
         "LEXICON.v1.json",
         "LEXICON.v2.json",
     ]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    texts=st.lists(
+        st.one_of(
+            st.text(max_size=40),
+            st.sampled_from(
+                [
+                    "grasp the red one",
+                    "this is teal",
+                    "teal is a colour",
+                    "point at the one which is left of the blue square",
+                    "yes",
+                    "no",
+                ]
+            ),
+        ),
+        max_size=6,
+    ),
+    point=st.booleans(),
+)
+def test_respond_never_raises_and_never_ends(texts, point):
+    objects = scene(("red", "circle", "small", (100, 200)), ("blue", "square", "large", (300, 200)))
+    state = state_of(objects)
+    for text in texts:
+        if state.pending is not None:
+            message = {"answer": text}
+        else:
+            message = {"say": text}
+            if point:
+                message["pointing"] = pointing_at((300, 200))
+        state, replies = respond(state, message)
+        assert replies and all(isinstance(r, dict) and r for r in replies)
