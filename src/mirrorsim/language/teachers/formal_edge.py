@@ -114,7 +114,7 @@ _FUNCTION_WORDS = (
 _LISTEN_DEG = 30.0
 #: Stricter angle the teacher keeps to when it chooses a relation (so it holds clearly).
 _SPEAK_DEG = 22.0
-_P_COMPLEX = 0.44  # about one try in ten finds no clear relation and says a simple line
+_P_COMPLEX = 0.42  # about one try in ten finds no clear relation and says a simple line
 _P_UNDERSPECIFY = 0.17
 _P_WRONG_POINT = 0.05
 _MARGIN = 20  # px kept free between two objects
