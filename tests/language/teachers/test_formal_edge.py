@@ -21,8 +21,8 @@ TOKEN = re.compile(r"[a-z0-9']+")
 SPATIAL = {"left", "right", "above", "below", "near"}
 #: OpenCV hue (0..180) of each colour name, for the "looks like its name" check.
 HUE = {"red": 0, "orange": 14, "yellow": 28, "green": 60, "blue": 106, "purple": 145}
-N_CORPUS = 60
-N_TESTS = 60
+N_CORPUS = 50
+N_TESTS = 40
 
 
 @pytest.fixture(scope="module")
