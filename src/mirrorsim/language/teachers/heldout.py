@@ -7,8 +7,8 @@ tripod at the near edge of the table and looks across it at a low angle (30-36 d
 horizontal, slight yaw and roll), so the picture has strong perspective: far objects are smaller
 and squashed, and the top of the picture shows the out-of-focus kitchen wall with shelves, books
 and jars beyond the table's far edge. Late-afternoon sun from a window lights the table from a
-low elevation (18-35 degrees) and casts long soft shadows. The objects are thick painted
-cut-out tokens (stars, pentagons, hearts, crosses, diamonds and eggs) in red, orange, yellow,
+low elevation (12-26 degrees) and casts long soft shadows. The objects are thick painted
+cut-out tokens (stars, pentagons, hearts, crosses, flowers and eggs) in red, orange, yellow,
 olive, teal, navy, magenta and brown, in three size classes (tiny or little, middling or
 medium, huge or large, judged by the token's real size, not its size in the picture).
 
@@ -47,7 +47,7 @@ DESCRIPTION = (
     "The camera stands low at the near edge and looks across the table at 30-36 degrees, so "
     "the picture has strong perspective, an out-of-focus cluttered kitchen wall along the top, "
     "and long soft shadows from a low late-afternoon sun. Objects are thick painted tokens: "
-    "star, pentagon, heart, cross, diamond, egg; red, orange, yellow, olive, teal, navy, "
+    "star, pentagon, heart, cross, flower, egg; red, orange, yellow, olive, teal, navy, "
     "magenta, brown; tiny/little, middling/medium, huge/large by real size. The teacher puts "
     "adjectives after the noun ('the star, the navy one, over here'; 'the thing which happens "
     "to be olive'), says 'on the left-hand side of', 'to the right of', 'behind', 'beyond', "
@@ -69,9 +69,9 @@ _COLOURS_RGB = {
     "magenta": (200, 28, 142),
     "brown": (112, 62, 30),
 }
-_SHAPES = ("star", "pentagon", "heart", "cross", "diamond", "egg")
+_SHAPES = ("star", "pentagon", "heart", "cross", "flower", "egg")
 _SIZES = ("small", "medium", "large")
-_SIZE_RADIUS_CM = {"small": 2.3, "medium": 3.6, "large": 5.5}
+_SIZE_RADIUS_CM = {"small": 2.6, "medium": 3.9, "large": 5.7}
 _SIZE_WORDS = {"large": ("huge", "large"), "medium": ("middling", "medium"),
                "small": ("tiny", "little")}
 _RELATION_PHRASES = {
@@ -596,7 +596,7 @@ def _describe_attrs(objects, t, rng, unique, prefer_minimal=True):
     weights = [_subset_weight(s) for s in sets]
     if prefer_minimal:
         m = min(len(s) for s in sets)
-        weights = [w * (2.5 if len(s) == m else 1.0) for w, s in zip(weights, sets)]
+        weights = [w * (2.5 if len(s) == m else 1.0) for w, s in zip(weights, sets, strict=True)]
     chosen = _pick(rng, sets, weights)
     return {c: o[c] for c in chosen}
 
@@ -837,8 +837,10 @@ def _outline(shape):
         a, b = 0.34, 1.0
         p = np.array([[a, -b], [a, -a], [b, -a], [b, a], [a, a], [a, b],
                       [-a, b], [-a, a], [-b, a], [-b, -a], [-a, -a], [-a, -b]])
-    elif shape == "diamond":
-        p = np.array([[0.0, -1.0], [0.6, 0.0], [0.0, 1.0], [-0.6, 0.0]])
+    elif shape == "flower":
+        t = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+        r = 0.5 + 0.5 * np.abs(np.cos(3 * t)) ** 0.7
+        p = np.stack([r * np.cos(t), r * np.sin(t)], 1)
     elif shape == "egg":
         t = np.linspace(0, 2 * np.pi, 40, endpoint=False)
         y = np.sin(t)
@@ -853,7 +855,7 @@ def _outline(shape):
 
 
 _OUTLINES = {s: _outline(s) for s in _SHAPES}
-_ROTATION_DEG = {"star": 36, "pentagon": 36, "heart": 25, "cross": 20, "diamond": 20, "egg": 180}
+_ROTATION_DEG = {"star": 36, "pentagon": 36, "heart": 25, "cross": 20, "flower": 30, "egg": 180}
 
 
 @dataclass(frozen=True)
@@ -940,12 +942,12 @@ def _place(rng, cam, w, h, horizon_y, k):
             ang = math.radians(rng.uniform(-_ROTATION_DEG[s], _ROTATION_DEG[s]))
             rot = np.array([[math.cos(ang), -math.sin(ang)], [math.sin(ang), math.cos(ang)]])
             scale = r * math.sqrt(math.pi) * 0.8 * rng.uniform(0.95, 1.05)
-            centre = np.array([rng.uniform(-30.0, 30.0), rng.uniform(27.0, 66.0)])
+            centre = np.array([rng.uniform(-30.0, 30.0), rng.uniform(27.0, 63.0)])
             base = outline @ rot.T * scale + centre
             reach = float(np.max(np.hypot(*(base - centre).T)))
             if any(np.hypot(*(centre - q.base.mean(0))) < reach + q.reach + 3.5 for q in placed):
                 continue
-            height = 0.28 * r + 0.5
+            height = 0.16 * r + 0.5
             pts = np.concatenate([np.c_[base, np.zeros(len(base))],
                                   np.c_[base, np.full(len(base), height)]])
             uv = cam.project(pts)
@@ -1057,6 +1059,8 @@ class _Scene:
         The picture (BGR).
     ids : numpy.ndarray, shape (h, w), uint8
         1 + index of the visible object at each pixel, 0 elsewhere.
+    table : numpy.ndarray, shape (h, w), uint8
+        255 where the picture shows the table (shadows fall there), 0 on the wall.
     objects : list of dict
         Truth records: xy, bbox, colour, shape, size.
     shadow_shift : numpy.ndarray, shape (2,)
@@ -1073,6 +1077,7 @@ class _Scene:
 
     img: np.ndarray
     ids: np.ndarray
+    table: np.ndarray
     objects: list
     shadow_shift: np.ndarray
     light_dir: np.ndarray
@@ -1153,12 +1158,14 @@ def _render_scene(rng, w, h, assets):
     img = cv2.warpPerspective(cloth, h_img_table @ np.linalg.inv(a_tex), (w, h),
                               flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
     strip = min(h, int(math.ceil(horizon)) + 4)
+    table = np.full((h, w), 255, np.uint8)
     if strip > 0:
         wall = _wall(rng, w, strip)
         mask = np.zeros((strip, w), np.uint8)
         e = np.round(edge * 16).astype(np.int32)
         poly = np.array([[-16 * w, -16], [17 * w, -16], e[1], e[0]], np.int32)
         cv2.fillPoly(mask, [poly], 255, cv2.LINE_AA, shift=4)
+        table[:strip] = 255 - mask
         a = (mask.astype(np.float32) / 255.0)[..., None]
         top = img[:strip].astype(np.float32)
         img[:strip] = (wall * a + top * (1 - a)).astype(np.uint8)
@@ -1167,7 +1174,7 @@ def _render_scene(rng, w, h, assets):
 
     # light and shadows
     az = rng.uniform(0, 2 * np.pi)
-    elev = math.radians(rng.uniform(18.0, 35.0))
+    elev = math.radians(rng.uniform(12.0, 26.0))
     lxy = np.array([math.cos(az), math.sin(az)])
     shadow = np.zeros((h, w), np.uint8)
     contact = np.zeros((h, w), np.uint8)
@@ -1248,18 +1255,18 @@ def _render_scene(rng, w, h, assets):
 
     vis = _visible(ids, len(tokens))
     objects = [{"xy": xy, "bbox": bb, "colour": tok.colour, "shape": tok.shape, "size": tok.size,
-                "_pixels": npx} for tok, (xy, bb, npx) in zip(tokens, vis)]
+                "_pixels": npx} for tok, (xy, bb, npx) in zip(tokens, vis, strict=True)]
     arm_height = 12.0
     shift = -ld * arm_height / math.tan(elev) * 0.9 * assets["px_per_cm"]
     norm = np.linalg.norm(shift)
-    if norm > 0.13 * w:
-        shift *= 0.13 * w / norm
+    if norm > 0.08 * w:
+        shift *= 0.08 * w / norm
     side = assets["side"] if rng.random() < 0.85 else ("right" if assets["side"] == "left"
                                                        else "left")
     cast = np.array([rng.uniform(0.95, 1.05), 1.0, rng.uniform(0.95, 1.05)], np.float32)
     gain = np.clip(np.round(assets["vig"][..., None] * cast * 200.0), 0, 255).astype(np.uint8)
     sleeve = _pick(rng, [(62, 60, 58), (130, 98, 70), (150, 170, 182), (60, 80, 50)])
-    return _Scene(img, ids, objects, shift, ld, side, gain, sleeve)
+    return _Scene(img, ids, table, objects, shift, ld, side, gain, sleeve)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -1341,7 +1348,7 @@ def _plan_arm(rng, scene, aim, w, h):
     best, best_cost = None, np.inf
     for trial in range(14):
         side = scene.side if trial < 10 else ("right" if scene.side == "left" else "left")
-        a = rng.uniform(-50.0, 55.0)
+        a = rng.uniform(-48.0, 52.0)
         d0 = np.array([math.cos(math.radians(a)), math.sin(math.radians(a))])
         if side == "right":
             d0[0] = -d0[0]
@@ -1538,7 +1545,7 @@ def _photograph(rng, scene, assets, aim):
         ids = scene.ids.copy()
         _draw_strokes(ids, strokes, {"skin": 255, "skin_dark": 255, "sleeve": 255, "nail": 255})
         vis = _visible(ids, len(scene.objects))
-        if all(n >= 0.6 * o["_pixels"] for (_, _, n), o in zip(vis, scene.objects)):
+        if all(n >= 0.6 * o["_pixels"] for (_, _, n), o in zip(vis, scene.objects, strict=True)):
             break
     img = scene.img.copy()
     sh = np.zeros((h, w), np.uint8)
@@ -1552,10 +1559,12 @@ def _photograph(rng, scene, assets, aim):
     x0, y0 = np.maximum(np.floor(pts.min(0)).astype(int) - pad, 0)
     x1, y1 = np.minimum(np.ceil(pts.max(0)).astype(int) + pad, [w, h])
     if x1 > x0 and y1 > y0:
-        sh[y0:y1, x0:x1] = cv2.GaussianBlur(sh[y0:y1, x0:x1], (0, 0), 6.0 * w / 640.0)
+        sh[y0:y1, x0:x1] = cv2.multiply(
+            cv2.GaussianBlur(sh[y0:y1, x0:x1], (0, 0), 6.0 * w / 640.0),
+            scene.table[y0:y1, x0:x1], scale=1.0 / 255.0)
         sh[ids == 255] = 0
         roi = img[y0:y1, x0:x1]
-        dark = 1.0 - 0.40 * sh[y0:y1, x0:x1].astype(np.float32) / 255.0
+        dark = 1.0 - 0.32 * sh[y0:y1, x0:x1].astype(np.float32) / 255.0
         img[y0:y1, x0:x1] = (roi * dark[..., None]).astype(np.uint8)
     skin = np.array(assets["skin"], np.float32)
     sleeve = np.array(scene.sleeve, np.float32)
@@ -1571,7 +1580,7 @@ def _photograph(rng, scene, assets, aim):
                              "sleeve": tuple(sleeve.tolist()),
                              "nail": tuple(np.clip(skin * 1.15 + 20, 0, 255).tolist())}, thin=0.7)
     photo = _finish(img, scene.gain, assets["noise"], rng)
-    objects = [dict(_public(o), xy=xy, bbox=bb) for o, (xy, bb, _) in zip(scene.objects, vis)]
+    objects = [dict(_public(o), xy=xy, bbox=bb) for o, (xy, bb, _) in zip(scene.objects, vis, strict=True)]
     pointing = {"origin": [round(float(tip[0]), 1), round(float(tip[1]), 1)],
                 "direction": [round(float(d[0]), 4), round(float(d[1]), 4)]}
     return photo, objects, pointing
