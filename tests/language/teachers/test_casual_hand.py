@@ -86,10 +86,21 @@ def test_every_word_has_a_meaning(corpus, tests_file):
 
 def test_meanings_cover_the_style(corpus):
     meanings = corpus[3]["meanings"]
-    for w, ch in [("pink", "colour"), ("brown", "colour"), ("white", "colour"), ("cyan", "colour"),
-                  ("hexagon", "shape"), ("ball", "shape"), ("box", "shape"), ("tiny", "size"),
-                  ("huge", "size"), ("beside", "spatial"), ("under", "spatial"), ("um", None),
-                  ("please", None)]:
+    for w, ch in [
+        ("pink", "colour"),
+        ("brown", "colour"),
+        ("white", "colour"),
+        ("cyan", "colour"),
+        ("hexagon", "shape"),
+        ("ball", "shape"),
+        ("box", "shape"),
+        ("tiny", "size"),
+        ("huge", "size"),
+        ("beside", "spatial"),
+        ("under", "spatial"),
+        ("um", None),
+        ("please", None),
+    ]:
         assert meanings[w]["channel"] == ch, w
     # a typo form of a content word is its own null word
     assert meanings["pnik"]["channel"] is None and meanings["hexgon"]["channel"] is None
@@ -106,7 +117,11 @@ def _holds(objects, t, l, rel):
     tx, ty = objects[t]["xy"]
     lx, ly = objects[l]["xy"]
     if rel == "near":
-        d = sorted((math.hypot(o["xy"][0] - tx, o["xy"][1] - ty), j) for j, o in enumerate(objects) if j != t)
+        d = sorted(
+            (math.hypot(o["xy"][0] - tx, o["xy"][1] - ty), j)
+            for j, o in enumerate(objects)
+            if j != t
+        )
         return d[0][1] == l
     ax = {"left": (-1, 0), "right": (1, 0), "above": (0, -1), "below": (0, 1)}[rel]
     v = np.array([tx - lx, ty - ly])
@@ -149,7 +164,7 @@ def test_centroids_are_in_the_picture(corpus):
             if o["shape"] in ("halfmoon", "cross"):  # centroid may fall just off a thin part
                 continue
             x, y = (int(round(v)) for v in o["xy"])
-            b, g, r = img[y - 1:y + 2, x - 1:x + 2].reshape(-1, 3).mean(axis=0)
+            b, g, r = img[y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).mean(axis=0)
             if o["colour"] == "white":
                 assert min(b, g, r) > 120, o
             else:
@@ -232,12 +247,22 @@ def test_tests_file(tests_file):
 
 
 def _obj(x, y, colour, shape, size):
-    return {"xy": [x, y], "bbox": [x - 10, y - 10, x + 10, y + 10], "colour": colour, "shape": shape, "size": size}
+    return {
+        "xy": [x, y],
+        "bbox": [x - 10, y - 10, x + 10, y + 10],
+        "colour": colour,
+        "shape": shape,
+        "size": size,
+    }
 
 
 def test_listen_on_hand_written_commands():
-    objs = [_obj(100, 200, "pink", "circle", "small"), _obj(300, 200, "white", "square", "big"),
-            _obj(380, 200, "green", "hexagon", "small"), _obj(100, 400, "green", "hexagon", "big")]
+    objs = [
+        _obj(100, 200, "pink", "circle", "small"),
+        _obj(300, 200, "white", "square", "big"),
+        _obj(380, 200, "green", "hexagon", "small"),
+        _obj(100, 400, "green", "hexagon", "big"),
+    ]
     assert style.listen(objs, "pls grab the pink one") == 0
     assert style.listen(objs, "could you take the hexagon next to the white box") == 2
     assert style.listen(objs, "um grab the hexagon please") is None  # two hexagons
@@ -262,8 +287,14 @@ def test_bad_arguments(tmp_path):
         style.write_corpus(f, 3)
     assert not (tmp_path / "x").exists()
     with pytest.raises(ValueError, match=r"objects\[0\]\['xy'\]"):
-        style.listen([{"xy": [1, float("nan")], "colour": "red", "shape": "circle", "size": "big"}], "the red one")
+        style.listen(
+            [{"xy": [1, float("nan")], "colour": "red", "shape": "circle", "size": "big"}],
+            "the red one",
+        )
     with pytest.raises(ValueError, match=r"objects\[1\]\['colour'\]"):
-        style.listen([_obj(1, 1, "red", "circle", "big"), {"xy": [1, 2], "shape": "circle", "size": "big"}], "red")
+        style.listen(
+            [_obj(1, 1, "red", "circle", "big"), {"xy": [1, 2], "shape": "circle", "size": "big"}],
+            "red",
+        )
     with pytest.raises(ValueError, match="utterance must be a string"):
         style.listen([_obj(1, 1, "red", "circle", "big")], None)

@@ -33,9 +33,9 @@ import pathlib
 import re
 import shutil
 import tempfile
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from itertools import combinations
-from typing import Mapping, Sequence
 
 import cv2
 import numpy as np
@@ -103,31 +103,70 @@ _RELATION_PHRASES: dict[str, tuple[str, ...]] = {
 }
 #: The token of each relation phrase that carries its meaning.
 _SPATIAL_WORDS = {
-    "next": "near", "beside": "near", "left": "left", "right": "right", "above": "above",
-    "over": "above", "behind": "above", "below": "below", "under": "below", "front": "below",
+    "next": "near",
+    "beside": "near",
+    "left": "left",
+    "right": "right",
+    "above": "above",
+    "over": "above",
+    "behind": "above",
+    "below": "below",
+    "under": "below",
+    "front": "below",
 }
 
 _FILLERS = ("um", "uh", "ok so", "like", "so", "hmm", "ok", "um so", "uh like", "well", "yeah so")
 _SIMPLE_FRAMES = (
-    "{np}", "see the {np}", "could you look at the {np}", "look at the {np} please",
-    "this is the {np}", "that's the {np}", "the {np} please", "please look at the {np}",
-    "here's the {np}", "check out the {np}", "it's the {np}", "see this {np}", "that {np}",
-    "this {np} here", "see the {np} here", "look, the {np}",
+    "{np}",
+    "see the {np}",
+    "could you look at the {np}",
+    "look at the {np} please",
+    "this is the {np}",
+    "that's the {np}",
+    "the {np} please",
+    "please look at the {np}",
+    "here's the {np}",
+    "check out the {np}",
+    "it's the {np}",
+    "see this {np}",
+    "that {np}",
+    "this {np} here",
+    "see the {np} here",
+    "look, the {np}",
 )
 _BARE_FRAMES = (
-    "this one here", "this one", "see this one", "look at this one here", "this one here please",
-    "that one", "this one right here", "see this one here", "look at this one", "here, this one",
+    "this one here",
+    "this one",
+    "see this one",
+    "look at this one here",
+    "this one here please",
+    "that one",
+    "this one right here",
+    "see this one here",
+    "look at this one",
+    "here, this one",
 )
 _COMPLEX_FRAMES = (
-    "the {np} {rel} the {lm}", "see the {np} {rel} the {lm}", "could you look at the {np} {rel} the {lm}",
-    "the {np} that's {rel} the {lm}", "the {np} that is {rel} the {lm}",
-    "look at the {np} {rel} the {lm} please", "the {np} and it's {rel} the {lm}",
-    "this {np} here {rel} the {lm}", "please look at the {np} that's {rel} the {lm}",
+    "the {np} {rel} the {lm}",
+    "see the {np} {rel} the {lm}",
+    "could you look at the {np} {rel} the {lm}",
+    "the {np} that's {rel} the {lm}",
+    "the {np} that is {rel} the {lm}",
+    "look at the {np} {rel} the {lm} please",
+    "the {np} and it's {rel} the {lm}",
+    "this {np} here {rel} the {lm}",
+    "please look at the {np} that's {rel} the {lm}",
 )
 _COMMAND_FRAMES = (
-    "pls grab the {np}", "could you take the {np}", "can you pick up the {np}",
-    "grab the {np} please", "please hand me the {np}", "ok so get the {np}",
-    "could you grab the {np} pls", "take the {np}", "um can you give me the {np}",
+    "pls grab the {np}",
+    "could you take the {np}",
+    "can you pick up the {np}",
+    "grab the {np} please",
+    "please hand me the {np}",
+    "ok so get the {np}",
+    "could you grab the {np} pls",
+    "take the {np}",
+    "um can you give me the {np}",
 )
 _NOUN_FILLERS = ("one", "thing")
 _NULL_EXTRA = ("the", "this", "that", "that's", "is", "it's", "and", "a", "to", "of", "in")
@@ -199,10 +238,10 @@ def _typo_forms(word: str) -> list[str]:
     """
     forms: list[str] = []
     for i in range(len(word)):
-        forms.append(word[:i] + word[i + 1:])
+        forms.append(word[:i] + word[i + 1 :])
         forms.append(word[:i] + word[i] + word[i:])
         if i + 1 < len(word) and word[i] != word[i + 1]:
-            forms.append(word[:i] + word[i + 1] + word[i] + word[i + 2:])
+            forms.append(word[:i] + word[i + 1] + word[i] + word[i + 2 :])
     seen: dict[str, None] = {}
     for f in forms:
         if f != word:
@@ -339,10 +378,14 @@ def _make_camera(rng: np.random.Generator) -> _Camera:
     half = 0.95 * width
     near_y, far_y = 1.2 * height, -0.25 * height
     cx, cy = width / 2, height / 2
-    img = np.array([
-        [cx - half, near_y], [cx + half, near_y],
-        [cx + skew + half * ratio, far_y], [cx + skew - half * ratio, far_y],
-    ])
+    img = np.array(
+        [
+            [cx - half, near_y],
+            [cx + half, near_y],
+            [cx + skew + half * ratio, far_y],
+            [cx + skew - half * ratio, far_y],
+        ]
+    )
     c, s = math.cos(roll), math.sin(roll)
     img = (img - [cx, cy]) @ np.array([[c, s], [-s, c]]) + [cx, cy]
     scale = width / 640.0
@@ -391,10 +434,22 @@ def _outline(shape: str, rng: np.random.Generator) -> np.ndarray:
         turn = rng.uniform(-180, 180)
     elif shape == "cross":
         w, L = 0.36, 1.05
-        pts = np.array([
-            [-w, -L], [w, -L], [w, -w], [L, -w], [L, w], [w, w],
-            [w, L], [-w, L], [-w, w], [-L, w], [-L, -w], [-w, -w],
-        ])
+        pts = np.array(
+            [
+                [-w, -L],
+                [w, -L],
+                [w, -w],
+                [L, -w],
+                [L, w],
+                [w, w],
+                [w, L],
+                [-w, L],
+                [-w, w],
+                [-L, w],
+                [-L, -w],
+                [-w, -w],
+            ]
+        )
         turn = rng.uniform(-30, 30)
     else:  # pragma: no cover - the shapes are fixed
         raise ValueError(f"unknown shape {shape!r}")
@@ -424,7 +479,9 @@ def _place_objects(rng: np.random.Generator, cam: _Camera, k: int) -> list[_Obje
     objects: list[_Object] = []
     # The part of the table that the picture shows: unproject the picture corners.
     inv = np.linalg.inv(cam.homography)
-    corners = _project(inv, np.array([[0, 0], [cam.width, 0], [cam.width, cam.height], [0, cam.height]], float))
+    corners = _project(
+        inv, np.array([[0, 0], [cam.width, 0], [cam.width, cam.height], [0, cam.height]], float)
+    )
     lo, hi = corners.min(axis=0), corners.max(axis=0)
     for _ in range(k):
         for _attempt in range(60):
@@ -439,7 +496,12 @@ def _place_objects(rng: np.random.Generator, cam: _Camera, k: int) -> list[_Obje
             thick = max(2, int(round(rng.uniform(4.0, 7.0) * cam.scale * local)))
             x0, y0 = poly.min(axis=0)
             x1, y1 = poly.max(axis=0)
-            if x0 < margin or y0 < margin or x1 > cam.width - margin or y1 + thick > cam.height - margin:
+            if (
+                x0 < margin
+                or y0 < margin
+                or x1 > cam.width - margin
+                or y1 + thick > cam.height - margin
+            ):
                 continue
             colour = list(_COLOUR_RGB)[rng.integers(len(_COLOUR_RGB))]
             rgb = tuple(float(np.clip(v + rng.uniform(-8, 8), 0, 255)) for v in _COLOUR_RGB[colour])
@@ -453,7 +515,10 @@ def _place_objects(rng: np.random.Generator, cam: _Camera, k: int) -> list[_Obje
 # Rendering
 # --------------------------------------------------------------------------------------------
 
-def _render_table(rng: np.random.Generator, cam: _Camera, bank: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+
+def _render_table(
+    rng: np.random.Generator, cam: _Camera, bank: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
     """The dark textured table under uneven light.
 
     Parameters
@@ -475,32 +540,49 @@ def _render_table(rng: np.random.Generator, cam: _Camera, bank: np.ndarray) -> t
     th, twp = int(td / step) + 2, int(tw / step) + 2
     oy = int(rng.integers(bank.shape[0] - th + 1))
     ox = int(rng.integers(bank.shape[1] - twp + 1))
-    crop = bank[oy:oy + th, ox:ox + twp]
+    crop = bank[oy : oy + th, ox : ox + twp]
     if rng.random() < 0.5:  # green felt: fine fuzz and soft blotches
         base = np.array([48, 86, 32], np.float32) * rng.uniform(0.8, 1.15)  # BGR
         fine = crop[..., 0]
-        blot = cv2.resize(rng.standard_normal((th // 24 + 2, twp // 24 + 2), dtype=np.float32), (twp, th),
-                          interpolation=cv2.INTER_CUBIC)
+        blot = cv2.resize(
+            rng.standard_normal((th // 24 + 2, twp // 24 + 2), dtype=np.float32),
+            (twp, th),
+            interpolation=cv2.INTER_CUBIC,
+        )
         tex = 1 + 0.07 * fine + 0.06 * blot
     else:  # slate: streaks along one direction and pale speckles
         base = np.array([76, 70, 64], np.float32) * rng.uniform(0.75, 1.1)
-        streak = cv2.resize(rng.standard_normal((th, twp // 16 + 2), dtype=np.float32), (twp, th),
-                            interpolation=cv2.INTER_LINEAR)
+        streak = cv2.resize(
+            rng.standard_normal((th, twp // 16 + 2), dtype=np.float32),
+            (twp, th),
+            interpolation=cv2.INTER_LINEAR,
+        )
         tex = 1 + 0.06 * streak + 0.04 * crop[..., 1]
         tex += 0.25 * (crop[..., 2] > 2.65)  # pale speckles, about 4 in 1000 texels
         if rng.random() < 0.5:
             tex = cv2.rotate(cv2.resize(tex, (th, twp)), cv2.ROTATE_90_CLOCKWISE)
     to_tab = np.diag([step, step, 1.0])
-    warped = cv2.warpPerspective(tex.astype(np.float32), cam.homography @ to_tab, (cam.width, cam.height),
-                                 flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    warped = cv2.warpPerspective(
+        tex.astype(np.float32),
+        cam.homography @ to_tab,
+        (cam.width, cam.height),
+        flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REFLECT,
+    )
     side = rng.integers(3)  # 0 left, 1 right, 2 far side brighter
     ang = {0: math.pi, 1: 0.0, 2: -math.pi / 2}[int(side)] + rng.uniform(-0.5, 0.5)
     light = np.array([math.cos(ang), math.sin(ang)])
     # smooth light: a gradient toward the light and a vignette, made small and enlarged
-    xx, yy = np.meshgrid(np.linspace(-1, 1, cam.width // 8, dtype=np.float32),
-                         np.linspace(-1, 1, cam.height // 8, dtype=np.float32))
+    xx, yy = np.meshgrid(
+        np.linspace(-1, 1, cam.width // 8, dtype=np.float32),
+        np.linspace(-1, 1, cam.height // 8, dtype=np.float32),
+    )
     gain = rng.uniform(0.25, 0.45)
-    lum = 1 + gain * (xx * light[0] + yy * light[1]) - rng.uniform(0.15, 0.3) * (xx * xx + yy * yy) / 2
+    lum = (
+        1
+        + gain * (xx * light[0] + yy * light[1])
+        - rng.uniform(0.15, 0.3) * (xx * xx + yy * yy) / 2
+    )
     lum = cv2.resize(lum, (cam.width, cam.height), interpolation=cv2.INTER_LINEAR)
     tint = np.array([rng.uniform(0.95, 1.05), 1.0, rng.uniform(0.95, 1.05)], np.float32)
     img = cv2.multiply(warped, lum)[..., None] * (base * tint).astype(np.float32)
@@ -582,7 +664,9 @@ def _draw_object(img: np.ndarray, ob: _Object, light: np.ndarray) -> tuple[np.nd
     roi = img[y0:y1, x0:x1]
     ms = (side.astype(np.float32) / 255)[..., None]
     yy = np.arange(h, dtype=np.float32)[:, None]
-    side_col = bgr * 0.5 * (1 - 0.25 * np.clip((yy - (q[:, 1].max() - y0)) / max(t, 1), 0, 1))[..., None]
+    side_col = (
+        bgr * 0.5 * (1 - 0.25 * np.clip((yy - (q[:, 1].max() - y0)) / max(t, 1), 0, 1))[..., None]
+    )
     roi[:] = roi * (1 - ms) + side_col * ms
     cx, cy = q.mean(axis=0) - [x0, y0]
     rad = max(4.0, 0.5 * float(np.hypot(*(q.max(axis=0) - q.min(axis=0)))) / 1.4)
@@ -596,11 +680,18 @@ def _draw_object(img: np.ndarray, ob: _Object, light: np.ndarray) -> tuple[np.nd
     top_col = top_col + (255 - top_col) * hl[..., None]
     mt = (top.astype(np.float32) / 255)[..., None]
     roi[:] = roi * (1 - mt) + top_col * mt
-    mask = (np.maximum(side, top) >= 128)
+    mask = np.maximum(side, top) >= 128
     return mask, x0, y0
 
 
-_SKIN = ((224, 172, 138), (198, 134, 100), (160, 104, 72), (120, 78, 52), (236, 190, 160), (92, 60, 42))
+_SKIN = (
+    (224, 172, 138),
+    (198, 134, 100),
+    (160, 104, 72),
+    (120, 78, 52),
+    (236, 190, 160),
+    (92, 60, 42),
+)
 _SLEEVE = ((35, 45, 80), (60, 60, 64), (70, 90, 120), (25, 25, 28), (70, 75, 50), (88, 40, 44))
 
 
@@ -738,7 +829,9 @@ def _hand_geometry(rng: np.random.Generator, cam: _Camera, aim: np.ndarray) -> _
     arm = arr([wrist + pa * 19 * hs, wrist - pa * 19 * hs, far - pa * 31 * hs, far + pa * 31 * hs])
     cv2.fillPoly(mask, [arm], 255, cv2.LINE_AA, 4)
     ang = math.degrees(math.atan2(d[1], d[0]))
-    cv2.ellipse(mask, pt(palm), pt(np.array([28 * hs, 24 * hs])), ang, 0, 360, 255, -1, cv2.LINE_AA, 4)
+    cv2.ellipse(
+        mask, pt(palm), pt(np.array([28 * hs, 24 * hs])), ang, 0, 360, 255, -1, cv2.LINE_AA, 4
+    )
     creases = []
     for k in (1, 2, 3):  # the three curled fingers, as knuckle bumps beside the index
         c = knuckle - d * (5 + 2 * k) * hs + away * 10 * k * hs
@@ -750,7 +843,9 @@ def _hand_geometry(rng: np.random.Generator, cam: _Camera, aim: np.ndarray) -> _
     thumb1 = knuckle - d * 6 * hs - away * 11 * hs
     cv2.line(mask, pt(thumb0), pt(thumb1), 255, int(round(11 * hs)), cv2.LINE_AA, 4)
     creases.append((thumb1 - d * 3 * hs + away * 4 * hs, thumb1 - d * 12 * hs + away * 5 * hs))
-    cv2.line(mask, pt(knuckle), pt(tip - d * finger_w / 2), 255, int(round(finger_w)), cv2.LINE_AA, 4)
+    cv2.line(
+        mask, pt(knuckle), pt(tip - d * finger_w / 2), 255, int(round(finger_w)), cv2.LINE_AA, 4
+    )
     if rng.random() < 0.55:
         cuff = wrist - a * rng.uniform(80, 150) * hs
         sl = arr([cuff + pa * 36 * hs, cuff - pa * 36 * hs, far - pa * 40 * hs, far + pa * 40 * hs])
@@ -783,15 +878,22 @@ def _draw_hand(img: np.ndarray, hand: _Hand, light: np.ndarray, scale: float) ->
     sx1, sy1 = min(W, x1 + pad), min(H, y1 + pad)
     sw, sh_ = max(1, (sx1 - sx0) // 4), max(1, (sy1 - sy0) // 4)
     sx1, sy1 = sx0 + 4 * sw, sy0 + 4 * sh_
-    small = cv2.resize(hand.mask[sy0:sy1, sx0:sx1], (sw, sh_), interpolation=cv2.INTER_AREA).astype(np.float32) / 255
+    small = (
+        cv2.resize(hand.mask[sy0:sy1, sx0:sx1], (sw, sh_), interpolation=cv2.INTER_AREA).astype(
+            np.float32
+        )
+        / 255
+    )
     mshift = np.float32([[1, 0, off[0] / 4], [0, 1, off[1] / 4]])
     sh = cv2.warpAffine(small, mshift, (sw, sh_))
     sh = cv2.GaussianBlur(sh, (0, 0), 3.0 * scale)
     sh = cv2.resize(sh, (4 * sw, 4 * sh_), interpolation=cv2.INTER_LINEAR)[: H - sy0, : W - sx0]
-    img[sy0:sy0 + sh.shape[0], sx0:sx0 + sh.shape[1]] *= (1 - 0.45 * sh)[..., None]
+    img[sy0 : sy0 + sh.shape[0], sx0 : sx0 + sh.shape[1]] *= (1 - 0.45 * sh)[..., None]
     m = hand.mask[y0:y1, x0:x1].astype(np.float32) / 255
     half = cv2.resize(m, (max(1, bw // 2), max(1, bh // 2)), interpolation=cv2.INTER_AREA)
-    round_ = cv2.resize(cv2.GaussianBlur(half, (0, 0), 4.5 * scale), (bw, bh), interpolation=cv2.INTER_LINEAR)
+    round_ = cv2.resize(
+        cv2.GaussianBlur(half, (0, 0), 4.5 * scale), (bw, bh), interpolation=cv2.INTER_LINEAR
+    )
     yy = np.arange(y0, y1, dtype=np.float32)[:, None] / H - 0.5
     xx = np.arange(x0, x1, dtype=np.float32)[None, :] / W - 0.5
     shade = (0.5 + 0.6 * round_) * (1 + 0.25 * (xx * light[0] + yy * light[1]))
@@ -804,14 +906,30 @@ def _draw_hand(img: np.ndarray, hand: _Hand, light: np.ndarray, scale: float) ->
     roi[:] = roi * (1 - m[..., None]) + col * m[..., None]
     dark = tuple(float(v * 0.55) for v in skin)
     for p, q in hand.creases:
-        cv2.line(img, (int(round(p[0] * 16)), int(round(p[1] * 16))), (int(round(q[0] * 16)), int(round(q[1] * 16))),
-                 dark, max(1, int(round(1.5 * scale))), cv2.LINE_AA, 4)
+        cv2.line(
+            img,
+            (int(round(p[0] * 16)), int(round(p[1] * 16))),
+            (int(round(q[0] * 16)), int(round(q[1] * 16))),
+            dark,
+            max(1, int(round(1.5 * scale))),
+            cv2.LINE_AA,
+            4,
+        )
     # a paler fingernail at the tip
     nail = hand.origin - hand.direction * 0.55 * hand.finger_width
     ang = math.degrees(math.atan2(hand.direction[1], hand.direction[0]))
-    cv2.ellipse(img, (int(round(nail[0] * 16)), int(round(nail[1] * 16))),
-                (int(round(0.4 * hand.finger_width * 16)), int(round(0.28 * hand.finger_width * 16))), ang, 0, 360,
-                tuple(float(min(255, v * 1.15 + 20)) for v in skin), -1, cv2.LINE_AA, 4)
+    cv2.ellipse(
+        img,
+        (int(round(nail[0] * 16)), int(round(nail[1] * 16))),
+        (int(round(0.4 * hand.finger_width * 16)), int(round(0.28 * hand.finger_width * 16))),
+        ang,
+        0,
+        360,
+        tuple(float(min(255, v * 1.15 + 20)) for v in skin),
+        -1,
+        cv2.LINE_AA,
+        4,
+    )
 
 
 def _finish(img: np.ndarray, rng: np.random.Generator, noise: np.ndarray) -> np.ndarray:
@@ -833,7 +951,7 @@ def _finish(img: np.ndarray, rng: np.random.Generator, noise: np.ndarray) -> np.
         img = cv2.GaussianBlur(img, (0, 0), rng.uniform(0.5, 0.9))
     oy = int(rng.integers(noise.shape[0] - H + 1))
     ox = int(rng.integers(noise.shape[1] - W + 1))
-    img = img + noise[oy:oy + H, ox:ox + W] * np.float32(rng.uniform(1.5, 3.5))
+    img = img + noise[oy : oy + H, ox : ox + W] * np.float32(rng.uniform(1.5, 3.5))
     return np.clip(img, 0, 255).astype(np.uint8)
 
 
@@ -852,21 +970,39 @@ def _visible(scene: _Scene, hand_mask: np.ndarray | None) -> list[dict]:
         spans pixel edges (x1, y1 exclusive); "frac" is the share of the object not hidden.
     """
     out = []
-    for ob, (mask, x0, y0) in zip(scene.objects, scene.masks):
+    for ob, (mask, x0, y0) in zip(scene.objects, scene.masks, strict=True):
         vis = mask
         if hand_mask is not None:
-            vis = mask & (hand_mask[y0:y0 + mask.shape[0], x0:x0 + mask.shape[1]] < 128)
+            vis = mask & (hand_mask[y0 : y0 + mask.shape[0], x0 : x0 + mask.shape[1]] < 128)
         ys, xs = np.nonzero(vis)
         frac = len(xs) / max(1, int(mask.sum()))
         if len(xs) == 0:
-            out.append({"xy": [math.nan, math.nan], "bbox": [0, 0, 0, 0], "colour": ob.colour,
-                        "shape": ob.shape, "size": ob.size, "frac": 0.0})
+            out.append(
+                {
+                    "xy": [math.nan, math.nan],
+                    "bbox": [0, 0, 0, 0],
+                    "colour": ob.colour,
+                    "shape": ob.shape,
+                    "size": ob.size,
+                    "frac": 0.0,
+                }
+            )
             continue
-        out.append({
-            "xy": [round(float(xs.mean()) + x0, 1), round(float(ys.mean()) + y0, 1)],
-            "bbox": [int(xs.min()) + x0, int(ys.min()) + y0, int(xs.max()) + x0 + 1, int(ys.max()) + y0 + 1],
-            "colour": ob.colour, "shape": ob.shape, "size": ob.size, "frac": frac,
-        })
+        out.append(
+            {
+                "xy": [round(float(xs.mean()) + x0, 1), round(float(ys.mean()) + y0, 1)],
+                "bbox": [
+                    int(xs.min()) + x0,
+                    int(ys.min()) + y0,
+                    int(xs.max()) + x0 + 1,
+                    int(ys.max()) + y0 + 1,
+                ],
+                "colour": ob.colour,
+                "shape": ob.shape,
+                "size": ob.size,
+                "frac": frac,
+            }
+        )
     return out
 
 
@@ -885,7 +1021,7 @@ def _covers(hand_mask: np.ndarray, scene: _Scene, i: int) -> tuple[float, bool]:
     centre_hidden : bool
     """
     mask, x0, y0 = scene.masks[i]
-    sub = hand_mask[y0:y0 + mask.shape[0], x0:x0 + mask.shape[1]] >= 64
+    sub = hand_mask[y0 : y0 + mask.shape[0], x0 : x0 + mask.shape[1]] >= 64
     ys, xs = np.nonzero(mask)
     cy, cx = int(round(ys.mean())), int(round(xs.mean()))
     return float((sub & mask).sum()) / max(1, int(mask.sum())), bool(sub[cy, cx])
@@ -963,8 +1099,14 @@ def _fits(obj: Mapping, attrs: Mapping[str, str]) -> bool:
     return all(obj[ch] == cat for ch, cat in attrs.items())
 
 
-def _relation_holds(objs: Sequence[Mapping], t: int, l: int, rel: str, max_deg: float,
-                    near_ratio: float | None = None) -> bool:
+def _relation_holds(
+    objs: Sequence[Mapping],
+    t: int,
+    l: int,
+    rel: str,
+    max_deg: float,
+    near_ratio: float | None = None,
+) -> bool:
     """Whether object ``t`` stands in relation ``rel`` to landmark ``l`` in the image plane.
 
     Directional relations hold when the direction from landmark to target is within ``max_deg``
@@ -989,10 +1131,15 @@ def _relation_holds(objs: Sequence[Mapping], t: int, l: int, rel: str, max_deg: 
     tx, ty = objs[t]["xy"]
     lx, ly = objs[l]["xy"]
     if rel == "near":
+
         def nearest(i: int) -> list[tuple[float, int]]:
             xi, yi = objs[i]["xy"]
-            return sorted((math.hypot(o["xy"][0] - xi, o["xy"][1] - yi), j)
-                          for j, o in enumerate(objs) if j != i)
+            return sorted(
+                (math.hypot(o["xy"][0] - xi, o["xy"][1] - yi), j)
+                for j, o in enumerate(objs)
+                if j != i
+            )
+
         nt = nearest(t)
         if near_ratio is not None:
             return nt[0][1] == l and (len(nt) == 1 or nt[0][0] < near_ratio * nt[1][0])
@@ -1071,7 +1218,9 @@ def _matching(objects: Sequence[Mapping], utterance: str) -> list[int]:
     if rel is None:
         return cands
     lms = [j for j, o in enumerate(objects) if _fits_sets(o, landmark)]
-    return [i for i in cands if any(_relation_holds(objects, i, j, rel, 30.0) for j in lms if j != i)]
+    return [
+        i for i in cands if any(_relation_holds(objects, i, j, rel, 30.0) for j in lms if j != i)
+    ]
 
 
 def _check_objects(objects: object) -> None:
@@ -1093,7 +1242,9 @@ def _check_objects(objects: object) -> None:
             raise ValueError(f"listen: objects[{i}] must be a dict, got {type(o).__name__}")
         for key in ("colour", "shape", "size"):
             if not isinstance(o.get(key), str):
-                raise ValueError(f"listen: objects[{i}][{key!r}] must be a string, got {o.get(key)!r}")
+                raise ValueError(
+                    f"listen: objects[{i}][{key!r}] must be a string, got {o.get(key)!r}"
+                )
         xy = o.get("xy")
         ok = isinstance(xy, (list, tuple)) and len(xy) == 2
         if ok:
@@ -1102,7 +1253,9 @@ def _check_objects(objects: object) -> None:
             except (TypeError, ValueError):
                 ok = False
         if not ok:
-            raise ValueError(f"listen: objects[{i}]['xy'] must be two finite numbers [x, y], got {xy!r}")
+            raise ValueError(
+                f"listen: objects[{i}]['xy'] must be two finite numbers [x, y], got {xy!r}"
+            )
 
 
 def listen(objects: list[dict], utterance: str) -> int | None:
@@ -1187,7 +1340,9 @@ def _unique_subsets(objs: Sequence[Mapping], i: int) -> list[dict[str, str]]:
     return [s for s in _subsets(objs[i]) if sum(_fits(o, s) for o in objs) == 1]
 
 
-def _pick_attrs(rng: np.random.Generator, objs: Sequence[Mapping], i: int, unique: bool) -> dict[str, str]:
+def _pick_attrs(
+    rng: np.random.Generator, objs: Sequence[Mapping], i: int, unique: bool
+) -> dict[str, str]:
     """Categories to mention for object ``i``: mostly the fewest that single it out.
 
     Parameters
@@ -1229,7 +1384,11 @@ def _np(rng: np.random.Generator, attrs: Mapping[str, str], clause_ok: bool = Tr
     -------
     str
     """
-    noun = _choose(rng, _SHAPE_WORDS[attrs["shape"]]) if "shape" in attrs else _choose(rng, _NOUN_FILLERS)
+    noun = (
+        _choose(rng, _SHAPE_WORDS[attrs["shape"]])
+        if "shape" in attrs
+        else _choose(rng, _NOUN_FILLERS)
+    )
     adjs = []
     if "size" in attrs:
         adjs.append(_choose(rng, _SIZE_WORDS[attrs["size"]]))
@@ -1238,7 +1397,8 @@ def _np(rng: np.random.Generator, attrs: Mapping[str, str], clause_ok: bool = Tr
     r = rng.random()
     if adjs and clause_ok and r < 0.22:
         joined = " and ".join(adjs[::-1] if rng.random() < 0.5 else adjs)
-        phrase = f"{noun} {_choose(rng, ('that is', 'that' + chr(39) + 's'))} {joined}"
+        rel_clause = _choose(rng, ("that is", "that's"))
+        phrase = f"{noun} {rel_clause} {joined}"
     else:
         if len(adjs) == 2 and rng.random() < 0.15:
             adjs = adjs[::-1]
@@ -1288,6 +1448,7 @@ def _typo(rng: np.random.Generator, text: str) -> str:
     str
         The text with some words (three letters or more) replaced by one of their typo forms.
     """
+
     def sub(m: re.Match) -> str:
         w = m.group(0)
         forms = _TYPOS.get(w.lower())
@@ -1298,8 +1459,9 @@ def _typo(rng: np.random.Generator, text: str) -> str:
     return re.sub(r"[A-Za-z0-9']+", sub, text)
 
 
-def _simple(rng: np.random.Generator, objs: Sequence[Mapping], t: int, unique_p: float,
-            bare_p: float) -> str:
+def _simple(
+    rng: np.random.Generator, objs: Sequence[Mapping], t: int, unique_p: float, bare_p: float
+) -> str:
     """A simple description of object ``t``.
 
     Parameters
@@ -1323,8 +1485,12 @@ def _simple(rng: np.random.Generator, objs: Sequence[Mapping], t: int, unique_p:
     return _dress(rng, frame.format(np=_np(rng, attrs)), question=frame.startswith("could"))
 
 
-def _complex(rng: np.random.Generator, objs: Sequence[Mapping], t: int,
-             frames: Sequence[str] = _COMPLEX_FRAMES) -> tuple[str, int, str] | None:
+def _complex(
+    rng: np.random.Generator,
+    objs: Sequence[Mapping],
+    t: int,
+    frames: Sequence[str] = _COMPLEX_FRAMES,
+) -> tuple[str, int, str] | None:
     """A relational description of object ``t`` that :func:`listen` resolves to ``t``.
 
     Parameters
@@ -1343,7 +1509,9 @@ def _complex(rng: np.random.Generator, objs: Sequence[Mapping], t: int,
     others = [j for j in range(len(objs)) if j != t]
     for _ in range(25):
         lm = _choose(rng, others)
-        rels = [r for r in _RELATION_PHRASES if _relation_holds(objs, t, lm, r, 25.0, near_ratio=0.8)]
+        rels = [
+            r for r in _RELATION_PHRASES if _relation_holds(objs, t, lm, r, 25.0, near_ratio=0.8)
+        ]
         if not rels:
             continue
         rel = _choose(rng, rels)
@@ -1351,8 +1519,11 @@ def _complex(rng: np.random.Generator, objs: Sequence[Mapping], t: int,
         la = _pick_attrs(rng, objs, lm, unique=True)
         frame = _choose(rng, frames)
         clause = "that" not in frame and "and it" not in frame
-        text = frame.format(np=_np(rng, ta, clause_ok=clause), rel=_choose(rng, _RELATION_PHRASES[rel]),
-                            lm=_np(rng, la, clause_ok=False))
+        text = frame.format(
+            np=_np(rng, ta, clause_ok=clause),
+            rel=_choose(rng, _RELATION_PHRASES[rel]),
+            lm=_np(rng, la, clause_ok=False),
+        )
         if _matching(objs, text) == [t]:
             return _dress(rng, text, question=frame.startswith("could")), lm, rel
     return None
@@ -1426,8 +1597,13 @@ def _clean(obj: Mapping) -> dict:
     -------
     dict
     """
-    return {"xy": list(obj["xy"]), "bbox": list(obj["bbox"]), "colour": obj["colour"],
-            "shape": obj["shape"], "size": obj["size"]}
+    return {
+        "xy": list(obj["xy"]),
+        "bbox": list(obj["bbox"]),
+        "colour": obj["colour"],
+        "shape": obj["shape"],
+        "size": obj["size"],
+    }
 
 
 def _check_words(text: str) -> None:
@@ -1458,8 +1634,15 @@ def _write_png(path: pathlib.Path, img: np.ndarray) -> None:
     ------
     OSError
     """
-    params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY, cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY]
-    if hasattr(cv2, "IMWRITE_PNG_FILTER"):  # one fixed filter: as small, twice as fast as trying all
+    params = [
+        cv2.IMWRITE_PNG_COMPRESSION,
+        1,
+        cv2.IMWRITE_PNG_STRATEGY,
+        cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+    ]
+    if hasattr(
+        cv2, "IMWRITE_PNG_FILTER"
+    ):  # one fixed filter: as small, twice as fast as trying all
         params += [cv2.IMWRITE_PNG_FILTER, cv2.IMWRITE_PNG_FILTER_AVG]
     if not cv2.imwrite(str(path), img, params):
         raise OSError(f"could not write {path}")
@@ -1551,18 +1734,31 @@ def write_corpus(out, n: int = 270, seed: int = 0) -> dict[str, pathlib.Path]:
                 line: dict = {"image": name, "utterance": text}
                 if hand is not None:
                     line["pointing"] = {
-                        "origin": [round(float(hand.origin[0]), 1), round(float(hand.origin[1]), 1)],
-                        "direction": [round(float(hand.direction[0]), 4), round(float(hand.direction[1]), 4)],
+                        "origin": [
+                            round(float(hand.origin[0]), 1),
+                            round(float(hand.origin[1]), 1),
+                        ],
+                        "direction": [
+                            round(float(hand.direction[0]), 4),
+                            round(float(hand.direction[1]), 4),
+                        ],
                     }
                 corpus_lines.append(json.dumps(line))
                 truth_lines[str(i)] = {
-                    "kind": kind, "target_xy": objs[t]["xy"],
+                    "kind": kind,
+                    "target_xy": objs[t]["xy"],
                     "landmark_xy": None if lm is None else objs[lm]["xy"],
-                    "relation": rel, "pointed_at_target": bool(pointed and hand is not None),
+                    "relation": rel,
+                    "pointed_at_target": bool(pointed and hand is not None),
                 }
                 scenes[name] = [_clean(o) for o in objs]
-        truth = {"style": NAME, "meanings": _MEANINGS, "relations": _RELATIONS_TRUTH,
-                 "lines": truth_lines, "scenes": scenes}
+        truth = {
+            "style": NAME,
+            "meanings": _MEANINGS,
+            "relations": _RELATIONS_TRUTH,
+            "lines": truth_lines,
+            "scenes": scenes,
+        }
         with open(tmp / "corpus.jsonl", "w", encoding="utf-8") as f:
             f.write("\n".join(corpus_lines) + "\n")
         with open(tmp / "truth.json", "w", encoding="utf-8") as f:
@@ -1660,8 +1856,14 @@ def _test_item(rng: np.random.Generator, objs: list[dict]) -> dict | None:
             text = _typo(rng, _simple(rng, objs, t, unique_p=1.0, bare_p=0.0))
             if _matching(objs, text) == [t]:
                 _check_words(text)
-                return {"kind": "simple", "utterance": text, "target_xy": objs[t]["xy"],
-                        "landmark_xy": None, "objects": objs, "matching": [t]}
+                return {
+                    "kind": "simple",
+                    "utterance": text,
+                    "target_xy": objs[t]["xy"],
+                    "landmark_xy": None,
+                    "objects": objs,
+                    "matching": [t],
+                }
         return None
     if r < 0.75:
         got = _complex(rng, objs, t)
@@ -1672,32 +1874,62 @@ def _test_item(rng: np.random.Generator, objs: list[dict]) -> dict | None:
         if _matching(objs, text2) == [t]:
             text = text2
         _check_words(text)
-        return {"kind": "complex", "utterance": text, "target_xy": objs[t]["xy"],
-                "landmark_xy": objs[lm]["xy"], "objects": objs, "matching": [t]}
+        return {
+            "kind": "complex",
+            "utterance": text,
+            "target_xy": objs[t]["xy"],
+            "landmark_xy": objs[lm]["xy"],
+            "objects": objs,
+            "matching": [t],
+        }
     frames_rel = tuple(f.replace("{np}", "{np} {rel} the {lm}") for f in _COMMAND_FRAMES)
     if rng.random() < 0.5:  # ambiguous: a category set that several objects share
-        shared = [s for s in _subsets(objs[t]) if sum(_fits(o, s) for o in objs) >= 2 and len(s) <= 2]
+        shared = [
+            s for s in _subsets(objs[t]) if sum(_fits(o, s) for o in objs) >= 2 and len(s) <= 2
+        ]
         if not shared:
             return None
         attrs = _choose(rng, shared)
         frame = _choose(rng, _COMMAND_FRAMES)
-        text = _dress(rng, frame.format(np=_np(rng, attrs)), question=frame.startswith(("could", "can")))
+        text = _dress(
+            rng, frame.format(np=_np(rng, attrs)), question=frame.startswith(("could", "can"))
+        )
         _check_words(text)
-        return {"kind": "command", "utterance": text, "target_xy": objs[t]["xy"], "landmark_xy": None,
-                "objects": objs, "matching": _matching(objs, text)}
+        return {
+            "kind": "command",
+            "utterance": text,
+            "target_xy": objs[t]["xy"],
+            "landmark_xy": None,
+            "objects": objs,
+            "matching": _matching(objs, text),
+        }
     if rng.random() < 0.4:
         got = _complex(rng, objs, t, frames=frames_rel)
         if got is None:
             return None
         text, lm, _rel = got
         _check_words(text)
-        return {"kind": "command", "utterance": text, "target_xy": objs[t]["xy"],
-                "landmark_xy": objs[lm]["xy"], "objects": objs, "matching": _matching(objs, text)}
+        return {
+            "kind": "command",
+            "utterance": text,
+            "target_xy": objs[t]["xy"],
+            "landmark_xy": objs[lm]["xy"],
+            "objects": objs,
+            "matching": _matching(objs, text),
+        }
     if not _unique_subsets(objs, t):
         return None
     attrs = _pick_attrs(rng, objs, t, unique=True)
     frame = _choose(rng, _COMMAND_FRAMES)
-    text = _dress(rng, frame.format(np=_np(rng, attrs)), question=frame.startswith(("could", "can")))
+    text = _dress(
+        rng, frame.format(np=_np(rng, attrs)), question=frame.startswith(("could", "can"))
+    )
     _check_words(text)
-    return {"kind": "command", "utterance": text, "target_xy": objs[t]["xy"], "landmark_xy": None,
-            "objects": objs, "matching": _matching(objs, text)}
+    return {
+        "kind": "command",
+        "utterance": text,
+        "target_xy": objs[t]["xy"],
+        "landmark_xy": None,
+        "objects": objs,
+        "matching": _matching(objs, text),
+    }
