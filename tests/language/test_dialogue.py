@@ -84,6 +84,10 @@ def test_fake_language_satisfies_the_protocol(lang):
         ("Point at the green object", "point", "the green object"),
         ("please pick up the red circle", "grasp", "the red circle"),
         ("the red circle", None, "the red circle"),
+        ("Would you hand me the triangle?", "grasp", "the triangle"),
+        ("um can you give me the big one", "grasp", "the big one"),
+        ("ok so get the red circle", "grasp", "the red circle"),
+        ("Pick up the big oblong, please.", "grasp", "the big oblong please"),
     ],
 )
 def test_parse_command(text, verb, rest):

@@ -89,9 +89,17 @@ VERBS: Mapping[str, str] = {
     "take": "grasp",
     "pick": "grasp",
     "get": "grasp",
+    "hand": "grasp",
+    "give": "grasp",
+    "bring": "grasp",
+    "fetch": "grasp",
+    "pass": "grasp",
+    "lift": "grasp",
 }
 _LEADING = {"nao", "robot", "please", "can", "could", "you", "now", "and", "then"}
-_AFTER_VERB = {"at", "to", "up", "me", "out"}
+_AFTER_VERB = {"at", "to", "up", "me", "out", "over"}
+#: The verb may follow this many other words ("um can you give me ...", "ok so get ...").
+VERB_WITHIN = 5
 
 
 class Candidate(NamedTuple):
@@ -198,13 +206,13 @@ def parse_command(text: str) -> tuple[str | None, str]:
     """Split a command into its verb (``"point"`` or ``"grasp"``) and the description.
 
     ``"NAO, grasp the object to the left of the blue one!"`` gives
-    ``("grasp", "the object to the left of the blue one")``. The verb is None when the
-    sentence starts with none of the known verbs; the description is then the whole text.
+    ``("grasp", "the object to the left of the blue one")``; so do "would you hand me the
+    ...", "um can you give me the ...", "ok so get the ...": the first known verb among the
+    first :data:`VERB_WITHIN` + 1 words is the verb, whatever politeness or fillers come
+    before it. The verb is None when there is none; the description is then the whole text.
     """
     words = re.findall(r"[A-Za-z0-9']+", text.lower())
-    i = 0
-    while i < len(words) and words[i] in _LEADING:
-        i += 1
+    i = next((k for k, w in enumerate(words[: VERB_WITHIN + 1]) if w in VERBS), len(words))
     if i < len(words) and words[i] in VERBS:
         verb = VERBS[words[i]]
         j = i + 1
