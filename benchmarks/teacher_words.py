@@ -62,7 +62,8 @@ def evaluate(corpus, truth: dict, lex, report, params) -> dict:
             counts[w] = counts.get(w, 0) + 1
     seen = [w for w, c in counts.items() if c >= params.min_count]
     content = sorted(w for w in seen if (meanings.get(w) or {}).get("channel"))
-    function = sorted(w for w in seen if not (meanings.get(w) or {}).get("channel"))
+    # words the truth does not list (our tokenizer keeps "half-moon" whole) are left out
+    function = sorted(w for w in seen if w in meanings and not meanings[w].get("channel"))
     wrong = {w: lex.word_class(w) for w in content if lex.word_class(w) != meanings[w]["channel"]}
     grounded_fn = {
         w: lex.word_class(w) for w in function if lex.word_class(w) not in ("ungrounded", "unknown")
@@ -84,14 +85,22 @@ def evaluate(corpus, truth: dict, lex, report, params) -> dict:
     }
 
 
-def run(style: str, seed: int, size: int, discard_spread: bool) -> dict:
+def run(style: str, seed: int, size: int, discard_spread: bool, cache_dir=None) -> dict:
     from mirrorsim.io import read_json
     from mirrorsim.language.corpus import read_corpus
     from mirrorsim.language.lexicon import LearnParams, learn_lexicon
 
-    folder = Path(tempfile.mkdtemp(prefix=f"mirrorsim-{style}-{seed}-"))
-    paths = write_style(style, folder, size, seed)
-    corpus = read_corpus(paths["corpus"], truth=paths["truth"], discard_spread=discard_spread)
+    if cache_dir is None:
+        folder = Path(tempfile.mkdtemp(prefix=f"mirrorsim-{style}-{seed}-"))
+    else:
+        folder = Path(cache_dir) / f"{style}-{size}-{seed}"
+    if (folder / "truth.json").is_file() and (folder / "corpus.jsonl").is_file():
+        paths = {"corpus": folder / "corpus.jsonl", "truth": folder / "truth.json"}
+    else:
+        paths = write_style(style, folder, size, seed)
+    corpus = read_corpus(
+        paths["corpus"], truth=paths["truth"], discard_spread=discard_spread, cache=True
+    )
     truth = read_json(paths["truth"])
     params = LearnParams()
     t0, c0 = time.perf_counter(), time.process_time()
@@ -121,13 +130,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="0,1,2,3,4")
     ap.add_argument("--size", type=int, default=270)
     ap.add_argument("--discard-spread", action="store_true", help="the thesis's discard")
+    ap.add_argument("--cache-dir", help="keep the written corpora (and their perception) here")
     args = ap.parse_args(argv)
     seeds = [int(s) for s in args.seeds.split(",") if s]
     rows = []
     for style in [s for s in args.styles.split(",") if s]:
         for seed in seeds:
             try:
-                r = run(style, seed, args.size, args.discard_spread)
+                r = run(style, seed, args.size, args.discard_spread, args.cache_dir)
             except ModuleNotFoundError as exc:
                 print(f"{style}: not available ({exc})")
                 break

@@ -302,3 +302,20 @@ def test_objects_lines_round_trip(tmp_path_factory, n_obj, seed, words, with_sal
         assert_allclose(b.salience, sal, rtol=1e-12)
     else:
         assert b.salience is None
+
+
+def test_the_pointing_hand_is_not_an_object():
+    from mirrorsim.language.corpus import drop_pointing_hand
+    from mirrorsim.language.features import ObjectFeatures, Pointing
+
+    def obj(c, bbox):
+        return ObjectFeatures(c, bbox, {"colour": [1, 1, 1], "shape": [1, 1, 0, 0], "size": [0.01]})
+
+    hand = obj([60, 250], [20, 200, 110, 300])  # the finger at (100, 210), the arm behind
+    ahead = obj([300, 100], [280, 80, 320, 120])
+    under = obj([110, 200], [90, 180, 130, 220])  # the hand reaches over it: centroid ahead
+    p = Pointing.make([100, 210], [1, -0.5])
+    kept = drop_pointing_hand((hand, ahead, under), p)
+    assert kept == (ahead, under)
+    # pointing from outside the picture: nothing is dropped
+    assert drop_pointing_hand((hand, ahead), Pointing.make([300, 479], [0, -1])) == (hand, ahead)

@@ -18,6 +18,7 @@ from mirrorsim.language.perception import (
     TABLE_WHITE,
     fit_superellipse,
     perceive,
+    soft_clip,
     superellipse_points,
     superellipse_residuals,
 )
@@ -386,7 +387,20 @@ def test_grey_but_bright_objects_are_kept(rng):
     img = np.clip((img + rng.normal(0, 0.01, img.shape)) * 255, 0, 255).astype(np.uint8)
     objs = perceive(img)
     assert len(objs) == 1 and classify(objs[0]["shape"]) == "square"
-    assert_allclose(objs[0]["colour"], [1.0, 1.0, 1.0])  # 0.95 / 0.45 * 0.6 = 1.27, clipped
+    # 0.95 / 0.45 * 0.6 = 1.27, soft-clipped: 0.75 + 0.25 (1 - exp(-0.52 / 0.25)) = 0.97
+    assert_allclose(objs[0]["colour"], soft_clip(np.full(3, 0.95 / 0.45 * 0.6)), atol=0.01)
+    assert np.all(objs[0]["colour"] < 1.0)
+
+
+def test_soft_clip_keeps_light_table_colours_and_the_order_of_bright_ones():
+    x = np.linspace(0.0, 0.75, 16)
+    assert_allclose(soft_clip(x), x)  # the light-table range is unchanged
+    hi = np.array([0.8, 1.0, 1.5, 2.5, 4.0])
+    y = soft_clip(hi)
+    assert np.all(np.diff(y) > 0) and np.all(y < 1.0) and np.all(y > 0.75)
+    assert soft_clip(np.array([-0.2]))[0] == 0.0
+    # continuous at the knee
+    assert abs(soft_clip(np.array([0.75 + 1e-9]))[0] - 0.75) < 1e-8
 
 
 def test_grey_and_rgba_images_are_accepted(rng):

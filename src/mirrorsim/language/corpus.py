@@ -54,6 +54,7 @@ __all__ = [
     "sample_record",
     "require_samples",
     "nearest_object",
+    "drop_pointing_hand",
     "perceive_images",
     "cache_path",
 ]
@@ -73,6 +74,38 @@ def nearest_object(
     d = np.hypot(*(c - np.asarray(xy, float)).T)
     i = int(np.argmin(d))
     return i if d[i] <= max_dist else None
+
+
+def drop_pointing_hand(
+    objects: tuple[ObjectFeatures, ...], pointing: Pointing, margin: float = 6.0
+) -> tuple[ObjectFeatures, ...]:
+    """The perceived objects without the pointing hand (or arm) itself.
+
+    A hand inside the picture is segmented like any object. The gesture's origin is the
+    hand's position, so a region whose bounding box (grown by ``margin`` px) holds the
+    origin and whose centroid lies behind it along the pointing direction is the hand and
+    the arm it comes from, never what is pointed at; it is left out. An object the hand
+    only reaches over has its centroid ahead of the finger and is kept.
+
+    Parameters
+    ----------
+    objects : tuple of ObjectFeatures
+    pointing : Pointing
+    margin : float
+
+    Returns
+    -------
+    tuple of ObjectFeatures
+    """
+    o, d = np.asarray(pointing.origin, float), np.asarray(pointing.direction, float)
+    keep = []
+    for ob in objects:
+        x0, y0, x1, y1 = np.asarray(ob.bbox, float)
+        holds = x0 - margin <= o[0] <= x1 + margin and y0 - margin <= o[1] <= y1 + margin
+        behind = float((np.asarray(ob.centroid, float) - o) @ d) < 0.0
+        if not (holds and behind):
+            keep.append(ob)
+    return objects if len(keep) == len(objects) else tuple(keep)  # shared when unchanged
 
 
 def _parse_pointing(rec: Mapping[str, Any]) -> Pointing | None:
@@ -114,7 +147,7 @@ def _index(rec: Mapping[str, Any], key: str, n: int) -> int | None:
     return v
 
 
-CACHE_VERSION = 1
+CACHE_VERSION = 2  # 2: perceived colours soft-clipped (perception.soft_clip)
 
 
 def cache_path(corpus: str | Path) -> Path:
@@ -364,7 +397,9 @@ def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> tup
             raise _Skip(f"unreadable image: {image_rel} is not a PNG/JPEG image")
         if not found:
             raise _Skip(f"no objects found: {image_rel}")
-        objects = found
+        objects = found if pointing is None else drop_pointing_hand(found, pointing)
+        if not objects:
+            raise _Skip(f"no objects found: {image_rel} shows only the pointing hand")
     else:
         raise _Skip("no scene: expected 'image' (a path) or 'objects' (measured features)")
     if pointing is not None and size is not None:

@@ -21,7 +21,9 @@ Pipeline (:func:`perceive`):
    of the ratio ``I / B`` to the local table estimate (which cancels gain, gradient and
    vignetting), times the median table colour scaled so that its brightest channel is
    :data:`TABLE_WHITE` = 0.6. It is the object's reflectance relative to the table's,
-   clipped to [0, 1]; the raw camera RGB would drift with the light by 20 % and more.
+   brought into [0, 1] by :func:`soft_clip` (unchanged up to 0.75, compressed above, so
+   that on a dark table bright colours stay apart); the raw camera RGB would drift with
+   the light by 20 % and more.
 """
 
 from __future__ import annotations
@@ -37,6 +39,8 @@ from mirrorsim.small_linalg import solve_spd_small
 
 __all__ = [
     "TABLE_WHITE",
+    "SOFT_KNEE",
+    "soft_clip",
     "PerceptionParams",
     "Segmentation",
     "estimate_table",
@@ -587,6 +591,32 @@ def fit_superellipse(
     )
 
 
+#: Colours up to this value are reported as measured (see :func:`soft_clip`).
+SOFT_KNEE = 0.75
+
+
+def soft_clip(colour: np.ndarray, knee: float = SOFT_KNEE) -> np.ndarray:
+    """Map relative colours into [0, 1] without losing their order.
+
+    ``f(x) = x`` for ``0 <= x <= knee``; above it ``knee + (1 - knee)(1 - exp(-(x - knee) /
+    (1 - knee)))`` (continuous, slope 1 at the knee, below 1 for every x); negative values
+    are 0. The scale of :data:`TABLE_WHITE` puts the colours of objects on a light table
+    below the knee, unchanged; on a dark table an object reflects several times what the
+    table does, and a hard clip at 1 made yellow, white and pink all (1, 1, x).
+
+    Parameters
+    ----------
+    colour : ndarray, shape (..., 3)
+
+    Returns
+    -------
+    ndarray, same shape, in [0, 1)
+    """
+    x = np.maximum(np.asarray(colour, dtype=float), 0.0)
+    top = knee + (1.0 - knee) * -np.expm1(-(np.maximum(x, knee) - knee) / (1.0 - knee))
+    return np.where(x <= knee, x, top)
+
+
 def perceive(
     image: np.ndarray, params: PerceptionParams | None = None
 ) -> tuple[ObjectFeatures, ...]:
@@ -637,7 +667,7 @@ def perceive(
                 centroid,
                 [x0, y0, x1, y1],
                 {
-                    "colour": np.clip(colour, 0, 1),
+                    "colour": soft_clip(colour),
                     "shape": sup.shape_vector(),
                     "size": [area / (h * w)],
                 },
