@@ -61,6 +61,7 @@ WINGS = (
     "mirrorsim.language.cli_learning",
     "mirrorsim.language.cli_use",
     "mirrorsim.studies.cli",
+    "mirrorsim.cli_data",
 )
 
 
