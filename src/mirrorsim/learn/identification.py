@@ -55,6 +55,7 @@ __all__ = [
     "innovation_diagnostics",
     "check_data",
     "excitation",
+    "excitation_order",
     "problems_of",
     "identify_object",
     "EXCITATION_MAX_COND",
@@ -70,6 +71,9 @@ EXCITATION_MAX_COND = 1e6
 #: A data set must have at least this many observed values per unknown (M, B, K and the
 #: initial state of every trial).
 MIN_EQUATIONS_PER_UNKNOWN = 2.0
+#: Smallest ratio of :func:`excitation_order` accepted (the force must be persistently
+#: exciting of order 3: more than one sinusoid, or a constant part).
+MIN_EXCITATION_RATIO = 1e-3
 #: The posterior standard deviation of a relative combination above which it is not
 #: determined (100 %), used by the excitation check together with the conditioning.
 UNDETERMINED_REL_STD = 1.0
@@ -230,17 +234,39 @@ def estimate_output_noise(trials: Sequence[tuple[Array, Array]], dt: float) -> A
 
     ``q_y`` from the kinematic row of Eq. 2.75, which has no unknown:
     ``r_t = y_{t+1} - y_t - dt ydot_t`` has variance ``2 q_y + dt^2 q_v`` (exact for the
-    Euler object). ``q_v`` from the second differences of ``ydot`` (variance ``6 q_v``
-    plus the motion's own, small at 100 Hz for smooth forces; an over-estimate for
-    forces that jump, which :func:`identify_object` corrects by the EM update of ``Q``).
+    Euler object). ``q_v`` from the residual of the velocity row at the instrumental-variable
+    weights ``w`` (consistent whatever the noise): ``e_t = ydot_{t+1} - w . (y_t, ydot_t,
+    u_t)`` has variance ``q_v (1 + w1^2) + w0^2 q_y``; when that is not available, from the
+    second differences of ``ydot`` (variance ``6 q_v`` plus the motion's own: an
+    over-estimate for forces that jump). :func:`identify_object` refines both by EM.
     """
-    r = [y[1:, 0] - y[:-1, 0] - dt * y[:-1, 1] for _, y in trials]
     d2 = [np.diff(y[:, 1], n=2) for _, y in trials if y.shape[0] >= 3]
     qv = float(np.mean(np.concatenate(d2) ** 2) / 6.0) if d2 else 0.0
-    r_all = np.concatenate(r)
-    qy = float((np.mean(r_all**2) - dt * dt * qv) / 2.0)
+    r_all = np.concatenate([y[1:, 0] - y[:-1, 0] - dt * y[:-1, 1] for _, y in trials])
+    qy = max(float((np.mean(r_all**2) - dt * dt * qv) / 2.0), 0.0)
+    iv = _iv(trials)
+    if iv is not None:
+        X, target = _regression(trials)[::2]
+        e = target - X @ iv
+        qv_iv = (float(np.mean(e * e)) - iv[0] ** 2 * qy) / (1.0 + iv[1] ** 2)
+        if 0.0 < qv_iv < qv:
+            qv = qv_iv
+            qy = max(float((np.mean(r_all**2) - dt * dt * qv) / 2.0), 0.0)
     floor = 1e-12
     return np.array([max(qy, floor), max(qv, floor)])
+
+
+def _iv(trials: Sequence[tuple[Array, Array]]) -> Array | None:
+    """Instrumental-variable weights (3,) of the velocity row, or None."""
+    iv = _regression(trials, lag=1)
+    if iv is None:
+        return None
+    Xl, Z, tl = iv
+    try:
+        w = np.linalg.solve(Z.T @ Xl, Z.T @ tl)
+    except np.linalg.LinAlgError:
+        return None
+    return w if np.all(np.isfinite(w)) else None
 
 
 def _regression(trials: Sequence[tuple[Array, Array]], lag: int = 0):
@@ -292,13 +318,9 @@ def consistent_starts(
         starts["bcls"] = w
     except np.linalg.LinAlgError:
         pass
-    iv = _regression(trials, lag=1)
+    iv = _iv(trials)
     if iv is not None:
-        Xl, Z, tl = iv
-        try:
-            starts["iv"] = np.linalg.solve(Z.T @ Xl, Z.T @ tl)
-        except np.linalg.LinAlgError:
-            pass
+        starts["iv"] = iv
     try:
         starts["ols"] = np.linalg.lstsq(X, target, rcond=None)[0]
     except np.linalg.LinAlgError:
@@ -375,7 +397,7 @@ def _innovations(model, w, data, noise):
 # --------------------------------------------------------------------------- checks
 
 
-def check_data(trials: Sequence[tuple[Array, Array]]) -> None:
+def check_data(trials: Sequence[tuple[Array, Array]], dt: float) -> None:
     """Refuse data that cannot determine M, B, K whatever the learner does.
 
     Raises
@@ -383,7 +405,8 @@ def check_data(trials: Sequence[tuple[Array, Array]]) -> None:
     NotExcited
         Fewer than :data:`MIN_EQUATIONS_PER_UNKNOWN` observed values per unknown (M, B, K
         and the two initial-state values of each trial); outputs that never change (the
-        object does not move); a force that never changes.
+        object does not move); a force that never changes; a force that is a single
+        sinusoid (:func:`excitation_order` below :data:`MIN_EXCITATION_RATIO`).
     """
     n_obs = sum(2 * y.shape[0] for _, y in trials)
     unknowns = 3 + 2 * len(trials)
@@ -405,6 +428,52 @@ def check_data(trials: Sequence[tuple[Array, Array]]) -> None:
             f"the force is constant (u = {trials[0][0][0]:g}) in every trial: M, B and K cannot "
             "be told apart; use a force that varies (a multisine, a chirp, steps)"
         )
+    ratio, f_c = excitation_order(trials, dt)
+    if ratio < MIN_EXCITATION_RATIO:
+        raise NotExcited(
+            f"the force is a single sinusoid (about {f_c:.3g} Hz, no constant part): it "
+            "determines K - M (2 pi f)^2 and B, not M and K apart (the force is not "
+            "persistently exciting of order 3); add a second frequency or a constant offset"
+        )
+
+
+def excitation_order(trials: Sequence[tuple[Array, Array]], dt: float) -> tuple[float, float]:
+    """How far the forces are from determining only two real numbers (a single sinusoid).
+
+    A sinusoid of frequency ``f`` fixes the transfer function at one frequency (two real
+    numbers) for three unknowns; a constant part or a second frequency adds the third.
+    The test: the smallest over the largest singular value of the matrix of rows
+    ``(u_t, u_{t+s}, u_{t+2s})`` (all trials), ``s`` a quarter period of the force's RMS
+    frequency ``f_c``; it is zero exactly when every force is one sinusoid (no offset).
+
+    Returns
+    -------
+    ratio : float
+        ``sigma_3 / sigma_1`` (0 to 1).
+    f_c : float
+        The force's RMS frequency (Hz).
+    """
+    num = den = 0.0
+    for u, _ in trials:
+        if u.shape[0] < 4:
+            continue
+        U = np.abs(np.fft.rfft(u - u.mean())) ** 2
+        f = np.fft.rfftfreq(u.shape[0], dt)
+        num += float(np.sum(f * f * U))
+        den += float(np.sum(U))
+    if den == 0:
+        return 1.0, 0.0
+    f_c = float(np.sqrt(num / den))
+    step = max(1, int(round(1.0 / (4.0 * f_c * dt)))) if f_c > 0 else 1
+    rows = [
+        np.column_stack([u[: -2 * step], u[step:-step], u[2 * step :]])
+        for u, _ in trials
+        if u.shape[0] > 2 * step + 3
+    ]
+    if not rows:
+        return 1.0, f_c
+    sv = np.linalg.svd(np.concatenate(rows), compute_uv=False)
+    return float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0, f_c
 
 
 def _bands(trials: Sequence[tuple[Array, Array]], dt: float, f0: float) -> Array:
@@ -637,7 +706,7 @@ def identify_object(
     trials = _as_trials(controls, outputs)
     if not (dt > 0 and np.isfinite(dt)):
         raise ValueError(f"dt must be a positive number of seconds, found {dt}")
-    check_data(trials)
+    check_data(trials, dt)
     fixed_q = output_var is not None
     if fixed_q:
         q = np.broadcast_to(np.asarray(output_var, dtype=float), (2,)).copy()

@@ -36,6 +36,13 @@ __all__ = [
     "mosaic_objects",
     "sum_of_sinusoids",
     "minimum_jerk",
+    "multisine_force",
+    "step_force",
+    "chirp_force",
+    "white_force",
+    "FORCES",
+    "make_force",
+    "closed_loop",
 ]
 
 Array = NDArray[np.float64]
@@ -325,3 +332,164 @@ def minimum_jerk(start: float, end: float, duration: float, dt: float = 0.01) ->
     y = start + d * (10 * s**3 - 15 * s**4 + 6 * s**5)
     ydot = d * (30 * s**2 - 60 * s**3 + 30 * s**4) / duration
     return np.stack([y, ydot], axis=1)
+
+
+# --------------------------------------------------------------------------- forces
+#
+# Force sequences u_0 .. u_{n-1} (shape (n,)) that excite an object for identification; all
+# are seeded by a Generator and scaled to a given standard deviation ``scale`` (N), so that
+# an experiment can fix the force level and vary its shape.
+
+
+def _scaled(u: Array, scale: float) -> Array:
+    sd = float(np.std(u))
+    return u * (scale / sd) if sd > 0 else u
+
+
+def multisine_force(
+    n: int,
+    dt: float,
+    rng: np.random.Generator,
+    *,
+    scale: float = 1.0,
+    n_components: tuple[int, int] = (3, 5),
+    freq: tuple[float, float] = (0.2, 3.0),
+) -> Array:
+    """A sum of ``n_components`` (drawn in the range, inclusive) sinusoids, shape (n,).
+
+    Frequencies uniform in ``freq`` Hz, phases uniform; scaled to standard deviation
+    ``scale`` (N).
+    """
+    k = int(rng.integers(n_components[0], n_components[1] + 1))
+    f = rng.uniform(freq[0], freq[1], k)
+    phi = rng.uniform(0.0, 2.0 * np.pi, k)
+    t = np.arange(n) * dt
+    return _scaled(np.sin(2.0 * np.pi * f[None] * t[:, None] + phi[None]).sum(axis=1), scale)
+
+
+def step_force(
+    n: int,
+    dt: float,
+    rng: np.random.Generator,
+    *,
+    scale: float = 1.0,
+    hold: tuple[float, float] = (0.3, 1.5),
+) -> Array:
+    """Piecewise-constant force: levels ``N(0, scale^2)`` held for ``hold`` s (uniform), shape (n,)."""
+    u = np.empty(n)
+    i = 0
+    while i < n:
+        m = max(1, int(round(rng.uniform(*hold) / dt)))
+        u[i : i + m] = rng.normal(0.0, scale)
+        i += m
+    return u
+
+
+def chirp_force(
+    n: int,
+    dt: float,
+    rng: np.random.Generator,
+    *,
+    scale: float = 1.0,
+    freq: tuple[float, float] = (0.1, 5.0),
+) -> Array:
+    """A logarithmic chirp from ``freq[0]`` to ``freq[1]`` Hz with a random phase, shape (n,)."""
+    T = max(n - 1, 1) * dt
+    t = np.arange(n) * dt
+    f0, f1 = freq
+    k = np.log(f1 / f0) / T
+    phase = 2.0 * np.pi * f0 * (np.exp(k * t) - 1.0) / k + rng.uniform(0.0, 2.0 * np.pi)
+    return _scaled(np.sin(phase), scale)
+
+
+def white_force(n: int, dt: float, rng: np.random.Generator, *, scale: float = 1.0) -> Array:
+    """White Gaussian force of standard deviation ``scale``, shape (n,)."""
+    return rng.normal(0.0, scale, n)
+
+
+#: Force generators ``(n, dt, rng, *, scale) -> (n,)`` by name.
+FORCES: dict[str, Callable[..., Array]] = {
+    "multisine": multisine_force,
+    "steps": step_force,
+    "chirp": chirp_force,
+    "white": white_force,
+}
+
+
+def make_force(name: str, n: int, dt: float, rng: np.random.Generator, scale: float = 1.0) -> Array:
+    """A force of a registered kind (:data:`FORCES`), shape (n,).
+
+    Raises
+    ------
+    KeyError
+        If ``name`` is unknown (the message lists the names).
+    """
+    if name not in FORCES:
+        raise KeyError(f"unknown force {name!r}; known: {', '.join(sorted(FORCES))}")
+    return FORCES[name](n, dt, rng, scale=scale)
+
+
+def closed_loop(
+    plant: MassSpringDamper,
+    y_star: ArrayLike,
+    rng: np.random.Generator,
+    *,
+    model: MassSpringDamper | None = None,
+    control_cost: float = 1e-3,
+    exploration: float = 0.0,
+    x0: ArrayLike | None = None,
+) -> Simulation:
+    """The plant driven by control by inference in closed loop on its noisy outputs.
+
+    The controller plans with :func:`mirrorsim.learn.control.plan_lq` (thesis 2.3, the
+    AICO-style posterior over controls) on ``model`` (the plant itself by default) to
+    track ``y_star``, and applies its control law ``u_t = l_t + L_t y_t`` to the *observed*
+    (noisy) state, plus white exploration noise of standard deviation ``exploration``:
+    the forces then depend on the output noise, as they do when a robot learns while it
+    acts.
+
+    Parameters
+    ----------
+    plant : MassSpringDamper
+    y_star : array_like, shape (T, 2)
+        Desired ``(y, ydot)`` at ``t = 1 .. T``.
+    rng : numpy.random.Generator
+    model : MassSpringDamper, optional
+        The controller's belief about the object.
+    control_cost : float
+        Control metric (precision of the control prior) of the plan.
+    exploration : float
+    x0 : array_like, shape (2,), optional
+
+    Returns
+    -------
+    Simulation
+    """
+    from mirrorsim.learn.control import plan_lq
+
+    y_star = np.asarray(y_star, dtype=float)
+    if y_star.ndim != 2 or y_star.shape[1] != 2:
+        raise ValueError(f"y_star must have shape (T, 2), found {y_star.shape}")
+    T = y_star.shape[0]
+    A_m, B_m = (model or plant).matrices()
+    x = np.zeros(2) if x0 is None else np.asarray(x0, dtype=float).reshape(2)
+    lq = plan_lq(A_m, B_m, x, y_star, np.diag([1e-2, 1.0]), control_cost, marginals=False)
+    A, Bm = plant.matrices()
+    sd_out = np.sqrt(plant.output_noise_var)
+    sd_proc = np.sqrt(plant.process_noise_var)
+    states = np.empty((T + 1, 2))
+    outputs = np.empty((T + 1, 2))
+    u = np.empty((T, 1))
+    states[0] = x
+    for t in range(T + 1):
+        outputs[t] = x + sd_out * rng.standard_normal(2) if sd_out > 0 else x
+        if t == T:
+            break
+        u[t] = lq.offset[t] + lq.feedback[t] @ outputs[t]
+        if exploration > 0:
+            u[t] += exploration * rng.standard_normal(1)
+        x = A @ x + Bm @ u[t]
+        if sd_proc > 0:
+            x = x + sd_proc * rng.standard_normal(2)
+        states[t + 1] = x
+    return Simulation(states, outputs, u)
