@@ -159,9 +159,11 @@ class StyleData(NamedTuple):
     perceived: tuple[tuple[Any, ...], ...]
 
 
-def prepare(style: Style, folder: Path, n_train: int, n_test: int, seed: int) -> StyleData:
+def prepare(
+    style: Style, folder: Path, n_train: int, n_test: int, seed: int, jobs: int = 1
+) -> StyleData:
     """Write a style's corpus (seed ``2 seed``) and test items (seed ``2 seed + 1``), perceive
-    them, and read them back.
+    them (in ``jobs`` processes), and read them back.
 
     Raises
     ------
@@ -178,10 +180,10 @@ def prepare(style: Style, folder: Path, n_train: int, n_test: int, seed: int) ->
         raise InputError(
             "expected an object with 'meanings'", path=paths["truth"], field="meanings"
         )
-    corpus = read_corpus(paths["corpus"], truth=truth)
+    corpus = read_corpus(paths["corpus"], truth=truth, jobs=jobs)
     tests_path = Path(style.write_tests(folder / "test", n=n_test, seed=2 * seed + 1))
     items = read_tests(tests_path)
-    seen = perceive_images(tests_path, [it.image for it in items])
+    seen = perceive_images(tests_path, [it.image for it in items], jobs=jobs)
     perceived = []
     for it in items:
         objs, size = seen.get((tests_path.parent / it.image).resolve(), (None, None))
@@ -231,7 +233,11 @@ def _designated(reply: dict, objects) -> set[int]:
 
 
 def dialogue_trial(lexicon, objects, utterance: str, target: int, params, max_questions: int):
-    """Run one command through the dialogue manager with an oracle answering from the truth.
+    """Run one command through the dialogue with an oracle answering from the truth.
+
+    :func:`mirrorsim.language.dialogue.converse` gives the command and the oracle answers each
+    yes/no question: yes iff ``target`` is among the objects the question designates
+    (``points_at``, one point or a list).
 
     Parameters
     ----------
@@ -250,26 +256,19 @@ def dialogue_trial(lexicon, objects, utterance: str, target: int, params, max_qu
     (bool, int, str)
         Whether the robot acted on the target, the questions asked, and its last reply.
     """
-    from mirrorsim.language.dialogue import DialogueState, respond
+    from mirrorsim.language.dialogue import DialogueState, converse
     from mirrorsim.language.understanding import LexiconLanguage
 
     state = DialogueState(LexiconLanguage(lexicon, tuple(objects), params))
-    state, replies = respond(state, {"say": utterance})
-    asked = 0
-    while replies:
-        r = replies[-1]
-        if "ask" in r:
-            asked += 1
-            if asked > max_questions:
-                return False, asked, str(r["ask"])
-            yes = target in _designated(r, objects)
-            state, replies = respond(state, {"answer": "yes" if yes else "no"})
-        elif "act" in r:
-            xy = [o.centroid for o in objects]
-            return nearest_index(xy, r["target"]) == target, asked, str(r["act"])
-        else:
-            return False, asked, str(r.get("say") or r.get("error") or r)
-    return False, asked, ""
+    conv = converse(
+        state,
+        utterance,
+        lambda q: target in _designated(q, objects),
+        max_questions=max_questions,
+    )
+    last = conv.replies[-1] if conv.replies else {}
+    said = last.get("ask") or last.get("act") or last.get("say") or last.get("error") or ""
+    return conv.target == target, conv.questions, str(said)
 
 
 def _rate(xs) -> float:
@@ -442,10 +441,16 @@ def main(
     sizes = tuple(sorted(set(int(n) for n in (sizes or (QUICK_CURVE if quick else CURVE)))))
     n_matrix = min(N_MATRIX, sizes[-1])
     n_test = int(n_test or (N_TEST_QUICK if quick else N_TEST))
+    # perception in two processes for the full run (the demo runs its workers already)
+    jobs = int(os.environ.get("MIRRORSIM_JOBS", 1 if quick else min(2, os.cpu_count() or 1)))
+    cpu = {}
+    c0 = time.process_time()
     data = [
-        prepare(s, out / "teacher-transfer-data" / s.name, sizes[-1], n_test, seed)
+        prepare(s, out / "teacher-transfer-data" / s.name, sizes[-1], n_test, seed, jobs)
         for s in track(run_styles, "teacher-transfer: writing and perceiving the styles")
     ]
+    cpu["write and perceive (this process)"] = time.process_time() - c0
+    c0 = time.process_time()
     k = len(data)
     learned = [learn(d, n_matrix) for d in data]
     params = [None if lr is None else _params(lr, quick) for lr in learned]
@@ -453,6 +458,8 @@ def main(
     keys = ("simple", "complex", "resolved", "dialogue", "dialogue_in_bound", "questions", "bound")
     mats = {key: np.full((k, k), np.nan) for key in keys}
     cells: dict[str, dict] = {}
+    cpu["learn and calibrate"] = time.process_time() - c0
+    c0 = time.process_time()
     pairs = [(i, j) for i in range(k) for j in range(k)]
     for i, j in track(pairs, "teacher-transfer: learn style x test style"):
         if learned[i] is None:
@@ -463,6 +470,8 @@ def main(
             mats[key][i, j] = r[key]
     # learning curves: content words right (of the style's content words in the largest
     # corpus) and understanding on the same style's new scenes
+    cpu["matrix"] = time.process_time() - c0
+    c0 = time.process_time()
     curves: dict[str, dict[str, list]] = {}
     jobs = [(i, n) for i in range(k) for n in sizes]
     for i, n in track(jobs, "teacher-transfer: learning curves"):
@@ -491,6 +500,7 @@ def main(
         c["content_right"].append(right / len(content_all) if content_all else float("nan"))
         c["understanding"].append(float(und))
 
+    cpu["learning curves"] = time.process_time() - c0
     labels = [_label(s) for s in run_styles]
     plots = []
     fig, axes = new_figure(2, 3, width=4.3, height=3.8)
@@ -674,6 +684,8 @@ def main(
         "per_learn_style": dict(zip(names, words, strict=True)),
         "cells": cells,
         "curves": curves,
+        "cpu_seconds": cpu,
+        "jobs": jobs,
     }
     return ExperimentResult(
         NAME, TITLE, THESIS, summary, figures, comps, plots, seed=seed, quick=quick
