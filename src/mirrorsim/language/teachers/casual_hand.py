@@ -261,7 +261,7 @@ for _w, _forms in _TYPOS.items():
     for _f in _forms:
         _MEANINGS.setdefault(_f, {"channel": None, "category": None})
 _RELATIONS_TRUTH = {p: cat for cat, ps in _RELATION_PHRASES.items() for p in ps}
-_TYPO_P = 0.048  # per eligible word (three letters or more, about 63 % of words): 3 % of all words
+_TYPO_P = 0.038  # per eligible word (three letters or more, about 79 % of words): 3 % of all words
 
 
 # --------------------------------------------------------------------------------------------
