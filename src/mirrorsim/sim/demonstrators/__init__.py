@@ -1,0 +1,56 @@
+"""Simulated demonstrators written independently of ``sim/demonstrator.py`` (issue 9), test sets only.
+
+Each style module implements the interface described in ``docs/demonstrator-styles.md``:
+``NAME``, ``DESCRIPTION``, ``LABELS``, ``DIM`` and ``write_recordings(path, n_per_label=20,
+seed=0)``, which writes one CSV in the DEMOS.csv layout (``trial,label,t,x,y[,z]``). The modules
+import nothing from mirrorsim.
+
+Styles
+------
+lognormal_table
+    2-D, a seated person at a table seen from above: sigma-lognormal reaches, hesitations,
+    wipe, tap and retract; a jittery 25-40 Hz tracker with noise, outliers and missing frames.
+tremor_3d
+    3-D, a standing person at a workbench: non-minimum-jerk reaches over obstacles,
+    pick-and-place, stirring, physiological tremor; a smoothed 30 Hz tracker.
+
+Examples
+--------
+>>> from mirrorsim.sim import demonstrators
+>>> style = demonstrators.load("tremor_3d")
+>>> style.DIM
+3
+"""
+
+from __future__ import annotations
+
+import importlib
+from types import ModuleType
+
+STYLES: tuple[str, ...] = ("lognormal_table", "tremor_3d")
+
+
+def load(name: str) -> ModuleType:
+    """Import one style module by name.
+
+    Parameters
+    ----------
+    name : str
+        One of ``STYLES``.
+
+    Returns
+    -------
+    types.ModuleType
+        The module, with ``NAME``, ``DESCRIPTION``, ``LABELS``, ``DIM`` and ``write_recordings``.
+
+    Raises
+    ------
+    ValueError
+        If ``name`` is not in ``STYLES``.
+    """
+    if name not in STYLES:
+        raise ValueError(f"unknown demonstrator style {name!r}; known: {', '.join(STYLES)}")
+    return importlib.import_module(f"{__name__}.{name}")
+
+
+__all__ = ["STYLES", "load"]
