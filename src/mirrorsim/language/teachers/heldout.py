@@ -1,8 +1,8 @@
 """The held-out teacher: a courteous, long-winded teacher at the side of a low kitchen table.
 
-The teacher sits at the left or right side of a low kitchen table covered with a gingham or
-striped linen cloth, and reaches into the picture from that side edge to point with the index
-finger (the sleeve, the hand and its shadow are in the picture). The camera stands on a short
+The teacher sits at the left or right side of a low kitchen table covered with a gingham cloth
+or a linen cloth woven with a thin grid, and reaches into the picture from that side edge to
+point with the index finger (the sleeve, the hand and its shadow are in the picture). The camera stands on a short
 tripod at the near edge of the table and looks across it at a low angle (30-36 degrees below the
 horizontal, slight yaw and roll), so the picture has strong perspective: far objects are smaller
 and squashed, and the top of the picture shows the out-of-focus kitchen wall with shelves, books
@@ -41,8 +41,8 @@ import numpy as np
 NAME = "heldout"
 DESCRIPTION = (
     "A courteous, long-winded teacher sits at the left or right side of a low kitchen table "
-    "covered with a gingham or striped linen cloth and reaches into the picture from that side "
-    "edge, pointing with the index finger (sleeve, hand and shadow visible); the finger is 2-8 "
+    "covered with a gingham cloth or a linen cloth woven with a thin grid, and reaches into the "
+    "picture from that side edge, pointing with the index finger (sleeve, hand and shadow visible); the finger is 2-8 "
     "degrees off, aims at a wrong object 7 % of the time, and 5 % of the lines have no gesture. "
     "The camera stands low at the near edge and looks across the table at 30-36 degrees, so "
     "the picture has strong perspective, an out-of-focus cluttered kitchen wall along the top, "
@@ -838,7 +838,7 @@ def _outline(shape):
         p = np.array([[a, -b], [a, -a], [b, -a], [b, a], [a, a], [a, b],
                       [-a, b], [-a, a], [-b, a], [-b, -a], [-a, -a], [-a, -b]])
     elif shape == "flower":
-        t = np.linspace(0, 2 * np.pi, 72, endpoint=False)
+        t = np.linspace(0, 2 * np.pi, 54, endpoint=False)
         r = 0.5 + 0.5 * np.abs(np.cos(3 * t)) ** 0.7
         p = np.stack([r * np.cos(t), r * np.sin(t)], 1)
     elif shape == "egg":
@@ -967,7 +967,7 @@ def _cloth(rng, kind, res=6.0):
     rng : numpy.random.Generator
         Randomness.
     kind : int
-        0: cream and dusty-blue gingham, 1: cream and sage gingham, 2: oatmeal striped linen.
+        0: cream and dusty-blue gingham, 1: cream and sage gingham, 2: oatmeal linen with a thin grid.
     res : float
         Pixels per centimetre.
 
@@ -1201,11 +1201,13 @@ def _render_scene(rng, w, h, assets):
     centre = cam.project(np.array([[0.0, 45.0, 0.0], [lxy[0], 45.0 + lxy[1], 0.0]]))
     ld = centre[1] - centre[0]
     ld /= np.linalg.norm(ld) + 1e-9
-    yy, xx = assets["grid"]
+    yy, xx = assets["grid"]  # a coarse grid: the light pool is smooth
     pool = 1.0 + 0.10 * (((xx - w / 2) * ld[0] + (yy - h / 2) * ld[1]) / (0.5 * w))
-    shade = pool * (1.0 - 0.52 * shadow.astype(np.float32) / 255.0) \
-        * (1.0 - 0.30 * contact.astype(np.float32) / 255.0)
-    img = np.clip(img.astype(np.float32) * shade[..., None], 0, 255).astype(np.uint8)
+    pool = cv2.resize(np.clip(pool * 200.0, 0, 255).astype(np.uint8), (w, h),
+                      interpolation=cv2.INTER_LINEAR)
+    dark = cv2.addWeighted(shadow, -0.52, contact, -0.30, 255.0)
+    shade = cv2.multiply(dark, pool, scale=1.0 / 200.0)
+    img = cv2.multiply(img, cv2.merge([shade, shade, shade]), scale=1.0 / 255.0)
 
     # the tokens, far to near
     ids = np.zeros((h, w), np.uint8)
@@ -1219,20 +1221,19 @@ def _render_scene(rng, w, h, assets):
         t = cam.project(np.c_[tok.base, np.full(n, tok.height)])
         bi = np.round(b * 16).astype(np.int32)
         ti = np.round(t * 16).astype(np.int32)
-        faces = []
-        for i in range(n):
+        nxt = np.roll(tok.base, -1, axis=0)
+        edge_v = nxt - tok.base
+        normal = np.stack([edge_v[:, 1], -edge_v[:, 0]], 1)
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True) + 1e-12
+        mid = 0.5 * (tok.base + nxt)
+        facing = np.einsum("ij,ij->i", normal, cam_xy - mid) > 0
+        bright = 0.42 + 0.55 * np.maximum(0.0, normal @ lxy) * math.cos(elev)
+        dist = np.hypot(*(mid - cam_xy).T)
+        for i in sorted(np.flatnonzero(facing), key=lambda e: -dist[e]):
             j = (i + 1) % n
-            edge_v = tok.base[j] - tok.base[i]
-            normal = np.array([edge_v[1], -edge_v[0]])
-            normal /= np.linalg.norm(normal) + 1e-12
-            mid = 0.5 * (tok.base[i] + tok.base[j])
-            if normal @ (cam_xy - mid) <= 0:
-                continue
-            bright = 0.42 + 0.55 * max(0.0, float(normal @ lxy)) * math.cos(elev)
-            faces.append((float(np.hypot(*(mid - cam_xy))), i, j, bright))
-        for _, i, j, bright in sorted(faces, reverse=True):
             quad = np.array([bi[i], bi[j], ti[j], ti[i]])
-            cv2.fillConvexPoly(img, quad, (rgb * bright).tolist(), cv2.LINE_8, shift=4)
+            bright_i = float(bright[i])
+            cv2.fillConvexPoly(img, quad, (rgb * bright_i).tolist(), cv2.LINE_8, shift=4)
             cv2.fillConvexPoly(ids, quad, int(k + 1), cv2.LINE_8, shift=4)
         x0, y0 = np.floor(t.min(0)).astype(int) - 1
         x1, y1 = np.ceil(t.max(0)).astype(int) + 2
@@ -1264,7 +1265,7 @@ def _render_scene(rng, w, h, assets):
     side = assets["side"] if rng.random() < 0.85 else ("right" if assets["side"] == "left"
                                                        else "left")
     cast = np.array([rng.uniform(0.95, 1.05), 1.0, rng.uniform(0.95, 1.05)], np.float32)
-    gain = np.clip(np.round(assets["vig"][..., None] * cast * 200.0), 0, 255).astype(np.uint8)
+    gain = cv2.merge([cv2.convertScaleAbs(assets["vig"], alpha=200.0 * float(c)) for c in cast])
     sleeve = _pick(rng, [(62, 60, 58), (130, 98, 70), (150, 170, 182), (60, 80, 50)])
     return _Scene(img, ids, table, objects, shift, ld, side, gain, sleeve)
 
@@ -1499,7 +1500,7 @@ def _assets(rng, w, h):
         The assets.
     """
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
-    grid = (yy, xx)
+    grid = (yy[::8, ::8].copy(), xx[::8, ::8].copy())
     r2 = ((xx - w / 2) / (w / 2)) ** 2 + ((yy - h / 2) / (h / 2)) ** 2
     vig = (1.0 - 0.22 * r2 / 2.0).astype(np.float32)
     lum = rng.standard_normal((2 * h, 2 * w), dtype=np.float32)
