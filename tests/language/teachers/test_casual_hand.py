@@ -194,6 +194,11 @@ def test_pointing_passes_near_the_target(corpus):
         if truth["lines"][str(i)]["pointed_at_target"]:
             assert ok, (line, truth["lines"][str(i)])
             assert 50 < np.linalg.norm(v) < 175
+            # the fingertip does not lie on another object (that would read as pointing at it)
+            for obj in truth["scenes"][line["image"]]:
+                if obj["xy"] != truth["lines"][str(i)]["target_xy"]:
+                    x0, y0, x1, y1 = obj["bbox"]
+                    assert not (x0 <= o[0] <= x1 and y0 <= o[1] <= y1), (line, obj)
     assert with_pointing >= 0.8 * len(lines)
     assert near >= 0.7 * with_pointing
 

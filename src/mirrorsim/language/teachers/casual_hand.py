@@ -1035,7 +1035,8 @@ def _point_at(rng: np.random.Generator, scene: _Scene, target: int, aim: int) ->
     rng : numpy.random.Generator
     scene : _Scene
     target : int
-        The object being described (never hidden: at most 10 % of it, never its centre).
+        The object being described (never hidden: at most 10 % of it, never its centre). Other
+        objects may lose up to 45 % to the arm, but the fingertip never lies on one.
     aim : int
         The object the finger points at (the target, or a wrong one).
 
@@ -1057,7 +1058,15 @@ def _point_at(rng: np.random.Generator, scene: _Scene, target: int, aim: int) ->
             if i in (target, aim):
                 ok = frac <= 0.10 and not centre_hidden
             else:
-                ok = frac <= 0.45
+                # the arm may hide up to 45 % of another object, but the fingertip must not lie
+                # on it (that would read as pointing at it)
+                mask, x0, y0 = scene.masks[i]
+                pad = hand.finger_width
+                tx, ty = hand.origin
+                on_it = (x0 - pad <= tx <= x0 + mask.shape[1] + pad) and (
+                    y0 - pad <= ty <= y0 + mask.shape[0] + pad
+                )
+                ok = frac <= 0.45 and not on_it
             if not ok:
                 break
         if ok:
