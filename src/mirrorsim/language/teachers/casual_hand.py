@@ -21,7 +21,10 @@ front of").
 Ground truth is exact: every object's centroid and box are those of its visible pixels in the
 picture (after the arm's occlusion), every word of every utterance is listed in the meanings
 (typo forms as their own null words), and every utterance is true of its picture by those
-meanings; a relational description always singles out its target by :func:`listen`.
+meanings. A relational description singles out its target by :func:`listen` as spoken; a typo
+made afterwards can hide a word (its own null word), so a few corpus lines no longer resolve
+(5 of the 76 relational lines of ``write_corpus(out, 270, 0)``); test items are checked after
+their typos.
 """
 
 from __future__ import annotations
