@@ -219,6 +219,7 @@ def test_tests_file_and_listener(tests_file):
     kinds = {it["kind"] for it in items}
     assert kinds <= {"simple", "complex", "command"} and {"simple", "command"} <= kinds
     assert items[0]["image"] == "img/t0001.png"
+    n_ambiguous = 0
     for it in items:
         assert (out / it["image"]).is_file()
         objs = it["objects"]
@@ -231,8 +232,10 @@ def test_tests_file_and_listener(tests_file):
         else:
             assert it["landmark_xy"] is None
             assert got == (it["matching"][0] if len(it["matching"]) == 1 else None)
+            n_ambiguous += len(it["matching"]) > 1
         if it["kind"] == "complex":
             _index_of(objs, it["landmark_xy"])
+    assert n_ambiguous >= 1, "no ambiguous command to test the listener's None on"
 
 
 def test_listener_on_other_phrasings():

@@ -18,7 +18,7 @@ olive", "now then, the heart, the huge one, which you will find on the left-hand
 cross, teal in colour". Relations are said as "on the left-hand side of", "to the left of",
 "leftwards of" (and the same for right), "behind", "beyond", "further back than" (farther from
 the camera: smaller y), "in front of" (larger y), "close to", "beside", "alongside" (the nearest
-other object). Simple descriptions mostly single the target out; about one in seven
+other object). Simple descriptions mostly single the target out; about one in ten
 under-specifies (the words fit the target and some other object). The pointing finger is 2-8
 degrees off the target, aims at a wrong object 7 % of the time, and 5 % of the lines come
 without a gesture. One scene (camera, light, cloth, objects) is described two to four times, one
@@ -52,7 +52,7 @@ DESCRIPTION = (
     "adjectives after the noun ('the star, the navy one, over here'; 'the thing which happens "
     "to be olive'), says 'on the left-hand side of', 'to the right of', 'behind', 'beyond', "
     "'further back than', 'in front of', 'close to', 'beside', 'alongside', under-specifies "
-    "about one simple description in seven, and describes each scene two to four times."
+    "about one simple description in ten, and describes each scene two to four times."
 )
 
 # ----------------------------------------------------------------------------------------------
