@@ -30,6 +30,7 @@ def _words(text):
 
 @pytest.fixture(scope="module")
 def corpus(tmp_path_factory):
+    """A small corpus of seed 0: (folder, returned paths, lines, truth)."""
     out = tmp_path_factory.mktemp("heldout_corpus")
     paths = heldout.write_corpus(out, N_CORPUS, 0, image_size=SIZE)
     lines = [json.loads(x) for x in paths["corpus"].read_text().splitlines()]
@@ -39,6 +40,7 @@ def corpus(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def tests_file(tmp_path_factory):
+    """A small test file of seed 1: (folder, path, items)."""
     out = tmp_path_factory.mktemp("heldout_tests")
     path = heldout.write_tests(out, N_TESTS, 1, image_size=SIZE)
     return out, path, [json.loads(x) for x in path.read_text().splitlines()]
@@ -55,6 +57,7 @@ def _stated(words, meanings):
 
 
 def _fits(obj, stated):
+    """Whether `obj` has every attribute in `stated`."""
     return all(cats == {obj[ch]} for ch, cats in stated.items())
 
 
@@ -76,18 +79,21 @@ def _relation_holds(relation, objects, t, lm):
 
 
 def _index_of(objects, xy):
+    """The one object whose centroid is `xy`."""
     hits = [k for k, o in enumerate(objects) if o["xy"] == xy]
     assert len(hits) == 1, f"{xy} is the centroid of {len(hits)} objects"
     return hits[0]
 
 
 def test_interface_constants():
+    """NAME, DESCRIPTION and the module docstring are there."""
     assert heldout.NAME == "heldout"
     assert isinstance(heldout.DESCRIPTION, str) and len(heldout.DESCRIPTION) > 200
     assert heldout.__doc__ and "held-out" in heldout.__doc__
 
 
 def test_corpus_files(corpus):
+    """write_corpus writes the files of the interface, one readable PNG a line."""
     out, paths, lines, truth = corpus
     assert set(paths) == {"corpus", "truth", "images"}
     assert paths["corpus"].name == "corpus.jsonl" and paths["truth"].name == "truth.json"
@@ -103,6 +109,7 @@ def test_corpus_files(corpus):
 
 
 def test_meanings_cover_every_word(corpus):
+    """Every word of every utterance has a meaning; relations map to spatial words."""
     _, _, lines, truth = corpus
     meanings = truth["meanings"]
     for m in meanings.values():
@@ -118,6 +125,7 @@ def test_meanings_cover_every_word(corpus):
 
 
 def test_targets_are_object_centroids(corpus):
+    """Targets and landmarks are object centroids; relations hold; boxes are sane."""
     out, _, lines, truth = corpus
     for i, line in enumerate(lines, 1):
         rec = truth["lines"][str(i)]
@@ -137,6 +145,7 @@ def test_targets_are_object_centroids(corpus):
 
 
 def test_centroid_pixels_show_the_object_not_the_table(corpus):
+    """A saturated object is saturated at its centroid (not grey table or shadow)."""
     out, _, lines, truth = corpus
     img = cv2.imread(str(out / lines[0]["image"])).astype(float)
     hsv = cv2.cvtColor(img.astype(np.uint8), cv2.COLOR_BGR2HSV)
@@ -149,6 +158,7 @@ def test_centroid_pixels_show_the_object_not_the_table(corpus):
 
 
 def test_every_utterance_is_true_of_its_scene(corpus):
+    """Every utterance is true of its scene; simple ones mostly single out."""
     _, _, lines, truth = corpus
     meanings = truth["meanings"]
     n_simple = n_unique = 0
@@ -178,6 +188,7 @@ def test_every_utterance_is_true_of_its_scene(corpus):
 
 
 def test_pointing_is_finite_and_near_the_target(corpus):
+    """Pointing is finite, inside the picture and mostly aimed at the target."""
     _, _, lines, truth = corpus
     near = pointed = 0
     for i, line in enumerate(lines, 1):
@@ -201,6 +212,7 @@ def test_pointing_is_finite_and_near_the_target(corpus):
 
 
 def test_determinism_and_variety(corpus, tmp_path):
+    """The same seed gives the same files; another seed gives other lines."""
     out, _, lines, truth = corpus
     again = heldout.write_corpus(tmp_path / "a", N_CORPUS, 0, image_size=SIZE)
     assert again["corpus"].read_text().splitlines() == [json.dumps(x) for x in lines]
@@ -214,6 +226,7 @@ def test_determinism_and_variety(corpus, tmp_path):
 
 
 def test_tests_file_and_listener(tests_file):
+    """listen() resolves simple and complex items and refuses ambiguous commands."""
     out, path, items = tests_file
     assert path.name == "tests.jsonl" and len(items) == N_TESTS
     kinds = {it["kind"] for it in items}
@@ -239,6 +252,7 @@ def test_tests_file_and_listener(tests_file):
 
 
 def test_listener_on_other_phrasings():
+    """listen() on phrasings of other programs and on hand-made scenes."""
     objs = [
         {"xy": [50.0, 100.0], "colour": "red", "shape": "star", "size": "large"},
         {"xy": [150.0, 104.0], "colour": "navy", "shape": "egg", "size": "small"},
@@ -259,6 +273,7 @@ def test_listener_on_other_phrasings():
 
 @pytest.mark.parametrize("n", [0, -3, 2.5, "ten", True, None])
 def test_bad_n(tmp_path, n):
+    """A bad n is refused with a clear ValueError."""
     with pytest.raises(ValueError, match="n must be an integer"):
         heldout.write_corpus(tmp_path, n)
     with pytest.raises(ValueError, match="n must be an integer"):
@@ -266,6 +281,7 @@ def test_bad_n(tmp_path, n):
 
 
 def test_bad_arguments(tmp_path):
+    """Bad seeds, sizes, folders and listener inputs are refused clearly."""
     with pytest.raises(ValueError, match="seed must be a non-negative integer"):
         heldout.write_corpus(tmp_path, 5, -1)
     with pytest.raises(ValueError, match="image_size"):

@@ -1610,6 +1610,7 @@ class _Writer:
     """
 
     def __init__(self):
+        """Start the two writer threads."""
         self._pool = ThreadPoolExecutor(max_workers=2)
         self._pending = []
 
@@ -1632,9 +1633,28 @@ class _Writer:
             self._pending.pop(0).result()
 
     def __enter__(self):
+        """Enter the context.
+
+        Returns
+        -------
+        _Writer
+            This writer.
+        """
         return self
 
     def __exit__(self, *exc):
+        """Wait for every queued file; a failed write is raised here.
+
+        Parameters
+        ----------
+        *exc : tuple
+            The exception in flight, if any (not suppressed).
+
+        Returns
+        -------
+        bool
+            False.
+        """
         try:
             for f in self._pending:
                 f.result()
