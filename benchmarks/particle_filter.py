@@ -328,9 +328,9 @@ def main(argv: list[str] | None = None) -> int:
     # 1,000 models x 100 particles each, one core.
     import numba
 
-    from mirrorsim.experiments.scale import time_per_frame
     from mirrorsim.sim.demonstrator import reach
     from mirrorsim.sim.tabletop import large_scene
+    from mirrorsim.understand.evaluation import time_per_frame
     from mirrorsim.understand.repertoire import build_repertoire
 
     rng = np.random.default_rng(args.seed)
@@ -346,9 +346,13 @@ def main(argv: list[str] | None = None) -> int:
         numba.set_num_threads(old)
 
     # Decisions against the ideal observer, and switches.
-    from mirrorsim.experiments.recognition import run_filter, target_decision
-    from mirrorsim.experiments.switching import KL_THRESHOLD, follow_time
     from mirrorsim.sim.demonstrator import make_recording
+    from mirrorsim.understand.evaluation import (
+        KL_THRESHOLD,
+        follow_time,
+        run_filter,
+        target_decision,
+    )
     from mirrorsim.understand.filter import FilterConfig, recognize
     from mirrorsim.understand.repertoire import target_marginal
 

@@ -40,7 +40,7 @@ def test_registry_is_complete():
 
 
 def test_registry_hashes_are_the_project_copies(shared_data):
-    for name, ds in REGISTRY.items():
+    for name in REGISTRY:
         if (shared_data / name).is_dir():
             assert is_complete(name, shared_data / name), name
 

@@ -17,7 +17,9 @@ from mirrorsim.io import InputError
 
 __all__ = ["data_app", "register"]
 
-data_app = typer.Typer(help="The real data sets: list, fetch (verified), path.", no_args_is_help=True)
+data_app = typer.Typer(
+    help="The real data sets: list, fetch (verified), path.", no_args_is_help=True
+)
 
 
 def _known(name: str) -> None:

@@ -177,9 +177,7 @@ def _dataset(name: str) -> DataSet:
     try:
         return REGISTRY[name]
     except KeyError:
-        raise DataUnavailable(
-            f"unknown data set {name!r}; known: {', '.join(REGISTRY)}"
-        ) from None
+        raise DataUnavailable(f"unknown data set {name!r}; known: {', '.join(REGISTRY)}") from None
 
 
 def _sha256(path: Path) -> str:
@@ -193,8 +191,9 @@ def _sha256(path: Path) -> str:
 def is_complete(name: str, folder: Path) -> bool:
     """Whether ``folder`` holds every file of data set ``name`` with the registered hash."""
     ds = _dataset(name)
-    return all((folder / f.name).is_file() and _sha256(folder / f.name) == f.sha256
-               for f in ds.files)
+    return all(
+        (folder / f.name).is_file() and _sha256(folder / f.name) == f.sha256 for f in ds.files
+    )
 
 
 def _file_downloader(url: str, output_file, pooch_obj, check_only: bool = False):

@@ -56,11 +56,22 @@ def test_batch_equals_single_runs_and_resumes(recordings, tmp_path, monkeypatch)
     assert summary.done == N_REC and summary.resumed == 0 and not summary.errors
     for k in (0, 2):
         single = tmp_path / f"single{k}.json"
-        code = _run_cli(monkeypatch, [
-            "recognize", "--scene", str(root / "scene.json"), "--observations",
-            str(root / "obs" / f"rec{k}.csv"), "--particles", "200", "--seed", "3",
-            "--out", str(single),
-        ])
+        code = _run_cli(
+            monkeypatch,
+            [
+                "recognize",
+                "--scene",
+                str(root / "scene.json"),
+                "--observations",
+                str(root / "obs" / f"rec{k}.csv"),
+                "--particles",
+                "200",
+                "--seed",
+                "3",
+                "--out",
+                str(single),
+            ],
+        )
         assert code == 0
         a = json.loads(single.read_text())
         b = json.loads((out / f"rec{k}.json").read_text())
@@ -82,10 +93,10 @@ def test_batch_on_two_workers_sets_a_bad_file_aside(recordings, tmp_path, monkey
     for k in range(2):
         (obs / f"rec{k}.csv").write_bytes((root / "obs" / f"rec{k}.csv").read_bytes())
     (obs / "broken.csv").write_text("t,x,y\n0.0,0.1,nan\n")
-    serial = recognize_batch(obs, tmp_path / "s", scene=root / "scene.json", particles=200,
-                             serial=True)
-    par = recognize_batch(obs, tmp_path / "p", scene=root / "scene.json", particles=200,
-                          workers=2)
+    serial = recognize_batch(
+        obs, tmp_path / "s", scene=root / "scene.json", particles=200, serial=True
+    )
+    par = recognize_batch(obs, tmp_path / "p", scene=root / "scene.json", particles=200, workers=2)
     assert set(par.errors) == {"broken.csv"} and "line 2" in par.errors["broken.csv"]
     assert par.errors == serial.errors and par.done == 2
     for k in range(2):
@@ -93,10 +104,21 @@ def test_batch_on_two_workers_sets_a_bad_file_aside(recordings, tmp_path, monkey
         b = json.loads((tmp_path / "p" / f"rec{k}.json").read_text())
         assert a["posterior"] == b["posterior"]
     assert json.loads((tmp_path / "p" / "errors.json").read_text())["errors"] == par.errors
-    code = _run_cli(monkeypatch, [
-        "recognize", "--scene", str(root / "scene.json"), "--batch", str(obs), "--out",
-        str(tmp_path / "c"), "--serial", "--particles", "200",
-    ])
+    code = _run_cli(
+        monkeypatch,
+        [
+            "recognize",
+            "--scene",
+            str(root / "scene.json"),
+            "--batch",
+            str(obs),
+            "--out",
+            str(tmp_path / "c"),
+            "--serial",
+            "--particles",
+            "200",
+        ],
+    )
     assert code == 2  # a recording was set aside: said, and exit 2
 
 
@@ -111,8 +133,18 @@ def test_batch_bad_input(recordings, tmp_path, monkeypatch):
     with pytest.raises(InputError):
         recognize_batch(root / "obs", tmp_path / "o", scene=bad_scene, serial=True)
     assert not (tmp_path / "o").exists()
-    code = _run_cli(monkeypatch, [
-        "recognize", "--scene", str(root / "scene.json"), "--batch", str(root / "obs"),
-        "--observations", str(root / "obs" / "rec0.csv"), "--out", str(tmp_path / "o"),
-    ])
+    code = _run_cli(
+        monkeypatch,
+        [
+            "recognize",
+            "--scene",
+            str(root / "scene.json"),
+            "--batch",
+            str(root / "obs"),
+            "--observations",
+            str(root / "obs" / "rec0.csv"),
+            "--out",
+            str(tmp_path / "o"),
+        ],
+    )
     assert code == 2

@@ -112,8 +112,9 @@ def test_aggregate_statistics(tiny, tmp_path):
         summary["quick=True, scale=3.0"]["figures"]["largest draw"]["mean"], 3 * np.mean(draws)
     )
     assert summary["quick=True, scale=1.0"]["figures"]["right"]["mean"] == 0.75
-    paths = write_report(tiny, res.tasks, res.results, tmp_path, wall_seconds=1.0, workers=None,
-                         resumed=0)
+    paths = write_report(
+        tiny, res.tasks, res.results, tmp_path, wall_seconds=1.0, workers=None, resumed=0
+    )
     doc = json.loads(paths["json"].read_text())
     assert doc["tasks"] == 10 and doc["seeds"] == [0, 1, 2, 3, 4]
     assert "| largest draw | 5 |" in paths["report"].read_text()

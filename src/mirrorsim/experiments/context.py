@@ -73,11 +73,10 @@ def _first_below(x: np.ndarray, level: float, hold: int = 5) -> int | None:
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
     from mirrorsim.experiments.plotting import new_figure, save_figure
-    from mirrorsim.experiments.recognition import HOLD, THRESHOLD
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import context_demo
     from mirrorsim.sim.tabletop import thesis_scene
-    from mirrorsim.understand.decision import response_time
+    from mirrorsim.understand.decision import HOLD, THRESHOLD, response_time
     from mirrorsim.understand.filter import FilterConfig, recognize
     from mirrorsim.understand.repertoire import build_repertoire, target_marginal
 

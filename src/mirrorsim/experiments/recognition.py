@@ -10,88 +10,27 @@ particles (10,000 in quick mode), on recordings of the human-like demonstrator
 
 As in the human task ("which object is being reached for?"), the decision is taken on the
 posterior of the *target*, the sum of the posteriors of its three approach models; the
-approach side is reported as well. The helpers here (:func:`run_filter`,
-:func:`target_decision`) are shared by the other chapter-3 experiments.
+approach side is reported as well (:mod:`mirrorsim.understand.evaluation`).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
 from mirrorsim.experiments.base import Comparison, ExperimentResult
+from mirrorsim.understand.decision import HOLD, THRESHOLD, THRESHOLDS
+from mirrorsim.understand.evaluation import Trial, run_filter, target_decision
 
 NAME = "recognition"
 TITLE = "Recognising the goal of a reach: response times against an ideal observer"
 THESIS = "Fig. 3.1, 3.2, Table 3.2"
 CHAPTER = 3
 
-THRESHOLD = 0.7
-HOLD = 5
-THRESHOLDS = np.round(np.arange(0.5, 0.96, 0.05), 2)
 #: Table 3.2: mean and std of the response-time difference (system - humans), ms.
 THESIS_TABLE = {"simple": (-70.0, 150.9967), "complex": (40.0, 56.5685)}
-
-
-class Trial(NamedTuple):
-    """One recording seen by one observer."""
-
-    kind: str
-    true_target: str
-    true_label: str
-    t: np.ndarray
-    targets: tuple[str, ...]
-    target_post: np.ndarray  # (T, n_targets)
-    labels: tuple[str, ...]
-    post: np.ndarray  # (T, M)
-    rt_target: float  # response time of the true target (NaN if never)
-    rt_label: float
-    decision: str | None  # decided target
-    decision_t: float
-
-
-def run_filter(rep, rec, n_particles: int, rng: np.random.Generator, **config: Any):
-    """``recognize`` with ``n_particles`` (other FilterConfig fields by keyword)."""
-    from mirrorsim.understand.filter import FilterConfig, recognize
-
-    cfg = FilterConfig(n_particles=n_particles, **config)
-    return recognize(rep, rec.z, rec.t, cfg, rng=rng, threshold=THRESHOLD, hold=HOLD)
-
-
-def target_decision(res, rep, true_label: str, kind: str = "") -> Trial:
-    """Target-level decision and response times of one recognition result."""
-    from mirrorsim.understand.decision import decide, response_time
-    from mirrorsim.understand.repertoire import target_marginal
-
-    ids, marg = target_marginal(res.posterior, rep)
-    true_target = true_label.split("/")[0]
-    d = decide(marg, res.t, ids, threshold=THRESHOLD, hold=HOLD)
-    rt_t = (
-        response_time(marg, res.t, ids.index(true_target), THRESHOLD, HOLD)
-        if true_target in ids
-        else np.nan
-    )
-    rt_l = (
-        response_time(res.posterior, res.t, rep.labels.index(true_label), THRESHOLD, HOLD)
-        if true_label in rep.labels
-        else np.nan
-    )
-    return Trial(
-        kind,
-        true_target,
-        true_label,
-        np.asarray(res.t),
-        tuple(ids),
-        marg,
-        tuple(rep.labels),
-        np.asarray(res.posterior),
-        rt_t,
-        rt_l,
-        None if d is None else d.label,
-        np.nan if d is None else d.t,
-    )
 
 
 def _summary_stats(ours: list[Trial], ideal: list[Trial]) -> dict[str, Any]:

@@ -19,7 +19,6 @@ model index (Eq. 3.8-3.10), so the prior, not the repertoire's size, decides the
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 
 import numpy as np
@@ -44,28 +43,14 @@ def _context_scene(scene, true_target: str, rng: np.random.Generator, n_likely: 
     return d
 
 
-def time_per_frame(rep, rec, n_particles: int, n_frames: int, rng: np.random.Generator) -> float:
-    """CPU milliseconds per frame of ``filter_step`` (the first, conditioning-only frame excluded)."""
-    from mirrorsim.understand.filter import FilterConfig, filter_step, init_state
-
-    cfg = FilterConfig(n_particles=n_particles)
-    state = init_state(rep, cfg, rng)
-    state, _ = filter_step(rep, cfg, state, rec.z[0], 0.0, rng)
-    frames = range(1, min(n_frames + 1, len(rec.t)))
-    t0 = time.process_time()
-    for f in frames:
-        state, _ = filter_step(rep, cfg, state, rec.z[f], float(rec.t[f] - rec.t[f - 1]), rng)
-    return 1000.0 * (time.process_time() - t0) / len(frames)
-
-
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
     import numba
 
     from mirrorsim.experiments.plotting import new_figure, save_figure
-    from mirrorsim.experiments.recognition import run_filter, target_decision
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import reach
     from mirrorsim.sim.tabletop import APPROACHES, large_scene
+    from mirrorsim.understand.evaluation import run_filter, target_decision, time_per_frame
     from mirrorsim.understand.repertoire import build_repertoire
 
     out = Path(out)

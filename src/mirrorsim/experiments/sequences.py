@@ -78,8 +78,8 @@ def score(rec, rep, posterior: np.ndarray, threshold: float, hold: int) -> dict:
     the boundary errors (recognised start - labelled start) and the response times (when
     the decision rule completes its hold) of ``stop`` and ``down``.
     """
-    from mirrorsim.experiments.switching import EVIDENCE_M
     from mirrorsim.understand.decision import pool, segment
+    from mirrorsim.understand.evaluation import EVIDENCE_M
 
     names, goal = pool(posterior, rep.labels, _coarse)
     segs = segment(goal, rec.t, names, threshold=threshold, hold=hold)
@@ -141,12 +141,11 @@ def _ms(v: float | None) -> str:
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
     from mirrorsim.experiments.plotting import new_figure, save_figure
-    from mirrorsim.experiments.recognition import HOLD, THRESHOLD
-    from mirrorsim.experiments.switching import KL_THRESHOLD
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import sequence
     from mirrorsim.sim.tabletop import APPROACHES, simple_scene
-    from mirrorsim.understand.decision import pool
+    from mirrorsim.understand.decision import HOLD, THRESHOLD, pool
+    from mirrorsim.understand.evaluation import KL_THRESHOLD
     from mirrorsim.understand.filter import FilterConfig, recognize
     from mirrorsim.understand.repertoire import build_repertoire
 

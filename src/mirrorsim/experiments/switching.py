@@ -27,6 +27,8 @@ from pathlib import Path
 import numpy as np
 
 from mirrorsim.experiments.base import Comparison, ExperimentResult
+from mirrorsim.understand.decision import HOLD, THRESHOLD, THRESHOLDS
+from mirrorsim.understand.evaluation import EVIDENCE_M, KL_THRESHOLD, follow_time
 
 NAME = "switching"
 TITLE = "Following a change of goal: KL-triggered injection, fixed injection, transition model"
@@ -35,33 +37,12 @@ CHAPTER = 3
 
 METHODS = ("kl", "fixed", "transition", "none")
 GOAL_FOLLOW_S = 0.4
-# ERRATA 3.11-3.13, as verified in mirrorsim.understand.filter (see docs/understanding.md):
-# 3.13's "- N" refuted as printed (it is the state dimension d, or KL(p||p) != 0); 3.12's
-# unnormalised Sigma_z confirmed a typo (1/N_s added). Only with that normalisation does a
-# fixed threshold such as KL_THRESHOLD mean the same for 500 and for 100,000 particles.
-#: KL threshold of the ``kl`` observer: a scan on 12 other switching recordings (seed 7)
-#: followed 12/12 switches at 0.5 and 1.0 (mean 0.67 s, 0.68 s) against 10/12 at the
-#: filter's default 2.0 (0.62 s), with 10 % injected each time.
-KL_THRESHOLD = 1.0
-#: Deviation from the unswitched path that reveals a switch (2 x the 4-mm sensor noise), m.
-EVIDENCE_M = 0.008
 #: The thesis's mean response-time difference in the switching condition (system - humans).
 THESIS_DIFF_MS = (33.3, 99.33)
 
 
-def follow_time(
-    marg: np.ndarray, t: np.ndarray, new_index: int, switch_frame: int, threshold: float, hold: int
-) -> float:
-    """Seconds from the switch until target ``new_index`` is held above ``threshold``; NaN if never."""
-    from mirrorsim.understand.decision import response_time
-
-    rt = response_time(marg[switch_frame:], t[switch_frame:], new_index, threshold, hold)
-    return rt - float(t[switch_frame]) if np.isfinite(rt) else float("nan")
-
-
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
     from mirrorsim.experiments.plotting import new_figure, save_figure
-    from mirrorsim.experiments.recognition import HOLD, THRESHOLD, THRESHOLDS
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import make_recording
     from mirrorsim.understand.filter import FilterConfig, recognize

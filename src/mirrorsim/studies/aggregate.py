@@ -125,11 +125,18 @@ def _plot(summary: Mapping[str, Any], comparisons: Sequence[str], path: Path) ->
         p_lo = np.array([s["p2.5"] for s in st])
         p_hi = np.array([s["p97.5"] for s in st])
         ax.vlines(x, p_lo, p_hi, color="0.75", lw=6, label="central 95 % of seeds")
-        ax.errorbar(x, mean, yerr=[mean - lo, hi - mean], fmt="o", color="C3", capsize=4,
-                    label="mean, 95 % CI")
+        ax.errorbar(
+            x,
+            mean,
+            yerr=[mean - lo, hi - mean],
+            fmt="o",
+            color="C3",
+            capsize=4,
+            label="mean, 95 % CI",
+        )
         ax.set_xticks(x, labels, rotation=20, ha="right", fontsize=7)
         ax.set_title(name if len(name) < 48 else name[:45] + "...", fontsize=8)
-    for ax in axes[len(names):]:
+    for ax in axes[len(names) :]:
         ax.set_visible(False)
     axes[0].legend(fontsize=6, loc="best")
     return save_figure(fig, path)
@@ -185,7 +192,12 @@ def write_report(
         paths["plot"] = plot
         lines += [f"![figures]({plot.name})", ""]
     for label, group in summary.items():
-        lines += [f"## {label}", "", "| figure | n | mean | 95 % CI | central 95 % |", "|---|---|---|---|---|"]
+        lines += [
+            f"## {label}",
+            "",
+            "| figure | n | mean | 95 % CI | central 95 % |",
+            "|---|---|---|---|---|",
+        ]
         for name, s in group["figures"].items():
             ci = "" if s["ci95_low"] is None else f"{s['ci95_low']:.4g} .. {s['ci95_high']:.4g}"
             lines.append(

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from mirrorsim.io import InputError, atomic_write_json, atomic_write_text
+from mirrorsim.understand.decision import HOLD, THRESHOLD
 
 __all__ = ["BatchSummary", "recognize_batch", "recognize_one"]
 
@@ -40,8 +41,11 @@ def _key(path: Path, settings: dict[str, Any]) -> str:
     for extra in (settings.get("scene"), settings.get("repertoire")):
         if extra is not None:
             h.update(Path(extra).read_bytes())
-    h.update(json.dumps({k: v for k, v in settings.items() if k not in ("scene", "repertoire")},
-                        sort_keys=True).encode())
+    h.update(
+        json.dumps(
+            {k: v for k, v in settings.items() if k not in ("scene", "repertoire")}, sort_keys=True
+        ).encode()
+    )
     return h.hexdigest()[:16]
 
 
@@ -84,8 +88,8 @@ def recognize_batch(
     scene: Path | None = None,
     repertoire: Path | None = None,
     particles: int = 500,
-    threshold: float = 0.7,
-    hold: int = 5,
+    threshold: float = THRESHOLD,
+    hold: int = HOLD,
     seed: int = 0,
     scheduler: str | None = None,
     workers: int | None = None,

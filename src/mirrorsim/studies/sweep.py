@@ -241,7 +241,10 @@ def run_task(task: Task, root: str) -> dict[str, Any]:
     start = time.perf_counter()
     mod = experiment_module(task.experiment)
     result = run_experiment(
-        getattr(mod, "NAME", task.experiment), seed=task.seed, out=folder, module=mod,
+        getattr(mod, "NAME", task.experiment),
+        seed=task.seed,
+        out=folder,
+        module=mod,
         **dict(task.settings),
     )
     doc = {

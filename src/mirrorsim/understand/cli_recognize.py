@@ -11,6 +11,7 @@ from typing import Annotated
 import typer
 
 from mirrorsim.io import InputError
+from mirrorsim.understand.decision import HOLD, THRESHOLD
 
 __all__ = ["register", "recognize_command", "recognition_document", "plot_recognition"]
 
@@ -114,8 +115,8 @@ def recognition_document(
     scene: Path | None = None,
     repertoire: Path | None = None,
     particles: int = 500,
-    threshold: float = 0.7,
-    hold: int = 5,
+    threshold: float = THRESHOLD,
+    hold: int = HOLD,
     seed: int = 0,
 ):
     """Recognise one recording: the RESULT.json document, the recognition and the goal decision.
@@ -175,8 +176,8 @@ def recognize_command(
         Path | None, typer.Option(help="OBS.csv with header t,x,y (optional z).")
     ] = None,
     particles: Annotated[int, typer.Option(help="Number of particles.")] = 500,
-    threshold: Annotated[float, typer.Option(help="Decision threshold (3.4.1).")] = 0.7,
-    hold: Annotated[int, typer.Option(help="Frames the posterior must stay above it.")] = 5,
+    threshold: Annotated[float, typer.Option(help="Decision threshold (3.4.1).")] = THRESHOLD,
+    hold: Annotated[int, typer.Option(help="Frames the posterior must stay above it.")] = HOLD,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     out: Annotated[
         Path | None, typer.Option(help="RESULT.json to write (with --batch: a folder).")

@@ -14,6 +14,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 __all__ = [
+    "HOLD",
+    "THRESHOLD",
+    "THRESHOLDS",
     "Decision",
     "Segment",
     "ThresholdCurve",
@@ -27,6 +30,11 @@ __all__ = [
 
 Array = NDArray[np.float64]
 
+
+#: The decision rule of 3.4.1: a model is recognised once its posterior has stayed above
+#: THRESHOLD for HOLD consecutive frames (200 ms at 25 fps). Every caller names these.
+THRESHOLD = 0.7
+HOLD = 5
 
 #: Default thresholds of the sensitivity curves (Fig. 3.2, 3.8).
 THRESHOLDS = tuple(np.round(np.linspace(0.5, 0.95, 10), 3))
@@ -144,8 +152,8 @@ def decide(
     posterior: ArrayLike,
     t: ArrayLike,
     labels: Sequence[str],
-    threshold: float = 0.7,
-    hold: int = 5,
+    threshold: float = THRESHOLD,
+    hold: int = HOLD,
 ) -> Decision | None:
     """The decision rule of 3.4.1: the first model above ``threshold`` for ``hold`` frames.
 
@@ -177,7 +185,11 @@ def decide(
 
 
 def response_time(
-    posterior: ArrayLike, t: ArrayLike, index: int, threshold: float = 0.7, hold: int = 5
+    posterior: ArrayLike,
+    t: ArrayLike,
+    index: int,
+    threshold: float = THRESHOLD,
+    hold: int = HOLD,
 ) -> float:
     """Time at which model ``index`` has been above ``threshold`` for ``hold`` frames.
 
@@ -195,7 +207,7 @@ def threshold_sensitivity(
     ts: Sequence[ArrayLike],
     true_indices: Sequence[int],
     thresholds: ArrayLike = THRESHOLDS,
-    hold: int = 5,
+    hold: int = HOLD,
 ) -> ThresholdCurve:
     """Accuracy and response time against the decision threshold (Fig. 3.2 and 3.8).
 
@@ -273,7 +285,7 @@ def segment(
     t: ArrayLike,
     labels: Sequence[str],
     threshold: float = 0.5,
-    hold: int = 5,
+    hold: int = HOLD,
 ) -> list[Segment]:
     """Split a posterior sequence into ordered, non-overlapping action segments (3.5.2).
 

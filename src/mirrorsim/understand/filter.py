@@ -54,7 +54,7 @@ from numpy.typing import ArrayLike, NDArray
 from mirrorsim.gaussian import Moment
 from mirrorsim.progress import track
 from mirrorsim.small_linalg import cholesky_small
-from mirrorsim.understand.decision import Decision, Segment, decide, segment
+from mirrorsim.understand.decision import HOLD, THRESHOLD, Decision, Segment, decide, segment
 from mirrorsim.understand.repertoire import DT_REF, Repertoire, propagate_pairs
 
 __all__ = [
@@ -1367,8 +1367,8 @@ def recognize(
     config: FilterConfig = DEFAULT_CONFIG,
     *,
     rng: np.random.Generator,
-    threshold: float = 0.7,
-    hold: int = 5,
+    threshold: float = THRESHOLD,
+    hold: int = HOLD,
     segment_threshold: float | None = None,
     snapshots: Sequence[int] = (),
 ) -> Recognition:
