@@ -232,7 +232,7 @@ def dialogue_command(
     ] = False,
     sure: Annotated[
         float, typer.Option("--sure", help="Probability above which the robot acts at once.")
-    ] = 0.9,
+    ] = 0.75,
     save: Annotated[
         bool,
         typer.Option(

@@ -165,6 +165,13 @@ class SceneLanguage(Protocol):
         ...
 
 
+#: The default probability above which the robot acts at once (when the description is
+#: not ambiguous). 0.75: on formal_edge's commands (seed 0, 270 utterances) every command
+#: whose words fit one object had its referent first with p >= 0.78, and every one whose
+#: words fit two was ambiguous; at 0.9 the robot asked about 6 of 33 clear commands.
+SURE = 0.75
+
+
 class _Pending(NamedTuple):
     verb: str
     candidates: tuple[Candidate, ...]
@@ -197,7 +204,7 @@ class DialogueState(NamedTuple):
 
     language: Any
     pending: _Pending | None = None
-    sure: float = 0.9
+    sure: float = SURE
     last: int | None = None
     teaching: _Teaching | None = None
 
@@ -316,8 +323,10 @@ def _normalise(cands: Sequence[Candidate]) -> tuple[Candidate, ...]:
     return tuple(c._replace(probability=float(q)) for c, q in ranked)
 
 
-#: Candidates less probable than this share of the best one are not asked about.
-PLAUSIBLE = 0.02
+#: Candidates less probable than this share of the best one are not asked about (on
+#: formal_edge's ambiguous commands the target had at least 0.25 of the best's probability,
+#: the objects the words do not fit about 0.02).
+PLAUSIBLE = 0.1
 #: The most candidates the question tree is built over (the most probable ones).
 MAX_ASKED = 10
 
@@ -676,7 +685,7 @@ def run_jsonl(
     lines: Iterable[str],
     emit: Callable[[dict[str, Any]], None],
     *,
-    sure: float = 0.9,
+    sure: float = SURE,
     on_reply: Callable[[dict[str, Any]], None] | None = None,
     on_learn: Callable[[DialogueState], Mapping[str, Any] | None] | None = None,
     image_size: tuple[int, int] | None = None,
