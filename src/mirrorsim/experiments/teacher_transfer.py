@@ -351,8 +351,17 @@ def _words(learned: Learned, data: StyleData) -> dict:
 
     lex = learned.lexicon
     iso, n_bags = isolation_rate(Corpus(learned.samples, (), data.corpus.source), learned.report)
-    vocab = sorted({w for s in learned.samples for w in s.words})
-    content, right, wrong = content_words(lex, data.meanings, vocab)
+    from collections import Counter
+
+    from mirrorsim.language.lexicon import LearnParams
+
+    counts = Counter(w for s in learned.samples for w in set(s.words))
+    vocab = sorted(counts)
+    # the goal is judged on the words seen at least min_count times (the learner does not
+    # ground rarer ones, by design); all of them are given beside it
+    seen = [w for w in vocab if counts[w] >= LearnParams().min_count]
+    content, right, wrong = content_words(lex, data.meanings, seen)
+    content_all, right_all, _ = content_words(lex, data.meanings, vocab)
     grounded = function_words_grounded(lex, data.meanings, vocab)
     return {
         "isolated": iso,
@@ -360,6 +369,8 @@ def _words(learned: Learned, data: StyleData) -> dict:
         "content_right": len(right),
         "content_total": len(content),
         "content_wrong": wrong,
+        "content_right_all": len(right_all),
+        "content_total_all": len(content_all),
         "function_grounded": grounded,
         "learn_seconds": learned.seconds,
         "n_samples": len(learned.samples),
@@ -426,6 +437,7 @@ def main(
     n_test : int, optional
         Test items per style.
     """
+    from mirrorsim.language.lexicon import LearnParams
     from mirrorsim.progress import track
 
     out = Path(out)
@@ -473,8 +485,8 @@ def main(
     cpu["matrix"] = time.process_time() - c0
     c0 = time.process_time()
     curves: dict[str, dict[str, list]] = {}
-    jobs = [(i, n) for i in range(k) for n in sizes]
-    for i, n in track(jobs, "teacher-transfer: learning curves"):
+    curve_runs = [(i, n) for i in range(k) for n in sizes]
+    for i, n in track(curve_runs, "teacher-transfer: learning curves"):
         d = data[i]
         c = curves.setdefault(names[i], {"n": [], "content_right": [], "understanding": []})
         lr = learned[i] if n == n_matrix else learn(d, n)
@@ -585,9 +597,9 @@ def main(
                 "words",
                 "all",
                 w["content_right"] == w["content_total"],
-                "wrong: "
+                f"words seen >= {LearnParams().min_count} times; wrong: "
                 + (", ".join(f"{a}->{b}" for a, b in sorted(w["content_wrong"].items())) or "none")
-                + f"; {dev}",
+                + f"; all words of the corpus: {w['content_right_all']}/{w['content_total_all']}; {dev}",
             ),
             Comparison(
                 f"{s.name}: function words grounded",
