@@ -18,49 +18,15 @@ from pathlib import Path
 import numpy as np
 
 from mirrorsim.experiments.base import Comparison, ExperimentResult
+from mirrorsim.learn.babbling import HIDDEN, TARGET_RMS, learn_arm
 
 NAME = "arm-kinematics"
 TITLE = "Learning the planar arm's forward kinematics with a sigmoid network"
 THESIS = "Sec. 2.6.2"
 CHAPTER = 2
 
-HIDDEN = 50
-TARGET_RMS = 0.01  # cm: the thesis's asymptote
 THESIS_INITIAL_RMS = 31.66
 THESIS_ITERATIONS = 4
-
-
-def arm_data(n: int, rng: np.random.Generator):
-    """``n`` random joint configurations and the MuJoCo arm's end-effector positions there.
-
-    Returns
-    -------
-    q : ndarray, shape (n, 3)
-    x : ndarray, shape (n, 2), cm
-    sim : ArmSim
-    """
-    from mirrorsim.models.kinematics import THESIS_ARM, sample_configurations
-    from mirrorsim.sim.arm import ArmSim
-
-    sim = ArmSim()
-    q = sample_configurations(THESIS_ARM, n, rng)
-    return q, sim.forward_kinematics(q), sim
-
-
-def learn_arm(
-    seed: int, n_train: int, max_iter: int, *, separable: bool = True, target_rms: float = 0.0
-):
-    """Train the 50-unit network on arm data: returns (spec, fit, q, x, rng)."""
-    from mirrorsim.learn.kinematics import LearnerConfig, fit_forward_kinematics
-    from mirrorsim.models.network import NetworkSpec, init_weights
-
-    rng = np.random.default_rng(seed)
-    q, x, _ = arm_data(n_train, rng)
-    spec = NetworkSpec(3, (HIDDEN,), 2)
-    w0 = init_weights(spec, rng, scale=0.5)
-    cfg = LearnerConfig(max_iter=max_iter, target_rms=target_rms, separable=separable)
-    fit = fit_forward_kinematics(spec, q, x, w0, cfg)
-    return spec, fit, q, x, rng, w0
 
 
 def _first_at_or_below(values: np.ndarray, level: float) -> int | None:
