@@ -1245,7 +1245,10 @@ def _render_scene(rng, w, h, assets):
         rad = max(1.0, float(np.max(np.hypot(*(t - c).T))))
         top_b = 0.80 + 0.25 * math.sin(elev)
         g = top_b * (1.0 + 0.09 * ((gx - c[0]) * ld[0] + (gy - c[1]) * ld[1]) / rad)
-        col = rgb[None, None, :] * g[..., None]
+        # a soft sheen of the paint towards the light
+        hx, hy = c[0] + 0.35 * rad * ld[0], c[1] + 0.35 * rad * ld[1]
+        sheen = np.exp(-((gx - hx) ** 2 + (gy - hy) ** 2) / (2 * (0.45 * rad) ** 2))
+        col = rgb[None, None, :] * g[..., None] + (38.0 * sheen)[..., None]
         a = (m.astype(np.float32) / 255.0)[..., None]
         roi = img[y0:y1, x0:x1]
         img[y0:y1, x0:x1] = np.clip(roi * (1 - a) + col * a, 0, 255).astype(np.uint8)
