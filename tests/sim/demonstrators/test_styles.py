@@ -99,7 +99,7 @@ def test_every_label_n_per_label_times(style):
 
 def test_times_increasing_and_durations(style):
     mod, _, parsed = style
-    for _, t, p in parsed["s0"][1].values():
+    for _, t, _p in parsed["s0"][1].values():
         assert t[0] == 0.0
         assert np.all(np.diff(t) > 0)
         assert 0.75 <= t[-1] <= 6.05
@@ -144,7 +144,11 @@ def test_deterministic_and_varied(style):
         spread = np.linalg.norm(ends - ends.mean(axis=0), axis=1)
         assert 0.003 < np.median(spread) < 0.15, lab
         recs1 = [p for la, _, p in parsed["s1"][1].values() if la == lab]
-        assert not any(p0.shape == p1.shape and np.allclose(p0, p1, equal_nan=True) for _, p0 in recs for p1 in recs1)
+        assert not any(
+            p0.shape == p1.shape and np.allclose(p0, p1, equal_nan=True)
+            for _, p0 in recs
+            for p1 in recs1
+        )
 
 
 @pytest.mark.parametrize("bad", [0, -3, 1.5, True, "4"])
@@ -189,7 +193,9 @@ def test_lognormal_some_recordings_start_mid_action(tmp_path):
     _, trials, _, _ = _read(mod.write_recordings(tmp_path / "d.csv", n_per_label=20, seed=5), 2)
     rests = np.array(mod.REST_POSITIONS)
     starts = [
-        np.median(p[~np.isnan(p).any(axis=1)][:3], axis=0) for lab, _, p in trials.values() if lab.startswith("reach-")
+        np.median(p[~np.isnan(p).any(axis=1)][:3], axis=0)
+        for lab, _, p in trials.values()
+        if lab.startswith("reach-")
     ]
     far = [np.min(np.linalg.norm(rests - s, axis=1)) > 0.07 for s in starts]
     assert 0.04 < np.mean(far) < 0.35

@@ -122,7 +122,9 @@ class _Stroke:
 
     def time_at_fraction(self, q: float) -> float:
         """Time at which the fraction ``q`` (0 < q < 1) of the stroke is done."""
-        return self.t0 + math.exp(self.mu + self.sigma * math.sqrt(2.0) * float(erfinv(2.0 * q - 1.0)))
+        return self.t0 + math.exp(
+            self.mu + self.sigma * math.sqrt(2.0) * float(erfinv(2.0 * q - 1.0))
+        )
 
     def position(self, t: np.ndarray) -> np.ndarray:
         """Displacement (complex) contributed by the stroke at times ``t``."""
@@ -134,7 +136,9 @@ class _Stroke:
         return self.disp * arc
 
 
-def _lognormal_strokes(rng: np.random.Generator, start: complex, end: complex, t_onset: float) -> list[_Stroke]:
+def _lognormal_strokes(
+    rng: np.random.Generator, start: complex, end: complex, t_onset: float
+) -> list[_Stroke]:
     """Draw 1-3 strokes that carry the hand from ``start`` to ``end`` exactly."""
     total = end - start
     dist = abs(total)
@@ -163,7 +167,13 @@ def _lognormal_strokes(rng: np.random.Generator, start: complex, end: complex, t
     t_corr = strokes[-1].time_at_fraction(rng.uniform(0.6, 0.85))
     rest = total - sum(s.disp for s in strokes)
     strokes.append(
-        _Stroke(t_corr, math.log(rng.uniform(0.22, 0.38)), rng.uniform(0.25, 0.4), rest, rng.uniform(-0.5, 0.5))
+        _Stroke(
+            t_corr,
+            math.log(rng.uniform(0.22, 0.38)),
+            rng.uniform(0.25, 0.4),
+            rest,
+            rng.uniform(-0.5, 0.5),
+        )
     )
     return strokes
 
@@ -266,8 +276,10 @@ def _tap(rng: np.random.Generator):
     intervals = rng.uniform(0.8, 1.25, n_taps) / freq
     onsets = 0.15 + np.concatenate([[0.0], np.cumsum(intervals[:-1])])
     duration = float(onsets[-1] + intervals[-1] + rng.uniform(0.15, 0.35))
-    towards = complex(0.0, 1.0) * complex(math.cos(rng.normal(0, 0.4)), math.sin(rng.normal(0, 0.4)))
-    r_along = rng.uniform(0.005, 0.015, n_taps)
+    towards = complex(0.0, 1.0) * complex(
+        math.cos(rng.normal(0, 0.4)), math.sin(rng.normal(0, 0.4))
+    )
+    r_along = rng.uniform(0.008, 0.02, n_taps)
     r_side = rng.uniform(0.002, 0.006, n_taps) * rng.choice([-1.0, 1.0])
     wander = _scatter(rng, 0.002, 0.008)
 
@@ -275,7 +287,9 @@ def _tap(rng: np.random.Generator):
         out = np.full(t.shape, centre, dtype=complex) + wander * np.sin(np.pi * t / duration)
         for k in range(n_taps):
             ph = np.clip((t - onsets[k]) / (0.85 * intervals[k]), 0.0, 1.0) * 2 * math.pi
-            out = out + towards * (r_along[k] * 0.5 * (1 - np.cos(ph)) + 1j * r_side[k] * np.sin(ph))
+            out = out + towards * (
+                r_along[k] * 0.5 * (1 - np.cos(ph)) + 1j * r_side[k] * np.sin(ph)
+            )
         return out
 
     return pos, duration, None

@@ -116,7 +116,9 @@ def _speed_profile(rng: np.random.Generator, u: np.ndarray) -> np.ndarray:
         split = rng.uniform(0.40, 0.55)
         share = rng.uniform(0.80, 0.92)
         p1 = np.where(u < split, np.sin(np.pi * u / split) ** 2, 0.0) * share / split
-        p2 = np.where(u > split * 0.8, np.sin(np.pi * (u - split * 0.8) / (1 - split * 0.8)) ** 2, 0.0)
+        p2 = np.where(
+            u > split * 0.8, np.sin(np.pi * (u - split * 0.8) / (1 - split * 0.8)) ** 2, 0.0
+        )
         v = p1 + p2 * (1 - share) / (1 - split * 0.8)
     s = np.concatenate([[0.0], np.cumsum(0.5 * (v[1:] + v[:-1]) * np.diff(u))])
     return s / s[-1]
@@ -137,13 +139,23 @@ def _path(points: list[np.ndarray]):
     return at, float(arc[-1])
 
 
-def _movement(rng: np.random.Generator, start: np.ndarray, end: np.ndarray, via: list[np.ndarray], t: np.ndarray):
+def _movement(
+    rng: np.random.Generator,
+    start: np.ndarray,
+    end: np.ndarray,
+    via: list[np.ndarray],
+    t: np.ndarray,
+):
     """Positions at times ``t`` (from 0) of one movement; returns (positions, duration)."""
     d = float(np.linalg.norm(end - start))
     mid = 0.5 * (start + end)
     side = np.cross(end - start, [0.0, 0.0, 1.0])
     side = side / (np.linalg.norm(side) + 1e-9)
-    bulge = mid + side * rng.uniform(-0.04, 0.04) + np.array([0, 0, rng.uniform(0.01, 0.04)]) * (d > 0.1)
+    bulge = (
+        mid
+        + side * rng.uniform(-0.04, 0.04)
+        + np.array([0, 0, rng.uniform(0.01, 0.04)]) * (d > 0.1)
+    )
     points = [start]
     if via:
         points += via
@@ -158,19 +170,29 @@ def _movement(rng: np.random.Generator, start: np.ndarray, end: np.ndarray, via:
     return at(np.interp(u, grid, prog) * length), duration
 
 
-def _approach_via(rng: np.random.Generator, item: str, target: np.ndarray, start: np.ndarray) -> list[np.ndarray]:
+def _approach_via(
+    rng: np.random.Generator, item: str, target: np.ndarray, start: np.ndarray
+) -> list[np.ndarray]:
     via: list[np.ndarray] = []
     if item == "drill":
-        via.append(np.array(OBSTACLE_TOPS["vice"]) + np.array([0.0, 0.0, rng.uniform(0.04, 0.08)]) + _scatter(rng, 0, 0.02))
+        via.append(
+            np.array(OBSTACLE_TOPS["vice"])
+            + np.array([0.0, 0.0, rng.uniform(0.04, 0.08)])
+            + _scatter(rng, 0, 0.02)
+        )
     elif item == "rack":
         via.append(
-            np.array(OBSTACLE_TOPS["toolbox"]) + np.array([0.0, 0.0, rng.uniform(0.04, 0.08)]) + _scatter(rng, 0, 0.02)
+            np.array(OBSTACLE_TOPS["toolbox"])
+            + np.array([0.0, 0.0, rng.uniform(0.04, 0.08)])
+            + _scatter(rng, 0, 0.02)
         )
     else:
         mid = 0.5 * (start + target)
         side = np.cross(target - start, [0.0, 0.0, 1.0])
         side = side / (np.linalg.norm(side) + 1e-9)
-        via.append(mid + side * rng.uniform(-0.04, 0.04) + np.array([0, 0, rng.uniform(0.02, 0.06)]))
+        via.append(
+            mid + side * rng.uniform(-0.04, 0.04) + np.array([0, 0, rng.uniform(0.02, 0.06)])
+        )
     if item in _BENCH_ITEMS or item == "tray":
         via.append(target + np.array([0.0, -0.01, rng.uniform(0.03, 0.07)]))  # pre-grasp, above
     return via
@@ -207,11 +229,15 @@ def _move_positions(rng: np.random.Generator, label: str) -> np.ndarray:
     goal = np.array(PLACES[place]) + _scatter(rng)
     lead, dwell, tail = rng.uniform(0.05, 0.2), rng.uniform(0.2, 0.6), rng.uniform(0.1, 0.3)
     t = np.arange(0.0, 8.0, 1.0 / _SIM_HZ)
-    reach, d1 = _movement(rng, start, grasp, _approach_via(rng, item, grasp, start), np.clip(t - lead, 0.0, None))
+    reach, d1 = _movement(
+        rng, start, grasp, _approach_via(rng, item, grasp, start), np.clip(t - lead, 0.0, None)
+    )
     t_lift = lead + d1 + dwell
     held = _hold(rng, grasp, np.clip(t - lead - d1, 0.0, None))
     lift = held[min(int(t_lift * _SIM_HZ), len(t) - 1)]
-    via = [lift + np.array([0.0, 0.0, rng.uniform(0.06, 0.12)])] + _approach_via(rng, place, goal, lift)
+    via = [lift + np.array([0.0, 0.0, rng.uniform(0.06, 0.12)])] + _approach_via(
+        rng, place, goal, lift
+    )
     carry, d2 = _movement(rng, lift, goal, via, np.clip(t - t_lift, 0.0, None))
     pos = np.where((t < lead + d1)[:, None], reach, np.where((t < t_lift)[:, None], held, carry))
     n = int(min(t_lift + d2 + tail, 6.0) * _SIM_HZ)
@@ -219,7 +245,11 @@ def _move_positions(rng: np.random.Generator, label: str) -> np.ndarray:
 
 
 def _stir_positions(rng: np.random.Generator) -> np.ndarray:
-    centre = np.array(ITEMS["cup"]) + np.array([0.0, 0.0, rng.uniform(0.06, 0.10)]) + _scatter(rng, 0.0, 0.015)
+    centre = (
+        np.array(ITEMS["cup"])
+        + np.array([0.0, 0.0, rng.uniform(0.06, 0.10)])
+        + _scatter(rng, 0.0, 0.015)
+    )
     freq = rng.uniform(0.8, 2.0)
     turns = rng.uniform(2.0, 5.0)
     duration = float(np.clip(turns / freq + rng.uniform(0.2, 0.5), 1.2, 5.8))
@@ -228,7 +258,9 @@ def _stir_positions(rng: np.random.Generator) -> np.ndarray:
     ratio = rng.uniform(0.65, 1.0)
     tilt = rng.uniform(0, math.pi)
     sense = rng.choice([-1.0, 1.0])
-    phase = sense * 2 * math.pi * freq * t * (1 + rng.uniform(-0.1, 0.1) * t / duration) + rng.uniform(0, 2 * math.pi)
+    phase = sense * 2 * math.pi * freq * t * (
+        1 + rng.uniform(-0.1, 0.1) * t / duration
+    ) + rng.uniform(0, 2 * math.pi)
     r = radius * (1 + 0.15 * np.sin(2 * math.pi * rng.uniform(0.2, 0.6) * t + rng.uniform(0, 6.3)))
     r = r * np.clip(t / 0.3, 0, 1) ** 0.5 * np.clip((duration - t) / 0.25, 0, 1) ** 0.5
     a, b = r * np.cos(phase), r * ratio * np.sin(phase)
@@ -247,7 +279,13 @@ def _tremor(rng: np.random.Generator, t: np.ndarray) -> np.ndarray:
     mod = 1 + 0.3 * np.sin(2 * math.pi * rng.uniform(0.3, 1.0) * t + rng.uniform(0, 6.3))
     weights = np.abs(rng.normal(1.0, 0.3, 3))
     offsets = rng.uniform(0, 2 * math.pi, 3)
-    return amp * mod[:, None] * weights[None, :] / weights.mean() * np.sin(phase[:, None] + offsets[None, :])
+    return (
+        amp
+        * mod[:, None]
+        * weights[None, :]
+        / weights.mean()
+        * np.sin(phase[:, None] + offsets[None, :])
+    )
 
 
 def _smooth(rng: np.random.Generator, raw: np.ndarray) -> np.ndarray:
@@ -255,7 +293,9 @@ def _smooth(rng: np.random.Generator, raw: np.ndarray) -> np.ndarray:
         w = int(rng.choice([3, 5, 7]))
         pad = np.pad(raw, ((w // 2, w // 2), (0, 0)), mode="edge")
         kernel = np.ones(w) / w
-        return np.column_stack([np.convolve(pad[:, i], kernel, mode="valid") for i in range(raw.shape[1])])
+        return np.column_stack(
+            [np.convolve(pad[:, i], kernel, mode="valid") for i in range(raw.shape[1])]
+        )
     alpha, beta = rng.uniform(0.35, 0.7), rng.uniform(0.04, 0.15)  # causal alpha-beta tracker
     dt = 1.0 / HZ
     x, v = raw[0].copy(), np.zeros(raw.shape[1])
