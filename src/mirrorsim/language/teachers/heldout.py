@@ -23,6 +23,12 @@ under-specifies (the words fit the target and some other object). The pointing f
 degrees off the target, aims at a wrong object 7 % of the time, and 5 % of the lines come
 without a gesture. One scene (camera, light, cloth, objects) is described two to four times, one
 photograph per line.
+
+Ground truth: an object's ``xy`` and ``bbox`` are those of its visible pixels in that very
+photograph (the hand may hide a little of an object, never more than 40 %); the relations are
+checked on those centroids; a line without a gesture has no ``pointing`` and
+``pointed_at_target`` false. The test photographs (``write_tests``) show the scenes without
+the hand. Both writers take ``image_size=(width, height)`` (default 640 x 480).
 """
 
 from __future__ import annotations
@@ -1551,6 +1557,8 @@ def _photograph(rng, scene, assets, aim):
         vis = _visible(ids, len(scene.objects))
         if all(n >= 0.6 * o["_pixels"] for (_, _, n), o in zip(vis, scene.objects, strict=True)):
             break
+    else:  # no way in without hiding an object: the teacher only talks this time
+        return _photograph(rng, scene, assets, None)
     img = scene.img.copy()
     sh = np.zeros((h, w), np.uint8)
     moved = [(kind, ((geom[0] + scene.shadow_shift, geom[1] + scene.shadow_shift)
@@ -1762,7 +1770,7 @@ def write_corpus(out, n=270, seed=0, *, image_size=(640, 480)):
                     "kind": "complex" if lm is not None else "simple",
                     "target_xy": objects[t]["xy"],
                     "landmark_xy": objects[lm]["xy"] if lm is not None else None,
-                    "relation": rel, "pointed_at_target": aim == t}
+                    "relation": rel, "pointed_at_target": pointing is not None and aim == t}
     corpus = out / "corpus.jsonl"
     with open(corpus, "w", encoding="utf-8") as f:
         for line in lines:
