@@ -11,6 +11,7 @@ crash never leaves a half-written model or result behind.
 from __future__ import annotations
 
 import csv
+import io
 import json
 import math
 import os
@@ -31,6 +32,7 @@ __all__ = [
     "stamp_version",
     "VERSION_KEY",
     "read_json",
+    "read_text",
     "CsvTable",
     "read_csv_table",
     "to_jsonable",
@@ -151,17 +153,49 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | N
 def read_json(path: str | os.PathLike[str]) -> Any:
     """Read a JSON file, raising :class:`InputError` with the line of a syntax error."""
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", path=path) from None
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+    text = read_text(path)
     try:
         return json.loads(text)
     except json.JSONDecodeError as exc:
         raise InputError(
             f"invalid JSON: {exc.msg} (column {exc.colno})", path=path, line=exc.lineno
+        ) from None
+    except (ValueError, RecursionError) as exc:  # a number too long for int(), deep nesting
+        raise InputError(f"invalid JSON: {_short(exc)}", path=path) from None
+
+
+def _short(exc: BaseException, limit: int = 160) -> str:
+    text = str(exc) or type(exc).__name__
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def read_text(path: str | os.PathLike[str]) -> str:
+    """A UTF-8 text file's content (a leading byte-order mark dropped).
+
+    Raises
+    ------
+    InputError
+        The file is missing, cannot be read, or is not UTF-8 text (naming the line of the
+        first byte that is not).
+    """
+    path = Path(path)
+    try:
+        data = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError("file not found", path=path) from None
+    except IsADirectoryError:
+        raise InputError("expected a file, found a folder", path=path) from None
+    except OSError as exc:
+        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[: exc.start].count(b"\n") + 1
+        raise InputError(
+            f"not UTF-8 text: byte 0x{data[exc.start]:02x} at offset {exc.start}; "
+            "expected a text file",
+            path=path,
+            line=line,
         ) from None
 
 
@@ -193,6 +227,21 @@ class CsvTable:
         return InputError(message, path=self.path, line=int(self.lines[row]), field=field)
 
 
+def _rows(reader: Any, path: Path) -> Iterator[tuple[int, list[str]]]:
+    """(first file line, fields) of each record after the header; a record may span lines
+    (a quoted newline), so the line is counted from the reader, not from the records."""
+    first = reader.line_num + 1
+    while True:
+        try:
+            row = next(reader)
+        except StopIteration:
+            return
+        except csv.Error as exc:  # a NUL byte, a field over csv's size limit
+            raise InputError(f"not a CSV line: {_short(exc)}", path=path, line=first) from None
+        yield first, row
+        first = reader.line_num + 1
+
+
 def read_csv_table(
     path: str | os.PathLike[str],
     required: Sequence[str],
@@ -216,12 +265,7 @@ def read_csv_table(
         number; each names the file, line and field.
     """
     path = Path(path)
-    try:
-        fh = path.open(newline="", encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("file not found", path=path) from None
-    except OSError as exc:
-        raise InputError(f"cannot read: {exc.strerror}", path=path) from None
+    fh = io.StringIO(read_text(path), newline="")
     with fh:
         reader = csv.reader(fh)
         try:
@@ -230,6 +274,8 @@ def read_csv_table(
             raise InputError(
                 "the file is empty; expected a header line", path=path, line=1
             ) from None
+        except csv.Error as exc:
+            raise InputError(f"not a CSV header: {_short(exc)}", path=path, line=1) from None
         header = [h.strip() for h in header]
         missing = [c for c in required if c not in header]
         if missing:
@@ -243,7 +289,7 @@ def read_csv_table(
         pos = {c: header.index(c) for c in wanted}
         values: dict[str, list[Any]] = {c: [] for c in wanted}
         lines: list[int] = []
-        for lineno, row in enumerate(reader, start=2):
+        for lineno, row in _rows(reader, path):
             if not row or all(not cell.strip() for cell in row):
                 continue
             if len(row) < len(header):
