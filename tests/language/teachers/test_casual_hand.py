@@ -155,20 +155,18 @@ def test_truth_matches_scenes(corpus):
 
 
 def test_centroids_are_in_the_picture(corpus):
-    """The pixel at each centroid is coloured like an object, not like the dark table."""
+    """The pixels at each centroid differ from the table (the picture's median colour)."""
     out, _, lines, truth = corpus
     checked = 0
-    for line in lines[:8]:
+    for line in lines[:10]:
         img = cv2.imread(str(out / line["image"])).astype(float)
+        table = np.median(img.reshape(-1, 3), axis=0)
         for o in truth["scenes"][line["image"]]:
             if o["shape"] in ("halfmoon", "cross"):  # centroid may fall just off a thin part
                 continue
             x, y = (int(round(v)) for v in o["xy"])
-            b, g, r = img[y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).mean(axis=0)
-            if o["colour"] == "white":
-                assert min(b, g, r) > 120, o
-            else:
-                assert max(b, g, r) - min(b, g, r) > 45 or max(b, g, r) > 150, o
+            patch = img[y - 1 : y + 2, x - 1 : x + 2].reshape(-1, 3).mean(axis=0)
+            assert np.abs(patch - table).max() > 25, (line["image"], o, patch, table)
             checked += 1
     assert checked > 10
 

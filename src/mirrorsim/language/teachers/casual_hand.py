@@ -687,6 +687,8 @@ def _draw_object(img: np.ndarray, ob: _Object, light: np.ndarray) -> tuple[np.nd
     return mask, x0, y0
 
 
+#: Object colours that a skin or sleeve could be taken for; the arm never hides them.
+_SKIN_LIKE = frozenset({"brown", "pink", "orange"})
 _SKIN = (
     (224, 172, 138),
     (198, 134, 100),
@@ -1039,7 +1041,8 @@ def _point_at(rng: np.random.Generator, scene: _Scene, target: int, aim: int) ->
     scene : _Scene
     target : int
         The object being described (never hidden: at most 10 % of it, never its centre). Other
-        objects may lose up to 45 % to the arm, but the fingertip never lies on one.
+        objects may lose up to 45 % to the arm (none if brown, pink or orange, which could merge
+        with the skin), but the fingertip never lies on one.
     aim : int
         The object the finger points at (the target, or a wrong one).
 
@@ -1069,7 +1072,9 @@ def _point_at(rng: np.random.Generator, scene: _Scene, target: int, aim: int) ->
                 on_it = (x0 - pad <= tx <= x0 + mask.shape[1] + pad) and (
                     y0 - pad <= ty <= y0 + mask.shape[0] + pad
                 )
-                ok = frac <= 0.45 and not on_it
+                # skin-like colours are never hidden, so the arm cannot merge with them
+                limit = 0.02 if scene.objects[i].colour in _SKIN_LIKE else 0.45
+                ok = frac <= limit and not on_it
             if not ok:
                 break
         if ok:
