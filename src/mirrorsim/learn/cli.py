@@ -242,7 +242,7 @@ def object_command(
     (the JSON, when written, carries the flags).
     """
     from mirrorsim.io import atomic_write_json
-    from mirrorsim.learn.identification import NotExcited
+    from mirrorsim.learn.identification import NotExcited, Problem, verdict
 
     trials = read_trials(data, dt)
     if noise_var is not None and not (noise_var > 0 and np.isfinite(noise_var)):
@@ -256,9 +256,7 @@ def object_command(
             output_var=None if noise_var is None else np.array([noise_var, noise_var]),
             state_var=state_var,
         )
-    except NotExcited as exc:
-        raise InputError(str(exc), path=data) from None
-    except ValueError as exc:
+    except (NotExcited, ValueError) as exc:
         raise InputError(str(exc), path=data) from None
     q = result["output_noise_var"]
     typer.echo(
@@ -281,15 +279,11 @@ def object_command(
         f"({'white' if inn['white'] else 'NOT white'}), NIS {inn['nis']:.3f} "
         f"(expected {lo:.3f}-{hi:.3f}{'' if inn['nis_ok'] else ', OUTSIDE'})"
     )
-    refused = [
-        p
-        for p in result["problems"]
-        if p["kind"] in ("undetermined", "not-converged")
-        and (p["kind"] != "undetermined" or set(p["parameters"]) & {"M", "K"})
-    ]
-    nonphysical = [p for p in result["problems"] if p["kind"] == "nonphysical"]
-    for p in result["problems"]:
-        typer.echo(f"{p['kind']}: {p['message']}", err=True)
+
+    problems = [Problem(p["kind"], p["message"], tuple(p["parameters"])) for p in result["problems"]]
+    nonphysical = [p for p in problems if p.kind == "nonphysical"]
+    for p in problems:
+        typer.echo(f"{p.kind}: {p.message}", err=True)
     if nonphysical and not allow_nonphysical:
         typer.echo(
             "refused (exit 3): the estimate is non-physical; nothing written "
@@ -297,11 +291,12 @@ def object_command(
             err=True,
         )
         raise typer.Exit(EXIT_REFUSED)
+    code, reasons = verdict(problems, allow_nonphysical=allow_nonphysical)
     if out is not None:
         atomic_write_json(out, result)
-        typer.echo(f"wrote {out}" + (" (flagged)" if result["problems"] else ""))
-    if refused:
-        typer.echo(f"refused (exit 3): {'; '.join(p['kind'] for p in refused)}", err=True)
+        typer.echo(f"wrote {out}" + (" (flagged)" if problems else ""))
+    if code:
+        typer.echo(f"refused (exit 3): {'; '.join(p.kind for p in reasons)}", err=True)
         raise typer.Exit(EXIT_REFUSED)
 
 

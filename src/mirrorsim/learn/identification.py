@@ -60,6 +60,8 @@ __all__ = [
     "identify_object",
     "EXCITATION_MAX_COND",
     "MIN_EQUATIONS_PER_UNKNOWN",
+    "POOR_REL_STD",
+    "verdict",
 ]
 
 Array = NDArray[np.float64]
@@ -71,6 +73,10 @@ EXCITATION_MAX_COND = 1e6
 #: A data set must have at least this many observed values per unknown (M, B, K and the
 #: initial state of every trial).
 MIN_EQUATIONS_PER_UNKNOWN = 2.0
+#: A parameter whose relative posterior std exceeds this is flagged "poorly determined" in
+#: the output and the JSON (its 3-sigma interval is wider than +-50 %); no exit code of its
+#: own.
+POOR_REL_STD = 1.0 / 6.0
 #: Smallest ratio of :func:`excitation_order` accepted (the force must be persistently
 #: exciting of order 3: more than one sinusoid, or a constant part).
 MIN_EXCITATION_RATIO = 1e-3
@@ -89,8 +95,8 @@ class Problem(NamedTuple):
     Attributes
     ----------
     kind : str
-        ``"data"`` (the data do not excite the object: exit 2), ``"nonphysical"``,
-        ``"undetermined"`` or ``"not-converged"`` (exit 3).
+        ``"nonphysical"``, ``"undetermined"``, ``"not-converged"`` (exit 3, see
+        :func:`verdict`) or ``"poorly-determined"`` (a flag only).
     message : str
     parameters : tuple of str
         The parameters concerned (``"M"``, ``"B"``, ``"K"``).
@@ -581,7 +587,9 @@ def problems_of(
     -------
     tuple of Problem
         ``nonphysical`` for ``M <= 0``, ``B < 0`` or ``K < 0``; ``undetermined`` for each
-        parameter whose posterior std exceeds ``|estimate|``; ``not-converged``.
+        parameter whose posterior std exceeds ``|estimate|``; ``poorly-determined`` for
+        each other parameter whose std exceeds :data:`POOR_REL_STD` ``|estimate|``;
+        ``not-converged``.
     """
     names = ("M", "B", "K")
     out = []
@@ -615,6 +623,22 @@ def problems_of(
                 und,
             )
         )
+    poor = tuple(
+        n
+        for n, m, s in zip(names, mbk, std, strict=True)
+        if n not in und and s > POOR_REL_STD * abs(m)
+    )
+    if poor:
+        out.append(
+            Problem(
+                "poorly-determined",
+                f"poorly determined (relative std above {100 * POOR_REL_STD:.3g} %): "
+                + ", ".join(
+                    f"{n} = {mbk[i]:.4g} +- {std[i]:.3g}" for i, n in enumerate(names) if n in poor
+                ),
+                poor,
+            )
+        )
     if not converged:
         out.append(
             Problem(
@@ -624,6 +648,30 @@ def problems_of(
             )
         )
     return tuple(out)
+
+
+def verdict(
+    problems: Sequence[Problem], *, allow_nonphysical: bool = False
+) -> tuple[int, tuple[Problem, ...]]:
+    """The exit code of ``mirrorsim learn object`` for an estimate's problems.
+
+    Returns
+    -------
+    code : int
+        0 accepted; 3 refused: non-physical (unless ``allow_nonphysical``), M or K
+        undetermined, or not converged. (Exit 2, data that do not excite the object, is
+        raised earlier as :class:`NotExcited`.)
+    reasons : tuple of Problem
+        The problems that refuse it.
+    """
+    reasons = tuple(
+        p
+        for p in problems
+        if (p.kind == "nonphysical" and not allow_nonphysical)
+        or p.kind == "not-converged"
+        or (p.kind == "undetermined" and set(p.parameters) & {"M", "K"})
+    )
+    return (3 if reasons else 0), reasons
 
 
 # --------------------------------------------------------------------------- the fit

@@ -1,0 +1,368 @@
+"""`mirrorsim learn object` over the range a user brings: right, or refused (issue 10, part 3).
+
+    python benchmarks/msd_robustness.py [--quick] [--seeds N] [--out DIR]
+
+Cells: the base cell (object M, B, K = 1, 2, 8; multisine forces of 3-5 sinusoids in
+0.2-3 Hz, 5 N std; 3 trials of 500 steps at 100 Hz; noise variance 0.1 on y and on ydot),
+and from it one factor at a time over the range of issue 10: noise variances 0.01-1.0 on y
+and ydot independently, 1-30 trials of 100-5,000 steps, objects with M 0.1-10 kg,
+B 0.05-10 N s/m, K 0.5-100 N/m, forces that are multisines, steps, chirps, white noise, the
+closed loop of control by inference, and forces written in the wrong unit (mN: the truth
+is then M, B, K x 1000). Each cell is run over ``--seeds`` data sets.
+
+Per cell and each of M, B, K:
+
+* ``bound``: the Cramer-Rao bound, relative std, from the Fisher information of the outputs
+  at the true parameters with the initial state of every trial unknown (a nuisance, as for
+  the learner: Schur complement), averaged over the seeds' data;
+* mirrorsim (:func:`mirrorsim.learn.identification.identify_object` and the exit code of
+  the command line, :func:`~mirrorsim.learn.identification.verdict`): outcome of each
+  seed (accepted, refused with exit 2 or 3), std of the accepted estimates / bound, bias /
+  std;
+* OLS of the velocity row on the noisy outputs (errors in variables) and the output-error
+  maximum-likelihood fit (``scipy.optimize.least_squares`` on the simulated output error,
+  weighted by the true noise, initial states free, started at the truth: an upper bound on
+  what a peer can do), their std / bound and bias / std.
+
+Goal (issue 10): where the bound of each of M, B, K is below 20 %, std <= 1.5x the bound and
+|bias| <= 2 std for each of M, B, K (over the accepted seeds); elsewhere a refusal, never a
+wrong number with exit 0. A number is **wrong** when it is accepted (exit 0), not flagged in
+the output (neither undetermined nor poorly determined) and off by more than 3x the bound
+or more than 50 %. The heat map ``msd_robustness.png`` shows per cell the worst over M, B,
+K of std / bound (determined cells) or the fraction of wrong numbers (the others).
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+import zlib
+from pathlib import Path
+from typing import NamedTuple
+
+import numpy as np
+from scipy import optimize
+
+from mirrorsim.learn.identification import NotExcited, identify_object, verdict
+from mirrorsim.models.linear import mbk_jacobian, mbk_to_params, msd_model, params_to_mbk
+from mirrorsim.sim.msd import MassSpringDamper, closed_loop, make_force, simulate, sum_of_sinusoids
+
+DT = 0.01
+
+
+class Cell(NamedTuple):
+    name: str
+    mbk: tuple[float, float, float] = (1.0, 2.0, 8.0)
+    noise: tuple[float, float] = (0.1, 0.1)
+    trials: int = 3
+    steps: int = 500
+    force: str = "multisine"
+    scale: float = 5.0
+    unit: float = 1.0  # the force as written = unit x the force in N
+
+
+BASE = Cell("base")
+CELLS = [
+    BASE,
+    BASE._replace(name="noise y,ydot 0.01", noise=(0.01, 0.01)),
+    BASE._replace(name="noise y 0.01, ydot 1", noise=(0.01, 1.0)),
+    BASE._replace(name="noise y 1, ydot 0.01", noise=(1.0, 0.01)),
+    BASE._replace(name="noise 1, 1", noise=(1.0, 1.0)),
+    BASE._replace(name="1 trial x 100", trials=1, steps=100),
+    BASE._replace(name="1 trial x 5000", trials=1, steps=5000),
+    BASE._replace(name="15 trials x 500, var 0.5", trials=15, noise=(0.5, 0.5)),
+    BASE._replace(name="M B K 0.1 0.05 0.5", mbk=(0.1, 0.05, 0.5), scale=0.5),
+    BASE._replace(name="M B K 10 10 100", mbk=(10.0, 10.0, 100.0), scale=50.0),
+    BASE._replace(name="M B K 0.1 1 100", mbk=(0.1, 1.0, 100.0), scale=50.0),
+    BASE._replace(name="M B K 10 0.05 0.5", mbk=(10.0, 0.05, 0.5)),
+    BASE._replace(name="steps", force="steps"),
+    BASE._replace(name="chirp", force="chirp"),
+    BASE._replace(name="white", force="white"),
+    BASE._replace(name="closed loop", force="closed-loop"),
+    BASE._replace(name="force in mN", unit=1000.0),
+    BASE._replace(name="weak force 0.3 N, var 0.5", scale=0.3, noise=(0.5, 0.5), trials=15),
+]
+QUICK = ["base", "noise 1, 1", "1 trial x 100", "M B K 10 0.05 0.5", "white", "force in mN"]
+
+
+def make_data(cell: Cell, rng: np.random.Generator):
+    plant = MassSpringDamper(*cell.mbk, dt=DT)
+    us, ys = [], []
+    q = np.asarray(cell.noise)
+    for _ in range(cell.trials):
+        if cell.force == "closed-loop":
+            amp = cell.scale / max(cell.mbk[2], 1.0)
+            y_star = sum_of_sinusoids(cell.steps, DT, rng, amplitude=amp, max_freq=1.5)[1:]
+            noisy = plant.with_noise(float(np.mean(q)))  # feedback on the noisy outputs
+            sim = closed_loop(noisy, y_star, rng, exploration=0.2 * cell.scale)
+            us.append(cell.unit * sim.controls[:, 0])
+            ys.append(sim.outputs)
+            continue
+        else:
+            u = make_force(cell.force, cell.steps, DT, rng, cell.scale)
+            x = simulate(plant, u).states
+        y = x + np.sqrt(q) * rng.standard_normal(x.shape)
+        us.append(cell.unit * u)
+        ys.append(y)
+    return us, ys
+
+
+def truth(cell: Cell) -> np.ndarray:
+    return np.asarray(cell.mbk) * cell.unit
+
+
+def crb(cell: Cell, us, ys) -> np.ndarray:
+    """Relative Cramer-Rao std (3,) of (M, B, K), initial states unknown (nuisance)."""
+    true = truth(cell)
+    w = mbk_to_params(*true, dt=DT)
+    model = msd_model(DT)
+    A = model.A(w)
+    Qi = np.diag(1.0 / np.asarray(cell.noise))
+    info = np.zeros((3, 3))
+    for u, _ in zip(us, ys, strict=True):
+        xs = np.vstack([np.zeros(2), model.rollout(np.zeros(2), u[:, None], w)])
+        Sw = np.zeros((2, 3))
+        Sx = np.eye(2)
+        Iww, Iwx, Ixx = Sw.T @ Qi @ Sw, Sw.T @ Qi @ Sx, Sx.T @ Qi @ Sx
+        for t in range(u.shape[0]):
+            Sw = A @ Sw + model.jac_w(xs[t], u[t : t + 1], w)
+            Sx = A @ Sx
+            Iww += Sw.T @ Qi @ Sw
+            Iwx += Sw.T @ Qi @ Sx
+            Ixx += Sx.T @ Qi @ Sx
+        info += Iww - Iwx @ np.linalg.solve(Ixx, Iwx.T)
+    G = mbk_jacobian(w, DT)
+    try:
+        cov = G @ np.linalg.inv(info) @ G.T
+    except np.linalg.LinAlgError:
+        return np.full(3, np.inf)
+    return np.sqrt(np.clip(np.diag(cov), 0, None)) / true
+
+
+def to_mbk(w) -> np.ndarray:
+    m = params_to_mbk(w, DT, require_positive_mass=False)
+    return np.array([m.M, m.B, m.K])
+
+
+def fit_ols(us, ys) -> np.ndarray:
+    X = np.concatenate([np.column_stack([y[:-1], u]) for u, y in zip(us, ys, strict=True)])
+    target = np.concatenate([y[1:, 1] for y in ys])
+    return to_mbk(np.linalg.lstsq(X, target, rcond=None)[0])
+
+
+def fit_oe(cell: Cell, us, ys) -> np.ndarray:
+    """Output-error ML: simulate Eq. 2.75 from free x0 per trial, weighted least squares."""
+    model = msd_model(DT)
+    sq = 1.0 / np.sqrt(np.asarray(cell.noise))
+    w_true = mbk_to_params(*truth(cell), dt=DT)
+
+    def resid(theta):
+        w = theta[:3]
+        out = []
+        for k, (u, y) in enumerate(zip(us, ys, strict=True)):
+            x0 = theta[3 + 2 * k : 5 + 2 * k]
+            xs = np.vstack([x0, model.rollout(x0, u[:, None], w)])
+            r = (xs - y) * sq
+            out.append(r.ravel())
+        return np.concatenate(out)
+
+    theta0 = np.concatenate([w_true, *[y[0] for y in ys]])
+    scale = np.concatenate([np.maximum(np.abs(w_true), 1e-6), np.ones(2 * len(ys))])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        res = optimize.least_squares(resid, theta0, x_scale=scale, max_nfev=200)
+    return to_mbk(res.x[:3])
+
+
+class Outcome(NamedTuple):
+    code: int  # 0 accepted, 2 or 3 refused
+    est: np.ndarray  # (3,) NaN when refused with exit 2
+    flagged: np.ndarray  # (3,) bool: undetermined or poorly determined in the output
+    reason: str
+    seconds: float
+
+
+def fit_ours(us, ys) -> Outcome:
+    t0 = time.perf_counter()
+    try:
+        fit = identify_object(us, ys, DT)
+    except NotExcited as exc:
+        return Outcome(2, np.full(3, np.nan), np.ones(3, bool), str(exc), time.perf_counter() - t0)
+    code, reasons = verdict(fit.problems)
+    flagged = np.array(
+        [
+            any(
+                n in p.parameters
+                for p in fit.problems
+                if p.kind in ("undetermined", "poorly-determined")
+            )
+            for n in "MBK"
+        ]
+    )
+    return Outcome(
+        code,
+        np.array([fit.M, fit.B, fit.K]),
+        flagged,
+        "; ".join(p.kind for p in reasons),
+        time.perf_counter() - t0,
+    )
+
+
+def stats_of(est: np.ndarray, true: np.ndarray, bound: np.ndarray) -> dict:
+    """std / bound and |bias| / std (3,) of estimates (n, 3); NaN when fewer than 2."""
+    e = est[np.all(np.isfinite(est), axis=1)]
+    if e.shape[0] < 2:
+        nan = np.full(3, np.nan)
+        return {"n": e.shape[0], "std_ratio": nan, "bias_std": nan}
+    rel = e / true - 1.0
+    std = rel.std(axis=0, ddof=1)
+    bias = rel.mean(axis=0)
+    return {"n": e.shape[0], "std_ratio": std / bound, "bias_std": np.abs(bias) / std}
+
+
+def run_cell(cell: Cell, seeds: int, seed0: int) -> dict:
+    true = truth(cell)
+    outs, ols, oe, bounds = [], [], [], []
+    t_oe = 0.0
+    for s in range(seeds):
+        rng = np.random.default_rng([seed0, s, zlib.crc32(cell.name.encode())])
+        us, ys = make_data(cell, rng)
+        bounds.append(crb(cell, us, ys))
+        outs.append(fit_ours(us, ys))
+        ols.append(fit_ols(us, ys))
+        t0 = time.perf_counter()
+        oe.append(fit_oe(cell, us, ys))
+        t_oe += time.perf_counter() - t0
+    bound = np.sqrt(np.mean(np.square(bounds), axis=0))
+    est = np.array([o.est for o in outs])
+    codes = np.array([o.code for o in outs])
+    accepted = codes == 0
+    rel_err = np.abs(est / true - 1.0)
+    flagged = np.array([o.flagged for o in outs])
+    wrong = accepted[:, None] & ~flagged & ((rel_err > 3 * bound) | (rel_err > 0.5))
+    determined = bool(np.all(bound < 0.2))
+    ours = stats_of(est[accepted], true, bound)
+    if determined:
+        met = bool(
+            ours["n"] >= 2
+            and np.all(ours["std_ratio"] <= 1.5)
+            and np.all(ours["bias_std"] <= 2.0)
+            and not wrong.any()
+        )
+    else:
+        met = not wrong.any()
+    return {
+        "cell": cell,
+        "bound": bound,
+        "determined": determined,
+        "codes": codes,
+        "reasons": [o.reason for o in outs if o.code],
+        "ours": ours,
+        "ols": stats_of(np.array(ols), true, bound),
+        "oe": stats_of(np.array(oe), true, bound),
+        "wrong": int(wrong.any(axis=1).sum()),
+        "met": met,
+        "sec_ours": float(np.mean([o.seconds for o in outs])),
+        "sec_oe": t_oe / seeds,
+    }
+
+
+def _fmt(v) -> str:
+    return "/".join("  -  " if not np.isfinite(x) else f"{x:5.2f}" for x in v)
+
+
+def heat_map(rows: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    vals = np.full((len(rows), 3), np.nan)
+    for i, r in enumerate(rows):
+        if r["determined"]:
+            vals[i] = r["ours"]["std_ratio"]
+    fig, ax = plt.subplots(figsize=(7, 0.35 * len(rows) + 1.5))
+    im = ax.imshow(vals, cmap="viridis", vmin=0.5, vmax=2.0, aspect="auto")
+    for i, r in enumerate(rows):
+        for j in range(3):
+            if r["determined"]:
+                txt = f"{vals[i, j]:.2f}" if np.isfinite(vals[i, j]) else "refused"
+            else:
+                n = len(r["codes"])
+                txt = f"ref {int(np.sum(r['codes'] != 0))}/{n}, wrong {r['wrong']}"
+                if j != 1:
+                    txt = ""
+            ax.text(j, i, txt, ha="center", va="center", fontsize=7, color="w")
+    ax.set_xticks(range(3), ["M", "B", "K"])
+    ax.set_yticks(range(len(rows)), [r["cell"].name + ("" if r["met"] else " (NOT met)")
+                                      for r in rows], fontsize=7)  # fmt: skip
+    ax.set_title("std / Cramer-Rao bound (bound < 20 %); elsewhere refusals, wrong numbers")
+    fig.colorbar(im, ax=ax, label="std / bound")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quick", action="store_true", help="6 cells x 3 seeds (about a minute)")
+    p.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 8, quick 3)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--out", type=Path, default=Path("benchmark-out"))
+    a = p.parse_args(argv)
+    seeds = a.seeds or (3 if a.quick else 8)
+    cells = [c for c in CELLS if c.name in QUICK] if a.quick else CELLS
+    start = time.perf_counter()
+    rows = []
+    print(f"{len(cells)} cells x {seeds} seeds; std / bound and |bias| / std for M/B/K\n")
+    head = (
+        f"{'cell':28s} {'bound %':>17s} {'acc/2/3':>8s} {'ours std/bnd':>17s} "
+        f"{'ours |bias|/std':>17s} {'OE-ML std/bnd':>17s} {'OLS std/bnd':>17s} "
+        f"{'OLS |bias|/std':>17s} {'wrong':>5s} {'goal':>7s} {'s ours/OE':>10s}"
+    )
+    print(head)
+    for cell in cells:
+        r = run_cell(cell, seeds, a.seed)
+        rows.append(r)
+        c = r["codes"]
+        print(
+            f"{cell.name:28s} {_fmt(100 * r['bound']):>17s} "
+            f"{int(np.sum(c == 0))}/{int(np.sum(c == 2))}/{int(np.sum(c == 3)):<4d} "
+            f"{_fmt(r['ours']['std_ratio']):>17s} {_fmt(r['ours']['bias_std']):>17s} "
+            f"{_fmt(r['oe']['std_ratio']):>17s} {_fmt(r['ols']['std_ratio']):>17s} "
+            f"{_fmt(r['ols']['bias_std']):>17s} {r['wrong']:5d} "
+            f"{'met' if r['met'] else 'NOT met':>7s} "
+            f"{r['sec_ours']:5.2f}/{r['sec_oe']:4.2f}",
+            flush=True,
+        )
+    a.out.mkdir(parents=True, exist_ok=True)
+    png = a.out / "msd_robustness.png"
+    heat_map(rows, png)
+    print("\nrefusal reasons (first per cell):")
+    for r in rows:
+        if r["reasons"]:
+            print(f"  {r['cell'].name}: {r['reasons'][0][:150]}")
+    det = [r for r in rows if r["determined"]]
+    other = [r for r in rows if not r["determined"]]
+    print("\ngoal")
+    print(
+        f"  bound < 20 % for M, B, K: std <= 1.5x bound and |bias| <= 2 std: "
+        f"{sum(r['met'] for r in det)}/{len(det)} cells met"
+        + ("" if all(r["met"] for r in det) else
+           " (NOT met: " + ", ".join(r["cell"].name for r in det if not r["met"]) + ")")
+    )  # fmt: skip
+    print(
+        f"  elsewhere: refused or right, no wrong number with exit 0: "
+        f"{sum(r['met'] for r in other)}/{len(other)} cells met"
+        + ("" if all(r["met"] for r in other) else
+           " (NOT met: " + ", ".join(r["cell"].name for r in other if not r["met"]) + ")")
+    )  # fmt: skip
+    total_wrong = sum(r["wrong"] for r in rows)
+    print(f"  wrong numbers with exit 0 over all {len(rows) * seeds} fits: {total_wrong}")
+    print(f"  heat map: {png}; {time.perf_counter() - start:.0f} s")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
