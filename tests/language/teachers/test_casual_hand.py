@@ -285,6 +285,14 @@ def test_listen_on_hand_written_commands():
     assert style.listen(objs, "red circle left of blue square") is None
     assert style.listen(objs, "the hexagon to the right of the box") == 2
     assert style.listen(objs, "this one here") is None
+    # of two red circles whose nearest neighbour is the blue box, the closer one is "near" it
+    pair = [
+        _obj(0, 0, "red", "circle", "big"),
+        _obj(50, 0, "blue", "square", "big"),
+        _obj(400, 0, "red", "circle", "small"),
+    ]
+    assert style.listen(pair, "red circle near the blue square") == 0
+    assert style.listen(pair, "the red ball beside the box") == 0
 
 
 def test_bad_arguments(tmp_path):

@@ -15,8 +15,8 @@ at", "see"), synonyms ("ball", "disc" for a circle, "box", "block" for a square,
 "moon", "semicircle", "violet", "turquoise", "little", "large"), relative clauses with "that's" /
 "that is", "and", one or two adjectives or only a noun, sometimes just "this one here" with no
 content word, typos in about 3 % of the words, and about 30 % relational descriptions ("next
-to", "beside", "left of", "to the right of", "above", "over", "behind", "below", "under", "in
-front of").
+to", "beside", "near", "left of", "to the right of", "above", "over", "behind", "below",
+"under", "in front of").
 
 Ground truth is exact: every object's centroid and box are those of its visible pixels in the
 picture (after the arm's occlusion), every word of every utterance is listed in the meanings
@@ -98,7 +98,7 @@ _SIZE_WORDS: dict[str, tuple[str, ...]] = {
 }
 #: Surface phrases of each image-plane relation (target REL landmark).
 _RELATION_PHRASES: dict[str, tuple[str, ...]] = {
-    "near": ("next to", "beside"),
+    "near": ("next to", "beside", "near"),
     "left": ("left of", "to the left of"),
     "right": ("to the right of", "right of"),
     "above": ("above", "over", "behind"),
@@ -108,6 +108,7 @@ _RELATION_PHRASES: dict[str, tuple[str, ...]] = {
 _SPATIAL_WORDS = {
     "next": "near",
     "beside": "near",
+    "near": "near",
     "left": "left",
     "right": "right",
     "above": "above",
@@ -1235,9 +1236,27 @@ def _matching(objects: Sequence[Mapping], utterance: str) -> list[int]:
     if rel is None:
         return cands
     lms = [j for j, o in enumerate(objects) if _fits_sets(o, landmark)]
-    return [
-        i for i in cands if any(_relation_holds(objects, i, j, rel, 30.0) for j in lms if j != i)
-    ]
+    if rel != "near":
+        return [
+            i
+            for i in cands
+            if any(_relation_holds(objects, i, j, rel, 30.0) for j in lms if j != i)
+        ]
+    # near: nearest neighbours; of several such targets, those about as close as the closest
+    dist: dict[int, float] = {}
+    for i in cands:
+        xi, yi = objects[i]["xy"]
+        ds = [
+            math.hypot(objects[j]["xy"][0] - xi, objects[j]["xy"][1] - yi)
+            for j in lms
+            if j != i and _relation_holds(objects, i, j, "near", 30.0)
+        ]
+        if ds:
+            dist[i] = min(ds)
+    if not dist:
+        return []
+    best = min(dist.values())
+    return [i for i in cands if i in dist and dist[i] <= 1.25 * best]
 
 
 def _check_objects(objects: object) -> None:
@@ -1281,7 +1300,9 @@ def listen(objects: list[dict], utterance: str) -> int | None:
     Content words before the first spatial word describe the target, those after it the
     landmark; the target must have every stated colour, shape and size category and, with a
     relation, stand in it (direction within 30 degrees of the axis in the image plane, or
-    ``near``: nearest neighbours) to some other object that fits the landmark's categories.
+    ``near``: nearest neighbours) to some other object that fits the landmark's categories. Of
+    several targets ``near`` a landmark, only those within 1.25 times the closest one's distance
+    to it count.
 
     Parameters
     ----------
