@@ -113,8 +113,9 @@ class Canonical(NamedTuple):
 
 def symmetrize(a: ArrayLike) -> Array:
     """Return ``(a + a^T) / 2`` over the last two axes."""
-    a = np.asarray(a, dtype=float)
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
+    a = np.asarray(a, dtype=np.float64)
+    out: Array = 0.5 * (a + np.swapaxes(a, -1, -2))
+    return out
 
 
 def cholesky(a: ArrayLike) -> Array:
@@ -130,7 +131,7 @@ def cholesky(a: ArrayLike) -> Array:
     """
     a = symmetrize(a)
     try:
-        return np.linalg.cholesky(a)
+        return np.asarray(np.linalg.cholesky(a), dtype=np.float64)
     except np.linalg.LinAlgError:
         pass
     scale = float(np.mean(np.abs(np.diagonal(a, axis1=-2, axis2=-1))))
@@ -140,7 +141,7 @@ def cholesky(a: ArrayLike) -> Array:
     eye = np.eye(a.shape[-1])
     while jitter <= _MAX_JITTER:
         try:
-            return np.linalg.cholesky(a + jitter * scale * eye)
+            return np.asarray(np.linalg.cholesky(a + jitter * scale * eye), dtype=np.float64)
         except np.linalg.LinAlgError:
             jitter *= 10.0
     raise np.linalg.LinAlgError("matrix is not positive definite (Cholesky failed with jitter)")
@@ -155,7 +156,8 @@ def psd_solve(a: ArrayLike, b: ArrayLike) -> Array:
     b : array_like, shape (d,) or (d, k)
     """
     L = cholesky(a)
-    return linalg.cho_solve((L, True), np.asarray(b, dtype=float))
+    x: Array = linalg.cho_solve((L, True), np.asarray(b, dtype=float))
+    return x
 
 
 def psd_inv(a: ArrayLike) -> Array:
@@ -383,7 +385,8 @@ def _logpdf_chol(x: Array, mean: Array, L: Array) -> Array:
     diff = (x - mean).T  # (d, n)
     z = linalg.solve_triangular(L, diff, lower=True)
     maha = np.sum(z * z, axis=0)
-    return -0.5 * (maha + d * np.log(2.0 * np.pi)) - np.sum(np.log(np.diagonal(L)))
+    out: Array = -0.5 * (maha + d * np.log(2.0 * np.pi)) - np.sum(np.log(np.diagonal(L)))
+    return out
 
 
 def logpdf(x: ArrayLike, mean: ArrayLike, cov: ArrayLike) -> Array | float:
@@ -451,7 +454,7 @@ def kl_divergence(p: Moment, q: Moment) -> float:
     trace = float(np.sum(A * A))
     maha = float(z @ z)
     ld = 2.0 * (np.sum(np.log(np.diagonal(Lq))) - np.sum(np.log(np.diagonal(cholesky(p.cov)))))
-    return 0.5 * (trace + maha - p.dim + ld)
+    return float(0.5 * (trace + maha - p.dim + ld))
 
 
 def bhattacharyya_distance(p: Moment, q: Moment) -> float:

@@ -17,6 +17,7 @@ Jacobians, where written, override them (and ``tests/`` checks that the two agre
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -71,7 +72,9 @@ class ForwardModel(Protocol):
         ...
 
 
-def numerical_jacobian(fun, x: ArrayLike, *, eps: float = 1e-6) -> Array:
+def numerical_jacobian(
+    fun: Callable[[Array], ArrayLike], x: ArrayLike, *, eps: float = 1e-6
+) -> Array:
     """Central-difference Jacobian of ``fun`` at ``x``.
 
     Parameters

@@ -195,10 +195,13 @@ def clip_to_limits(chain: PlanarChain, q: ArrayLike) -> Array:
     return np.clip(_check_q(chain, q), chain.lower_array, chain.upper_array)
 
 
-def within_limits(chain: PlanarChain, q: ArrayLike, tol: float = 1e-9) -> Array:
+def within_limits(chain: PlanarChain, q: ArrayLike, tol: float = 1e-9) -> NDArray[np.bool_]:
     """Whether every joint of each configuration is inside its limits (shape ``q.shape[:-1]``)."""
     q = _check_q(chain, q)
-    return np.all((q >= chain.lower_array - tol) & (q <= chain.upper_array + tol), axis=-1)
+    inside: NDArray[np.bool_] = np.all(
+        (q >= chain.lower_array - tol) & (q <= chain.upper_array + tol), axis=-1
+    )
+    return inside
 
 
 class KinematicChainModel(ForwardModelBase):

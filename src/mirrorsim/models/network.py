@@ -141,7 +141,9 @@ def _as_batch(spec: NetworkSpec, x: ArrayLike) -> tuple[Array, bool]:
     return X, single
 
 
-def _forward_pass(spec: NetworkSpec, w: ArrayLike, X: Array):
+def _forward_pass(
+    spec: NetworkSpec, w: ArrayLike, X: Array
+) -> tuple[list[tuple[Array, Array]], list[Array], list[Array], Array]:
     """Activations of every layer: inputs ``h_l`` to each layer and the sigmoid slopes."""
     layers = unpack(spec, w)
     hs = [X]
@@ -172,10 +174,13 @@ def forward(spec: NetworkSpec, w: ArrayLike, x: ArrayLike) -> Array:
     """
     X, single = _as_batch(spec, x)
     y = _forward_pass(spec, w, X)[3]
-    return y[0] if single else y
+    out: Array = y[0] if single else y
+    return out
 
 
-def _backward(layers, slopes, n: int, out_dim: int) -> list[Array]:
+def _backward(
+    layers: list[tuple[Array, Array]], slopes: list[Array], n: int, out_dim: int
+) -> list[Array]:
     """``B_l = dy / d a_l`` for every layer's pre-activation, shape (N, out, n_l), output first."""
     B = np.broadcast_to(np.eye(out_dim), (n, out_dim, out_dim))
     Bs = [B]
@@ -195,7 +200,7 @@ def jac_input(spec: NetworkSpec, w: ArrayLike, x: ArrayLike) -> Array:
     X, single = _as_batch(spec, x)
     layers, _, slopes, _ = _forward_pass(spec, w, X)
     B0 = _backward(layers, slopes, X.shape[0], spec.out_dim)[0]
-    J = B0 @ layers[0][0]
+    J: Array = B0 @ layers[0][0]
     return J[0] if single else J
 
 
