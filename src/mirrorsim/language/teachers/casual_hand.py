@@ -1845,6 +1845,7 @@ def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
         noise = _noise_bank(rng)
         items: list[str] = []
         n_img = 0
+        pending = None
         while len(items) < n:
             scene = _render_scene(rng, int(rng.integers(3, 7)), noise)
             objs = [_clean(o) for o in _visible(scene, None)]
@@ -1852,9 +1853,13 @@ def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
             for _ in range(int(rng.integers(1, 4))):
                 if len(items) + len(made) >= n:
                     break
-                item = _test_item(rng, objs)
-                if item is not None:
-                    made.append(item)
+                if pending is None:
+                    pending = _TEST_KINDS[int(rng.choice(len(_TEST_KINDS), p=_TEST_KIND_P))]
+                item = _test_item(rng, objs, pending)
+                if item is None:  # this scene cannot; the kind waits for the next one
+                    break
+                made.append(item)
+                pending = None
             if not made:
                 continue
             n_img += 1
@@ -1871,23 +1876,51 @@ def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
     return out / "tests.jsonl"
 
 
-def _test_item(rng: np.random.Generator, objs: list[dict]) -> dict | None:
-    """One test item on a scene: simple, complex or command.
+_TEST_KINDS = ("simple", "complex", "ambiguous", "command_rel", "command")
+_TEST_KIND_P = (0.40, 0.35, 0.125, 0.05, 0.075)
+
+
+def _test_item(rng: np.random.Generator, objs: list[dict], kind: str) -> dict | None:
+    """One test item of a given kind on a scene, about the first target that allows it.
 
     Parameters
     ----------
     rng : numpy.random.Generator
     objs : list of dict
         The scene's objects in the interface's form.
+    kind : str
+        "simple", "complex", "ambiguous" (a command that fits several objects), "command_rel"
+        (a relational command) or "command" (a command that singles out its target).
 
     Returns
     -------
     dict or None
-        Without "image"; None when this draw found no fitting description.
+        Without "image"; None when no object of this scene allows such an item.
     """
-    r = rng.random()
-    t = int(rng.integers(len(objs)))
-    if r < 0.40:
+    for t in rng.permutation(len(objs)):
+        item = _item_for(rng, objs, int(t), kind)
+        if item is not None:
+            return item
+    return None
+
+
+def _item_for(rng: np.random.Generator, objs: list[dict], t: int, kind: str) -> dict | None:
+    """A test item of a given kind about object ``t``.
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+    objs : list of dict
+    t : int
+    kind : str
+        As in :func:`_test_item`.
+
+    Returns
+    -------
+    dict or None
+        None when object ``t`` allows no such item.
+    """
+    if kind == "simple":
         if not _unique_subsets(objs, t):
             return None
         for _ in range(10):
@@ -1903,7 +1936,7 @@ def _test_item(rng: np.random.Generator, objs: list[dict]) -> dict | None:
                     "matching": [t],
                 }
         return None
-    if r < 0.75:
+    if kind == "complex":
         got = _complex(rng, objs, t)
         if got is None:
             return None
@@ -1921,7 +1954,7 @@ def _test_item(rng: np.random.Generator, objs: list[dict]) -> dict | None:
             "matching": [t],
         }
     frames_rel = tuple(f.replace("{np}", "{np} {rel} the {lm}") for f in _COMMAND_FRAMES)
-    if rng.random() < 0.5:  # ambiguous: a category set that several objects share
+    if kind == "ambiguous":  # a category set that several objects share
         shared = [
             s for s in _subsets(objs[t]) if sum(_fits(o, s) for o in objs) >= 2 and len(s) <= 2
         ]
@@ -1941,7 +1974,7 @@ def _test_item(rng: np.random.Generator, objs: list[dict]) -> dict | None:
             "objects": objs,
             "matching": _matching(objs, text),
         }
-    if rng.random() < 0.4:
+    if kind == "command_rel":
         got = _complex(rng, objs, t, frames=frames_rel)
         if got is None:
             return None
