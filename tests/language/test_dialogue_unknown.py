@@ -387,3 +387,16 @@ def test_respond_never_raises_and_never_ends(texts, point):
                 message["pointing"] = pointing_at((300, 200))
         state, replies = respond(state, message)
         assert replies and all(isinstance(r, dict) and r for r in replies)
+
+
+def test_a_word_that_fits_nothing_is_said_and_shape_questions_read_as_english():
+    objects = scene(
+        ("red", "circle", "small", (100, 200)),
+        ("red", "square", "small", (300, 200)),
+        ("green", "circle", "small", (100, 400)),
+        ("green", "square", "small", (300, 400)),
+    )
+    _, replies = respond(state_of(objects), {"say": "please grasp the object which is blue"})
+    assert replies == [{"say": "Nothing here fits the word 'blue'.", "unknown_words": ["which"]}]
+    texts = {q.text for q, _ in LexiconLanguage(LEX, objects).questions()}
+    assert {"Is it a circle?", "Is it a square?", "Is it red?", "Is it green?"} <= texts

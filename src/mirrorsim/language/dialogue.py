@@ -135,6 +135,8 @@ class Understanding(NamedTuple):
         Words the lexicon does not know (skipped; the robot says so when it must ask).
     notes : tuple of str
         What the language set aside and why (a gesture that points at no object).
+    error : str
+        Why there are no candidates ("nothing here fits the word 'blue'"), "" otherwise.
     """
 
     candidates: tuple[Candidate, ...]
@@ -142,6 +144,7 @@ class Understanding(NamedTuple):
     ambiguous: bool = False
     unknown_words: tuple[str, ...] = ()
     notes: tuple[str, ...] = ()
+    error: str = ""
 
 
 @runtime_checkable
@@ -565,6 +568,11 @@ def respond(
     und = state.language.understand(description, pointing)
     unknown = tuple(und.unknown_words)
     if not und.candidates:
+        if und.error and not und.error.startswith("none of the words"):
+            reply: dict[str, Any] = {"say": und.error[0].upper() + und.error[1:] + "."}
+            if unknown:
+                reply["unknown_words"] = list(unknown)
+            return state, [reply]
         if unknown:
             s = "s" if len(unknown) > 1 else ""
             return state, [

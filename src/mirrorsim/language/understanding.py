@@ -667,6 +667,7 @@ class LexiconLanguage:
             it.ambiguous,
             it.reading.unknown,
             it.notes,
+            it.error,
         )
 
     def knows(self, word: str) -> bool:
@@ -709,6 +710,9 @@ class LexiconLanguage:
             for c in {cats[w] for w in self.lexicon.spatial}
         }
         index = {name: i for i, name in enumerate(self.kb.objects)}
+        order = _fast(self.lexicon).order
+        # the channel said last in a phrase is the noun ("the small red circle")
+        nouns = {w for w, it in self.lexicon.items.items() if order and it.channel == order[-1]}
         out = []
         for q in questions_from_kb(self.kb, relation_words=say):
             pred, _, args = q.atom.partition("(")
@@ -721,8 +725,12 @@ class LexiconLanguage:
                 about["landmark_words"] = [words_of.get(a, [a])[0] for a in lm_attrs]
             else:
                 about["words"] = words_of.get(pred, [pred])
+            text = q.text
+            word = about.get("words", [""])[0]
+            if word in nouns:  # "Is it a circle?", not "Is it circle?"
+                text = f"Is it {'an' if word[:1] in 'aeiou' else 'a'} {word.replace('_', ' ')}?"
             yes = frozenset(index[o] for o in q.yes)
-            out.append((q.__class__(q.atom, q.text, yes, q.words, q.ambiguity), about))
+            out.append((q.__class__(q.atom, text, yes, q.words, q.ambiguity), about))
         return out
 
     def learn(
