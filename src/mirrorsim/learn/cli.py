@@ -5,7 +5,11 @@ Commands
 ``mirrorsim learn object --data TRIALS.csv --dt DT [--out PARAMS.json]``
     Learn the mass-spring-damper forward model of Eq. 2.75 (weights
     ``w = [-K/M dt, 1 - B/M dt, dt/M]``) from recorded trials with the trajectory learner
-    of 2.4 and print M, B, K with their posterior standard deviations.
+    of 2.4 and print M, B, K with their posterior standard deviations, whether the learner
+    converged and how well the model explains the data (innovation whiteness and NIS).
+    Exit code 2 for bad input or data that do not excite the object, 3 for an estimate it
+    refuses (non-physical unless ``--allow-nonphysical``, M or K not determined, not
+    converged); see :mod:`mirrorsim.learn.identification` and docs/object-learning.md.
 ``mirrorsim learn simulate-object --out TRIALS.csv``
     Write an example TRIALS.csv from the simulated object, to try the command above.
 

@@ -201,6 +201,12 @@ class ObjectFit:
     relative_std: Array
     problems: tuple[Problem, ...]
 
+    def __post_init__(self) -> None:
+        for name in ("std", "cov", "weights", "weights_cov", "output_noise_var", "relative_std"):
+            a = np.array(getattr(self, name), dtype=float)
+            a.setflags(write=False)
+            object.__setattr__(self, name, a)
+
     @property
     def physical(self) -> bool:
         return not any(p.kind == "nonphysical" for p in self.problems)
@@ -695,12 +701,12 @@ def _mbk(w: Array, dt: float, W: Array) -> tuple[Array, Array, Array]:
 
 
 def _suspicious(run: _Run, dt: float) -> bool:
+    """Worth trying the other starts: not converged, non-physical or undetermined, or
+    innovations the model does not explain (Ljung-Box p < 0.001 or NIS outside its interval)."""
     mbk, std, _ = _mbk(run.w, dt, run.W)
+    bad = [p for p in problems_of(mbk, std, True, 0) if p.kind != "poorly-determined"]
     return bool(
-        not run.fit.converged
-        or problems_of(mbk, std, True, 0)
-        or not run.diag.white
-        or not run.diag.nis_ok
+        not run.fit.converged or bad or run.diag.ljung_box_p < 1e-3 or not run.diag.nis_ok
     )
 
 
