@@ -211,18 +211,22 @@ def test_pointing_is_finite_and_near_the_target(corpus):
     assert near >= 0.7 * pointed
 
 
-def test_determinism_and_variety(corpus, tmp_path):
+def test_determinism_and_variety(tmp_path):
     """The same seed gives the same files; another seed gives other lines."""
-    out, _, lines, truth = corpus
-    again = heldout.write_corpus(tmp_path / "a", N_CORPUS, 0, image_size=SIZE)
-    assert again["corpus"].read_text().splitlines() == [json.dumps(x) for x in lines]
-    assert (tmp_path / "a" / "img" / "0001.png").read_bytes() == \
-        (out / "img" / "0001.png").read_bytes()
-    other = heldout.write_corpus(tmp_path / "b", N_CORPUS, 1, image_size=SIZE)
-    other_lines = other["corpus"].read_text().splitlines()
-    assert other_lines != again["corpus"].read_text().splitlines()
-    assert len({json.loads(x)["utterance"] for x in other_lines + [json.dumps(x) for x in lines]}) \
-        > N_CORPUS
+    runs = [heldout.write_corpus(tmp_path / name, 8, seed, image_size=SIZE)
+            for name, seed in (("a", 0), ("b", 0), ("c", 1))]
+    text = [r["corpus"].read_text() for r in runs]
+    assert text[0] == text[1]
+    assert runs[0]["truth"].read_text() == runs[1]["truth"].read_text()
+    for i in (1, 8):
+        name = f"{i:04d}.png"
+        assert (tmp_path / "a" / "img" / name).read_bytes() == \
+            (tmp_path / "b" / "img" / name).read_bytes()
+    assert text[2] != text[0]
+    assert (tmp_path / "c" / "img" / "0001.png").read_bytes() != \
+        (tmp_path / "a" / "img" / "0001.png").read_bytes()
+    utterances = {json.loads(x)["utterance"] for t in (text[0], text[2]) for x in t.splitlines()}
+    assert len(utterances) > 8
 
 
 def test_tests_file_and_listener(tests_file):
