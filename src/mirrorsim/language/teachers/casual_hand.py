@@ -1810,9 +1810,10 @@ def write_corpus(out, n: int = 270, seed: int = 0) -> dict[str, pathlib.Path]:
 def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
     """Write ``n`` test items on new scenes (no hand in the pictures).
 
-    Items are about 40 % ``simple`` and 35 % ``complex`` (both single out their target by
-    :func:`listen`) and 25 % ``command`` requests, half of them ambiguous (``matching`` lists
-    every object the words fit). One to three items share a picture ``img/t0001.png``...
+    Items are 40 % ``simple`` and 35 % ``complex`` (both single out their target by
+    :func:`listen`) and 25 % ``command`` requests (12.5 % of all ambiguous: ``matching`` lists
+    every object the words fit; 5 % relational; 7.5 % singling out), in shares rounded to whole
+    items and a random order. One to three items share a picture ``img/t0001.png``...
 
     Parameters
     ----------
@@ -1845,7 +1846,10 @@ def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
         noise = _noise_bank(rng)
         items: list[str] = []
         n_img = 0
-        pending = None
+        # the kinds in their shares (simple takes the rounding), in a random order
+        counts = [int(round(p * n)) for p in _TEST_KIND_P]
+        counts[0] = max(0, n - sum(counts[1:]))
+        schedule = [_TEST_KINDS[k] for k in rng.permutation(np.repeat(np.arange(5), counts))]
         while len(items) < n:
             scene = _render_scene(rng, int(rng.integers(3, 7)), noise)
             objs = [_clean(o) for o in _visible(scene, None)]
@@ -1853,13 +1857,11 @@ def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
             for _ in range(int(rng.integers(1, 4))):
                 if len(items) + len(made) >= n:
                     break
-                if pending is None:
-                    pending = _TEST_KINDS[int(rng.choice(len(_TEST_KINDS), p=_TEST_KIND_P))]
-                item = _test_item(rng, objs, pending)
+                kind = schedule[len(items) + len(made)]
+                item = _test_item(rng, objs, kind)
                 if item is None:  # this scene cannot; the kind waits for the next one
                     break
                 made.append(item)
-                pending = None
             if not made:
                 continue
             n_img += 1
