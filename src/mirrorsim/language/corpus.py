@@ -338,7 +338,7 @@ def read_corpus(
         if '"image"' in raw:
             try:
                 rec = json.loads(raw)
-            except json.JSONDecodeError:
+            except (ValueError, RecursionError):  # bad JSON, a huge number, deep nesting
                 continue
             if (
                 isinstance(rec, dict)
@@ -371,6 +371,8 @@ def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> tup
         rec = json.loads(raw)
     except json.JSONDecodeError as exc:
         raise _Skip(f"bad JSON: {exc.msg} (column {exc.colno})") from None
+    except (ValueError, RecursionError) as exc:  # a number too long for int(), deep nesting
+        raise _Skip(f"bad JSON: {str(exc)[:120] or type(exc).__name__}") from None
     if not isinstance(rec, dict):
         raise _Skip(f"bad record: expected a JSON object, found {type(rec).__name__}")
     utt = rec.get("utterance")

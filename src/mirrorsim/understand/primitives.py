@@ -1,0 +1,744 @@
+"""Phase-indexed movement primitives as internal models, learned from recorded people (issue 9).
+
+The linear attractor of Table 3.1 is a poor generative model of a recorded person: a
+bell-shaped speed profile, a motion in place (drawing, cutting) or a short move do not
+follow ``u = gain (goal - x)`` (thesis 1.2: the robot learns its repertoire by watching).
+Here each label ``i`` is a *phase-indexed movement primitive* in the spirit of ProMPs and
+DMPs (Paraschos et al. 2013; Ijspeert et al. 2013), still a coupled inverse-forward pair
+that the filter re-enacts (Table 3.1, Eq. 3.9):
+
+* latent state of a particle: the component ``c`` of the label's mixture (a typical way of
+  doing the action: ``K_i`` mean paths ``mu_c(s)`` on ``P`` phase points), the phase
+  ``s in [0, 1]``, the log speed ``l = log(ds/dt)`` and the person's deviation ``e`` from
+  the mean path (how far this person's hand is from the typical path: goals, rest
+  positions and the size of a motion vary between people and trials);
+* inverse model: the motor act that follows the primitive and pulls the deviation back,
+  ``u = exp(l) mu_c'(s) - g_c e``;
+* forward model: ``s' = min(s + dt exp(l), 1)``, ``l' = l + sigma_l sqrt(dt) n``,
+  ``x' = x + dt u + noise``; written for the deviation, an Ornstein-Uhlenbeck process
+  ``e' = a e + w``, ``a = exp(-g_c dt)``, ``Var w = q_c^2 (1 - a^2) / (2 g_c)``;
+* observation ``z = mu_c(s) + e + v``, ``v ~ N(0, sigma_o^2 I)`` (or Student-t with
+  ``dof`` degrees of freedom, for trackers with outliers).
+
+Given ``(c, s)`` the deviation is linear-Gaussian, so each particle carries its Kalman mean
+and (isotropic) variance of ``e`` (Rao-Blackwellised particle filter): the likelihood of
+``z_t`` is ``N(z_t | mu_c(s) + m, (P + sigma_o^2) I)``, never sharper than the model's real
+errors. Only the discrete component, the phase and the speed are sampled.
+
+Model kinds, chosen per label by held-out likelihood on the demonstrations
+(:func:`fit_label`): ``"primitive"`` with ``K = 1, 2, 4, 8`` components (k-means over the
+demonstrations resampled to ``P`` phase points) and ``"in-place"`` (one place, the mean of the
+positions, and the deviation's drift around it: drawing, cutting, gluing, writing). The
+noises are learned from the residuals of the demonstrations about their component (the AR(1)
+fit of the deviation), the speeds from their durations (log-normal per component).
+
+A frame with a NaN observation ("not seen") is a prediction-only step; time steps may be
+uneven; ``start="anywhere"`` draws the initial phase uniformly (recordings that start in
+the middle of an action).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+__all__ = [
+    "N_PHASE",
+    "KINDS",
+    "PrimitiveModel",
+    "PrimitiveRepertoire",
+    "PrimitiveConfig",
+    "PrimitiveState",
+    "fit_component_model",
+    "fit_label",
+    "primitive_repertoire",
+    "init_primitive_state",
+    "primitive_step",
+    "run_primitive_filter",
+    "model_from_dict",
+]
+
+Array = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Phase points of a mean path.
+N_PHASE = 50
+#: The model kinds of this module.
+KINDS = ("primitive", "in-place")
+#: Candidate numbers of components of a "primitive" label (held-out likelihood picks one).
+COMPONENTS = (1, 2, 4, 8)
+_LOG2PI = math.log(2.0 * math.pi)
+
+
+class PrimitiveModel(NamedTuple):
+    """One label's internal model: a mixture of phase-indexed mean paths and its noises.
+
+    Attributes
+    ----------
+    label, target, action : str, str or None, str
+    kind : {"primitive", "in-place"}
+    means : ndarray, shape (K, P, d)
+        Mean paths ``mu_c(s)`` at ``s = 0, 1/(P-1), ..., 1`` [m].
+    weights : ndarray, shape (K,)
+        Mixture weights, sum 1.
+    log_rate_mean, log_rate_std : ndarray, shape (K,)
+        Log-normal speed ``ds/dt`` [1/s] (1 / duration).
+    dev_gain : float
+        Pull ``g`` of the deviation back to the path [1/s].
+    dev_q : float
+        Diffusion ``q`` of the deviation [m / sqrt(s)].
+    dev_init : float
+        Std of the deviation at the start [m].
+    heldout_loglik : float
+        Mean held-out log-likelihood per frame of the chosen kind (NaN if not measured).
+    candidates : dict
+        ``"kind/K" -> held-out log-likelihood per frame`` of every candidate tried.
+    n_trials, n_frames : int
+    """
+
+    label: str
+    target: str | None
+    action: str
+    kind: str
+    means: Array
+    weights: Array
+    log_rate_mean: Array
+    log_rate_std: Array
+    dev_gain: float
+    dev_q: float
+    dev_init: float
+    heldout_loglik: float = math.nan
+    candidates: Mapping[str, float] = {}
+    n_trials: int = 0
+    n_frames: int = 0
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "label": self.label,
+            "target": self.target,
+            "action": self.action,
+            "kind": self.kind,
+            "components": [
+                {
+                    "weight": float(w),
+                    "log_rate_mean": float(lm),
+                    "log_rate_std": float(ls),
+                    "mean": np.round(mu, 6).tolist(),
+                }
+                for w, lm, ls, mu in zip(
+                    self.weights, self.log_rate_mean, self.log_rate_std, self.means, strict=True
+                )
+            ],
+            "deviation": {
+                "gain": float(self.dev_gain),
+                "q": float(self.dev_q),
+                "initial_std": float(self.dev_init),
+            },
+            "heldout_loglik": None
+            if not math.isfinite(self.heldout_loglik)
+            else float(self.heldout_loglik),
+            "candidates": {k: float(v) for k, v in self.candidates.items()},
+            "n_trials": int(self.n_trials),
+            "n_frames": int(self.n_frames),
+        }
+
+
+class PrimitiveRepertoire(NamedTuple):
+    """``M`` phase-indexed internal models, their components packed for the filter.
+
+    Attributes
+    ----------
+    models : tuple of PrimitiveModel, length M
+    prior : ndarray, shape (M,)
+        ``p(i | c)``.
+    sigma_o : float
+        Observation noise [m].
+    start : ndarray, shape (d,)
+        Mean start position of the demonstrations (for information and plots).
+    means : ndarray, shape (C, P, d)
+        All components' mean paths.
+    comp_model : ndarray of int, shape (C,)
+    comp_prior : ndarray, shape (C,)
+        ``p(i) w_c``.
+    log_rate_mean, log_rate_std, dev_gain, dev_q, dev_init : ndarray, shape (C,)
+    """
+
+    models: tuple[PrimitiveModel, ...]
+    prior: Array
+    sigma_o: float
+    start: Array
+    means: Array
+    comp_model: IntArray
+    comp_prior: Array
+    log_rate_mean: Array
+    log_rate_std: Array
+    dev_gain: Array
+    dev_q: Array
+    dev_init: Array
+
+    @property
+    def labels(self) -> tuple[str, ...]:
+        return tuple(m.label for m in self.models)
+
+    @property
+    def target(self) -> tuple[str | None, ...]:
+        return tuple(m.target for m in self.models)
+
+    @property
+    def action(self) -> tuple[str, ...]:
+        return tuple(m.action for m in self.models)
+
+    @property
+    def n_models(self) -> int:
+        return len(self.models)
+
+    @property
+    def dim(self) -> int:
+        return int(self.means.shape[2])
+
+    @property
+    def pairs(self) -> tuple:
+        return ()
+
+    def index(self, label: str) -> int:
+        return self.labels.index(label)
+
+
+def primitive_repertoire(
+    models: Sequence[PrimitiveModel],
+    prior: ArrayLike | None = None,
+    *,
+    sigma_o: float,
+    start: ArrayLike | None = None,
+) -> PrimitiveRepertoire:
+    """Pack phase-indexed models for the filter (prior normalised; uniform if omitted)."""
+    models = tuple(models)
+    if not models:
+        raise ValueError("a repertoire needs at least one model")
+    labels = [m.label for m in models]
+    if len(set(labels)) != len(labels):
+        raise ValueError("repertoire labels must be unique")
+    dims = {m.means.shape[2] for m in models}
+    if len(dims) != 1 or dims.pop() not in (2, 3):
+        raise ValueError("every model must have the same dimension, 2 or 3")
+    M = len(models)
+    p = np.ones(M) if prior is None else np.asarray(prior, dtype=float).reshape(M)
+    if np.any(p < 0) or not p.sum() > 0:
+        raise ValueError("prior must be >= 0 with a positive sum")
+    p = p / p.sum()
+    if not sigma_o > 0:
+        raise ValueError("sigma_o must be > 0")
+    P = max(m.means.shape[1] for m in models)
+    means, cm, cp, lm, ls, g, q, e0 = [], [], [], [], [], [], [], []
+    for i, m in enumerate(models):
+        for k in range(m.means.shape[0]):
+            mu = m.means[k]
+            if mu.shape[0] != P:  # resample to the common phase grid
+                s0 = np.linspace(0, 1, mu.shape[0])
+                mu = np.stack([np.interp(np.linspace(0, 1, P), s0, mu[:, j]) for j in range(mu.shape[1])], 1)
+            means.append(mu)
+            cm.append(i)
+            cp.append(p[i] * m.weights[k])
+            lm.append(m.log_rate_mean[k])
+            ls.append(m.log_rate_std[k])
+            g.append(m.dev_gain)
+            q.append(m.dev_q)
+            e0.append(m.dev_init)
+    mean_start = np.mean([mm.means[:, 0].mean(axis=0) for mm in models], axis=0)
+    return PrimitiveRepertoire(
+        models,
+        p,
+        float(sigma_o),
+        np.asarray(start if start is not None else mean_start, dtype=float),
+        np.stack(means),
+        np.asarray(cm, dtype=np.int64),
+        np.asarray(cp) / np.sum(cp),
+        np.asarray(lm, dtype=float),
+        np.asarray(ls, dtype=float),
+        np.asarray(g, dtype=float),
+        np.asarray(q, dtype=float),
+        np.asarray(e0, dtype=float),
+    )
+
+
+# ------------------------------------------------------------------------ filtering
+
+
+class PrimitiveConfig(NamedTuple):
+    """Settings of the phase-indexed filter.
+
+    Attributes
+    ----------
+    n_particles : int
+    ess_fraction : float
+        Resample (systematic) when the ESS falls below ``ess_fraction N``.
+    rate_walk : float
+        ``sigma_l``: random walk of the log speed [1/sqrt(s)]; people speed up and slow
+        down within a movement.
+    start : {"beginning", "anywhere"}
+        Initial phase 0, or uniform on [0, 1) (a recording that starts mid-action).
+    observation : {"gaussian", "student-t"}
+    dof : float
+        Degrees of freedom of the Student-t observation model.
+    """
+
+    n_particles: int = 1000
+    ess_fraction: float = 0.5
+    rate_walk: float = 0.3
+    start: str = "beginning"
+    observation: str = "gaussian"
+    dof: float = 4.0
+
+    def validate(self) -> PrimitiveConfig:
+        if int(self.n_particles) != self.n_particles or self.n_particles < 1:
+            raise ValueError(f"n_particles must be an integer >= 1, found {self.n_particles}")
+        if not 0.0 <= self.ess_fraction <= 1.0:
+            raise ValueError(f"ess_fraction must lie in [0, 1], found {self.ess_fraction}")
+        if not self.rate_walk >= 0:
+            raise ValueError("rate_walk must be >= 0")
+        if self.start not in ("beginning", "anywhere"):
+            raise ValueError(f"start must be 'beginning' or 'anywhere', found {self.start!r}")
+        if self.observation not in ("gaussian", "student-t"):
+            raise ValueError(
+                f"observation must be 'gaussian' or 'student-t', found {self.observation!r}"
+            )
+        if not self.dof > 0:
+            raise ValueError("dof must be > 0")
+        return self
+
+
+class PrimitiveState(NamedTuple):
+    """The particle set of the phase-indexed filter.
+
+    Attributes
+    ----------
+    comp : ndarray of int, shape (N,)
+        Component (and so model) of each particle.
+    phase : ndarray, shape (N,)
+    log_rate : ndarray, shape (N,)
+    dev_mean : ndarray, shape (N, d)
+        Kalman mean of the deviation.
+    dev_var : ndarray, shape (N,)
+        Its (isotropic) variance.
+    logw : ndarray, shape (N,)
+        Normalised log weights.
+    """
+
+    comp: IntArray
+    phase: Array
+    log_rate: Array
+    dev_mean: Array
+    dev_var: Array
+    logw: Array
+
+
+def _path_at(means: Array, comp: IntArray, phase: Array) -> Array:
+    """``mu_c(s)`` by linear interpolation on the phase grid, shape (N, d)."""
+    P = means.shape[1]
+    f = np.clip(phase, 0.0, 1.0) * (P - 1)
+    k = np.minimum(f.astype(np.int64), P - 2)
+    a = (f - k)[:, None]
+    return (1.0 - a) * means[comp, k] + a * means[comp, k + 1]
+
+
+def _systematic(w: Array, n: int, rng: np.random.Generator) -> IntArray:
+    from mirrorsim.understand.filter import resample_indices
+
+    return resample_indices(w, n, "systematic", rng)
+
+
+def init_primitive_state(
+    rep: PrimitiveRepertoire, config: PrimitiveConfig, rng: np.random.Generator
+) -> PrimitiveState:
+    """Particles from the prior: components ``p(i) w_c`` (systematic), phase 0 (or uniform),
+    speed from the component's log-normal, deviation ``N(0, dev_init^2 I)`` (its Kalman prior)."""
+    config.validate()
+    N = int(config.n_particles)
+    comp = _systematic(rep.comp_prior, N, rng)
+    phase = np.zeros(N) if config.start == "beginning" else rng.random(N)
+    lr = rep.log_rate_mean[comp] + rep.log_rate_std[comp] * rng.standard_normal(N)
+    return PrimitiveState(
+        comp, phase, lr, np.zeros((N, rep.dim)), rep.dev_init[comp] ** 2, np.full(N, -math.log(N))
+    )
+
+
+def primitive_step(
+    rep: PrimitiveRepertoire,
+    config: PrimitiveConfig,
+    state: PrimitiveState,
+    z: ArrayLike,
+    dt: float,
+    rng: np.random.Generator,
+) -> tuple[PrimitiveState, Array, Array, float, float]:
+    """One step: predict (phase, speed, deviation), weigh with ``z`` (skipped when NaN), resample.
+
+    Returns
+    -------
+    state : PrimitiveState
+    posterior : ndarray, shape (M,)
+        ``p(i_t | z_1:t)``.
+    mean : ndarray, shape (d,)
+        Predicted hand position (weighted mean of ``mu_c(s) + m``).
+    ess : float
+    loglik : float
+        ``log p(z_t | z_1:t-1)`` (0 for a missing frame).
+    """
+    z = np.asarray(z, dtype=float).reshape(rep.dim)
+    N, d = state.dev_mean.shape
+    comp, phase, lr, m, P = state.comp, state.phase, state.log_rate, state.dev_mean, state.dev_var
+    if dt > 0:
+        lr = lr + config.rate_walk * math.sqrt(dt) * rng.standard_normal(N)
+        phase = np.minimum(phase + dt * np.exp(lr), 1.0)
+        g = rep.dev_gain[comp]
+        a = np.exp(-g * dt)
+        m = m * a[:, None]
+        P = a * a * P + rep.dev_q[comp] ** 2 * (1.0 - a * a) / (2.0 * g)
+    mu = _path_at(rep.means, comp, phase)
+    logw = state.logw
+    loglik = 0.0
+    seen = bool(np.all(np.isfinite(z)))
+    if seen:
+        S = P + rep.sigma_o**2
+        r = z - mu - m
+        q = np.sum(r * r, axis=1) / S
+        if config.observation == "gaussian":
+            ll = -0.5 * (q + d * (_LOG2PI + np.log(S)))
+            k_gain = P / S
+        else:
+            nu = config.dof
+            ll = (
+                math.lgamma(0.5 * (nu + d))
+                - math.lgamma(0.5 * nu)
+                - 0.5 * d * (np.log(nu * math.pi * S))
+                - 0.5 * (nu + d) * np.log1p(q / nu)
+            )
+            # the Student-t's EM weight: an outlier moves the deviation less
+            k_gain = P / S * (nu + d) / (nu + q)
+        m = m + k_gain[:, None] * r
+        P = (1.0 - k_gain) * P + 1e-12
+        lw = logw + ll
+        mx = float(lw.max())
+        if not math.isfinite(mx):  # every particle lost: start again from the prior here
+            fresh = init_primitive_state(rep, config._replace(start="anywhere"), rng)
+            return primitive_step(rep, config, fresh, z, 0.0, rng)
+        lse = mx + math.log(float(np.sum(np.exp(lw - mx))))
+        loglik = lse
+        logw = lw - lse
+    w = np.exp(logw)
+    w = w / w.sum()
+    post = np.bincount(rep.comp_model[comp], weights=w, minlength=rep.n_models)
+    mean = w @ (mu + m)
+    ess = 1.0 / float(np.sum(w * w))
+    if ess < config.ess_fraction * N:
+        idx = _systematic(w, N, rng)
+        comp, phase, lr, m, P = comp[idx], phase[idx], lr[idx], m[idx], P[idx]
+        logw = np.full(N, -math.log(N))
+    return PrimitiveState(comp, phase, lr, m, P, logw), post, mean, ess, loglik
+
+
+def run_primitive_filter(
+    rep: PrimitiveRepertoire,
+    z: ArrayLike,
+    t: ArrayLike,
+    config: PrimitiveConfig = PrimitiveConfig(),
+    *,
+    rng: np.random.Generator,
+) -> tuple[Array, Array, Array, Array]:
+    """Filter a whole recording.
+
+    Parameters
+    ----------
+    rep : PrimitiveRepertoire
+    z : array_like, shape (T, d)
+        NaN rows are frames where the hand was not seen.
+    t : array_like, shape (T,)
+        Strictly increasing times [s], any spacing.
+    config : PrimitiveConfig
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    posterior : ndarray, shape (T, M)
+    mean : ndarray, shape (T, d)
+    ess : ndarray, shape (T,)
+    loglik : ndarray, shape (T,)
+        ``log p(z_t | z_1:t-1)``; the sum is the log evidence.
+    """
+    z = np.asarray(z, dtype=float)
+    t = np.asarray(t, dtype=float)
+    T = z.shape[0]
+    state = init_primitive_state(rep, config, rng)
+    post = np.empty((T, rep.n_models))
+    mean = np.empty((T, rep.dim))
+    ess = np.empty(T)
+    ll = np.empty(T)
+    for f in range(T):
+        dt = 0.0 if f == 0 else float(t[f] - t[f - 1])
+        state, post[f], mean[f], ess[f], ll[f] = primitive_step(rep, config, state, z[f], dt, rng)
+    return post, mean, ess, ll
+
+
+# ------------------------------------------------------------------------ learning
+
+
+def _resample_path(t: Array, z: Array, P: int) -> Array:
+    """A recording on ``P`` phase points of its normalised time (NaN frames skipped)."""
+    ok = np.all(np.isfinite(z), axis=1)
+    tt, zz = t[ok], z[ok]
+    s = (tt - t[0]) / max(t[-1] - t[0], 1e-9)
+    grid = np.linspace(0.0, 1.0, P)
+    return np.stack([np.interp(grid, s, zz[:, j]) for j in range(z.shape[1])], axis=1)
+
+
+def _kmeans(X: Array, K: int, rng: np.random.Generator, iters: int = 30) -> IntArray:
+    """k-means (k-means++ start) on the rows of X; returns the assignment."""
+    n = X.shape[0]
+    centres = [X[rng.integers(n)]]
+    for _ in range(1, K):
+        d2 = np.min([np.sum((X - c) ** 2, axis=1) for c in centres], axis=0)
+        centres.append(X[rng.choice(n, p=d2 / d2.sum())] if d2.sum() > 0 else X[rng.integers(n)])
+    C = np.stack(centres)
+    assign = np.zeros(n, dtype=np.int64)
+    for _ in range(iters):
+        new = np.argmin(((X[:, None, :] - C[None]) ** 2).sum(axis=2), axis=1)
+        if _ > 0 and np.array_equal(new, assign):
+            break
+        assign = new
+        for k in range(K):
+            if np.any(assign == k):
+                C[k] = X[assign == k].mean(axis=0)
+    return assign
+
+
+def fit_component_model(
+    label: str,
+    recordings: Sequence[tuple[Array, Array]],
+    kind: str,
+    n_components: int,
+    rng: np.random.Generator,
+    *,
+    n_phase: int = N_PHASE,
+    target: str | None = None,
+    action: str | None = None,
+) -> PrimitiveModel:
+    """Fit one label's model of the given kind and number of components.
+
+    Parameters
+    ----------
+    label : str
+    recordings : sequence of (t (T,), z (T, d))
+        The label's demonstrations (NaN rows: not seen).
+    kind : {"primitive", "in-place"}
+    n_components : int
+        ``K`` (capped by the number of recordings); 1 for "in-place".
+    rng : numpy.random.Generator
+        For the k-means start.
+
+    Returns
+    -------
+    PrimitiveModel
+        Deviation noise from the residuals of the recordings about their component's path
+        (an AR(1) fit, ``e_{k+1} = a e_k + w`` with ``a = exp(-g dt)``).
+    """
+    if kind not in KINDS:
+        raise ValueError(f"kind must be one of {KINDS}, found {kind!r}")
+    recs = [(np.asarray(t, float), np.asarray(z, float)) for t, z in recordings]
+    recs = [r for r in recs if len(r[0]) >= 2 and np.sum(np.all(np.isfinite(r[1]), axis=1)) >= 2]
+    if not recs:
+        raise ValueError(f"label {label!r}: no recording with two or more seen frames")
+    d = recs[0][1].shape[1]
+    paths = np.stack([_resample_path(t, z, n_phase) for t, z in recs])  # (n, P, d)
+    n = len(recs)
+    if kind == "in-place":
+        K = 1
+        allpos = np.concatenate([z[np.all(np.isfinite(z), axis=1)] for _, z in recs])
+        means = np.broadcast_to(allpos.mean(axis=0), (1, n_phase, d)).copy()
+        assign = np.zeros(n, dtype=np.int64)
+    else:
+        K = max(1, min(int(n_components), n))
+        assign = _kmeans(paths.reshape(n, -1), K, rng) if K > 1 else np.zeros(n, np.int64)
+        used = np.unique(assign)
+        assign = np.searchsorted(used, assign)
+        K = len(used)
+        means = np.stack([paths[assign == k].mean(axis=0) for k in range(K)])
+    weights = np.bincount(assign, minlength=K) / n
+    lrate = np.array([-math.log(max(t[-1] - t[0], 1e-3)) for t, _ in recs])
+    pooled_std = float(np.std(lrate)) if n > 1 else 0.3
+    lm, ls = np.empty(K), np.empty(K)
+    for k in range(K):
+        r = lrate[assign == k]
+        lm[k] = r.mean()
+        ls[k] = max(float(np.std(r)) if len(r) > 2 else pooled_std, 0.1)
+    # residuals about the component's path: the deviation e_t, and its AR(1) fit
+    e_prev, e_next, dts, firsts = [], [], [], []
+    for (t, z), c in zip(recs, assign, strict=True):
+        s = (t - t[0]) / max(t[-1] - t[0], 1e-9)
+        mu = _path_at(means, np.full(len(t), c), s)
+        e = z - mu
+        ok = np.all(np.isfinite(e), axis=1)
+        if ok[0]:
+            firsts.append(e[0])
+        both = ok[1:] & ok[:-1]
+        e_prev.append(e[:-1][both])
+        e_next.append(e[1:][both])
+        dts.append(np.diff(t)[both])
+    ep, en = np.concatenate(e_prev), np.concatenate(e_next)
+    dt = float(np.median(np.concatenate(dts))) if len(ep) else 0.05
+    if len(ep) >= 3:
+        a = float(np.sum(ep * en) / max(np.sum(ep * ep), 1e-18))
+        a = float(np.clip(a, 0.05, math.exp(-0.05 * dt)))
+        innov = float(np.mean((en - a * ep) ** 2))
+    else:
+        a, innov = math.exp(-1.0 * dt), float(np.mean(np.concatenate([f for f in firsts])) ** 2)
+    g = -math.log(a) / dt
+    q = math.sqrt(max(innov, 1e-10) * 2.0 * g / (1.0 - a * a))
+    e0 = float(np.sqrt(np.mean(np.square(firsts)))) if firsts else q / math.sqrt(2 * g)
+    tgt, act = (label.partition("/")[0], label.partition("/")[2]) if "/" in label else (None, label)
+    return PrimitiveModel(
+        label,
+        target if target is not None else tgt,
+        action if action is not None else act,
+        kind,
+        means,
+        weights,
+        lm,
+        ls,
+        g,
+        q,
+        max(e0, 1e-3),
+        n_trials=n,
+        n_frames=int(sum(len(t) for t, _ in recs)),
+    )
+
+
+def fit_label(
+    label: str,
+    recordings: Sequence[tuple[Array, Array]],
+    *,
+    sigma_o: float,
+    rng: np.random.Generator,
+    kinds: Sequence[str] = KINDS,
+    components: Sequence[int] = COMPONENTS,
+    n_particles: int = 200,
+) -> PrimitiveModel:
+    """The label's model, its kind and number of components chosen by held-out likelihood.
+
+    Every candidate (``"primitive"`` with each ``K`` of ``components`` that leaves at least
+    two recordings per component, and ``"in-place"``) is fitted on half of the label's
+    recordings and scored by the filter's log evidence of the other half (and the other way
+    round); the best mean log-likelihood per frame wins and is refitted on all recordings.
+    With fewer than 4 recordings the one-component primitive is taken unscored.
+    """
+    recs = list(recordings)
+    n = len(recs)
+    cands: list[tuple[str, int]] = []
+    for kind in kinds:
+        if kind == "in-place":
+            cands.append(("in-place", 1))
+        elif kind == "primitive":
+            cands.extend(("primitive", K) for K in components if K == 1 or 2 * K <= n // 2)
+        else:
+            raise ValueError(f"kind must be one of {KINDS}, found {kind!r}")
+    if n < 4 or len(cands) == 1:
+        kind, K = cands[0] if cands else ("primitive", 1)
+        return fit_component_model(label, recs, kind, K, rng)
+    order = rng.permutation(n)
+    halves = (order[::2], order[1::2])
+    cfg = PrimitiveConfig(n_particles=n_particles)
+    scores: dict[str, float] = {}
+    for kind, K in cands:
+        total, frames = 0.0, 0
+        for a, b in (halves, halves[::-1]):
+            model = fit_component_model(label, [recs[i] for i in a], kind, K, rng)
+            rep = primitive_repertoire([model], sigma_o=sigma_o)
+            for i in b:
+                t, z = recs[i]
+                _, _, _, ll = run_primitive_filter(rep, z, t, cfg, rng=rng)
+                total += float(ll.sum())
+                frames += int(np.sum(np.all(np.isfinite(z), axis=1)))
+        scores[f"{kind}/{K}"] = total / max(frames, 1)
+    best = max(scores, key=scores.get)
+    kind, _, k = best.partition("/")
+    model = fit_component_model(label, recs, kind, int(k), rng)
+    return model._replace(heldout_loglik=scores[best], candidates=scores)
+
+
+# ------------------------------------------------------------------------ reading
+
+
+def model_from_dict(m: Mapping[str, Any], dim: int, path: Any, where: str) -> PrimitiveModel:
+    """Validate one REPERTOIRE.json (version 2) model of kind "primitive" or "in-place"."""
+    from mirrorsim.io import InputError
+
+    def num(obj: Any, key: str, field: str, positive: bool = True) -> float:
+        v = obj.get(key) if isinstance(obj, Mapping) else None
+        if (
+            not isinstance(v, (int, float))
+            or isinstance(v, bool)
+            or not math.isfinite(v)
+            or (positive and v <= 0)
+        ):
+            want = "a positive number" if positive else "a finite number"
+            raise InputError(f"expected {want}, found {v!r}", path=path, field=f"{field}.{key}")
+        return float(v)
+
+    kind = m.get("kind")
+    comps = m.get("components")
+    if not isinstance(comps, list) or not comps:
+        raise InputError(
+            "expected a non-empty list of components", path=path, field=f"{where}.components"
+        )
+    means, w, lm, ls = [], [], [], []
+    for k, c in enumerate(comps):
+        cw = f"{where}.components[{k}]"
+        if not isinstance(c, Mapping):
+            raise InputError("expected an object", path=path, field=cw)
+        w.append(num(c, "weight", cw))
+        lm.append(num(c, "log_rate_mean", cw, positive=False))
+        ls.append(num(c, "log_rate_std", cw))
+        mu = c.get("mean")
+        try:
+            arr = np.asarray(mu, dtype=float)
+        except (TypeError, ValueError):
+            arr = np.zeros(0)
+        if arr.ndim != 2 or arr.shape[1] != dim or arr.shape[0] < 2 or not np.isfinite(arr).all():
+            raise InputError(
+                f"expected a list of 2 or more [{dim} numbers] phase points",
+                path=path,
+                field=f"{cw}.mean",
+            )
+        means.append(arr)
+    if len({a.shape[0] for a in means}) != 1:
+        raise InputError(
+            "every component needs the same number of phase points",
+            path=path,
+            field=f"{where}.components",
+        )
+    dev = m.get("deviation")
+    if not isinstance(dev, Mapping):
+        raise InputError("expected an object", path=path, field=f"{where}.deviation")
+    weights = np.asarray(w)
+    label = m["label"]
+    tgt, act = (label.partition("/")[0], label.partition("/")[2]) if "/" in label else (None, label)
+    h = m.get("heldout_loglik")
+    return PrimitiveModel(
+        label,
+        m.get("target", tgt),
+        m.get("action", act),
+        str(kind),
+        np.stack(means),
+        weights / weights.sum(),
+        np.asarray(lm),
+        np.asarray(ls),
+        num(dev, "gain", f"{where}.deviation"),
+        num(dev, "q", f"{where}.deviation"),
+        num(dev, "initial_std", f"{where}.deviation"),
+        float(h) if isinstance(h, (int, float)) and not isinstance(h, bool) else math.nan,
+        dict(m.get("candidates") or {}),
+        int(m.get("n_trials", 0) or 0),
+        int(m.get("n_frames", 0) or 0),
+    )
