@@ -70,50 +70,11 @@ def _random_priors(rng: np.random.Generator, n: int):
 
 
 def run_trial(model, objects, context, desired, beliefs, rng, noise_var=OUTPUT_NOISE_VAR):
-    """Act on the plant for one trial with all the models (Eq. 2.71-2.74).
+    """One trial of the closed loop (:func:`mirrorsim.learn.mosaic.run_closed_loop`)."""
+    from mirrorsim.learn.mosaic import ClosedLoop, run_closed_loop
 
-    Returns
-    -------
-    ys : (T + 1, 2) observed outputs, us : (T, 1) commands, online : (T, N) filtered
-    responsibilities, states : (T + 1, 2) true states.
-    """
-    from mirrorsim.gaussian import Moment
-    from mirrorsim.learn.mosaic import context_transition, filter_responsibilities, mosaic_command
-
-    T = context.shape[0]
-    n = len(beliefs)
-    A = context_transition(n, STAY, np.full(n, 1.0 / n))
-    Qm = noise_var * np.eye(2)
-    C = STATE_NOISE_VAR * np.eye(2)
-    sd = np.sqrt(noise_var)
-    x = desired[0].copy()
-    states = np.zeros((T + 1, 2))
-    ys = np.zeros((T + 1, 2))
-    us = np.zeros((T, 1))
-    online = np.zeros((T, n))
-    states[0] = x
-    ys[0] = x + sd * rng.standard_normal(2)
-    log_p = np.log(np.full(n, 1.0 / n))
-    u_prev = np.zeros(1)
-    means = [b.mean for b in beliefs]
-    for t in range(T):
-        xt = Moment(ys[t], Qm)
-        pos_next = ys[t, 0] + DT * ys[t, 1]
-        v_star = desired[t + 1, 1] + (desired[t + 1, 0] - pos_next) / TAU
-        target = Moment(np.array([desired[t + 1, 0], v_star]), np.diag([1.0, 1e-4]))
-        cmd = mosaic_command(model, means, log_p, xt, Moment(u_prev, np.eye(1) * 100.0), target, C)
-        u = np.clip(cmd.u.mean, -U_MAX, U_MAX)
-        Aobj, Bobj = objects[context[t]].matrices()
-        x = Aobj @ x + Bobj @ u
-        states[t + 1] = x
-        ys[t + 1] = x + sd * rng.standard_normal(2)
-        us[t] = u
-        # Online responsibilities of this step, then the prior of the next (sticky chain).
-        tilted = filter_responsibilities(model, beliefs, xt, u, Moment(ys[t + 1], Qm), log_p, C)
-        online[t] = tilted.responsibilities
-        log_p = np.log(tilted.responsibilities @ A + 1e-300)
-        u_prev = u
-    return ys, us, online, states
+    loop = ClosedLoop(DT, noise_var, STATE_NOISE_VAR, STAY, U_MAX, TAU)
+    return tuple(run_closed_loop(model, objects, context, desired, beliefs, rng, loop))
 
 
 def _match(resp: np.ndarray, context: np.ndarray, n: int) -> np.ndarray:
