@@ -30,11 +30,21 @@ def _load_lexicon(path: Path):  # noqa: ANN202 - Lexicon
 
 
 def _read_image(path: Path):  # noqa: ANN202 - ndarray (h, w, 3)
+    import cv2
+
     from mirrorsim.sim.shapes_render import read_png
 
     if not path.is_file():
         raise InputError("image file not found", path=path, field="--image")
-    img = read_png(path)
+    try:
+        img = read_png(path)
+    except cv2.error as exc:  # e.g. a header that claims more pixels than OpenCV allows
+        detail = str(exc).strip().splitlines()[-1]
+        raise InputError(
+            f"cannot decode the image ({detail}): expected an RGB picture of objects on a table",
+            path=path,
+            field="--image",
+        ) from None
     if img is None:
         raise InputError(
             "not a readable PNG/JPEG image: expected an RGB picture of objects on a table",
