@@ -243,3 +243,33 @@ def test_cholesky_jitter_and_failure():
         G.cholesky(np.array([[1.0, 0.0], [0.0, -1.0]]))
     with pytest.raises(np.linalg.LinAlgError):
         G.to_moment(G.Canonical.uniform(2))
+
+
+def test_batched_steps_equal_the_single_forms():
+    """batch_logpdf / batch_predict_linear / batch_condition_linear against the single forms."""
+    rng = np.random.default_rng(7)
+    n, d, k = 5, 3, 2
+    means = rng.normal(size=(n, d))
+    A = rng.normal(size=(n, d, d))
+    covs = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(d)
+    H = rng.normal(size=(n, k, d))
+    b = rng.normal(size=(n, k))
+    Rm = rng.normal(size=(k, k))
+    R = Rm @ Rm.T + 0.2 * np.eye(k)
+    y = rng.normal(size=(n, k))
+    F = rng.normal(size=(d, d))
+    Q = 0.3 * np.eye(d)
+    batch = G.batch_condition_linear(means, covs, H, b, R, y)
+    pm, pc = G.batch_predict_linear(means, covs, F, None, Q)
+    x = rng.normal(size=(n, d))
+    lp = G.batch_logpdf(x, means, covs)
+    for i in range(n):
+        one = G.condition_linear(G.Moment(means[i], covs[i]), H[i], b[i], R, y[i])
+        np.testing.assert_allclose(batch.mean[i], one.posterior.mean, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(batch.cov[i], one.posterior.cov, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(batch.log_likelihood[i], one.log_likelihood, rtol=1e-10)
+        np.testing.assert_allclose(batch.gain[i], one.gain, rtol=1e-10, atol=1e-12)
+        pred = G.predict_linear(G.Moment(means[i], covs[i]), F, None, Q)
+        np.testing.assert_allclose(pm[i], pred.mean, rtol=1e-12)
+        np.testing.assert_allclose(pc[i], pred.cov, rtol=1e-12)
+        np.testing.assert_allclose(lp[i], G.logpdf(x[i], means[i], covs[i]), rtol=1e-10)

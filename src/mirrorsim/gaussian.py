@@ -57,6 +57,10 @@ __all__ = [
     "bhattacharyya_error_bound",
     "mahalanobis",
     "moment_match",
+    "BatchConditioned",
+    "batch_logpdf",
+    "batch_condition_linear",
+    "batch_predict_linear",
 ]
 
 Array = NDArray[np.float64]
@@ -496,3 +500,108 @@ def moment_match(weights: ArrayLike, components: Sequence[Moment]) -> Moment:
     diff = means - m
     S = np.einsum("i,ijk->jk", w, covs) + np.einsum("i,ij,ik->jk", w, diff, diff)
     return Moment(m, symmetrize(S))
+
+
+# --------------------------------------------------------------------------- batched steps
+#
+# The hot paths (MOSAIC's responsibilities and gated command over its N models, the
+# trajectory learner over trials) run the same Kalman step on a stack of small Gaussians.
+# These are the batched forms of predict_linear / condition_linear / logpdf: every array has
+# leading batch axes ``...`` that broadcast, and they agree with the single forms (tested).
+
+
+class BatchConditioned(NamedTuple):
+    """Result of :func:`batch_condition_linear`, each with the batch's leading axes ``...``.
+
+    Attributes
+    ----------
+    mean : ndarray, shape (..., d)
+    cov : ndarray, shape (..., d, d)
+    log_likelihood : ndarray, shape (...)
+        ``log N(y | H m + b, S)`` of each.
+    gain : ndarray, shape (..., d, k)
+    innovation : ndarray, shape (..., k)
+    S : ndarray, shape (..., k, k)
+        The innovation covariance ``H P H^T + R``.
+    """
+
+    mean: Array
+    cov: Array
+    log_likelihood: Array
+    gain: Array
+    innovation: Array
+    S: Array
+
+
+def _batch_chol_logpdf(diff: Array, L: Array) -> Array:
+    z = np.linalg.solve(L, diff[..., None])[..., 0]
+    d = diff.shape[-1]
+    out: Array = -0.5 * (
+        np.sum(z * z, axis=-1)
+        + d * np.log(2.0 * np.pi)
+        + 2.0 * np.sum(np.log(np.diagonal(L, axis1=-2, axis2=-1)), axis=-1)
+    )
+    return out
+
+
+def batch_logpdf(x: ArrayLike, mean: ArrayLike, cov: ArrayLike) -> Array:
+    """``log N(x | mean, cov)`` over a batch (Eq. A.1): shapes (..., d), (..., d), (..., d, d).
+
+    Returns
+    -------
+    ndarray, shape (...)
+        The broadcast batch shape of the three inputs.
+    """
+    xa = np.asarray(x, dtype=np.float64)
+    m = np.asarray(mean, dtype=np.float64)
+    L = np.linalg.cholesky(symmetrize(cov))
+    return _batch_chol_logpdf(xa - m, L)
+
+
+def batch_predict_linear(
+    mean: ArrayLike, cov: ArrayLike, F: ArrayLike, b: ArrayLike | None, Q: ArrayLike
+) -> tuple[Array, Array]:
+    """``x' = F x + b + w``, ``w ~ N(0, Q)`` over a batch: the mean (..., d') and cov (..., d', d')."""
+    Fa = np.asarray(F, dtype=np.float64)
+    m = np.einsum("...ij,...j->...i", Fa, np.asarray(mean, dtype=np.float64))
+    if b is not None:
+        m = m + np.asarray(b, dtype=np.float64)
+    P = symmetrize(Fa @ np.asarray(cov, dtype=np.float64) @ np.swapaxes(Fa, -1, -2) + Q)
+    return m, P
+
+
+def batch_condition_linear(
+    mean: ArrayLike,
+    cov: ArrayLike,
+    H: ArrayLike,
+    b: ArrayLike | None,
+    R: ArrayLike,
+    y: ArrayLike,
+) -> BatchConditioned:
+    """:func:`condition_linear` over a batch: ``x ~ N(mean, cov)`` observed as ``y = H x + b + v``.
+
+    Parameters
+    ----------
+    mean : array_like, shape (..., d)
+    cov : array_like, shape (..., d, d)
+    H : array_like, shape (..., k, d)
+    b : array_like, shape (..., k), optional
+    R : array_like, shape (..., k, k)
+    y : array_like, shape (..., k)
+    """
+    m = np.asarray(mean, dtype=np.float64)
+    P = np.asarray(cov, dtype=np.float64)
+    Ha = np.asarray(H, dtype=np.float64)
+    pred = np.einsum("...kd,...d->...k", Ha, m)
+    if b is not None:
+        pred = pred + np.asarray(b, dtype=np.float64)
+    PHt = P @ np.swapaxes(Ha, -1, -2)
+    S = symmetrize(Ha @ PHt + np.asarray(R, dtype=np.float64))
+    L = np.linalg.cholesky(S)
+    # K = P H^T S^-1 by a solve with S (no explicit inverse)
+    gain = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)
+    innov = np.asarray(y, dtype=np.float64) - pred
+    post_mean = m + np.einsum("...dk,...k->...d", gain, innov)
+    post_cov = symmetrize(P - gain @ S @ np.swapaxes(gain, -1, -2))
+    ll = _batch_chol_logpdf(innov, L)
+    return BatchConditioned(post_mean, post_cov, ll, gain, innov, S)

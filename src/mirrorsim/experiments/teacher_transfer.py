@@ -81,8 +81,9 @@ __all__ = [
     "dialogue_trial",
     "evaluate",
     "main",
-    "prepare",
+    "read_style",
     "styles_to_run",
+    "write_style",
 ]
 
 
@@ -159,11 +160,29 @@ class StyleData(NamedTuple):
     perceived: tuple[tuple[Any, ...], ...]
 
 
-def prepare(
-    style: Style, folder: Path, n_train: int, n_test: int, seed: int, jobs: int = 1
-) -> StyleData:
-    """Write a style's corpus (seed ``2 seed``) and test items (seed ``2 seed + 1``), perceive
-    them (in ``jobs`` processes), and read them back.
+def write_style(style: Style, folder: Path, n_train: int, n_test: int, seed: int) -> dict:
+    """Write a style's corpus (seed ``2 seed``) and test items (seed ``2 seed + 1``).
+
+    Returns
+    -------
+    dict with the paths ``corpus``, ``truth`` and ``tests``
+    """
+    folder = Path(folder)
+    paths = style.write_corpus(folder / "train", n=n_train, seed=2 * seed)
+    tests = style.write_tests(folder / "test", n=n_test, seed=2 * seed + 1)
+    return {"corpus": Path(paths["corpus"]), "truth": Path(paths["truth"]), "tests": Path(tests)}
+
+
+def read_style(style: Style, paths: dict, *, cache: bool | None = None) -> StyleData:
+    """Read (perceiving the images) what :func:`write_style` wrote.
+
+    Parameters
+    ----------
+    style : Style
+    paths : dict from :func:`write_style`
+    cache : bool or None
+        The perception caches beside the corpus and the tests (True: write them; None: use
+        them where valid), as :func:`mirrorsim.language.corpus.perceive_images`.
 
     Raises
     ------
@@ -173,17 +192,15 @@ def prepare(
     from mirrorsim.io import InputError, read_json
     from mirrorsim.language.corpus import perceive_images, read_corpus
 
-    folder = Path(folder)
-    paths = style.write_corpus(folder / "train", n=n_train, seed=2 * seed)
     truth = read_json(paths["truth"])
     if not isinstance(truth, dict) or not isinstance(truth.get("meanings"), dict):
         raise InputError(
             "expected an object with 'meanings'", path=paths["truth"], field="meanings"
         )
-    corpus = read_corpus(paths["corpus"], truth=truth, jobs=jobs)
-    tests_path = Path(style.write_tests(folder / "test", n=n_test, seed=2 * seed + 1))
+    corpus = read_corpus(paths["corpus"], truth=truth, cache=cache)
+    tests_path = paths["tests"]
     items = read_tests(tests_path)
-    seen = perceive_images(tests_path, [it.image for it in items], jobs=jobs)
+    seen = perceive_images(tests_path, [it.image for it in items], cache=cache)
     perceived = []
     for it in items:
         objs, size = seen.get((tests_path.parent / it.image).resolve(), (None, None))
@@ -212,6 +229,27 @@ def learn(data: StyleData, n: int) -> Learned | None:
     except ValueError:
         return None
     return Learned(lex, rep, samples, time.process_time() - c0)
+
+
+def _style_work(
+    style: Style, folder: Path, learn_sizes: tuple[int, ...], n_test: int, seed: int
+) -> tuple[dict, dict[int, tuple | None], dict[str, float]]:
+    """One style's part that needs no other style: write, perceive, learn every size.
+
+    Runs in a worker process (one per style) when there are several cores, so it returns
+    what pickles: the paths (the perception is cached beside the files), and per size the
+    lexicon, the learner's report and its CPU seconds (None where the learner refused).
+    """
+    c0 = time.process_time()
+    paths = write_style(style, folder, max(learn_sizes), n_test, seed)
+    data = read_style(style, paths, cache=True)
+    c1 = time.process_time()
+    out = {}
+    for n in learn_sizes:
+        lr = learn(data, n)
+        out[n] = None if lr is None else (lr.lexicon, lr.report, lr.seconds)
+    c2 = time.process_time()
+    return paths, out, {"write and perceive": c1 - c0, "learn": c2 - c1}
 
 
 def _params(learned: Learned, quick: bool):
@@ -453,25 +491,48 @@ def main(
     sizes = tuple(sorted(set(int(n) for n in (sizes or (QUICK_CURVE if quick else CURVE)))))
     n_matrix = min(N_MATRIX, sizes[-1])
     n_test = int(n_test or (N_TEST_QUICK if quick else N_TEST))
-    # perception in two processes for the full run (the demo runs its workers already)
-    jobs = int(os.environ.get("MIRRORSIM_JOBS", 1 if quick else min(2, os.cpu_count() or 1)))
-    cpu = {}
-    c0 = time.process_time()
-    data = [
-        prepare(s, out / "teacher-transfer-data" / s.name, sizes[-1], n_test, seed, jobs)
-        for s in track(run_styles, "teacher-transfer: writing and perceiving the styles")
+    # one worker process per style, as many as MIRRORSIM_JOBS (default: 2 where there are 2
+    # cores): the styles' writing, perception and learning need no other style
+    jobs = int(os.environ.get("MIRRORSIM_JOBS", min(2, os.cpu_count() or 1)))
+    k = len(run_styles)
+    learn_sizes = tuple(sorted({*sizes, n_matrix}))
+    folders = [out / "teacher-transfer-data" / s.name for s in run_styles]
+    work: list[Any] = [None] * k
+    what = "teacher-transfer: writing, perceiving and learning each style"
+    if jobs > 1 and k > 1:
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        with ProcessPoolExecutor(max_workers=min(jobs, k)) as pool:
+            futs = {
+                pool.submit(_style_work, s, f, learn_sizes, n_test, seed): i
+                for i, (s, f) in enumerate(zip(run_styles, folders, strict=True))
+            }
+            for fut in track(as_completed(futs), what, total=k):
+                work[futs[fut]] = fut.result()
+    else:
+        for i in track(range(k), what):
+            work[i] = _style_work(run_styles[i], folders[i], learn_sizes, n_test, seed)
+    data = [read_style(s, w[0]) for s, w in zip(run_styles, work, strict=True)]
+    learned_at = [
+        {
+            n: None
+            if got is None
+            else Learned(*got[:2], tuple(x for x in d.corpus.samples if x.line <= n), got[2])
+            for n, got in w[1].items()
+        }
+        for d, w in zip(data, work, strict=True)
     ]
-    cpu["write and perceive (this process)"] = time.process_time() - c0
+    cpu = {
+        f"{key} (all styles)": float(sum(w[2][key] for w in work))
+        for key in ("write and perceive", "learn")
+    }
     c0 = time.process_time()
-    k = len(data)
-    learned = [learn(d, n_matrix) for d in data]
+    learned = [la[n_matrix] for la in learned_at]
     params = [None if lr is None else _params(lr, quick) for lr in learned]
     words = [None if lr is None else _words(lr, d) for lr, d in zip(learned, data, strict=True)]
     keys = ("simple", "complex", "resolved", "dialogue", "dialogue_in_bound", "questions", "bound")
     mats = {key: np.full((k, k), np.nan) for key in keys}
     cells: dict[str, dict] = {}
-    cpu["learn and calibrate"] = time.process_time() - c0
-    c0 = time.process_time()
     pairs = [(i, j) for i in range(k) for j in range(k)]
     for i, j in track(pairs, "teacher-transfer: learn style x test style"):
         if learned[i] is None:
@@ -482,14 +543,14 @@ def main(
             mats[key][i, j] = r[key]
     # learning curves: content words right (of the style's content words in the largest
     # corpus) and understanding on the same style's new scenes
-    cpu["matrix"] = time.process_time() - c0
+    cpu["calibrate and matrix"] = time.process_time() - c0
     c0 = time.process_time()
     curves: dict[str, dict[str, list]] = {}
     curve_runs = [(i, n) for i in range(k) for n in sizes]
     for i, n in track(curve_runs, "teacher-transfer: learning curves"):
         d = data[i]
         c = curves.setdefault(names[i], {"n": [], "content_right": [], "understanding": []})
-        lr = learned[i] if n == n_matrix else learn(d, n)
+        lr = learned_at[i][n]
         if lr is None:
             c["n"].append(n)
             c["content_right"].append(float("nan"))
@@ -512,7 +573,7 @@ def main(
         c["content_right"].append(right / len(content_all) if content_all else float("nan"))
         c["understanding"].append(float(und))
 
-    cpu["learning curves"] = time.process_time() - c0
+    cpu["learning curves (understanding)"] = time.process_time() - c0
     labels = [_label(s) for s in run_styles]
     plots = []
     fig, axes = new_figure(2, 3, width=4.3, height=3.8)
@@ -697,7 +758,7 @@ def main(
         "cells": cells,
         "curves": curves,
         "cpu_seconds": cpu,
-        "jobs": jobs,
+        "jobs": min(jobs, k),
     }
     return ExperimentResult(
         NAME, TITLE, THESIS, summary, figures, comps, plots, seed=seed, quick=quick

@@ -1,5 +1,4 @@
-"""Acting with all the models (2.5.3): online responsibilities and the gated command (Eq. 2.71-2.74).
-"""
+"""Acting with all the models (2.5.3): online responsibilities and the gated command (Eq. 2.71-2.74)."""
 
 from __future__ import annotations
 
@@ -11,6 +10,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.gaussian import (
     Moment,
+    batch_condition_linear,
+    batch_logpdf,
     moment_match,
     symmetrize,
 )
@@ -75,14 +76,7 @@ def filter_responsibilities(
         + jw @ wc @ np.swapaxes(jw, -1, -2)
         + x_next.cov
     )
-    L = np.linalg.cholesky(lam_cov)
-    z = np.linalg.solve(L, (x_next.mean - preds)[..., None])[..., 0]
-    d = preds.shape[1]
-    log_z = -0.5 * (
-        np.sum(z * z, axis=1)
-        + d * np.log(2.0 * np.pi)
-        + 2.0 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1)
-    )
+    log_z = batch_logpdf(x_next.mean, preds, lam_cov)
     log_w = log_prior + log_z
     return Responsibilities(np.exp(log_w - _logsumexp(log_w)), log_w, preds, lam_cov)
 
@@ -154,23 +148,15 @@ def mosaic_command(
     f0 = np.stack([np.asarray(model.step(x.mean, ub, w), float) for w in ws])  # (N, d)
     jx = np.stack([np.asarray(model.jac_x(x.mean, ub, w), float) for w in ws])
     ju = np.stack([np.asarray(model.jac_u(x.mean, ub, w), float) for w in ws])  # (N, d, m)
-    juT = np.swapaxes(ju, -1, -2)
     # Lambda^i (Eq. 2.73) and the gain Lambda_u J_u^T (Lambda^i)^-1 of each inverse model:
-    # the Kalman step of mirrorsim.gaussian.condition_linear, batched over the models.
-    S = symmetrize(C + jx @ x.cov @ np.swapaxes(jx, -1, -2) + target.cov + ju @ u_prior.cov @ juT)
-    L = np.linalg.cholesky(S)
-    PHt = u_prior.cov @ juT  # (N, m, d)
-    gain = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)  # (N, m, d)
-    innov = target.mean - f0  # x*_t - xbar_{i,t}
-    cmds = ub + np.einsum("imd,id->im", gain, innov)
-    covs = symmetrize(u_prior.cov - gain @ S @ np.swapaxes(gain, -1, -2))
-    z = np.linalg.solve(L, innov[..., None])[..., 0]
-    d = f0.shape[1]
-    log_z = -0.5 * (
-        np.sum(z * z, axis=1)
-        + d * np.log(2.0 * np.pi)
-        + 2.0 * np.sum(np.log(np.diagonal(L, axis1=1, axis2=2)), axis=1)
+    # u ~ N(ubar, Lambda_u) conditioned on x*_t = f0 + J_u (u - ubar) + noise, batched over
+    # the models (the Kalman step of mirrorsim.gaussian.condition_linear).
+    noise = C + jx @ x.cov @ np.swapaxes(jx, -1, -2) + target.cov
+    ub_n = np.broadcast_to(ub, (len(ws), ub.shape[0]))
+    step = batch_condition_linear(
+        ub_n, u_prior.cov, ju, f0 - np.einsum("idm,m->id", ju, ub), noise, target.mean
     )
+    cmds, covs, log_z = step.mean, step.cov, step.log_likelihood
     log_w = log_prior + log_z
     lam = np.exp(log_w - _logsumexp(log_w))
     posts = [Moment(cmds[i], covs[i]) for i in range(len(ws))]

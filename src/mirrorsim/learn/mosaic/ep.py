@@ -103,7 +103,6 @@ class MosaicResult(NamedTuple):
     log_evidence: Array
 
 
-
 # --------------------------------------------------------------------------- contexts
 
 
