@@ -62,6 +62,7 @@ WINGS = (
     "mirrorsim.language.cli_use",
     "mirrorsim.studies.cli",
     "mirrorsim.cli_data",
+    "mirrorsim.faces.cli",
 )
 
 
