@@ -257,6 +257,84 @@ class LexicalItem:
         )
 
 
+def _check_lexicon_json(obj: Mapping[str, Any], path: str | Path | None) -> None:
+    """Check the shapes and types of a lexicon file before it is used (InputError naming
+    the field, e.g. ``items.red.cov``): a file that loads never fails later in a command."""
+    from mirrorsim.language.features import CHANNELS, SPATIAL_DIM
+
+    def bad(field: str, expected: str, found: Any) -> InputError:
+        text = repr(found)
+        text = text if len(text) <= 80 else text[:77] + "..."
+        return InputError(f"expected {expected}, found {text}", path=path, field=field)
+
+    def words(field: str, value: Any) -> list[str]:
+        if not isinstance(value, list) or not all(isinstance(w, str) and w for w in value):
+            raise bad(field, "a list of non-empty strings", value)
+        return value
+
+    def table(field: str, value: Any) -> Mapping[str, Any]:
+        if not isinstance(value, Mapping):
+            raise bad(field, "an object", value)
+        return value
+
+    def numbers(field: str, value: Any, shape: tuple[int, ...] | None = None) -> np.ndarray:
+        try:
+            arr = np.asarray(value, dtype=float)
+        except (TypeError, ValueError):
+            raise bad(field, "numbers", value) from None
+        if (shape is not None and arr.shape != shape) or not np.all(np.isfinite(arr)):
+            want = "finite numbers" if shape is None else f"finite numbers of shape {shape}"
+            raise bad(field, want, value)
+        return arr
+
+    def gaussians(field: str, item: Any, dim: int | None) -> int:
+        item = table(field, item)
+        for key in ("mean", "cov", "background_mean", "background_cov"):
+            if key not in item:
+                raise InputError("missing key", path=path, field=f"{field}.{key}")
+        mean = numbers(f"{field}.mean", item["mean"])
+        d = mean.shape[0] if mean.ndim == 1 and mean.size else -1
+        if d < 1 or (dim is not None and d != dim):
+            raise bad(f"{field}.mean", f"{dim or 'd'} numbers", item["mean"])
+        numbers(f"{field}.background_mean", item["background_mean"], (d,))
+        for key in ("cov", "background_cov"):
+            cov = numbers(f"{field}.{key}", item[key], (d, d))
+            if not np.allclose(cov, cov.T) or np.any(np.linalg.eigvalsh(cov) <= 0):
+                raise bad(f"{field}.{key}", "a symmetric positive definite matrix", item[key])
+        for key in ("distance", "error_bound", "count"):
+            if key in item:
+                numbers(f"{field}.{key}", item[key], ())
+        return d
+
+    channels = words("channels", obj.get("channels"))
+    for w, item in table("items", obj.get("items")).items():
+        chan = table(f"items.{w}", item).get("channel")
+        if chan not in channels:
+            raise bad(f"items.{w}.channel", f"one of the channels {channels}", chan)
+        gaussians(f"items.{w}", item, CHANNELS.get(chan))
+    for w, item in table("spatial", obj.get("spatial")).items():
+        gaussians(f"spatial.{w}", item, SPATIAL_DIM)
+    words("ungrounded", obj.get("ungrounded"))
+    auto = table("automaton", obj.get("automaton"))
+    words("automaton.classes", auto.get("classes"))
+    words("automaton.grounded", auto.get("grounded", []))
+    for key in ("start", "end"):
+        for c, p in table(f"automaton.{key}", auto.get(key)).items():
+            numbers(f"automaton.{key}.{c}", p, ())
+    for a, row in table("automaton.transitions", auto.get("transitions")).items():
+        for b, p in table(f"automaton.transitions.{a}", row).items():
+            numbers(f"automaton.transitions.{a}.{b}", p, ())
+    hmm = table("hmm", obj.get("hmm", {}))
+    if hmm:
+        k = len(words("hmm.classes", hmm.get("classes")))
+        v = len(words("hmm.vocabulary", hmm.get("vocabulary")))
+        numbers("hmm.emit", hmm.get("emit"), (k, v))
+    for w, dist in table("spatial_distances", obj.get("spatial_distances", {})).items():
+        numbers(f"spatial_distances.{w}", dist, ())
+    table("association", obj.get("association", {}))
+    table("meta", obj.get("meta", {}))
+
+
 @dataclass(frozen=True)
 class Lexicon:
     """Everything learned from a corpus: lexical items, classes, syntax and spatial terms.
@@ -357,6 +435,7 @@ class Lexicon:
                 path=path,
                 field="version",
             )
+        _check_lexicon_json(obj, path)
         try:
             return cls(
                 tuple(obj["channels"]),
@@ -369,7 +448,7 @@ class Lexicon:
                 {k: float(v) for k, v in obj.get("spatial_distances", {}).items()},
                 obj.get("meta", {}),
             )
-        except (KeyError, TypeError, ValueError) as exc:
+        except (KeyError, TypeError, ValueError, AttributeError) as exc:
             raise InputError(f"malformed lexicon: {exc!r}", path=path) from None
 
     def save(self, path: str | Path) -> Path:
