@@ -293,7 +293,8 @@ def heat_map(rows: list[dict], path: Path) -> None:
                 txt = f"ref {int(np.sum(r['codes'] != 0))}/{n}, wrong {r['wrong']}"
                 if j != 1:
                     txt = ""
-            ax.text(j, i, txt, ha="center", va="center", fontsize=7, color="w")
+            color = "w" if np.isfinite(vals[i, j]) else "k"
+            ax.text(j, i, txt, ha="center", va="center", fontsize=7, color=color)
     ax.set_xticks(range(3), ["M", "B", "K"])
     ax.set_yticks(range(len(rows)), [r["cell"].name + ("" if r["met"] else " (NOT met)")
                                       for r in rows], fontsize=7)  # fmt: skip
@@ -309,11 +310,14 @@ def main(argv=None) -> int:
     p.add_argument("--quick", action="store_true", help="6 cells x 3 seeds (about a minute)")
     p.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 8, quick 3)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", type=Path, default=Path("benchmark-out"))
+    p.add_argument(
+        "--out", type=Path, default=Path("out/benchmarks"), help="where the heat map goes"
+    )
     a = p.parse_args(argv)
     seeds = a.seeds or (3 if a.quick else 8)
     cells = [c for c in CELLS if c.name in QUICK] if a.quick else CELLS
     start = time.perf_counter()
+    cpu0 = time.process_time()
     rows = []
     print(f"{len(cells)} cells x {seeds} seeds; std / bound and |bias| / std for M/B/K\n")
     head = (
@@ -360,7 +364,10 @@ def main(argv=None) -> int:
     )  # fmt: skip
     total_wrong = sum(r["wrong"] for r in rows)
     print(f"  wrong numbers with exit 0 over all {len(rows) * seeds} fits: {total_wrong}")
-    print(f"  heat map: {png}; {time.perf_counter() - start:.0f} s")
+    print(
+        f"  heat map: {png}; {time.perf_counter() - start:.0f} s wall, "
+        f"{time.process_time() - cpu0:.0f} s CPU"
+    )
     return 0
 
 

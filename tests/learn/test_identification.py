@@ -241,3 +241,37 @@ def test_the_issues_bad_case_is_refused_not_answered():
         n for p in fit.problems if p.kind == "nonphysical" for n in p.parameters
     }
     assert {"M", "K"} & set(fit.undetermined)
+
+
+@pytest.mark.parametrize("name", sorted(FORCES))
+def test_force_generators_contract(name):
+    a = make_force(name, 700, DT, np.random.default_rng(11), 2.5)
+    b = make_force(name, 700, DT, np.random.default_rng(11), 2.5)
+    c = make_force(name, 700, DT, np.random.default_rng(12), 2.5)
+    assert a.shape == (700,) and np.all(np.isfinite(a))
+    np.testing.assert_array_equal(a, b)
+    assert not np.array_equal(a, c)
+    if name in ("multisine", "chirp"):
+        np.testing.assert_allclose(a.std(), 2.5, rtol=1e-12)
+    else:
+        assert 1.0 < a.std() < 5.0
+    with pytest.raises(KeyError, match="known"):
+        make_force("sawtooth", 10, DT, np.random.default_rng(0))
+
+
+def test_closed_loop_feeds_back_the_noisy_outputs():
+    """The forces depend on the output noise: same plan, other noise draws, other forces."""
+    plant = MassSpringDamper(1.0, 2.0, 8.0, output_noise_var=0.1)
+    y_star = sum_of_sinusoids(200, DT, None, amplitude=0.5)[1:]
+    a = closed_loop(plant, y_star, np.random.default_rng(0))
+    b = closed_loop(plant, y_star, np.random.default_rng(1))
+    quiet = closed_loop(plant.with_noise(0.0), y_star, np.random.default_rng(0))
+    assert a.controls.shape == (200, 1) and a.outputs.shape == (201, 2)
+    assert not np.allclose(a.controls, b.controls)
+    # noise-free: the plant follows the plan's own prediction of the tracking
+    A, Bm = plant.matrices()
+    x = quiet.states[0]
+    for t in range(200):
+        x = A @ x + Bm @ quiet.controls[t]
+        np.testing.assert_allclose(quiet.states[t + 1], x, atol=1e-12)
+    assert np.sqrt(np.mean((quiet.states[1:, 0] - y_star[:, 0]) ** 2)) < 0.1
