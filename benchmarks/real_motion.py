@@ -224,9 +224,8 @@ class Mirrorsim:
         from mirrorsim.understand import learned
 
         self.name = "mirrorsim" if version == 2 else "mirrorsim-v1"
-        kinds = _kinds(version)
-        config = learned.LearnConfig() if version == 1 else learned.LearnConfig(kinds=kinds)
-        lr = learned.learn_repertoire(demos_of(train), config if version == 2 else learned.LearnConfig())
+        kinds = ("attractor",) if version == 1 else learned.PHASE_KINDS
+        lr = learned.learn_repertoire(demos_of(train), learned.LearnConfig(kinds=kinds))
         self.rep = learned.to_repertoire(lr)
         self.cols = [list(self.rep.labels).index(lab) for lab in labels]
 
@@ -242,10 +241,6 @@ class Mirrorsim:
         )
         p = res.posterior[:, self.cols]
         return p / p.sum(axis=1, keepdims=True)
-
-
-def _kinds(version: int):
-    return ("attractor",) if version == 1 else None
 
 
 # ------------------------------------------------------------------------ measuring

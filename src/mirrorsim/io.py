@@ -247,6 +247,7 @@ def read_csv_table(
     required: Sequence[str],
     optional: Sequence[str] = (),
     text: Sequence[str] = (),
+    unseen: Sequence[str] = (),
 ) -> CsvTable:
     """Read a CSV file with a header, checking columns and values.
 
@@ -257,6 +258,8 @@ def read_csv_table(
     optional : columns that may be present
     text : among these, the columns that hold text (labels, ids); all others must be
         finite numbers
+    unseen : among the numeric columns, those where an empty cell or ``nan`` means "not
+        measured" and is read as NaN (a tracker that lost the hand); infinities stay errors
 
     Raises
     ------
@@ -298,6 +301,9 @@ def read_csv_table(
                 )
             for c in wanted:
                 cell = row[pos[c]].strip()
+                if c in unseen and (not cell or cell.lower() == "nan"):
+                    values[c].append(math.nan)
+                    continue
                 if c in text:
                     if not cell:
                         raise InputError("empty value", path=path, line=lineno, field=c)

@@ -147,7 +147,8 @@ def test_bad_repertoire_file_names_the_field(tmp_path, rng, patch, field):
     ("text", "line", "field"),
     [
         ("trial,label,t,x\n0,a,0,1\n", 1, None),
-        ("trial,label,t,x,y\n0,a,0,1,nan\n", 2, "y"),
+        ("trial,label,t,x,y\n0,a,0,1,inf\n", 2, "y"),
+        ("trial,label,t,x,y\n0,a,nan,1,2\n", 2, "t"),
         ("trial,label,t,x,y\n0,a,0,1,2\n0,a,0,1,2\n", 3, "t"),
         ("trial,label,t,x,y\n0.5,a,0,1,2\n", 2, "trial"),
         ("trial,label,t,x,y\n0,a,0,1,2\n1,a,0,1,2\n0,a,1,1,2\n", 4, "trial"),

@@ -112,7 +112,7 @@ def write(tmp, name, text):
     ("obs_text", "needle"),
     [
         ("t,x\n0,0\n", "missing column(s) y"),
-        ("t,x,y\n0,0,0\n0.04,nan,0.1\n", "line 3, field 'x'"),
+        ("t,x,y\n0,0,0\n0.04,inf,0.1\n", "line 3, field 'x'"),
         ("t,x,y\n0,0,0\n0.04,0,0.1\n0.04,0,0.2\n", "line 4, field 't'"),
         ("t,x,y\n", "no data rows"),
         ("", "empty"),
@@ -179,7 +179,7 @@ def test_bad_options_exit_2(files, capsys, monkeypatch, extra, needle):
 
 def test_exit_code_from_a_real_process(files):
     scene, _, tmp = files
-    obs = write(tmp, "NAN.csv", "t,x,y\n0,0,0\n0.04,0,nan\n")
+    obs = write(tmp, "NAN.csv", "t,x,y\n0,0,0\n0.04,0,inf\n")
     proc = subprocess.run(
         [
             sys.executable,

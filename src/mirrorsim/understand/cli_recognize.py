@@ -75,7 +75,12 @@ def plot_recognition(
 
 def _repertoire(scene_path: Path | None, repertoire_path: Path | None, dim: int, obs_path):
     from mirrorsim.understand.io import read_scene
-    from mirrorsim.understand.repertoire import build_repertoire, context_prior, with_prior
+    from mirrorsim.understand.repertoire import (
+        Repertoire,
+        build_repertoire,
+        context_prior,
+        with_prior,
+    )
 
     scene = read_scene(scene_path) if scene_path is not None else None
     if repertoire_path is not None:
@@ -89,7 +94,15 @@ def _repertoire(scene_path: Path | None, repertoire_path: Path | None, dim: int,
                 for tg, a in zip(rep.target, rep.action, strict=True)
             )
             if fits:  # the scene's context prior over the learned models
-                rep = with_prior(rep, context_prior(scene, rep.target, rep.action))
+                prior = context_prior(scene, rep.target, rep.action)
+                if isinstance(rep, Repertoire):
+                    rep = with_prior(rep, prior)
+                else:  # a phase-indexed repertoire (version 2)
+                    from mirrorsim.understand.primitives import primitive_repertoire
+
+                    rep = primitive_repertoire(
+                        rep.models, prior, sigma_o=rep.sigma_o, start=rep.start
+                    )
             else:
                 typer.echo(
                     "note: the learned models do not match the scene's targets/actions; "

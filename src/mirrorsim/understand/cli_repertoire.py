@@ -37,8 +37,16 @@ def learn_command(
             help="Fit the full potential field (saturation, obstacle) after least squares."
         ),
     ] = True,
+    kinds: Annotated[
+        str,
+        typer.Option(
+            help="Model kinds to choose from per label by held-out likelihood: "
+            "'primitive,in-place' (phase-indexed, version 2) or 'attractor' (version 1)."
+        ),
+    ] = "primitive,in-place",
+    seed: Annotated[int, typer.Option(help="Seed of k-means and the held-out halves.")] = 0,
 ) -> None:
-    """Fit goal, gain and noise of each label's model; write REPERTOIRE.json atomically."""
+    """Fit each label's internal model; write REPERTOIRE.json atomically."""
     from mirrorsim.understand.learned import (
         LearnConfig,
         learn_repertoire,
@@ -48,9 +56,30 @@ def learn_command(
 
     if prior not in ("uniform", "counts"):
         raise InputError(f"expected 'uniform' or 'counts', found {prior!r}", field="--prior")
+    from mirrorsim.understand.learned import MODEL_KINDS
+
+    kind_list = tuple(k.strip() for k in kinds.split(",") if k.strip())
+    if (
+        not kind_list
+        or any(k not in MODEL_KINDS for k in kind_list)
+        or ("attractor" in kind_list and len(kind_list) > 1)
+    ):
+        raise InputError(
+            f"expected 'attractor' or a comma list of 'primitive', 'in-place', found {kinds!r}",
+            field="--kinds",
+        )
     data = read_demos(demos)
-    rep = learn_repertoire(data, LearnConfig(refine=refine, prior=prior))
+    rep = learn_repertoire(data, LearnConfig(refine=refine, prior=prior, kinds=kind_list, seed=seed))
     save_repertoire(out, rep)
+    if rep.version == 2:
+        for m in rep.models:
+            typer.echo(
+                f"{m.label:32s} {m.kind:9s} {len(m.weights)} component(s)  held-out "
+                f"log-lik {m.heldout_loglik:6.2f}/frame  deviation g {m.dev_gain:.2f}/s "
+                f"q {m.dev_q * 1000:.1f} mm/sqrt(s)  [{m.n_trials} recordings]"
+            )
+        typer.echo(f"sigma_o {rep.sigma_o * 1000:.1f} mm, dt {rep.dt * 1000:.0f} ms; wrote {out}")
+        return
     for m in rep.models:
         goal = ", ".join(f"{v:+.3f}" for v in m.goal)
         extra = "" if m.obstacle is None else "  obstacle"

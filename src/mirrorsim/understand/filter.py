@@ -128,6 +128,16 @@ class FilterConfig(NamedTuple):
         re-draws its particles.
     dt : float
         Frame interval used by :meth:`ActionFilter.update` when none is given [s].
+    observation : {"gaussian", "student-t"}
+        Observation model of a phase-indexed repertoire
+        (:mod:`mirrorsim.understand.primitives`): Gaussian, or Student-t with ``dof``
+        degrees of freedom for trackers with outliers. The compiled potential-field
+        kernels are Gaussian only (a ValueError names this).
+    dof : float
+        Degrees of freedom of the Student-t.
+    start : {"beginning", "anywhere"}
+        Initial phase of a phase-indexed repertoire: 0, or uniform (recordings that start
+        in the middle of an action).
     """
 
     n_particles: int = 500
@@ -140,6 +150,9 @@ class FilterConfig(NamedTuple):
     stay_probability: float = 0.98
     underflow_loglik: float = -745.0
     dt: float = DT_REF
+    observation: str = "gaussian"
+    dof: float = 4.0
+    start: str = "beginning"
 
     def validate(self) -> FilterConfig:
         """Return self, or raise ValueError naming the bad setting."""
@@ -155,6 +168,14 @@ class FilterConfig(NamedTuple):
                 raise ValueError(f"{name} must lie in [0, 1], found {v}")
         if not self.kl_threshold > 0 or not self.dt > 0:
             raise ValueError("kl_threshold and dt must be > 0")
+        if self.observation not in ("gaussian", "student-t"):
+            raise ValueError(
+                f"observation must be 'gaussian' or 'student-t', found {self.observation!r}"
+            )
+        if self.start not in ("beginning", "anywhere"):
+            raise ValueError(f"start must be 'beginning' or 'anywhere', found {self.start!r}")
+        if not self.dof > 0:
+            raise ValueError(f"dof must be > 0, found {self.dof}")
         return self
 
 
@@ -1165,17 +1186,29 @@ def filter_step(
     (FilterState, FilterStep)
     """
     z = np.asarray(z, dtype=float).reshape(rep.dim)
-    if not np.isfinite(z).all() or not (dt >= 0 and math.isfinite(dt)):
-        raise ValueError("z must be finite and dt finite and >= 0")
+    if not (dt >= 0 and math.isfinite(dt)):
+        raise ValueError("dt must be finite and >= 0")
+    if config.observation != "gaussian":
+        raise ValueError(
+            "the potential-field filter has a Gaussian observation model only; "
+            "observation='student-t' needs a phase-indexed repertoire (REPERTOIRE.json version 2)"
+        )
     N, d = state.x.shape
     M = rep.n_models
     model = state.model
+    seen = bool(np.isfinite(z).all())
+    if not seen:
+        # Not seen (NaN): a prediction-only step. The likelihood is flat (inverse variance
+        # 0), so the weights stay as they are; z is set to the particles' mean only so the
+        # kernels' arithmetic stays finite, and no KL injection follows.
+        w0 = np.exp(state.logw - state.logw.max())
+        z = (w0 @ state.x) / w0.sum()
     if config.switching == "transition" and dt > 0 and config.stay_probability < 1:
         jump = np.flatnonzero(rng.random(N) >= config.stay_probability)
         if jump.size:
             model = model.copy()
             model[jump] = _draw_models(rep.prior, jump.size, rng, systematic=False)
-    inv_var = 1.0 / (rep.sigma_o * rep.sigma_o)
+    inv_var = 1.0 / (rep.sigma_o * rep.sigma_o) if seen else 0.0
     parallel = N >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1
     fused = dt > 0 and not rep.pairs
     if fused:
@@ -1223,9 +1256,11 @@ def filter_step(
         lw, w, posterior, mu, cov, ess, max_ll, kl = _weigh_at(flat, x, model, z, inv_var, M)
         fused = False
     bel = Moment(mu, cov)
+    if not seen:
+        kl = 0.0
 
     n_inject = 0
-    if not underflow:
+    if not underflow and seen:
         if config.switching == "kl" and kl > config.kl_threshold:
             n_inject = int(round(config.inject_fraction * N))
         elif config.switching == "fixed" and dt > 0:
@@ -1360,6 +1395,36 @@ class Recognition(NamedTuple):
         }
 
 
+def _recognize_phase_indexed(rep, z, tt, config, rng, threshold, hold, segment_threshold):
+    """``recognize`` for a :class:`~mirrorsim.understand.primitives.PrimitiveRepertoire`."""
+    from mirrorsim.understand.primitives import PrimitiveConfig, run_primitive_filter
+
+    if z.ndim != 2 or z.shape[1] != rep.dim or tt.shape != (z.shape[0],):
+        raise ValueError(
+            f"observations must be (T, {rep.dim}) and t (T,), found {z.shape}, {tt.shape}"
+        )
+    if z.shape[0] == 0:
+        raise ValueError("empty recording")
+    if np.any(np.diff(tt) <= 0) or not np.isfinite(tt).all():
+        raise ValueError("t must be finite and strictly increasing")
+    config = config.validate()
+    pc = PrimitiveConfig(
+        n_particles=config.n_particles,
+        ess_fraction=config.ess_fraction,
+        start=config.start,
+        observation=config.observation,
+        dof=config.dof,
+    )
+    post, mean, ess, _ = run_primitive_filter(rep, z, tt, pc, rng=rng)
+    T = z.shape[0]
+    dec = decide(post, tt, rep.labels, threshold=threshold, hold=hold)
+    seg_thr = threshold if segment_threshold is None else segment_threshold
+    segs = segment(post, tt, rep.labels, threshold=seg_thr, hold=hold)
+    return Recognition(
+        rep.labels, tt, post, dec, segs, mean, ess, np.zeros(T), np.zeros(T, np.int64), {}
+    )
+
+
 def recognize(
     repertoire: Repertoire,
     observations: ArrayLike,
@@ -1376,10 +1441,15 @@ def recognize(
 
     Parameters
     ----------
-    repertoire : Repertoire
+    repertoire : Repertoire or PrimitiveRepertoire
+        A phase-indexed repertoire (REPERTOIRE.json version 2) runs the Rao-Blackwellised
+        step of :mod:`mirrorsim.understand.primitives` (``config``'s ``n_particles``,
+        ``ess_fraction``, ``observation``, ``dof`` and ``start`` apply; its ``kl``
+        and ``injected`` are zeros).
     observations : array_like, shape (T, d)
+        A row of NaN is a frame where the hand was not seen: a prediction-only step.
     t : array_like, shape (T,)
-        Strictly increasing times [s]; any frame rate.
+        Strictly increasing times [s]; any frame rate, uneven steps.
     config : FilterConfig
     rng : numpy.random.Generator
     threshold, hold : the decision rule (0.7, 5 frames in the thesis)
@@ -1396,6 +1466,10 @@ def recognize(
     """
     z = np.asarray(observations, dtype=float)
     tt = np.asarray(t, dtype=float)
+    if not isinstance(repertoire, Repertoire):
+        return _recognize_phase_indexed(
+            repertoire, z, tt, config, rng, threshold, hold, segment_threshold
+        )
     if z.ndim != 2 or z.shape[1] != repertoire.dim or tt.shape != (z.shape[0],):
         raise ValueError(
             f"observations must be (T, {repertoire.dim}) and t (T,), found {z.shape}, {tt.shape}"
@@ -1405,6 +1479,11 @@ def recognize(
     if np.any(np.diff(tt) <= 0):
         raise ValueError("t must be strictly increasing")
     config = config.validate()
+    if config.observation != "gaussian" or config.start != "beginning":
+        raise ValueError(
+            "observation='student-t' and start='anywhere' need a phase-indexed repertoire "
+            "(REPERTOIRE.json version 2); the potential-field filter is Gaussian from the start"
+        )
     T, M = z.shape[0], repertoire.n_models
     state = init_state(repertoire, config, rng)
     post = np.empty((T, M))

@@ -10,8 +10,11 @@ SCENE.json::
 
 ``actions`` and ``prior`` are optional (defaults: all five actions, uniform prior).
 Positions are 2-D or 3-D (all of one scene the same). OBS.csv has the header ``t,x,y``
-(optionally ``z``), seconds and metres, one row per frame, any frame rate, ``t`` strictly
-increasing. Every error is an :class:`mirrorsim.io.InputError` naming the file and the
+(optionally ``z``), seconds and metres, one row per frame, any frame rate (steps may be
+uneven), ``t`` strictly increasing. An empty cell or ``nan`` in ``x``, ``y`` or ``z`` means
+the tracker did not see the hand in that frame: the whole frame is read as NaN and the
+filter makes a prediction-only step there (no weighting). ``t`` must always be given, and
+at least one frame must be seen. Every error is an :class:`mirrorsim.io.InputError` naming the file and the
 row or field.
 """
 
@@ -288,22 +291,31 @@ def observations_from_arrays(t, z, *, path=None) -> Observations:
 def read_observations(path: str | os.PathLike[str]) -> Observations:
     """Read OBS.csv: header ``t,x,y`` (optional ``z``).
 
+    Empty or ``nan`` position cells are frames not seen: the frame's row of ``z`` is all
+    NaN (see the module docstring).
+
     Raises
     ------
     InputError
-        Missing columns, NaN or non-numeric cells, ``t`` not strictly increasing, or no data
-        rows; each names the file, its line and the column.
+        Missing columns, non-numeric cells, an empty or NaN ``t``, infinite values, ``t``
+        not strictly increasing, no data rows or no frame seen; each names the file, its
+        line and the column.
     """
-    table = read_csv_table(path, required=("t", "x", "y"), optional=("z",))
+    table = read_csv_table(
+        path, required=("t", "x", "y"), optional=("z",), unseen=("x", "y", "z")
+    )
     if len(table) == 0:
         raise InputError("empty recording: no data rows after the header", path=path, line=2)
     t = table["t"]
     cols = ["x", "y"] + (["z"] if "z" in table.columns else [])
     z = np.stack([table[c] for c in cols], axis=1)
     for row in range(len(table)):
-        for c in ("t", *cols):
-            if not math.isfinite(float(table[c][row])):
-                raise table.error(row, f"expected a finite number, found {table[c][row]}", c)
+        if not math.isfinite(float(t[row])):
+            raise table.error(row, f"expected a finite number, found {t[row]}", "t")
+    unseen = ~np.all(np.isfinite(z), axis=1)
+    z[unseen] = np.nan
+    if unseen.all():
+        raise table.error(0, "no frame has its position: every x/y cell is empty or nan", "x")
     dt = np.diff(t)
     back = np.flatnonzero(dt <= 0)
     if back.size:

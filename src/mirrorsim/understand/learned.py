@@ -60,6 +60,9 @@ from mirrorsim.io import InputError, atomic_write_json, read_csv_table, read_jso
 __all__ = [
     "FORMAT",
     "VERSION",
+    "READ_VERSIONS",
+    "MODEL_KINDS",
+    "PHASE_KINDS",
     "Demonstrations",
     "LearnConfig",
     "LearnedModel",
@@ -79,7 +82,14 @@ __all__ = [
 Array = NDArray[np.float64]
 
 FORMAT = "mirrorsim-repertoire"
-VERSION = 1
+VERSION = 2
+#: Versions this mirrorsim reads: 1 (linear attractors / potential fields), 2 (model kinds).
+READ_VERSIONS = (1, 2)
+#: The model kinds of :func:`learn_repertoire`: the version-1 attractor, and the
+#: phase-indexed kinds of :mod:`mirrorsim.understand.primitives`.
+MODEL_KINDS = ("attractor", "primitive", "in-place")
+#: The phase-indexed kinds (REPERTOIRE.json version 2), the default of the CLI.
+PHASE_KINDS = ("primitive", "in-place")
 
 
 @dataclass(frozen=True)
@@ -140,6 +150,14 @@ class LearnConfig:
         Savitzky-Golay window (odd, frames).
     prior : {"uniform", "counts"}
         Prior over the learned models: uniform, or proportional to the number of trials.
+    kinds : tuple of str
+        ``("attractor",)`` (the default here, kept for the Python API of version 1): one
+        linear attractor / potential field per label, a version-1 file. Any non-empty
+        subset of :data:`PHASE_KINDS` (what ``mirrorsim repertoire learn`` uses by default):
+        phase-indexed models of :mod:`mirrorsim.understand.primitives`, the kind chosen per
+        label by held-out likelihood, a version-2 file.
+    seed : int
+        Seed of the k-means starts and the held-out halves (version 2).
     """
 
     refine: bool = True
@@ -149,6 +167,8 @@ class LearnConfig:
     sigma_f: float = 0.002
     smooth_window: int = 7
     prior: str = "uniform"
+    kinds: tuple[str, ...] = ("attractor",)
+    seed: int = 0
 
 
 @dataclass(frozen=True)
@@ -226,7 +246,7 @@ class LearnedRepertoire:
     source : dict
     """
 
-    models: tuple[LearnedModel, ...]
+    models: tuple[Any, ...]
     prior: Array
     start: Array
     start_std: float
@@ -238,10 +258,15 @@ class LearnedRepertoire:
     def labels(self) -> tuple[str, ...]:
         return tuple(m.label for m in self.models)
 
+    @property
+    def version(self) -> int:
+        """2 if any model is of a phase-indexed kind, else 1 (the file it is written as)."""
+        return 1 if all(isinstance(m, LearnedModel) for m in self.models) else 2
+
     def to_dict(self) -> dict[str, Any]:
         return {
             "format": FORMAT,
-            "version": VERSION,
+            "version": self.version,
             "dim": int(self.start.shape[0]),
             "dt": float(self.dt),
             "start": [float(v) for v in self.start],
@@ -259,14 +284,24 @@ class LearnedRepertoire:
 def read_demos(path: str | Path) -> Demonstrations:
     """Read DEMOS.csv: header ``trial,label,t,x,y`` (optional ``z``).
 
+    An empty or ``nan`` cell of ``x``, ``y`` or ``z`` is a frame the tracker did not see
+    (the frame's positions are NaN): the version-2 learner skips such frames, the
+    version-1 learner (``kinds=("attractor",)``) fills them by interpolation.
+
     Raises
     ------
     InputError
-        Missing columns, non-numeric or non-integer ``trial``, NaN values, ``t`` not
+        Missing columns, non-numeric or non-integer ``trial``, NaN in ``t``, ``t`` not
         strictly increasing within a trial, a trial split over non-adjacent rows, an
         empty file; each names the file, line and field.
     """
-    table = read_csv_table(path, ["trial", "label", "t", "x", "y"], optional=["z"], text=["label"])
+    table = read_csv_table(
+        path,
+        ["trial", "label", "t", "x", "y"],
+        optional=["z"],
+        text=["label"],
+        unseen=["x", "y", "z"],
+    )
     trial_f = table["trial"]
     for row, v in enumerate(trial_f):
         if v != round(v):
@@ -274,6 +309,7 @@ def read_demos(path: str | Path) -> Demonstrations:
     trial = trial_f.astype(np.int64)
     cols = ["x", "y", "z"] if "z" in table.columns else ["x", "y"]
     z = np.stack([table[c] for c in cols], axis=1)
+    z[~np.all(np.isfinite(z), axis=1)] = np.nan  # a frame not seen (empty cells)
     t = table["t"]
     seen: set[int] = set()
     for row in range(len(t)):
@@ -369,8 +405,11 @@ def _segment_samples(demos: Demonstrations, rows: slice, window: int) -> tuple[A
     """Smoothed positions and velocities of one segment, shapes (n, d)."""
     z = demos.z[rows]
     t = demos.t[rows]
-    if len(t) < 3:
+    ok = np.all(np.isfinite(z), axis=1)
+    if len(t) < 3 or ok.sum() < 2:
         return np.empty((0, demos.dim)), np.empty((0, demos.dim))
+    if not ok.all():  # frames not seen: interpolated (the version-1 learner needs every frame)
+        z = np.stack([np.interp(t, t[ok], z[ok, j]) for j in range(z.shape[1])], axis=1)
     zs = _savgol(z, window)
     v = np.gradient(zs, t, axis=0)
     return zs, v
@@ -557,6 +596,14 @@ def learn_repertoire(
     """
     if config.prior not in ("uniform", "counts"):
         raise ValueError(f"prior must be 'uniform' or 'counts', found {config.prior!r}")
+    bad = [k for k in config.kinds if k not in MODEL_KINDS]
+    if bad or not config.kinds or ("attractor" in config.kinds and len(config.kinds) > 1):
+        raise ValueError(
+            f"kinds must be ('attractor',) or a non-empty subset of ('primitive', 'in-place'), "
+            f"found {config.kinds!r}"
+        )
+    if config.kinds != ("attractor",):
+        return _learn_phase_indexed(demos, config)
     by_label: dict[str, list[tuple[Array, Array]]] = {}
     for label, _trial, rows in demos.segments():
         xs, vs = _segment_samples(demos, rows, config.smooth_window)
@@ -578,8 +625,11 @@ def learn_repertoire(
     # Start: the first frame of every trial; sigma_o from second differences.
     firsts = np.flatnonzero(np.r_[True, demos.trial[1:] != demos.trial[:-1]])
     starts = demos.z[firsts]
+    starts = starts[np.all(np.isfinite(starts), axis=1)]  # a first frame not seen is left out
+    if len(starts) == 0:
+        starts = demos.z[np.all(np.isfinite(demos.z), axis=1)][:1]
     start_std = max(
-        float(np.sqrt(np.mean(np.var(starts, axis=0)))) if len(firsts) > 1 else 0.01, 0.005
+        float(np.sqrt(np.mean(np.var(starts, axis=0)))) if len(starts) > 1 else 0.01, 0.005
     )
     second = []
     dts = []
@@ -590,6 +640,7 @@ def learn_repertoire(
         if len(z) >= 2:
             dts.append(np.diff(demos.t[rows]))
     sec = np.concatenate(second) if second else np.zeros((1, demos.dim))
+    sec = sec[np.all(np.isfinite(sec), axis=1)] if np.isfinite(sec).any() else np.zeros((1, demos.dim))
     sigma_o = max(
         float(np.sqrt(np.median(sec**2) / 0.4549 / 6.0)), 1e-4
     )  # median of chi2_1 = 0.4549
@@ -646,15 +697,62 @@ def _vec(v: Any, dim: int, path: Any, where: str) -> Array:
     return arr
 
 
+def _learn_phase_indexed(demos: Demonstrations, config: LearnConfig) -> LearnedRepertoire:
+    """Version 2: a phase-indexed model per label (:mod:`mirrorsim.understand.primitives`).
+
+    The kind (a primitive with 1, 2, 4 or 8 components, or a motion in place) is chosen
+    per label by held-out likelihood; the observation noise ``sigma_o`` is the jitter of
+    the positions about their local quadratic fit (Savitzky-Golay, ``smooth_window``), at
+    least 1 mm; the model's own errors are in its deviation process, learned from the
+    residuals about the mean paths.
+    """
+    from mirrorsim.understand.primitives import fit_label
+
+    rng = np.random.default_rng(config.seed)
+    by_label: dict[str, list[tuple[Array, Array]]] = {}
+    jitter = []
+    for label, _trial, rows in demos.segments():
+        t, z = demos.t[rows], demos.z[rows]
+        if np.sum(np.all(np.isfinite(z), axis=1)) >= 2:
+            by_label.setdefault(label, []).append((t, z))
+            seen = z[np.all(np.isfinite(z), axis=1)]
+            if len(seen) >= 7:
+                jitter.append(seen - _savgol(seen, config.smooth_window))
+    if not by_label:
+        raise InputError("no label has a segment of 2 or more seen frames", path=demos.path)
+    jit = np.concatenate(jitter) if jitter else np.zeros((1, demos.dim))
+    sigma_o = max(float(np.sqrt(np.median(jit**2) / 0.4549)), 1e-3)
+    order = sorted(by_label, key=lambda lab: "/" not in lab)
+    models = tuple(
+        fit_label(lab, by_label[lab], sigma_o=sigma_o, rng=rng, kinds=config.kinds)
+        for lab in order
+    )
+    counts = np.array([m.n_trials for m in models], dtype=float)
+    prior = (
+        counts / counts.sum()
+        if config.prior == "counts"
+        else np.full(len(models), 1.0 / len(models))
+    )
+    firsts = [z[np.all(np.isfinite(z), axis=1)][0] for lab in order for _, z in by_label[lab]]
+    starts = np.stack(firsts)
+    start_std = max(float(np.sqrt(np.mean(np.var(starts, axis=0)))), 0.005)
+    dts = np.concatenate([np.diff(t) for lab in order for t, _ in by_label[lab]])
+    source = {"demos": demos.path, "trials": int(len(np.unique(demos.trial)))}
+    return LearnedRepertoire(
+        models, prior, starts.mean(axis=0), start_std, sigma_o, float(np.median(dts)), source
+    )
+
+
 def learned_from_dict(d: Any, path: Any = None) -> LearnedRepertoire:
-    """Validate a REPERTOIRE.json dictionary (version 1)."""
+    """Validate a REPERTOIRE.json dictionary (version 1 or 2)."""
     if not isinstance(d, Mapping) or d.get("format") != FORMAT:
         raise InputError(
             f'not a repertoire file: expected "format": "{FORMAT}"', path=path, field="format"
         )
-    if d.get("version") != VERSION:
+    version = d.get("version")
+    if version not in READ_VERSIONS or isinstance(version, bool):
         raise InputError(
-            f"unsupported version {d.get('version')!r}; this mirrorsim reads version {VERSION}",
+            f"unsupported version {version!r}; this mirrorsim reads versions 1 and 2",
             path=path,
             field="version",
         )
@@ -669,6 +767,19 @@ def learned_from_dict(d: Any, path: Any = None) -> LearnedRepertoire:
         where = f"models[{k}]"
         if not isinstance(m, Mapping) or not isinstance(m.get("label"), str) or not m["label"]:
             raise InputError("expected an object with a non-empty 'label'", path=path, field=where)
+        kind = m.get("kind", "attractor")
+        if kind not in MODEL_KINDS or (version == 1 and kind != "attractor"):
+            allowed = MODEL_KINDS if version == 2 else ("attractor",)
+            raise InputError(
+                f"expected a kind in {allowed} (version {version}), found {kind!r}",
+                path=path,
+                field=f"{where}.kind",
+            )
+        if kind != "attractor":
+            from mirrorsim.understand.primitives import model_from_dict
+
+            models.append(model_from_dict(m, dim, path, where))
+            continue
         obs = m.get("obstacle")
         if obs is not None:
             if not isinstance(obs, Mapping):
@@ -705,6 +816,12 @@ def learned_from_dict(d: Any, path: Any = None) -> LearnedRepertoire:
     labels = [m.label for m in models]
     if len(set(labels)) != len(labels):
         raise InputError("duplicate model labels", path=path, field="models")
+    if len({isinstance(m, LearnedModel) for m in models}) > 1:
+        raise InputError(
+            "attractor models cannot be mixed with primitive / in-place ones in one repertoire",
+            path=path,
+            field="models",
+        )
     prior_raw = d.get("prior") or {}
     if not isinstance(prior_raw, Mapping):
         raise InputError("expected an object {label: probability}", path=path, field="prior")
@@ -743,10 +860,18 @@ def to_repertoire(learned: LearnedRepertoire):
     """The filter's :class:`~mirrorsim.understand.repertoire.Repertoire` of a learned one.
 
     Built with ``goal_directed_repertoire`` and, for models that learned an obstacle,
-    the obstacle fields set on the returned NamedTuple.
+    the obstacle fields set on the returned NamedTuple. A version-2 repertoire (phase-indexed
+    models) gives a :class:`~mirrorsim.understand.primitives.PrimitiveRepertoire`, which
+    :func:`~mirrorsim.understand.filter.recognize` runs with its own (Rao-Blackwellised) step.
     """
     from mirrorsim.understand.repertoire import goal_directed_repertoire
 
+    if learned.version == 2:
+        from mirrorsim.understand.primitives import primitive_repertoire
+
+        return primitive_repertoire(
+            learned.models, learned.prior, sigma_o=learned.sigma_o, start=learned.start
+        )
     ms = learned.models
     rep = goal_directed_repertoire(
         [m.label for m in ms],

@@ -623,14 +623,16 @@ def fit_label(
     rng: np.random.Generator,
     kinds: Sequence[str] = KINDS,
     components: Sequence[int] = COMPONENTS,
-    n_particles: int = 200,
+    n_particles: int = 100,
+    max_scored: int = 12,
 ) -> PrimitiveModel:
     """The label's model, its kind and number of components chosen by held-out likelihood.
 
     Every candidate (``"primitive"`` with each ``K`` of ``components`` that leaves at least
     two recordings per component, and ``"in-place"``) is fitted on half of the label's
     recordings and scored by the filter's log evidence of the other half (and the other way
-    round); the best mean log-likelihood per frame wins and is refitted on all recordings.
+    round; at most ``max_scored`` recordings of each half are scored, with ``n_particles``);
+    the best mean log-likelihood per frame wins and is refitted on all recordings.
     With fewer than 4 recordings the one-component primitive is taken unscored.
     """
     recs = list(recordings)
@@ -655,7 +657,7 @@ def fit_label(
         for a, b in (halves, halves[::-1]):
             model = fit_component_model(label, [recs[i] for i in a], kind, K, rng)
             rep = primitive_repertoire([model], sigma_o=sigma_o)
-            for i in b:
+            for i in b[:max_scored]:
                 t, z = recs[i]
                 _, _, _, ll = run_primitive_filter(rep, z, t, cfg, rng=rng)
                 total += float(ll.sum())
