@@ -617,6 +617,8 @@ def main(
         strict=True,
     ):
         ax.set_xscale("log")
+        ax.minorticks_off()
+        ax.set_xticks(sizes, [str(n) for n in sizes])
         ax.set_xlabel("utterances learned from")
         ax.set_ylabel(yl)
         ax.set_ylim(0, 1.05)
