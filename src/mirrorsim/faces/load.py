@@ -88,7 +88,12 @@ def serve_in_thread(app: Any, *, timeout: float = 20.0) -> Iterator[str]:
 
 
 async def _session(
-    address: str, messages: int, commands: Sequence[str], offset: int, timeout: float
+    address: str,
+    messages: int,
+    commands: Sequence[str],
+    offset: int,
+    timeout: float,
+    think: float,
 ) -> tuple[list[float], int, int, int, int]:
     from websockets.asyncio.client import connect
 
@@ -98,6 +103,8 @@ async def _session(
     async with connect(f"ws://{address}/ws", max_size=2**22, open_timeout=timeout) as ws:
         welcome = json.loads(await asyncio.wait_for(ws.recv(), timeout))
         for k in range(messages):
+            if think > 0 and k:
+                await asyncio.sleep(think)
             if pending:
                 msg: dict[str, Any] = {"type": "answer", "answer": "yes" if k % 2 else "no"}
             else:
@@ -115,12 +122,12 @@ async def _session(
     return lat, messages, len(lat), errors, int(welcome["session"])
 
 
-async def _load(address, sessions, messages, commands, timeout):
+async def _load(address, sessions, messages, commands, timeout, think):
     return await asyncio.wait_for(
         asyncio.gather(
-            *(_session(address, messages, commands, i, timeout) for i in range(sessions))
+            *(_session(address, messages, commands, i, timeout, think) for i in range(sessions))
         ),
-        timeout * 4,
+        timeout * 4 + think * messages,
     )
 
 
@@ -131,18 +138,23 @@ def run_load(
     messages: int = 50,
     commands: Sequence[str] = COMMANDS,
     timeout: float = 30.0,
+    think: float = 0.0,
 ) -> LoadResult:
     """``sessions`` websockets at once, ``messages`` each (see the module docstring).
+
+    ``think`` seconds pass between an answer and the session's next message (0: back to
+    back, every session always waiting, the hardest load; a person typing takes seconds).
 
     Raises
     ------
     TimeoutError
-        An answer took longer than ``timeout`` s, or the whole load longer than 4 times it.
+        An answer took longer than ``timeout`` s, or the whole load longer than 4 times it
+        (plus the thinking).
     """
     if not address.startswith(("127.", "localhost")):
         raise ValueError(f"the load goes to this machine's loopback only, not {address}")
     t0 = time.perf_counter()
-    results = asyncio.run(_load(address, sessions, messages, commands, timeout))
+    results = asyncio.run(_load(address, sessions, messages, commands, timeout, think))
     seconds = time.perf_counter() - t0
     lat = np.array([v for r in results for v in r[0]])
     return LoadResult(

@@ -1,0 +1,124 @@
+"""The page's answers under load (issue 13): 20 websocket sessions x 50 messages on 127.0.0.1.
+
+    python benchmarks/faces_latency.py [--quick] [--sessions 20] [--messages 50] [--think 0.5]
+
+* mirrorsim: ``mirrorsim serve``'s app (:func:`mirrorsim.faces.server.create_app`) on the
+  demo world, served by uvicorn in this process on a free port of 127.0.0.1. Each session
+  sends commands from :data:`mirrorsim.faces.load.COMMANDS` one after the other (and the
+  answer when the robot asks); the latency is the time from sending a message to its answer.
+* peer "bare echo": the same stack (FastAPI, uvicorn, websockets, the same client) with a
+  handler that parses the message and answers at once: the floor the stack itself sets.
+
+Two loads: back to back (every session sends its next message as soon as it has its answer:
+all 20 always waiting, the hardest load) and paced (``--think`` seconds between an answer
+and the next message, as a person who reads the answer and types). Also the dialogue's own
+time per command (:func:`mirrorsim.language.dialogue.respond`, no network), which bounds the
+back-to-back latency from below: 20 waiting sessions on one event loop wait for each other.
+
+Goal (issue 13): p95 < 200 ms with 20 sessions, every message answered. Wall times on a
+shared 2-core machine: other processes' load shows in them.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+
+from fastapi import FastAPI, WebSocket  # at the top: FastAPI reads annotations by name
+
+
+def _echo_app():
+    app = FastAPI()
+
+    @app.websocket("/ws")
+    async def ws_echo(ws: WebSocket) -> None:
+        await ws.accept()
+        await ws.send_text(json.dumps({"type": "welcome", "session": id(ws)}))
+        while True:
+            raw = await ws.receive()
+            if raw["type"] == "websocket.disconnect":
+                break
+            msg = json.loads(raw["text"])
+            await ws.send_text(json.dumps({"type": "replies", "id": msg.get("id"), "replies": []}))
+
+    return app
+
+
+def _respond_ms(world, repeats: int) -> float:
+    from mirrorsim.faces.load import COMMANDS
+    from mirrorsim.language.dialogue import DialogueState, respond
+
+    state = DialogueState(world.language)
+    t0 = time.perf_counter()
+    for _ in range(repeats):
+        for c in COMMANDS:
+            respond(state, {"say": c})
+    return 1000 * (time.perf_counter() - t0) / (repeats * len(COMMANDS))
+
+
+def _row(name, res):
+    return {
+        "name": name,
+        "sent": res.sent,
+        "answered": res.answered,
+        "errors": res.errors,
+        "p50_ms": round(1000 * res.percentile(50), 1),
+        "p95_ms": round(1000 * res.percentile(95), 1),
+        "max_ms": round(1000 * float(res.latencies.max()), 1),
+        "seconds": round(res.seconds, 2),
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="20 sessions x 10 messages")
+    ap.add_argument("--sessions", type=int, default=20)
+    ap.add_argument("--messages", type=int, default=50)
+    ap.add_argument("--think", type=float, default=0.5, help="seconds between messages, paced")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true", help="print the table as JSON")
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.messages = 10
+
+    from mirrorsim.faces.load import run_load, serve_in_thread
+    from mirrorsim.faces.server import create_app
+    from mirrorsim.faces.world import demo_world
+
+    world = demo_world(args.seed)
+    per_command = _respond_ms(world, 3 if args.quick else 10)
+    rows = []
+    for name, app in (("mirrorsim", create_app(world)), ("bare echo", _echo_app())):
+        with serve_in_thread(app) as address:
+            run_load(address, sessions=2, messages=3)  # warm up (numba, imports)
+            for load, think in (("back to back", 0.0), (f"paced {args.think:g} s", args.think)):
+                res = run_load(address, sessions=args.sessions, messages=args.messages, think=think)
+                rows.append({"load": load, **_row(name, res)})
+    if args.json:
+        print(json.dumps({"respond_ms": per_command, "rows": rows}))
+    print(f"dialogue alone: {per_command:.1f} ms per command (respond, no network)")
+    print(f"{args.sessions} sessions x {args.messages} messages on 127.0.0.1")
+    print(
+        f"{'server':10s} {'load':14s} {'answered':>9s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s}"
+    )
+    for r in rows:
+        print(
+            f"{r['name']:10s} {r['load']:14s} {r['answered']:>4d}/{r['sent']:<4d} "
+            f"{r['p50_ms']:8.1f} {r['p95_ms']:8.1f} {r['max_ms']:8.1f}"
+        )
+    ours = {r["load"]: r for r in rows if r["name"] == "mirrorsim"}
+    peer = {r["load"]: r for r in rows if r["name"] == "bare echo"}
+    for load in ours:
+        ratio = ours[load]["p95_ms"] / max(peer[load]["p95_ms"], 1e-3)
+        met = ours[load]["p95_ms"] < 200 and ours[load]["answered"] == ours[load]["sent"]
+        print(
+            f"{load}: p95 {ours[load]['p95_ms']:.1f} ms = {ratio:.1f} x the bare echo's; "
+            f"goal p95 < 200 ms, all answered: {'met' if met else 'NOT met'}"
+        )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
