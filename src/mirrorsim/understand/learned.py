@@ -794,6 +794,21 @@ def learned_from_dict(d: Any, path: Any = None) -> LearnedRepertoire:
         else:
             o, og, orad = None, 0.0, 0.05
         target, action = _split_label(m["label"])
+        for key in ("target", "action"):
+            if not isinstance(m.get(key, ""), str | None):
+                raise InputError(
+                    f"expected a string or null, found {m[key]!r}", path=path, field=f"{where}.{key}"
+                )
+        for key in ("n_trials", "n_frames", "rms_residual", "r2"):  # descriptive, optional
+            v = m.get(key)
+            if v is not None and (
+                isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v)
+            ):
+                raise InputError(
+                    f"expected a finite number or null, found {v!r}",
+                    path=path,
+                    field=f"{where}.{key}",
+                )
         models.append(
             LearnedModel(
                 m["label"],
@@ -807,8 +822,8 @@ def learned_from_dict(d: Any, path: Any = None) -> LearnedRepertoire:
                 o,
                 og,
                 orad,
-                int(m.get("n_trials", 0)),
-                int(m.get("n_frames", 0)),
+                int(m.get("n_trials") or 0),
+                int(m.get("n_frames") or 0),
                 float(m.get("rms_residual") or math.nan),
                 float(m.get("r2") or math.nan),
             )
