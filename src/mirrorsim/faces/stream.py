@@ -237,3 +237,82 @@ def follow(
             continue
         emit(report)
     return follower
+
+
+def follow_command(
+    *,
+    scene: Any,
+    repertoire: Any,
+    particles: int,
+    threshold: float,
+    hold: int,
+    seed: int,
+    observations: Any = None,
+    batch: Any = None,
+    out: Any = None,
+    plot: Any = None,
+) -> None:
+    """``mirrorsim recognize --follow``: stdin to stdout, one JSON line per frame.
+
+    The repertoire is the one ``recognize`` builds (the scene's models, or a learned
+    REPERTOIRE.json with the scene's context prior). A reader that closes the pipe early
+    (``| head``) ends the command quietly.
+
+    Raises
+    ------
+    InputError
+        Options that do not go with ``--follow``, a bad scene or repertoire, a phase-indexed
+        (version 2) repertoire, or a bad CSV header.
+    """
+    import os
+    import sys
+
+    from mirrorsim.understand.cli_recognize import _repertoire
+    from mirrorsim.understand.repertoire import Repertoire
+
+    for given, name in ((observations, "--observations"), (batch, "--batch")):
+        if given is not None:
+            raise InputError(f"--follow reads standard input: give no {name}", field=name)
+    for given, name in ((out, "--out"), (plot, "--plot")):
+        if given is not None:
+            raise InputError(
+                f"--follow writes one JSON line per frame to standard output: give no {name}",
+                field=name,
+            )
+    if scene is not None:
+        from mirrorsim.understand.io import read_scene
+
+        dim = read_scene(scene).dim
+    else:
+        from mirrorsim.understand.learned import load_repertoire
+
+        dim = load_repertoire(repertoire).dim
+    rep = _repertoire(scene, repertoire, dim, "<stdin>")
+    if not isinstance(rep, Repertoire):
+        raise InputError(
+            "--follow streams the potential-field models (a scene, or REPERTOIRE.json "
+            "version 1); a phase-indexed repertoire (version 2) is recognised whole, "
+            "with --observations",
+            path=repertoire,
+            field="--repertoire",
+        )
+    follower = Follower(
+        rep,
+        particles=particles,
+        rng=np.random.default_rng(seed),
+        threshold=threshold,
+        hold=hold,
+    )
+    stdout = sys.stdout
+
+    def emit(report: dict[str, Any]) -> None:
+        stdout.write(json.dumps(report) + "\n")
+        stdout.flush()
+
+    try:
+        # readline, not the file's iterator: each line is answered as soon as it arrives
+        follow(follower, iter(sys.stdin.readline, ""), emit)
+    except BrokenPipeError:
+        # the reader went away: nothing more can be written, and that is not an error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, stdout.fileno())

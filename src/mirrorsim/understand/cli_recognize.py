@@ -215,9 +215,16 @@ def recognize_command(
     serial: Annotated[
         bool, typer.Option(help="With --batch: recognise here, one after the other.")
     ] = False,
+    follow: Annotated[
+        bool,
+        typer.Option(
+            help="Read observations (CSV t,x,y[,z] or JSON Lines) from standard input as they "
+            "arrive; write one JSON line per frame (mirrorsim.faces.stream)."
+        ),
+    ] = False,
 ) -> None:
     """Recognise the demonstrated action in a recording with the particle filter of 3.3."""
-    if observations is None and batch is None:
+    if observations is None and batch is None and not follow:
         raise InputError("missing option --observations OBS.csv", field="--observations")
     if scene is None and repertoire is None:
         raise InputError(
@@ -229,6 +236,22 @@ def recognize_command(
         raise InputError(f"expected a value in (0, 1), found {threshold}", field="--threshold")
     if hold < 1:
         raise InputError(f"expected an integer >= 1, found {hold}", field="--hold")
+    if follow:
+        from mirrorsim.faces.stream import follow_command
+
+        follow_command(
+            scene=scene,
+            repertoire=repertoire,
+            particles=particles,
+            threshold=threshold,
+            hold=hold,
+            seed=seed,
+            observations=observations,
+            batch=batch,
+            out=out,
+            plot=plot,
+        )
+        return
 
     from mirrorsim.io import atomic_write_json
 
