@@ -233,3 +233,11 @@ def test_understand_rejects_a_hand_far_outside_the_image(files):
     res = run(args)
     assert isinstance(res.exception, InputError) and res.exception.field == "--pointing"
     assert "outside the 640x480 image" in str(res.exception)
+
+
+def test_dialogue_on_an_empty_scene_answers_every_line(files):
+    root, _ = files
+    lines = [{"say": "grasp the red one"}, "not json", {"say": "point at the blue square"}]
+    replies = dialogue_jsonl(root / "lexicon.json", root / "empty.png", lines)
+    assert replies[0] == {"say": "The scene has no objects."}
+    assert "error" in replies[1] and replies[2] == replies[0]

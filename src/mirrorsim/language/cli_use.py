@@ -268,10 +268,8 @@ def dialogue_command(
     lex = _load_lexicon(lexicon)
     objects, size = load_scene(image, with_size=True)
     speaker = Speaker(enabled=speak)
-    if not objects:
-        msg = {"say": "I see no objects on the table."}
-        typer.echo(json.dumps(msg) if jsonl else f"robot: {msg['say']}")
-        raise typer.Exit(1)
+    # an empty scene is no reason to end the session: every command is answered
+    # ("The scene has no objects.") and the person may go on, e.g. to end it
     lang = LexiconLanguage(lex, tuple(objects))
 
     def on_learn(state: Any) -> dict:
@@ -300,6 +298,8 @@ def dialogue_command(
         )
         return
 
+    if not objects:
+        typer.echo("robot: I see no objects on the table.")
     typer.echo(
         f"robot: I see {len(objects)} objects. Tell me to point at or grasp one "
         "(end with Ctrl-D). Add '@ ox,oy,dx,dy' to point as you speak."
