@@ -44,7 +44,6 @@ with 12 or more labels. Each is printed as met or not met with the number measur
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import sys
@@ -436,7 +435,9 @@ def report(table, methods, out: Path) -> None:
             for f in FRACTIONS:
                 best = max((res[b]["at"][f].accuracy_total for b in base), default=0.0)
                 if ours["at"][f].accuracy_total < best:
-                    worse.append(f"{int(f * 100)} %: {ours['at'][f].accuracy_total:.2f} < {best:.2f}")
+                    worse.append(
+                        f"{int(f * 100)} %: {ours['at'][f].accuracy_total:.2f} < {best:.2f}"
+                    )
             a100 = ours["at"][1.0].accuracy_total
             ece = max(ours["at"][f].ece for f in FRACTIONS)
             lines.append(

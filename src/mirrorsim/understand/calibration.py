@@ -83,7 +83,9 @@ def reliability(probabilities: ArrayLike, true_index: ArrayLike, n_bins: int = 1
     p = np.asarray(probabilities, dtype=float)
     y = np.asarray(true_index, dtype=np.int64)
     if p.ndim != 2 or y.shape != (p.shape[0],) or p.shape[0] == 0:
-        raise ValueError(f"expected probabilities (N, M) and labels (N,), found {p.shape}, {y.shape}")
+        raise ValueError(
+            f"expected probabilities (N, M) and labels (N,), found {p.shape}, {y.shape}"
+        )
     if n_bins < 1:
         raise ValueError("n_bins must be >= 1")
     conf = p.max(axis=1)

@@ -69,7 +69,9 @@ def learn_command(
             field="--kinds",
         )
     data = read_demos(demos)
-    rep = learn_repertoire(data, LearnConfig(refine=refine, prior=prior, kinds=kind_list, seed=seed))
+    rep = learn_repertoire(
+        data, LearnConfig(refine=refine, prior=prior, kinds=kind_list, seed=seed)
+    )
     save_repertoire(out, rep)
     if rep.version == 2:
         for m in rep.models:

@@ -640,7 +640,11 @@ def learn_repertoire(
         if len(z) >= 2:
             dts.append(np.diff(demos.t[rows]))
     sec = np.concatenate(second) if second else np.zeros((1, demos.dim))
-    sec = sec[np.all(np.isfinite(sec), axis=1)] if np.isfinite(sec).any() else np.zeros((1, demos.dim))
+    sec = (
+        sec[np.all(np.isfinite(sec), axis=1)]
+        if np.isfinite(sec).any()
+        else np.zeros((1, demos.dim))
+    )
     sigma_o = max(
         float(np.sqrt(np.median(sec**2) / 0.4549 / 6.0)), 1e-4
     )  # median of chi2_1 = 0.4549
@@ -724,8 +728,7 @@ def _learn_phase_indexed(demos: Demonstrations, config: LearnConfig) -> LearnedR
     sigma_o = max(float(np.sqrt(np.median(jit**2) / 0.4549)), 1e-3)
     order = sorted(by_label, key=lambda lab: "/" not in lab)
     models = tuple(
-        fit_label(lab, by_label[lab], sigma_o=sigma_o, rng=rng, kinds=config.kinds)
-        for lab in order
+        fit_label(lab, by_label[lab], sigma_o=sigma_o, rng=rng, kinds=config.kinds) for lab in order
     )
     counts = np.array([m.n_trials for m in models], dtype=float)
     prior = (
@@ -797,7 +800,9 @@ def learned_from_dict(d: Any, path: Any = None) -> LearnedRepertoire:
         for key in ("target", "action"):
             if not isinstance(m.get(key, ""), str | None):
                 raise InputError(
-                    f"expected a string or null, found {m[key]!r}", path=path, field=f"{where}.{key}"
+                    f"expected a string or null, found {m[key]!r}",
+                    path=path,
+                    field=f"{where}.{key}",
                 )
         for key in ("n_trials", "n_frames", "rms_residual", "r2"):  # descriptive, optional
             v = m.get(key)

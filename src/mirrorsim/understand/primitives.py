@@ -9,21 +9,27 @@ that the filter re-enacts (Table 3.1, Eq. 3.9):
 
 * latent state of a particle: the component ``c`` of the label's mixture (a typical way of
   doing the action: ``K_i`` mean paths ``mu_c(s)`` on ``P`` phase points), the phase
-  ``s in [0, 1]``, the log speed ``l = log(ds/dt)`` and the person's deviation ``e`` from
-  the mean path (how far this person's hand is from the typical path: goals, rest
-  positions and the size of a motion vary between people and trials);
+  ``s in [0, 1]``, the log speed ``l = log(ds/dt)``, the person's start offset ``d`` (where
+  this hand starts, relative to the typical path's start: people start from different
+  places) and the deviation ``r`` from the path (goals, rest positions and the size of a
+  motion vary between people and trials);
+* the hand ``x = mu_c(s) + (1 - b_c(s)) d + r``, with ``b_c(s)`` the fraction of the mean
+  path's length covered at phase ``s`` (0 at the start, 1 at the end: the start offset
+  fades as the hand homes on the goal, as in a DMP, whose transformation system goes from
+  any start to the goal; ``b = 0`` for a motion in place, whose place offset persists);
 * inverse model: the motor act that follows the primitive and pulls the deviation back,
-  ``u = exp(l) mu_c'(s) - g_c e``;
-* forward model: ``s' = min(s + dt exp(l), 1)``, ``l' = l + sigma_l sqrt(dt) n``,
-  ``x' = x + dt u + noise``; written for the deviation, an Ornstein-Uhlenbeck process
-  ``e' = a e + w``, ``a = exp(-g_c dt)``, ``Var w = q_c^2 (1 - a^2) / (2 g_c)``;
-* observation ``z = mu_c(s) + e + v``, ``v ~ N(0, sigma_o^2 I)`` (or Student-t with
-  ``dof`` degrees of freedom, for trackers with outliers).
+  ``u = exp(l) (mu_c'(s) - b_c'(s) d) - g_c r``; forward model: ``x' = x + dt u + noise``,
+  ``s' = min(s + dt exp(l), 1)``, ``l' = l + sigma_l sqrt(dt) n``; written for the
+  deviation, an Ornstein-Uhlenbeck process ``r' = a r + w``, ``a = exp(-g_c dt)``,
+  ``Var w = q_c^2 (1 - a^2) / (2 g_c)``, and ``d' = d``;
+* observation ``z = x + v``, ``v ~ N(0, sigma_o^2 I)`` (or Student-t with ``dof`` degrees
+  of freedom, for trackers with outliers).
 
-Given ``(c, s)`` the deviation is linear-Gaussian, so each particle carries its Kalman mean
-and (isotropic) variance of ``e`` (Rao-Blackwellised particle filter): the likelihood of
-``z_t`` is ``N(z_t | mu_c(s) + m, (P + sigma_o^2) I)``, never sharper than the model's real
-errors. Only the discrete component, the phase and the speed are sampled.
+Given ``(c, s)`` the pair ``(d, r)`` is linear-Gaussian, so each particle carries its
+Kalman mean (``(d, 2)``) and covariance (``2 x 2``, the same for every coordinate) of
+``(d, r)`` (a Rao-Blackwellised particle filter): the likelihood of ``z_t`` is
+``N(z_t | mu_c(s) + h m, (h C h^T + sigma_o^2) I)``, ``h = (1 - b, 1)``, never sharper than
+the model's real errors. Only the discrete component, the phase and the speed are sampled.
 
 Model kinds, chosen per label by held-out likelihood on the demonstrations
 (:func:`fit_label`): ``"primitive"`` with ``K = 1, 2, 4, 8`` components (k-means over the
@@ -92,7 +98,7 @@ class PrimitiveModel(NamedTuple):
     dev_q : float
         Diffusion ``q`` of the deviation [m / sqrt(s)].
     dev_init : float
-        Std of the deviation at the start [m].
+        Std of the start offset ``d`` [m].
     heldout_loglik : float
         Mean held-out log-likelihood per frame of the chosen kind (NaN if not measured).
     candidates : dict
@@ -165,6 +171,8 @@ class PrimitiveRepertoire(NamedTuple):
     comp_prior : ndarray, shape (C,)
         ``p(i) w_c``.
     log_rate_mean, log_rate_std, dev_gain, dev_q, dev_init : ndarray, shape (C,)
+    progress : ndarray, shape (C, P)
+        ``b_c(s)``: fraction of the mean path's length covered (zeros for "in-place").
     """
 
     models: tuple[PrimitiveModel, ...]
@@ -179,6 +187,7 @@ class PrimitiveRepertoire(NamedTuple):
     dev_gain: Array
     dev_q: Array
     dev_init: Array
+    progress: Array
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -233,14 +242,17 @@ def primitive_repertoire(
     if not sigma_o > 0:
         raise ValueError("sigma_o must be > 0")
     P = max(m.means.shape[1] for m in models)
-    means, cm, cp, lm, ls, g, q, e0 = [], [], [], [], [], [], [], []
+    means, cm, cp, lm, ls, g, q, e0, prog = [], [], [], [], [], [], [], [], []
     for i, m in enumerate(models):
         for k in range(m.means.shape[0]):
             mu = m.means[k]
             if mu.shape[0] != P:  # resample to the common phase grid
                 s0 = np.linspace(0, 1, mu.shape[0])
-                mu = np.stack([np.interp(np.linspace(0, 1, P), s0, mu[:, j]) for j in range(mu.shape[1])], 1)
+                mu = np.stack(
+                    [np.interp(np.linspace(0, 1, P), s0, mu[:, j]) for j in range(mu.shape[1])], 1
+                )
             means.append(mu)
+            prog.append(np.zeros(P) if m.kind == "in-place" else _progress(mu))
             cm.append(i)
             cp.append(p[i] * m.weights[k])
             lm.append(m.log_rate_mean[k])
@@ -262,7 +274,14 @@ def primitive_repertoire(
         np.asarray(g, dtype=float),
         np.asarray(q, dtype=float),
         np.asarray(e0, dtype=float),
+        np.stack(prog),
     )
+
+
+def _progress(mu: Array) -> Array:
+    """Fraction of a path's length covered at each phase point, shape (P,) (0 if it stays)."""
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(mu, axis=0), axis=1))])
+    return arc / arc[-1] if arc[-1] > 1e-9 else np.zeros(len(mu))
 
 
 # ------------------------------------------------------------------------ filtering
@@ -311,6 +330,10 @@ class PrimitiveConfig(NamedTuple):
         return self
 
 
+#: The default settings.
+DEFAULT_PRIMITIVE_CONFIG = PrimitiveConfig()
+
+
 class PrimitiveState(NamedTuple):
     """The particle set of the phase-indexed filter.
 
@@ -320,10 +343,10 @@ class PrimitiveState(NamedTuple):
         Component (and so model) of each particle.
     phase : ndarray, shape (N,)
     log_rate : ndarray, shape (N,)
-    dev_mean : ndarray, shape (N, d)
-        Kalman mean of the deviation.
-    dev_var : ndarray, shape (N,)
-        Its (isotropic) variance.
+    dev_mean : ndarray, shape (N, d, 2)
+        Kalman mean of the start offset ``d`` and the deviation ``r`` per coordinate.
+    dev_cov : ndarray, shape (N, 2, 2)
+        Their covariance (the same for every coordinate).
     logw : ndarray, shape (N,)
         Normalised log weights.
     """
@@ -332,7 +355,7 @@ class PrimitiveState(NamedTuple):
     phase: Array
     log_rate: Array
     dev_mean: Array
-    dev_var: Array
+    dev_cov: Array
     logw: Array
 
 
@@ -345,6 +368,15 @@ def _path_at(means: Array, comp: IntArray, phase: Array) -> Array:
     return (1.0 - a) * means[comp, k] + a * means[comp, k + 1]
 
 
+def _progress_at(progress: Array, comp: IntArray, phase: Array) -> Array:
+    """``b_c(s)`` by linear interpolation, shape (N,)."""
+    P = progress.shape[1]
+    f = np.clip(phase, 0.0, 1.0) * (P - 1)
+    k = np.minimum(f.astype(np.int64), P - 2)
+    a = f - k
+    return (1.0 - a) * progress[comp, k] + a * progress[comp, k + 1]
+
+
 def _systematic(w: Array, n: int, rng: np.random.Generator) -> IntArray:
     from mirrorsim.understand.filter import resample_indices
 
@@ -355,15 +387,16 @@ def init_primitive_state(
     rep: PrimitiveRepertoire, config: PrimitiveConfig, rng: np.random.Generator
 ) -> PrimitiveState:
     """Particles from the prior: components ``p(i) w_c`` (systematic), phase 0 (or uniform),
-    speed from the component's log-normal, deviation ``N(0, dev_init^2 I)`` (its Kalman prior)."""
+    speed from the component's log-normal, start offset ``N(0, dev_init^2 I)`` and deviation 0
+    (their Kalman prior)."""
     config.validate()
     N = int(config.n_particles)
     comp = _systematic(rep.comp_prior, N, rng)
     phase = np.zeros(N) if config.start == "beginning" else rng.random(N)
     lr = rep.log_rate_mean[comp] + rep.log_rate_std[comp] * rng.standard_normal(N)
-    return PrimitiveState(
-        comp, phase, lr, np.zeros((N, rep.dim)), rep.dev_init[comp] ** 2, np.full(N, -math.log(N))
-    )
+    cov = np.zeros((N, 2, 2))
+    cov[:, 0, 0] = rep.dev_init[comp] ** 2
+    return PrimitiveState(comp, phase, lr, np.zeros((N, rep.dim, 2)), cov, np.full(N, -math.log(N)))
 
 
 def primitive_step(
@@ -382,32 +415,40 @@ def primitive_step(
     posterior : ndarray, shape (M,)
         ``p(i_t | z_1:t)``.
     mean : ndarray, shape (d,)
-        Predicted hand position (weighted mean of ``mu_c(s) + m``).
+        Filtered hand position (weighted mean of ``mu_c(s) + h m``).
     ess : float
     loglik : float
         ``log p(z_t | z_1:t-1)`` (0 for a missing frame).
     """
     z = np.asarray(z, dtype=float).reshape(rep.dim)
-    N, d = state.dev_mean.shape
-    comp, phase, lr, m, P = state.comp, state.phase, state.log_rate, state.dev_mean, state.dev_var
+    N, d, _ = state.dev_mean.shape
+    comp, phase, lr, m, C = state.comp, state.phase, state.log_rate, state.dev_mean, state.dev_cov
     if dt > 0:
         lr = lr + config.rate_walk * math.sqrt(dt) * rng.standard_normal(N)
         phase = np.minimum(phase + dt * np.exp(lr), 1.0)
         g = rep.dev_gain[comp]
         a = np.exp(-g * dt)
-        m = m * a[:, None]
-        P = a * a * P + rep.dev_q[comp] ** 2 * (1.0 - a * a) / (2.0 * g)
+        m = m * np.stack([np.ones(N), a], axis=1)[:, None, :]  # d stays, r decays
+        C = C.copy()
+        C[:, 0, 1] *= a
+        C[:, 1, 0] *= a
+        C[:, 1, 1] = a * a * C[:, 1, 1] + rep.dev_q[comp] ** 2 * (1.0 - a * a) / (2.0 * g)
     mu = _path_at(rep.means, comp, phase)
+    fade = 1.0 - _progress_at(rep.progress, comp, phase)
+    h = np.stack([fade, np.ones(N)], axis=1)  # (N, 2): x = mu + h . (d, r)
+    hm = np.einsum("ndk,nk->nd", m, h)
     logw = state.logw
     loglik = 0.0
     seen = bool(np.all(np.isfinite(z)))
     if seen:
-        S = P + rep.sigma_o**2
-        r = z - mu - m
+        Ch = np.einsum("nij,nj->ni", C, h)  # (N, 2)
+        hCh = np.sum(h * Ch, axis=1)
+        S = hCh + rep.sigma_o**2
+        r = z - mu - hm
         q = np.sum(r * r, axis=1) / S
         if config.observation == "gaussian":
             ll = -0.5 * (q + d * (_LOG2PI + np.log(S)))
-            k_gain = P / S
+            scale = 1.0 / S
         else:
             nu = config.dof
             ll = (
@@ -416,10 +457,12 @@ def primitive_step(
                 - 0.5 * d * (np.log(nu * math.pi * S))
                 - 0.5 * (nu + d) * np.log1p(q / nu)
             )
-            # the Student-t's EM weight: an outlier moves the deviation less
-            k_gain = P / S * (nu + d) / (nu + q)
-        m = m + k_gain[:, None] * r
-        P = (1.0 - k_gain) * P + 1e-12
+            # the Student-t's EM weight: an outlier moves the latent state less
+            scale = (nu + d) / (nu + q) / S
+        K = Ch * scale[:, None]  # (N, 2)
+        m = m + r[:, :, None] * K[:, None, :]
+        C = C - K[:, :, None] * Ch[:, None, :]
+        C = 0.5 * (C + np.swapaxes(C, 1, 2))
         lw = logw + ll
         mx = float(lw.max())
         if not math.isfinite(mx):  # every particle lost: start again from the prior here
@@ -431,20 +474,20 @@ def primitive_step(
     w = np.exp(logw)
     w = w / w.sum()
     post = np.bincount(rep.comp_model[comp], weights=w, minlength=rep.n_models)
-    mean = w @ (mu + m)
+    mean = w @ (mu + hm)
     ess = 1.0 / float(np.sum(w * w))
     if ess < config.ess_fraction * N:
         idx = _systematic(w, N, rng)
-        comp, phase, lr, m, P = comp[idx], phase[idx], lr[idx], m[idx], P[idx]
+        comp, phase, lr, m, C = comp[idx], phase[idx], lr[idx], m[idx], C[idx]
         logw = np.full(N, -math.log(N))
-    return PrimitiveState(comp, phase, lr, m, P, logw), post, mean, ess, loglik
+    return PrimitiveState(comp, phase, lr, m, C, logw), post, mean, ess, loglik
 
 
 def run_primitive_filter(
     rep: PrimitiveRepertoire,
     z: ArrayLike,
     t: ArrayLike,
-    config: PrimitiveConfig = PrimitiveConfig(),
+    config: PrimitiveConfig = DEFAULT_PRIMITIVE_CONFIG,
     *,
     rng: np.random.Generator,
 ) -> tuple[Array, Array, Array, Array]:
@@ -559,12 +602,16 @@ def fit_component_model(
         means = np.broadcast_to(allpos.mean(axis=0), (1, n_phase, d)).copy()
         assign = np.zeros(n, dtype=np.int64)
     else:
+        # start offsets removed (faded along the mean path) before clustering and averaging
+        mean0 = paths.mean(axis=0)
+        fade0 = 1.0 - _progress(mean0)
+        aligned = paths - fade0[None, :, None] * (paths[:, :1, :] - mean0[0])
         K = max(1, min(int(n_components), n))
-        assign = _kmeans(paths.reshape(n, -1), K, rng) if K > 1 else np.zeros(n, np.int64)
+        assign = _kmeans(aligned.reshape(n, -1), K, rng) if K > 1 else np.zeros(n, np.int64)
         used = np.unique(assign)
         assign = np.searchsorted(used, assign)
         K = len(used)
-        means = np.stack([paths[assign == k].mean(axis=0) for k in range(K)])
+        means = np.stack([aligned[assign == k].mean(axis=0) for k in range(K)])
     weights = np.bincount(assign, minlength=K) / n
     lrate = np.array([-math.log(max(t[-1] - t[0], 1e-3)) for t, _ in recs])
     pooled_std = float(np.std(lrate)) if n > 1 else 0.3
@@ -573,15 +620,20 @@ def fit_component_model(
         r = lrate[assign == k]
         lm[k] = r.mean()
         ls[k] = max(float(np.std(r)) if len(r) > 2 else pooled_std, 0.1)
-    # residuals about the component's path: the deviation e_t, and its AR(1) fit
+    # residuals about the component's path: the start offset d (the first seen frame's;
+    # for a motion in place the recording's mean offset) and the deviation r_t, AR(1)
+    prog = (
+        np.zeros((K, n_phase)) if kind == "in-place" else np.stack([_progress(mu) for mu in means])
+    )
     e_prev, e_next, dts, firsts = [], [], [], []
     for (t, z), c in zip(recs, assign, strict=True):
         s = (t - t[0]) / max(t[-1] - t[0], 1e-9)
-        mu = _path_at(means, np.full(len(t), c), s)
-        e = z - mu
+        cc = np.full(len(t), c)
+        e = z - _path_at(means, cc, s)
         ok = np.all(np.isfinite(e), axis=1)
-        if ok[0]:
-            firsts.append(e[0])
+        d0 = e[ok].mean(axis=0) if kind == "in-place" else e[ok][0]
+        firsts.append(d0)
+        e = e - (1.0 - _progress_at(prog, cc, s))[:, None] * d0
         both = ok[1:] & ok[:-1]
         e_prev.append(e[:-1][both])
         e_next.append(e[1:][both])
