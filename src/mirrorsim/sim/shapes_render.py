@@ -226,7 +226,10 @@ def read_png(path: str | Path) -> np.ndarray | None:
         return None
     if data.size == 0:
         return None
-    img = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    try:
+        img = cv2.imdecode(data, cv2.IMREAD_COLOR)
+    except cv2.error:  # a header that claims more pixels than OpenCV decodes (2**30)
+        return None
     if img is None:
         return None
     return cv2.cvtColor(img, cv2.COLOR_BGR2RGB)
