@@ -63,7 +63,10 @@ def load_scene(path: Path, *, with_size: bool = False):  # noqa: ANN201
     from mirrorsim.language.perception import perceive
 
     img = _read_image(path)
-    objects = perceive(img)
+    try:
+        objects = perceive(img)
+    except ValueError as exc:  # e.g. an image under 8 x 8 pixels
+        raise InputError(str(exc), path=path, field="--image") from None
     return (objects, (int(img.shape[1]), int(img.shape[0]))) if with_size else objects
 
 
