@@ -64,7 +64,10 @@ def perceive_command(
     img = read_png(image)
     if img is None:
         raise InputError("not a readable PNG/JPEG image", path=image)
-    objs = perceive(img)
+    try:
+        objs = perceive(img)
+    except ValueError as exc:  # e.g. an image under 8 x 8 pixels
+        raise InputError(str(exc), path=image) from None
     pairs = [
         {"referent": i, "landmark": j, "v": spatial_features(a, b).tolist()}
         for i, a in enumerate(objs)
