@@ -169,9 +169,13 @@ def _perceive_file(
     img = read_png(path)
     if img is None:
         return path, [], None
+    try:
+        objects = perceive(img, params)
+    except ValueError:  # an image perception refuses (under 8 x 8 pixels): unreadable
+        return path, [], None
     return (
         path,
-        [o.to_json() for o in perceive(img, params)],
+        [o.to_json() for o in objects],
         (int(img.shape[1]), int(img.shape[0])),
     )
 
