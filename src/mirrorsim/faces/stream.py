@@ -31,7 +31,7 @@ import numpy as np
 from mirrorsim.io import InputError
 from mirrorsim.understand.decision import HOLD, THRESHOLD
 
-__all__ = ["Follower", "follow", "parse_header", "ROUND"]
+__all__ = ["Follower", "follow", "follow_command", "model_dim", "parse_header", "ROUND"]
 
 #: Decimals of the probabilities written per frame.
 ROUND = 6
@@ -239,6 +239,17 @@ def follow(
     return follower
 
 
+def model_dim(scene: Any, repertoire: Any) -> int:
+    """The dimension of the positions ``recognize`` expects: the scene's, else the repertoire's."""
+    if scene is not None:
+        from mirrorsim.understand.io import read_scene
+
+        return read_scene(scene).dim
+    from mirrorsim.understand.learned import load_repertoire
+
+    return load_repertoire(repertoire).dim
+
+
 def follow_command(
     *,
     scene: Any,
@@ -279,15 +290,7 @@ def follow_command(
                 f"--follow writes one JSON line per frame to standard output: give no {name}",
                 field=name,
             )
-    if scene is not None:
-        from mirrorsim.understand.io import read_scene
-
-        dim = read_scene(scene).dim
-    else:
-        from mirrorsim.understand.learned import load_repertoire
-
-        dim = load_repertoire(repertoire).dim
-    rep = _repertoire(scene, repertoire, dim, "<stdin>")
+    rep = _repertoire(scene, repertoire, model_dim(scene, repertoire), "<stdin>")
     if not isinstance(rep, Repertoire):
         raise InputError(
             "--follow streams the potential-field models (a scene, or REPERTOIRE.json "

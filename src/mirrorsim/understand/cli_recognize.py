@@ -154,11 +154,14 @@ def recognition_document(
 
     from mirrorsim.understand.decision import decide
     from mirrorsim.understand.filter import FilterConfig, recognize
-    from mirrorsim.understand.io import read_observations
+    from mirrorsim.understand.io import Observations, read_observations
     from mirrorsim.understand.repertoire import target_marginal
 
-    obs = read_observations(observations)
-    rep = _repertoire(scene, repertoire, obs.z.shape[1], observations)
+    # a recording already read (a ROS bag's, mirrorsim.faces.rosbag) or an OBS.csv
+    obs = (
+        observations if isinstance(observations, Observations) else read_observations(observations)
+    )
+    rep = _repertoire(scene, repertoire, obs.z.shape[1], obs.path)
     result = recognize(
         rep,
         obs.z,
@@ -222,6 +225,16 @@ def recognize_command(
             "arrive; write one JSON line per frame (mirrorsim.faces.stream)."
         ),
     ] = False,
+    topic: Annotated[
+        str | None,
+        typer.Option(
+            help="With a ROS bag as --observations (RUN.bag, RUN.mcap, RUN_DIR): the hand's topic."
+        ),
+    ] = None,
+    frame: Annotated[
+        str | None,
+        typer.Option(help="With a ROS bag: the tf child frame (or header frame) to keep."),
+    ] = None,
 ) -> None:
     """Recognise the demonstrated action in a recording with the particle filter of 3.3."""
     if observations is None and batch is None and not follow:
@@ -285,8 +298,10 @@ def recognize_command(
             raise typer.Exit(2)
         return
     assert observations is not None
+    from mirrorsim.faces.rosbag import bag_source
+
     doc, result, goal = recognition_document(
-        observations,
+        bag_source(observations, topic=topic, frame=frame, scene=scene, repertoire=repertoire),
         scene=scene,
         repertoire=repertoire,
         particles=particles,
@@ -294,7 +309,11 @@ def recognize_command(
         hold=hold,
         seed=seed,
     )
-    if out is not None:
+    if out is not None and out.suffix == ".mcap":  # topics Foxglove opens
+        from mirrorsim.faces.rosbag import write_result_mcap
+
+        write_result_mcap(out, doc)
+    elif out is not None:
         atomic_write_json(out, doc)
     if plot is not None:
         plot_recognition(result, plot, threshold=threshold, goal=goal)
