@@ -59,7 +59,8 @@ NAME = "teacher-transfer"
 TITLE = "Word learning and language use across teachers"
 THESIS = "4.3-4.5 (issue 8)"
 CHAPTER = 4
-#: Seconds the quick version takes on a loaded 2-core machine (the demo starts it first).
+#: Wall seconds the quick version should take on 2 free cores (its 3 styles measured 112 s
+#: CPU in all, in one process, on 2026-12-17); the demo starts the longest experiments first.
 QUICK_SECONDS = 60.0
 
 #: The environment variable that adds the held-out style.
