@@ -357,3 +357,42 @@ def test_a_gesture_that_passes_no_object_is_set_aside_with_a_note():
     at_second = Pointing.make([300, 400], [0.0, -1.0])
     it = understand(LEX, objects, "the red circle", at_second)
     assert it.notes == () and it.referent == 1
+
+
+def test_a_category_is_named_after_its_best_grounded_word_not_its_most_frequent():
+    """A function word grounded by chance near a colour ("one", frequent, weakly separated
+    from its background) never names the category, so descriptions say "yellow"."""
+    from dataclasses import replace
+
+    from mirrorsim.language.describe import describe
+
+    yellow = [0.85, 0.8, 0.15]
+    lex = hand_lexicon(
+        {
+            "yellow": ("colour", yellow, 0.004 * I3),
+            "one": ("colour", [0.84, 0.79, 0.16], 0.004 * I3),
+            "blue": ("colour", COLOURS["blue"], 0.004 * I3),
+            "circle": ("shape", SHAPES["circle"], 0.004 * I4),
+        },
+        function_words=("the", "a"),
+    )
+    items = dict(lex.items)
+    items["one"] = replace(items["one"], count=30, distance=0.6)
+    items["yellow"] = replace(items["yellow"], count=17, distance=3.2)
+    lex = replace(lex, items=items)
+    cats = categories(lex)
+    assert cats["one"] == cats["yellow"] == "yellow"
+    objects = [
+        ObjectFeatures(
+            [100, 100],
+            [90, 90, 110, 110],
+            {"colour": yellow, "shape": SHAPES["circle"], "size": [0.01]},
+        ),
+        ObjectFeatures(
+            [300, 100],
+            [290, 90, 310, 110],
+            {"colour": COLOURS["blue"], "shape": SHAPES["circle"], "size": [0.01]},
+        ),
+    ]
+    assert "yellow" in describe(lex, objects, 0).words
+    assert "one" not in describe(lex, objects, 0).words

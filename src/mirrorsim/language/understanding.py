@@ -37,7 +37,9 @@ such as ``rectangle(X), left(X, Y), blue(Y)``.
 
 **Synonyms** ("big" / "large", "over" / "above") are items of one channel whose Gaussians
 are close (Bhattacharyya distance below ``synonym_distance``); they are merged into one
-category named after the most frequent word, so the facts and the queries use one predicate.
+category named after its most frequent well-grounded word (Bhattacharyya distance to its
+background at least ``NAMING_DISTANCE``), so the facts and the queries use one predicate,
+and a function word grounded by chance near a colour never names it.
 """
 
 from __future__ import annotations
@@ -241,7 +243,8 @@ def categories(lexicon: Any, synonym_distance: float = 1.0) -> dict[str, str]:
     """word -> category name, for object items and spatial terms (synonyms merged).
 
     Within a channel, items whose Gaussians are closer than ``synonym_distance``
-    (Bhattacharyya) are linked; each connected group is named after its most frequent word.
+    (Bhattacharyya) are linked; each connected group is named after its most frequent word
+    among those at least ``NAMING_DISTANCE`` from their background (all words if none is).
     """
     return dict(_fast(lexicon, synonym_distance).cats)
 
@@ -253,13 +256,13 @@ def known_words(lexicon: Any) -> set[str]:
 
 def _categories(lexicon: Any, synonym_distance: float = 1.0) -> dict[str, str]:
     out: dict[str, str] = {}
-    groups: dict[str, list[tuple[str, Moment, int]]] = {}
+    groups: dict[str, list[tuple[str, Moment, float, int]]] = {}
     for w, it in lexicon.items.items():
-        groups.setdefault(it.channel, []).append((w, it.gaussian, it.count))
+        groups.setdefault(it.channel, []).append((w, it.gaussian, _naming(it), it.count))
     for w, t in lexicon.spatial.items():
-        groups.setdefault("spatial", []).append((w, t.gaussian, t.count))
+        groups.setdefault("spatial", []).append((w, t.gaussian, _naming(t), t.count))
     for members in groups.values():
-        members = sorted(members, key=lambda m: (-m[2], m[0]))
+        members = sorted(members, key=lambda m: (-m[2], -m[3], m[0]))
         parent = list(range(len(members)))
 
         def find(i: int, parent: list[int] = parent) -> int:
@@ -272,9 +275,25 @@ def _categories(lexicon: Any, synonym_distance: float = 1.0) -> dict[str, str]:
                 if bhattacharyya_distance(members[i][1], members[j][1]) < synonym_distance:
                     a, b = find(i), find(j)
                     parent[max(a, b)] = min(a, b)
-        for i, (w, _, _) in enumerate(members):
+        for i, (w, *_) in enumerate(members):
             out[w] = members[find(i)][0]
     return out
+
+
+#: A word whose Bhattacharyya distance to its background is below this is weakly grounded
+#: and names its category only when no member is better grounded.
+NAMING_DISTANCE = 1.0
+
+
+def _naming(item: Any) -> float:
+    """Whether a word may name its category: 1 when its Bhattacharyya distance to its
+    background (4.3) is at least :data:`NAMING_DISTANCE`, else 0; so a function word
+    grounded by chance in a category ("one" among the yellow words of formal_edge: 0.6
+    against 3.2 for "yellow", and more frequent) never names it, while among well grounded
+    synonyms the most frequent still does (GRE3D3's Dice as read: 0.762 by frequency alone,
+    0.68 when the most distinct word named every category)."""
+    d = float(getattr(item, "distance", 0.0))
+    return 1.0 if np.isfinite(d) and d >= NAMING_DISTANCE else 0.0
 
 
 def _known_words(lexicon: Any) -> set[str]:
