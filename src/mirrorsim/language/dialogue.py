@@ -714,6 +714,8 @@ def run_jsonl(
             message = json.loads(raw)
         except json.JSONDecodeError as exc:
             replies = [{"error": f"line {lineno}: not JSON ({exc.msg})"}]
+        except (ValueError, RecursionError) as exc:  # a number too long for int(), deep nesting
+            replies = [{"error": f"line {lineno}: not JSON ({str(exc)[:120] or type(exc).__name__})"}]
         else:
             far = None
             if isinstance(message, Mapping) and message.get("pointing") is not None:
