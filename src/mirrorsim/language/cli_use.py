@@ -284,6 +284,8 @@ def dialogue_command(
         saved, kept = save_version(state.language.lexicon, lexicon)
         return {"saved": str(saved), "previous": None if kept is None else str(kept)}
 
+    if hasattr(sys.stdin, "reconfigure"):  # bytes that are not UTF-8: a line of U+FFFD,
+        sys.stdin.reconfigure(errors="replace")  # answered, not a UnicodeDecodeError
     if jsonl:
 
         def emit(reply: dict) -> None:
