@@ -130,3 +130,23 @@ def test_pointing_validation():
     with pytest.raises(ValueError):
         Pointing.make([0, np.nan], [1, 0])
     assert_allclose(Pointing.make([1, 2], [3, 4]).direction, [0.6, 0.8])
+
+
+def test_pointing_sigma_estimate_follows_the_pointers_precision():
+    from mirrorsim.language.attention import estimate_pointing_sigma
+    from mirrorsim.language.features import Pointing
+
+    rng = np.random.default_rng(0)
+    est = {}
+    for noise in (3.0, 8.0):
+        gestures = []
+        for _ in range(200):
+            cents = rng.uniform(50, 590, (4, 2))
+            origin = np.array([rng.uniform(0, 640), 479.0])
+            d = cents[0] - origin
+            a = np.arctan2(d[1], d[0]) + np.deg2rad(noise) * rng.standard_normal()
+            gestures.append((Pointing.make(origin, [np.cos(a), np.sin(a)]), cents))
+        est[noise] = estimate_pointing_sigma(gestures)
+    assert 2.0 <= est[3.0] < est[8.0] <= 10.0
+    assert abs(est[3.0] - 3.0) < 1.5 and abs(est[8.0] - 8.0) < 2.5
+    assert estimate_pointing_sigma(gestures[:5]) is None  # too few gestures

@@ -214,3 +214,31 @@ def test_dd_estimator_separates_and_improves_diverse_density(rng):
     init = Moment(bags[0][0], bg.cov)
     fit = fit_positive_dd(pos_b, neg_b, bg, init)
     assert fit.objective[-1] > diverse_density(pos_b, neg_b, init, bg)
+
+
+def test_held_out_lift_tells_a_category_word_from_a_function_word():
+    """Bags of 4 objects from two well-separated categories, salience on the pointed one: a
+    word said when the pointed object is of category A has a large held-out lift, a word said
+    at random has none (the EM alone finds a tight concept for both)."""
+    from mirrorsim.language.mil import PaddedBags, fit_positive, held_out_lift, weighted_gaussian
+
+    rng = np.random.default_rng(3)
+    n, k = 120, 4
+    cat = rng.integers(2, size=(n, k))
+    x = np.where(cat[..., None] == 1, 3.0, -3.0) + rng.normal(0, 0.3, (n, k, 1))
+    prior = np.full((n, k), 0.1 / (k - 1))
+    target = rng.integers(k, size=n)
+    prior[np.arange(n), target] = 0.9
+    bags = PaddedBags(x, np.ones((n, k), bool), np.log(prior))
+    bg = weighted_gaussian(x.reshape(-1, 1))
+    said_a = cat[np.arange(n), target] == 1  # "red": said when the pointed object is A
+    said_any = rng.random(n) < 0.5  # "the": said at random
+    zs = {}
+    for name, said in (("content", said_a), ("function", said_any)):
+        pos = PaddedBags(x[said], bags.mask[said], bags.log_prior[said])
+        neg = PaddedBags(x[~said], bags.mask[~said], bags.log_prior[~said])
+        fit = fit_positive(pos, bg)
+        for within in (True, False):
+            zs[(name, within)] = held_out_lift(pos, neg, bg, fit.positive, within=within)[1]
+    assert zs[("content", True)] > 5 and zs[("content", False)] > 5
+    assert abs(zs[("function", True)]) < 3 and abs(zs[("function", False)]) < 3

@@ -38,3 +38,28 @@ def test_above_and_below_come_apart(rng):
     assert "the" not in terms and "of" not in terms  # no single direction
     for w, d in dirs.items():
         assert_allclose(terms[w].mean, d, atol=ATOL)
+
+
+def test_split_relation_cuts_at_the_longest_stretch_without_grounded_words():
+    from mirrorsim.language.spatial import split_relation
+
+    # "the object that is small on the left of a big orange one"
+    words = "the object that is small on the left of a big orange one".split()
+    cls = {"small": "size", "big": "size", "orange": "colour"}
+    cut = split_relation([cls.get(w) for w in words])
+    assert [words[t] for t in cut.first] == ["small"]
+    assert [words[t] for t in cut.second] == ["big", "orange"]
+    assert [words[t] for t in cut.relation] == ["on", "the", "left", "of", "a"]
+    # a conjunction inside a phrase is no relation: "the big and green one left of the red one"
+    words = "the big and green one left of the red one".split()
+    cls = {"big": "size", "green": "colour", "red": "colour"}
+    cut = split_relation([cls.get(w) for w in words])
+    assert [words[t] for t in cut.relation] == ["one", "left", "of", "the"]
+    # the target named by the relation alone
+    words = "the one that is on the left of a little one".split()
+    cut = split_relation([{"little": "size"}.get(w) for w in words])
+    assert cut.first == () and [words[t] for t in cut.second] == ["little"]
+    assert words[cut.relation[0]] == "the" and words[cut.relation[-1]] == "a"
+    # no grounded word, or one object phrase with too short a lead: no cut
+    assert split_relation([None, None, None]) is None
+    assert split_relation([None, "colour", "shape"]) is None

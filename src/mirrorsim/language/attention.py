@@ -31,6 +31,7 @@ __all__ = [
     "salience",
     "effective_number",
     "attend",
+    "estimate_pointing_sigma",
     "concentrated_salience",
     "simulate_pointing",
 ]
@@ -151,6 +152,46 @@ def attend(
             sal, False, f"salience too spread: {eff:.2f} effective objects > {p.max_spread:g}", ang
         )
     return Attention(sal, True, "", ang)
+
+
+def estimate_pointing_sigma(
+    gestures: Sequence[tuple[Pointing, np.ndarray]],
+    *,
+    scale: float = 1.25,
+    lo: float = 2.0,
+    hi: float = 10.0,
+    min_gestures: int = 10,
+) -> float | None:
+    """The salience width for a corpus, from how closely its gestures aim at some object.
+
+    A gesture aims at its object with an angular error; the object nearest the ray is
+    that object most of the time, so the root mean square of the smallest angle per
+    gesture measures the pointer's precision (it underestimates it a little when another
+    object happens to lie nearer the ray, hence ``scale``). A precise pointer (2-6 degrees)
+    gets a sharp salience, a careless one a wide one; the width is kept in ``[lo, hi]``
+    degrees (``hi`` is :class:`AttentionParams`' default, the widest).
+
+    Parameters
+    ----------
+    gestures : sequence of (Pointing, ndarray of centroids, shape (n, 2))
+    scale, lo, hi : float
+    min_gestures : int
+        With fewer gestures (with at least one object), None: keep the default.
+
+    Returns
+    -------
+    float or None
+        Degrees.
+    """
+    mins = []
+    for pointing, cents in gestures:
+        c = np.asarray(cents, float).reshape(-1, 2)
+        if len(c):
+            mins.append(float(np.rad2deg(pointing_angles(pointing, c).min())))
+    if len(mins) < min_gestures:
+        return None
+    m = np.minimum(np.asarray(mins), hi * 3.0)  # a gesture at nothing does not dominate
+    return float(np.clip(scale * np.sqrt(np.mean(m**2)), lo, hi))
 
 
 def concentrated_salience(n: int, target: int, mass: float = 0.9) -> np.ndarray:

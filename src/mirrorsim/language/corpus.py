@@ -45,7 +45,7 @@ from typing import Any
 import numpy as np
 
 from mirrorsim.io import InputError, atomic_write_json, atomic_write_text, read_json, to_jsonable
-from mirrorsim.language.attention import AttentionParams, attend
+from mirrorsim.language.attention import AttentionParams, attend, estimate_pointing_sigma
 from mirrorsim.language.features import Corpus, ObjectFeatures, Pointing, Sample, tokenize
 
 __all__ = [
@@ -290,6 +290,7 @@ def read_corpus(
     progress: bool = False,
     cache: bool | None = None,
     jobs: int = 1,
+    pointing_sigma: float | str | None = None,
 ) -> Corpus:
     """Read a JSON Lines corpus, skipping (and recording) the lines that cannot be used.
 
@@ -314,6 +315,14 @@ def read_corpus(
         (see :func:`perceive_images`).
     jobs : int
         Worker processes for perceiving images that are not cached.
+    pointing_sigma : float, "auto" or None
+        The width (degrees) of the salience of the gestures, replacing ``attention``'s.
+        None (default): ``attention``'s (10 degrees by default). ``"auto"``: estimated from
+        the corpus's own gestures, how closely they aim at some object
+        (:func:`~mirrorsim.language.attention.estimate_pointing_sigma`, between 2 and 10
+        degrees); stored in ``Corpus.pointing_sigma_deg``. Measured in
+        ``docs/lexicon-learning.md``: sharper salience helped one teacher and hurt two, so
+        it is not the default.
 
     Returns
     -------
@@ -352,6 +361,25 @@ def read_corpus(
             ):
                 images.append(rec["image"])
     seen = perceive_images(path, images, perception, cache=cache, jobs=jobs, progress=progress)
+    sigma = None
+    if pointing_sigma == "auto":
+        # the pointer's precision from the corpus's own gestures (attention.estimate_pointing_sigma)
+        gestures = []
+        for lineno, raw in enumerate(lines, start=1):
+            if not raw.strip() or '"pointing"' not in raw:
+                continue
+            try:
+                sample, _ = _read_line(raw, lineno, path, att, False, {}, seen)
+            except _Skip:
+                continue
+            if sample.pointing is not None:
+                gestures.append((sample.pointing, np.array([o.centroid for o in sample.objects])))
+        sigma = estimate_pointing_sigma(gestures)
+        if sigma is not None:
+            att = att._replace(sigma_deg=sigma)
+    elif pointing_sigma is not None:
+        sigma = float(pointing_sigma)
+        att = att._replace(sigma_deg=sigma)
     samples: list[Sample] = []
     skipped: list[tuple[int, str]] = []
     spread: list[int] = []
@@ -366,7 +394,7 @@ def read_corpus(
         samples.append(sample)
         if not focused:
             spread.append(lineno)
-    return Corpus(tuple(samples), tuple(skipped), str(path), tuple(spread))
+    return Corpus(tuple(samples), tuple(skipped), str(path), tuple(spread), sigma)
 
 
 def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> tuple[Sample, bool]:

@@ -304,12 +304,15 @@ class Corpus:
     spread : tuple of int
         1-based lines of the samples kept although their pointing's salience spreads over
         several objects (they are multiple-instance bags over the salient objects).
+    pointing_sigma_deg : float or None
+        The salience width the gestures were read with, where the reader chose it.
     """
 
     samples: tuple[Sample, ...]
     skipped: tuple[tuple[int, str], ...] = ()
     source: str = ""
     spread: tuple[int, ...] = ()
+    pointing_sigma_deg: float | None = None
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "samples", tuple(self.samples))

@@ -41,7 +41,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
-from mirrorsim.gaussian import Moment, bhattacharyya_error_bound, logdet
+from mirrorsim.gaussian import Moment, bhattacharyya_distance, bhattacharyya_error_bound, logdet
 from mirrorsim.io import InputError, atomic_write_json, read_json
 from mirrorsim.language.association import (
     UNGROUNDED,
@@ -60,7 +60,13 @@ from mirrorsim.language.mil import (
     held_out_lift,
     weighted_gaussian,
 )
-from mirrorsim.language.spatial import SPATIAL, SpatialTerm, ground_from_costs, learn_spatial_terms
+from mirrorsim.language.spatial import (
+    SPATIAL,
+    SpatialTerm,
+    ground_from_costs,
+    learn_spatial_terms,
+    split_relation,
+)
 from mirrorsim.language.syntax import UNKNOWN, Automaton, automaton_from_hmm, parse
 
 __all__ = [
@@ -74,6 +80,9 @@ __all__ = [
     "WordModels",
     "fit_word_models",
 ]
+
+#: Below this distance a word's channel is not tested for evidence (it counts as 0 anyway).
+_EVIDENCE_FLOOR = 0.05
 
 FORMAT = "mirrorsim-lexicon"
 VERSION = 1
@@ -161,6 +170,17 @@ class LearnParams(NamedTuple):
         every word ("the", "which", "and" measured 0.4-0.7 in colour and shape); the
         held-out lift of such a word is about 0. 3.0 is a one-sided test at about 0.1 %.
         None: the thesis's distances alone.
+    evidence : {"within", "between"}
+        The test of ``min_evidence``: the attended object against the other objects of the
+        same scenes (``"within"``, needs no negative bags, so an attribute said only
+        sometimes is not weakened by its unnamed objects elsewhere), or the samples with
+        the word against those without (``"between"``; in the contrast pass against the
+        contrast samples).
+    evidence_alpha : float or None
+        Family-wise error rate of the evidence tests: the threshold is at least the
+        Bonferroni one-sided z for ``evidence_alpha / (words x channels)`` (3.3 for 40
+        words and 3 channels), so that one corpus's many tests ground no function word by
+        chance; None: ``min_evidence`` alone.
     """
 
     min_count: int = 3
@@ -186,6 +206,8 @@ class LearnParams(NamedTuple):
     candidate_scale: str = "median"
     first_scale: str | None = "median"
     min_evidence: float | None = 3.0
+    evidence: str = "between"
+    evidence_alpha: float | None = 0.05
 
 
 @dataclass(frozen=True)
@@ -737,13 +759,20 @@ def fit_word_models(
                 # category of the channel): a word said only sometimes ("big" for 40 % of
                 # the objects) has many objects of its category unnamed among the others
                 neg_rows = rows[~has & cmask[w][c]]
-            if params.min_evidence is not None:
+            if params.min_evidence is not None and (
+                bhattacharyya_distance(fit.positive, bg) >= _EVIDENCE_FLOOR
+            ):
+                within = params.evidence == "within"
                 evidence[(w, c)] = held_out_lift(
                     padded,
-                    PaddedBags(bank.x[neg_rows], bank.mask[neg_rows], bank.log_prior[neg_rows]),
+                    None
+                    if within
+                    else PaddedBags(bank.x[neg_rows], bank.mask[neg_rows], bank.log_prior[neg_rows]),
                     fit_bg,
                     fit.positive,
+                    within=within,
                     background_prior=params.background_prior,
+                    n_folds=2,
                     max_iter=min(params.max_iter, 15),  # from the full fit: a few steps
                     tol=params.tol,
                     reg_covar=params.reg_covar,
@@ -759,8 +788,10 @@ def fit_word_models(
     z = None
     dist = raw
     if params.min_evidence is not None:
-        z = np.array([[evidence[(w, c)] for c in channels] for w in words]).reshape(raw.shape)
-        dist = np.where(z >= params.min_evidence, raw, 0.0)
+        z = np.array([[evidence.get((w, c), 0.0) for c in channels] for w in words]).reshape(
+            raw.shape
+        )
+        dist = np.where(z >= evidence_threshold(params, raw.size), raw, 0.0)
     return WordModels(
         words,
         channels,
@@ -773,6 +804,17 @@ def fit_word_models(
         raw,
         z,
     )
+
+
+def evidence_threshold(params: LearnParams, n_tests: int) -> float:
+    """The least held-out evidence z of a grounded (word, channel): ``params.min_evidence``,
+    raised to the Bonferroni one-sided bound for ``n_tests`` tests at ``params.evidence_alpha``."""
+    thr = float(params.min_evidence if params.min_evidence is not None else -np.inf)
+    if params.evidence_alpha is not None and n_tests > 0:
+        from scipy.stats import norm
+
+        thr = max(thr, float(norm.isf(params.evidence_alpha / n_tests)))
+    return thr
 
 
 def _log_ratio(x: np.ndarray, pos: Moment, bg: Moment) -> np.ndarray:
@@ -1115,8 +1157,6 @@ def _learn_lexicon(
     automaton = automaton_from_hmm(class_names, bw.params.start, bw.params.trans, p.min_prob)
 
     # Spatial terms from the complex samples.
-    obj_cls = {w: it.channel for w, it in items.items() if w in known}
-    obj_cls.update({w: UNGROUNDED for w in ungrounded if w in known})
     relations: list[tuple[str, ...]] = []
     vfeat: list[np.ndarray] = []
     all_pairs: list[np.ndarray] = []
@@ -1125,17 +1165,17 @@ def _learn_lexicon(
         s = samples[r]
         if s.n_objects < 2:
             continue
-        pr = parse(s.words, [obj_cls.get(w, UNKNOWN) for w in s.words], automaton)
-        if len(pr.objects) != 2 or not pr.relation or any(w in items for w in pr.relation):
+        cut = split_relation([items[w].channel if w in items else None for w in s.words])
+        if cut is None:
             continue
         nobj = s.n_objects
         plain = [
             sum(
-                (cache.maha(w, items[w].channel)[r, :nobj] for w in ph.words if w in items),
+                (cache.maha(s.words[t], items[s.words[t]].channel)[r, :nobj] for t in group),
                 np.zeros(nobj),
             )
-            + 1e-9
-            for ph in pr.objects
+            + (1e-9 if group else 1.0)  # no grounded word: any object fits alike
+            for group in (cut.first, cut.second)
         ]
         g = ground_from_costs(plain[0], plain[1], banks[chan[0]].prior[r, :nobj])
         if g is None:
@@ -1147,7 +1187,7 @@ def _learn_lexicon(
             for ib, b in enumerate(s.objects)
             if ia != ib
         ]
-        relations.append(pr.relation)
+        relations.append(tuple(s.words[t] for t in cut.relation))
         vfeat.append(
             np.asarray(spatial_features(s.objects[g.first], s.objects[g.second]), dtype=float)
         )
@@ -1161,6 +1201,10 @@ def _learn_lexicon(
             min_count=p.min_count,
             background_features=np.array(all_pairs),
         )
+
+    # a word grounded as a spatial term is no function word (the parser must not take it
+    # into an object phrase)
+    ungrounded = [w for w in ungrounded if w not in spatial]
 
     norm_before = scores / np.maximum(scores.sum(axis=1, keepdims=True), 1e-12)
     iso: dict[str, np.ndarray] = {}

@@ -382,41 +382,64 @@ def attended_score(
 
 def held_out_lift(
     positive_bags: PaddedBags,
-    negative_bags: PaddedBags,
+    negative_bags: PaddedBags | None,
     background: Moment,
     init: Moment,
     *,
+    within: bool = True,
+    n_folds: int = 5,
     background_prior: float = 0.5,
     max_iter: int = 50,
     tol: float = 1e-6,
     reg_covar: float = 1e-6,
 ) -> tuple[float, float]:
-    """Whether the word's bags hold its concept more often than the bags without it.
+    """Whether the objects pointed at when a word is said fit its concept more than others.
 
-    Cross-situational evidence that does not depend on the phrasing: a word that names a
-    category of the channel has an attended object that fits its concept more often in
-    the samples that say it than in the others; a function word, whose samples' objects are
-    those of any sample, does not. The positive bags are split in two (alternately, in
-    order); each half's concept is fitted by :func:`fit_positive` (started at ``init``, the
-    fit on all of them) and scored (:func:`attended_score`) on the *other* half, so the EM's
-    own choice of the best instance in each bag (which makes any word's concept fit its
-    bags a little) does not count; the negative bags are scored with both concepts.
+    Cross-situational evidence that does not depend on the phrasing. A word that names a
+    category of the channel is said when the attended object is of that category; a
+    function word is said whatever the attended object is. The MIL EM finds a tight concept
+    for *any* word whose bags all hold some object of a category (with 3-6 objects a bag,
+    almost every word), so the concept is fitted on some of the word's bags and tested on
+    the others: the positive bags are split in ``n_folds`` folds (alternately, in order);
+    each fold is scored with the concept :func:`fit_positive` fits to the other folds
+    (started at ``init``, the fit on all bags), so the EM's own choice of the best instance
+    in each bag does not count.
+
+    ``within=True`` (the default): per held-out bag, the attended score
+    (:func:`attended_score`, the salience-weighted ``q``) minus the bag's mean ``q`` over
+    all its objects, a paired test inside each scene: with no pointing the salience is
+    uniform and the difference 0 (such bags, and bags of one object, are left out). It
+    needs no negative bags, so a word said only sometimes ("big" for some of the big
+    objects) is not weakened by the unnamed objects of its category elsewhere.
+    ``within=False``: the held-out attended scores of the positive bags against those of
+    ``negative_bags`` (scored with every fold's concept, averaged).
 
     Returns
     -------
     lift : float
-        Mean held-out score of the positive bags minus the mean score of the negative bags.
+        The mean difference.
     z : float
-        ``lift / sqrt(s^2 (1 / n+ + 1 / n-))``, ``s^2`` the pooled variance of the scores;
-        0 with fewer than two bags on either side.
+        ``within``: ``lift / (sd / sqrt(n))`` over the informative bags; otherwise
+        ``lift / sqrt(s^2 (1 / n+ + 1 / n-))`` with ``s^2`` the pooled variance. 0 with
+        fewer than 4 informative positive bags (or 2 negative bags).
     """
-    n_pos, n_neg = len(positive_bags.x), len(negative_bags.x)
-    if n_pos < 2 or n_neg < 2:
+    prior = np.exp(positive_bags.log_prior)
+    n_obj = positive_bags.mask.sum(axis=1)
+    spread = np.where(positive_bags.mask, prior, np.nan)
+    informative = (n_obj > 1) & (np.nanmax(spread, axis=1) - np.nanmin(spread, axis=1) > 1e-9)
+    n_pos = len(positive_bags.x)
+    if within and informative.sum() < 4:
         return 0.0, 0.0
-    halves = (np.arange(0, n_pos, 2), np.arange(1, n_pos, 2))
+    if not within and (n_pos < 2 or negative_bags is None or len(negative_bags.x) < 2):
+        return 0.0, 0.0
+    k = int(max(2, min(n_folds, n_pos)))
+    fold = np.arange(n_pos) % k
     held = np.zeros(n_pos)
-    neg = np.zeros(n_neg)
-    for a, b in (halves, halves[::-1]):
+    neg = None if within or negative_bags is None else np.zeros(len(negative_bags.x))
+    for f in range(k):
+        a, b = np.flatnonzero(fold != f), np.flatnonzero(fold == f)
+        if not len(b):
+            continue
         part = PaddedBags(positive_bags.x[a], positive_bags.mask[a], positive_bags.log_prior[a])
         other = PaddedBags(positive_bags.x[b], positive_bags.mask[b], positive_bags.log_prior[b])
         fit = fit_positive(
@@ -429,10 +452,27 @@ def held_out_lift(
             reg_covar=reg_covar,
         )
         held[b] = attended_score(other, fit.positive, background, background_prior)
-        neg += 0.5 * attended_score(negative_bags, fit.positive, background, background_prior)
+        if within:
+            q = 1.0 / (
+                1.0
+                + np.exp(
+                    -np.clip(
+                        _log_odds(other.x, fit.positive, background, background_prior), -50, 50
+                    )
+                )
+            )
+            held[b] -= np.sum(np.where(other.mask, q, 0.0), axis=1) / np.maximum(n_obj[b], 1)
+        elif neg is not None:
+            neg += attended_score(negative_bags, fit.positive, background, background_prior) / k
+    if within:
+        d = held[informative]
+        lift = float(d.mean())
+        sd = float(d.std(ddof=1))
+        return lift, float(lift / max(sd / np.sqrt(len(d)), 1e-12))
+    assert neg is not None
     lift = float(held.mean() - neg.mean())
     s2 = float(np.var(np.concatenate([held, neg])))
-    z = lift / np.sqrt(max(s2, 1e-12) * (1.0 / n_pos + 1.0 / n_neg))
+    z = lift / np.sqrt(max(s2, 1e-12) * (1.0 / n_pos + 1.0 / len(neg)))
     return lift, float(z)
 
 

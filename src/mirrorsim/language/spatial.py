@@ -40,6 +40,8 @@ __all__ = [
     "ground_phrases",
     "ground_from_costs",
     "learn_spatial_terms",
+    "RelationSplit",
+    "split_relation",
 ]
 
 #: Name of the spatial channel.
@@ -167,6 +169,77 @@ def ground_from_costs(
     if c0[a0] <= c1[a1]:
         return PairGrounding(int(a0[0]), int(a0[1]), 0, float(c0[a0]))
     return PairGrounding(int(a1[0]), int(a1[1]), 1, float(c1[a1]))
+
+
+class RelationSplit(NamedTuple):
+    """A two-object utterance cut into its two object phrases and the relation between.
+
+    Attributes
+    ----------
+    first, second : tuple of int
+        Positions of the grounded words of each object phrase (``first`` empty: the target
+        is named by the relation alone, "the one that is left of the red circle").
+    relation : tuple of int
+        Positions of the words between them: the relation phrase ("to the left of",
+        "that is next to the", "which is on top of a").
+    """
+
+    first: tuple[int, ...]
+    second: tuple[int, ...]
+    relation: tuple[int, ...]
+
+
+def split_relation(
+    classes: Sequence[str | None], min_anonymous_gap: int = 3
+) -> RelationSplit | None:
+    """Cut a complex utterance into two object phrases and a relation phrase (4.3.4).
+
+    Works on the grounded words alone, so it does not depend on how the teacher builds
+    phrases (relative clauses, "and", words the learner does not know). Each object phrase
+    names at most one category per channel (mutual exclusion, 4.1); among the cuts of the
+    grounded words into a first and a second group that respect it, the one with the most
+    words between the groups is taken (the relation phrase is the longest stretch of words
+    with no grounded word in it: "the object that is small | on the left of a | big
+    orange one"). With a single group, the target is named by the relation alone when at
+    least ``min_anonymous_gap`` words precede its first grounded word ("the one that is on
+    the left of a | little one").
+
+    Parameters
+    ----------
+    classes : sequence of str or None
+        Per word, its object channel if grounded, else None.
+    min_anonymous_gap : int
+
+    Returns
+    -------
+    RelationSplit, or None when no cut leaves a relation phrase.
+    """
+    g = [(t, c) for t, c in enumerate(classes) if c is not None]
+    if not g:
+        return None
+
+    def ok(part) -> bool:
+        cs = [c for _, c in part]
+        return len(set(cs)) == len(cs)
+
+    best, best_gap = None, 0
+    for k in range(len(g)):
+        if k == 0:
+            gap = g[0][0]
+            if gap < min_anonymous_gap or not ok(g):
+                continue
+        else:
+            gap = g[k][0] - g[k - 1][0] - 1
+            if not (ok(g[:k]) and ok(g[k:])):
+                continue
+        if gap > best_gap:
+            best, best_gap = k, gap
+    if best is None:
+        return None
+    first = tuple(t for t, _ in g[:best])
+    second = tuple(t for t, _ in g[best:])
+    lo = first[-1] + 1 if first else 0
+    return RelationSplit(first, second, tuple(range(lo, second[0])))
 
 
 def learn_spatial_terms(
