@@ -396,3 +396,19 @@ def test_a_category_is_named_after_its_best_grounded_word_not_its_most_frequent(
     ]
     assert "yellow" in describe(lex, objects, 0).words
     assert "one" not in describe(lex, objects, 0).words
+
+
+def test_a_weakly_grounded_word_that_fits_nothing_is_set_aside_a_well_grounded_one_is_not():
+    from dataclasses import replace
+
+    items = dict(LEX.items)
+    items["an"] = replace(items["oval"], word="an", distance=0.7)  # "an" learned near ovals
+    lex = replace(LEX, items=items)
+    objects = [
+        obj("red", "circle", "small", (100, 200)),
+        obj("blue", "square", "large", (300, 200)),
+    ]
+    it = understand(lex, objects, "an object which is blue")
+    assert it.referent == 1 and not it.error
+    assert it.notes == ("I set the word 'an' aside: nothing here fits it",)
+    assert understand(lex, objects, "the blue oval").error == "nothing here fits the word 'oval'"

@@ -470,10 +470,19 @@ def understand(
         return Interpretation((), False, reading, None, reading.error)
     if len(objects) == 0:
         return Interpretation((), False, reading, None, "the scene has no objects")
+    notes: tuple[str, ...] = ()
     misfit = _word_fitting_nothing(lexicon, (*reading.target, *reading.landmark), objects, p)
+    while misfit is not None and _naming(lexicon.items[misfit]) == 0.0:
+        # a weakly grounded word ("an" grounded by chance near ellipses) that fits nothing
+        # here says less than the others: it is set aside, not taken for the person's error
+        reading = reading._replace(
+            target=tuple(w for w in reading.target if w != misfit),
+            landmark=tuple(w for w in reading.landmark if w != misfit),
+        )
+        notes += (f"I set the word '{misfit}' aside: nothing here fits it",)
+        misfit = _word_fitting_nothing(lexicon, (*reading.target, *reading.landmark), objects, p)
     if misfit is not None:
         return Interpretation((), False, reading, None, f"nothing here fits the word '{misfit}'")
-    notes: tuple[str, ...] = ()
     if pointing is not None:
         miss = _pointing_miss(objects, pointing)
         if miss is not None:
