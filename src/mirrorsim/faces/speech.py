@@ -1,0 +1,362 @@
+"""A voice for the robot: espeak-ng speaks, PocketSphinx hears (issue 13).
+
+:func:`speak` writes what the robot says as a 16 kHz mono 16-bit WAV with espeak-ng (its
+22.05 kHz output resampled by :func:`scipy.signal.resample_poly`); :class:`Hearing` decodes
+such a WAV with PocketSphinx and the English model the ``pocketsphinx`` package ships,
+restricted to a JSGF grammar (:func:`grammar`) built from the lexicon's words: yes / no, or
+a command "VERB [the] [SIZE] [COLOUR] [SHAPE | one | object] [RELATION [the] NOUN PHRASE]"
+with the verbs of :data:`mirrorsim.language.dialogue.VERBS`. Words that the pronouncing
+dictionary does not hold cannot be heard and are listed (:attr:`Hearing.unheard`).
+
+:func:`closed_loop` is the test of the pair: espeak-ng says answers and commands at several
+rates, pitches and voices, PocketSphinx hears them, and the rates of words heard right are
+counted (``benchmarks/faces_speech.py``; ``tests/faces/test_speech.py``).
+
+A WAV that is not 16 kHz mono 16-bit PCM is an :class:`~mirrorsim.io.InputError` naming the
+file and what it is.
+"""
+
+from __future__ import annotations
+
+import io
+import shutil
+import subprocess
+import tempfile
+import wave
+from collections.abc import Iterable, Sequence
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from mirrorsim.io import InputError
+
+__all__ = [
+    "RATE",
+    "espeak_path",
+    "speak",
+    "read_wav",
+    "grammar",
+    "Hearing",
+    "Utterance",
+    "LoopResult",
+    "closed_loop",
+    "word_errors",
+]
+
+#: The sample rate of the acoustic model (Hz).
+RATE = 16_000
+_YES_NO = ("yes", "no")
+_SPOKEN_VERBS = ("point at", "show me", "grasp", "take", "pick up", "give me", "get")
+_RELATIONS = {
+    "left": ("left of", "to the left of"),
+    "right": ("right of", "to the right of"),
+    "above": ("above",),
+    "below": ("below",),
+    "near": ("near",),
+}
+
+
+def espeak_path() -> str | None:
+    """The espeak-ng program, or None when it is not installed."""
+    return shutil.which("espeak-ng")
+
+
+def speak(
+    text: str,
+    path: Path | None = None,
+    *,
+    rate: int = 175,
+    pitch: int = 50,
+    voice: str = "en-us",
+) -> bytes:
+    """Say ``text`` with espeak-ng; returns (and writes to ``path``) a 16 kHz mono WAV.
+
+    Parameters
+    ----------
+    text : str
+    path : Path, optional
+    rate : int
+        Words per minute (espeak-ng ``-s``, 80..450).
+    pitch : int
+        0..99 (``-p``).
+    voice : str
+        An espeak-ng voice, e.g. ``en-us``, ``en-gb``, ``en-us+f3``.
+
+    Raises
+    ------
+    RuntimeError
+        espeak-ng is not installed or fails.
+    """
+    from scipy.signal import resample_poly
+
+    exe = espeak_path()
+    if exe is None:
+        raise RuntimeError("espeak-ng is not installed (apt-get install espeak-ng)")
+    proc = subprocess.run(
+        [exe, "--stdout", "-s", str(rate), "-p", str(pitch), "-v", voice, text],
+        capture_output=True,
+        timeout=30,
+        check=False,
+    )
+    if proc.returncode != 0 or not proc.stdout:
+        raise RuntimeError(f"espeak-ng failed: {proc.stderr.decode(errors='replace')[:200]}")
+    with wave.open(io.BytesIO(proc.stdout)) as w:
+        src = w.getframerate()
+        pcm = np.frombuffer(w.readframes(w.getnframes()), dtype="<i2").astype(float)
+    g = np.gcd(src, RATE)
+    out = np.clip(resample_poly(pcm, RATE // g, src // g), -32768, 32767).astype("<i2")
+    buf = io.BytesIO()
+    with wave.open(buf, "wb") as w:
+        w.setnchannels(1)
+        w.setsampwidth(2)
+        w.setframerate(RATE)
+        w.writeframes(out.tobytes())
+    data = buf.getvalue()
+    if path is not None:
+        from mirrorsim.io import atomic_write
+
+        with atomic_write(path, "wb") as fh:
+            fh.write(data)
+    return data
+
+
+def read_wav(source: Path | bytes, name: str | None = None) -> bytes:
+    """The 16-bit samples of a 16 kHz mono PCM WAV (a path or the file's bytes).
+
+    Raises
+    ------
+    InputError
+        Not a WAV, or another rate, channel count or sample width: the message names the
+        file, what it is and how to convert it.
+    """
+    label = name or (str(source) if isinstance(source, Path) else "<wav>")
+    try:
+        fh = wave.open(str(source) if isinstance(source, Path) else io.BytesIO(source), "rb")
+    except FileNotFoundError:
+        raise InputError("no such WAV file", path=label) from None
+    except (wave.Error, EOFError) as exc:
+        raise InputError(f"not a PCM WAV file: {exc}", path=label) from None
+    with fh:
+        rate, ch, width = fh.getframerate(), fh.getnchannels(), fh.getsampwidth()
+        if (rate, ch, width) != (RATE, 1, 2):
+            raise InputError(
+                f"the WAV is {rate} Hz, {ch} channel(s), {8 * width}-bit; expected {RATE} Hz "
+                f"mono 16-bit (convert: sox IN.wav -r {RATE} -c 1 -b 16 OUT.wav)",
+                path=label,
+                field="sample rate" if rate != RATE else "channels",
+            )
+        return fh.readframes(fh.getnframes())
+
+
+def _words(lexicon: Any) -> dict[str, list[str]]:
+    by: dict[str, list[str]] = {}
+    for word, item in lexicon.items.items():
+        by.setdefault(item.channel, []).append(word)
+    by["spatial"] = sorted(getattr(lexicon, "spatial", {}) or {})
+    return {k: sorted(v) for k, v in by.items()}
+
+
+def grammar(lexicon: Any, known: Iterable[str] | None = None) -> tuple[str, tuple[str, ...]]:
+    """A JSGF grammar of answers and commands over the lexicon's words.
+
+    Parameters
+    ----------
+    lexicon : Lexicon
+    known : iterable of str, optional
+        The words the pronouncing dictionary holds; others are left out.
+
+    Returns
+    -------
+    (str, tuple of str)
+        The grammar's text and the lexicon words left out.
+    """
+    ok = None if known is None else set(known)
+    by = _words(lexicon)
+    left_out: list[str] = []
+
+    def alt(words: Sequence[str]) -> str | None:
+        keep = [w for w in words if ok is None or all(p in ok for p in w.split())]
+        left_out.extend(w for w in words if w not in keep and " " not in w)
+        return "(" + " | ".join(keep) + ")" if keep else None
+
+    parts = []
+    for channel in ("size", "colour"):
+        a = alt(by.get(channel, []))
+        if a:
+            parts.append(f"[{a}]")
+    shape = alt([*by.get("shape", []), "one", "object"])
+    other = [c for c in by if c not in ("size", "colour", "shape", "spatial")]
+    for channel in other:
+        a = alt(by[channel])
+        if a:
+            parts.append(f"[{a}]")
+    np_rule = " ".join([*parts, shape or ""]).strip()
+    rel = alt([p for w in by.get("spatial", []) for p in _RELATIONS.get(w, (w,))])
+    left_out = sorted(set(left_out))
+    lines = [
+        "#JSGF V1.0;",
+        "grammar mirrorsim;",
+        "public <utterance> = <answer> | <command>;",
+        "<answer> = yes | no;",
+        f"<verb> = {alt(_SPOKEN_VERBS)};",
+        f"<np> = [the] {np_rule};",
+        f"<command> = <verb> <np> [{rel} <np>];" if rel else "<command> = <verb> <np>;",
+    ]
+    return "\n".join(lines) + "\n", tuple(left_out)
+
+
+class Hearing:
+    """PocketSphinx restricted to the lexicon's grammar.
+
+    Parameters
+    ----------
+    lexicon : Lexicon
+    """
+
+    def __init__(self, lexicon: Any) -> None:
+        import pocketsphinx as ps
+
+        ps.set_loglevel("FATAL")
+        self._decoder = ps.Decoder(samprate=RATE, lm=None, loglevel="FATAL")
+        words = (
+            {w for ws in _words(lexicon).values() for phrase in ws for w in phrase.split()}
+            | {w for p in _SPOKEN_VERBS for w in p.split()}
+            | set(_YES_NO)
+        )
+        words |= {w for ps_ in _RELATIONS.values() for p in ps_ for w in p.split()}
+        words |= {"the", "one", "object"}
+        known = {w for w in words if self._decoder.lookup_word(w) is not None}
+        text, self.unheard = grammar(lexicon, known)
+        self.grammar = text
+        self._decoder.add_jsgf_string("any", text)
+        # while a question is pending the dialogue takes only yes or no: a grammar of those
+        # alone (in the full grammar a clipped "no" could end inside a command's path)
+        answers = text.replace(
+            "public <utterance> = <answer> | <command>;", "public <utterance> = <answer>;"
+        )
+        self._decoder.add_jsgf_string("answer", answers)
+        commands = text.replace(
+            "public <utterance> = <answer> | <command>;", "public <utterance> = <command>;"
+        )
+        self._decoder.add_jsgf_string("command", commands)
+
+    def hear(self, source: Path | bytes, name: str | None = None, expect: str = "any") -> str:
+        """The words heard in a 16 kHz mono WAV ("" when nothing in the grammar was heard).
+
+        ``expect`` is ``"answer"`` (yes / no: a question is pending), ``"command"`` or
+        ``"any"``.
+        """
+        if expect not in ("any", "answer", "command"):
+            raise ValueError(f"expect must be 'any', 'answer' or 'command', not {expect!r}")
+        pcm = read_wav(source, name)
+        d = self._decoder
+        d.activate_search(expect)
+        d.start_utt()
+        d.process_raw(pcm, full_utt=True)
+        d.end_utt()
+        hyp = d.hyp()
+        return "" if hyp is None else " ".join(hyp.hypstr.split())
+
+
+def word_errors(said: Sequence[str], heard: Sequence[str]) -> int:
+    """Substitutions + deletions + insertions between two word sequences (Levenshtein)."""
+    prev = list(range(len(heard) + 1))
+    for i, a in enumerate(said, start=1):
+        cur = [i] + [0] * len(heard)
+        for j, b in enumerate(heard, start=1):
+            cur[j] = min(prev[j] + 1, cur[j - 1] + 1, prev[j - 1] + (a != b))
+        prev = cur
+    return prev[-1]
+
+
+class Utterance(NamedTuple):
+    """One utterance of the closed loop: what was said, how, and what was heard."""
+
+    kind: str  # "answer" or "command"
+    said: str
+    heard: str
+    voice: str
+    rate: int
+    pitch: int
+
+
+class LoopResult(NamedTuple):
+    """Rates of :func:`closed_loop`.
+
+    Attributes
+    ----------
+    utterances : tuple of Utterance
+    answers_right : float
+        Share of yes/no answers heard exactly.
+    command_words_right : float
+        ``1 - (S + D + I) / N`` over the words of all commands (word accuracy).
+    commands_right : float
+        Share of commands heard exactly.
+    """
+
+    utterances: tuple[Utterance, ...]
+    answers_right: float
+    command_words_right: float
+    commands_right: float
+
+
+def commands_of(lexicon: Any, n: int, rng: np.random.Generator) -> list[str]:
+    """``n`` commands over the lexicon's words, as a person would say them (seeded)."""
+    by = _words(lexicon)
+    colours, shapes = by.get("colour", []), by.get("shape", [])
+    rels = [p for w in by.get("spatial", []) for p in _RELATIONS.get(w, (w,))]
+    out = []
+    for _ in range(n):
+        verb = str(rng.choice(_SPOKEN_VERBS))
+        np1 = f"the {rng.choice(colours)} {rng.choice(shapes)}" if colours and shapes else "the one"
+        if rels and rng.random() < 0.35:
+            np2 = f"the {rng.choice(colours)} {rng.choice(shapes)}"
+            out.append(f"{verb} {np1} {rng.choice(rels)} {np2}")
+        else:
+            out.append(f"{verb} {np1}")
+    return out
+
+
+def closed_loop(
+    lexicon: Any,
+    *,
+    voices: Sequence[str] = ("en-us", "en-gb"),
+    rates: Sequence[int] = (140, 175, 210),
+    pitches: Sequence[int] = (35, 65),
+    commands: int = 4,
+    seed: int = 0,
+    hearing: Hearing | None = None,
+) -> LoopResult:
+    """espeak-ng says yes, no and ``commands`` commands in every voice, rate and pitch;
+    PocketSphinx hears them. Returns the rates (see :class:`LoopResult`).
+
+    Raises
+    ------
+    RuntimeError
+        espeak-ng is not installed.
+    """
+    hearing = Hearing(lexicon) if hearing is None else hearing
+    rng = np.random.default_rng(seed)
+    utts = []
+    with tempfile.TemporaryDirectory():
+        for voice in voices:
+            for rate in rates:
+                for pitch in pitches:
+                    said = [("answer", a) for a in _YES_NO]
+                    said += [("command", c) for c in commands_of(lexicon, commands, rng)]
+                    for kind, text in said:
+                        wav = speak(text, rate=rate, pitch=pitch, voice=voice)
+                        # as in the dialogue: an answer is heard while a question is pending
+                        heard = hearing.hear(wav, name=f"<{voice} {rate} {pitch}>", expect=kind)
+                        utts.append(Utterance(kind, text, heard, voice, rate, pitch))
+    answers = [u for u in utts if u.kind == "answer"]
+    cmds = [u for u in utts if u.kind == "command"]
+    n_words = sum(len(u.said.split()) for u in cmds)
+    errors = sum(word_errors(u.said.split(), u.heard.split()) for u in cmds)
+    return LoopResult(
+        tuple(utts),
+        sum(u.heard == u.said for u in answers) / max(len(answers), 1),
+        1.0 - errors / max(n_words, 1),
+        sum(u.heard == u.said for u in cmds) / max(len(cmds), 1),
+    )
