@@ -15,6 +15,8 @@ from the frames seen so far):
 
 * ``mirrorsim`` : ``learn_repertoire`` then the particle filter (``recognize``, 500
   particles), what ``mirrorsim repertoire learn`` + ``mirrorsim recognize --repertoire`` do;
+* ``mirrorsim-anywhere`` : the same repertoire with ``FilterConfig(start="anywhere")``
+  (initial phase uniform: the option for recordings that start mid-action);
 * ``mirrorsim-v1`` : the same with the version-1 learner (one linear attractor or
   potential field per label), the figures of the issue;
 * ``dtw-1nn`` : 1-nearest-neighbour dynamic time warping over the training recordings,
@@ -197,14 +199,13 @@ class ProMPPhase:
         L, P, d = self.mu.shape
         out = np.empty((T, L))
         for n in range(1, T + 1):
-            best = np.full(L, -np.inf)
-            for e in self.ends:
-                ph = np.linspace(0.0, e, n) * (P - 1)
-                i = np.clip(np.round(ph).astype(int), 0, P - 1)
-                r = z[:n][None] - self.mu[:, i]  # (L, n, d)
-                v = self.var[:, i]
-                ll = -0.5 * np.sum(r * r / v + np.log(2 * np.pi * v), axis=(1, 2))
-                best = np.maximum(best, ll)
+            # every candidate end phase at once: phases (E, n), uniform speed from 0
+            ph = self.ends[:, None] * np.linspace(0.0, 1.0, n)[None, :] * (P - 1)
+            i = np.clip(np.round(ph).astype(int), 0, P - 1)
+            r = z[:n][None, None] - self.mu[:, i]  # (L, E, n, d)
+            v = self.var[:, i]
+            ll = -0.5 * np.sum(r * r / v + np.log(2 * np.pi * v), axis=(2, 3))  # (L, E)
+            best = ll.max(axis=1)
             p = np.exp(best - best.max())
             out[n - 1] = p / p.sum()
         return out
@@ -216,16 +217,29 @@ def _one_hot(idx: np.ndarray, L: int) -> np.ndarray:
     return out
 
 
-class Mirrorsim:
-    """learn_repertoire + recognize (the CLI's path), with the chosen learner."""
+_FITTED: dict[tuple[int, int], Any] = {}
 
-    def __init__(self, train: list[Recording], labels: list[str], *, version: int) -> None:
+
+class Mirrorsim:
+    """learn_repertoire + recognize (the CLI's path), with the chosen learner.
+
+    ``start="anywhere"`` is the same fitted repertoire run with the initial phase uniform
+    (the option for recordings that start mid-action; not the default).
+    """
+
+    def __init__(
+        self, train: list[Recording], labels: list[str], *, version: int, start: str = "beginning"
+    ) -> None:
         from mirrorsim.understand import learned
 
-        self.name = "mirrorsim" if version == 2 else "mirrorsim-v1"
-        kinds = ("attractor",) if version == 1 else learned.PHASE_KINDS
-        lr = learned.learn_repertoire(demos_of(train), learned.LearnConfig(kinds=kinds))
-        self.rep = learned.to_repertoire(lr)
+        self.start = start
+        key = (id(train), version)
+        if key not in _FITTED:
+            kinds = ("attractor",) if version == 1 else learned.PHASE_KINDS
+            lr = learned.learn_repertoire(demos_of(train), learned.LearnConfig(kinds=kinds))
+            _FITTED.clear()
+            _FITTED[key] = learned.to_repertoire(lr)
+        self.rep = _FITTED[key]
         self.cols = [list(self.rep.labels).index(lab) for lab in labels]
 
     def run(self, rec: Recording) -> np.ndarray:
@@ -235,7 +249,7 @@ class Mirrorsim:
             self.rep,
             rec.z,
             rec.t,
-            FilterConfig(n_particles=N_PARTICLES),
+            FilterConfig(n_particles=N_PARTICLES, start=self.start),
             rng=np.random.default_rng(rec.trial),
         )
         p = res.posterior[:, self.cols]
@@ -300,12 +314,14 @@ def _pool(results: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
-METHODS = ("mirrorsim", "mirrorsim-v1", "dtw-1nn", "end-point", "promp-phase")
+METHODS = ("mirrorsim", "mirrorsim-anywhere", "mirrorsim-v1", "dtw-1nn", "end-point", "promp-phase")
 
 
 def make(name: str, train, labels):
     if name == "mirrorsim":
         return Mirrorsim(train, labels, version=2)
+    if name == "mirrorsim-anywhere":
+        return Mirrorsim(train, labels, version=2, start="anywhere")
     if name == "mirrorsim-v1":
         return Mirrorsim(train, labels, version=1)
     return {"dtw-1nn": DTW, "end-point": EndPoint, "promp-phase": ProMPPhase}[name](train, labels)

@@ -69,7 +69,7 @@ def learned():
     return L.learn_repertoire(_demonstrations(_demos(rng)), L.LearnConfig(kinds=L.PHASE_KINDS))
 
 
-def _one_component(gain=1.5, q=0.02, e0=0.01, rate=1.0, d=2):
+def _one_component(gain=1.5, q=0.02, e0=0.01, goal_std=0.02, rate=1.0, d=2):
     means = np.linspace(0, 1, PR.N_PHASE)[:, None] * np.array([0.3, 0.4])[None, :d]
     return PR.PrimitiveModel(
         "a",
@@ -83,6 +83,7 @@ def _one_component(gain=1.5, q=0.02, e0=0.01, rate=1.0, d=2):
         gain,
         q,
         e0,
+        goal_std,
     )
 
 
@@ -98,20 +99,22 @@ def test_fixed_phase_evidence_equals_the_kalman_filter():
     z[7] = np.nan  # not seen
     cfg = PR.PrimitiveConfig(n_particles=8, rate_walk=0.0)
     _, _, _, ll = PR.run_primitive_filter(rep, z, t, cfg, rng=rng)
-    # exact, state (d_x, d_y, r_x, r_y): d constant, r Ornstein-Uhlenbeck,
-    # z = mu(s) + (1 - b(s)) d + r + v; the straight mean path has b(s) = s
-    x, P, total = np.zeros(4), np.diag([m.dev_init**2] * 2 + [0.0] * 2), 0.0
+    # exact, state (d_x, d_y, f_x, f_y, r_x, r_y): d, f constant, r Ornstein-Uhlenbeck,
+    # z = mu(s) + (1 - b(s)) d + b(s) f + r + v; the straight mean path has b(s) = s
+    x = np.zeros(6)
+    P = np.diag([m.dev_init**2] * 2 + [m.goal_std**2] * 2 + [0.0] * 2)
+    total = 0.0
     for k in range(len(t)):
         if k:
             a = math.exp(-m.dev_gain * (t[k] - t[k - 1]))
-            F = np.diag([1.0, 1.0, a, a])
-            Q = np.diag([0.0, 0.0] + [m.dev_q**2 * (1 - a * a) / (2 * m.dev_gain)] * 2)
+            F = np.diag([1.0, 1.0, 1.0, 1.0, a, a])
+            Q = np.diag([0.0] * 4 + [m.dev_q**2 * (1 - a * a) / (2 * m.dev_gain)] * 2)
             x, P = F @ x, F @ P @ F.T + Q
         s = min(t[k], 1.0)
         if np.isnan(z[k]).any():
             assert ll[k] == 0.0
             continue
-        H = np.hstack([(1 - s) * np.eye(2), np.eye(2)])
+        H = np.hstack([(1 - s) * np.eye(2), s * np.eye(2), np.eye(2)])
         S = H @ P @ H.T + sigma_o**2 * np.eye(2)
         y = z[k] - s * np.array([0.3, 0.4]) - H @ x
         lk = -0.5 * (y @ np.linalg.solve(S, y) + np.log(np.linalg.det(2 * np.pi * S)))

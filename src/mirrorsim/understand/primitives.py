@@ -11,25 +11,26 @@ that the filter re-enacts (Table 3.1, Eq. 3.9):
   doing the action: ``K_i`` mean paths ``mu_c(s)`` on ``P`` phase points), the phase
   ``s in [0, 1]``, the log speed ``l = log(ds/dt)``, the person's start offset ``d`` (where
   this hand starts, relative to the typical path's start: people start from different
-  places) and the deviation ``r`` from the path (goals, rest positions and the size of a
-  motion vary between people and trials);
-* the hand ``x = mu_c(s) + (1 - b_c(s)) d + r``, with ``b_c(s)`` the fraction of the mean
-  path's length covered at phase ``s`` (0 at the start, 1 at the end: the start offset
-  fades as the hand homes on the goal, as in a DMP, whose transformation system goes from
-  any start to the goal; ``b = 0`` for a motion in place, whose place offset persists);
+  places), the goal offset ``f`` (where it ends, relative to the typical end: goals vary
+  between people and trials) and the deviation ``r`` from the path;
+* the hand ``x = mu_c(s) + (1 - b_c(s)) d + b_c(s) f + r``, with ``b_c(s)`` the fraction of
+  the mean path's length covered at phase ``s`` (0 at the start, 1 at the end: the start
+  offset fades and the goal offset grows as the hand homes on the goal, as in a DMP, whose
+  transformation system goes from any start to any goal; ``b = 0`` for a motion in place,
+  whose place offset ``d`` persists);
 * inverse model: the motor act that follows the primitive and pulls the deviation back,
-  ``u = exp(l) (mu_c'(s) - b_c'(s) d) - g_c r``; forward model: ``x' = x + dt u + noise``,
+  ``u = exp(l) (mu_c'(s) + b_c'(s) (f - d)) - g_c r``; forward model: ``x' = x + dt u + noise``,
   ``s' = min(s + dt exp(l), 1)``, ``l' = l + sigma_l sqrt(dt) n``; written for the
   deviation, an Ornstein-Uhlenbeck process ``r' = a r + w``, ``a = exp(-g_c dt)``,
-  ``Var w = q_c^2 (1 - a^2) / (2 g_c)``, and ``d' = d``;
+  ``Var w = q_c^2 (1 - a^2) / (2 g_c)``, ``d' = d``, ``f' = f``;
 * observation ``z = x + v``, ``v ~ N(0, sigma_o^2 I)`` (or Student-t with ``dof`` degrees
   of freedom, for trackers with outliers).
 
-Given ``(c, s)`` the pair ``(d, r)`` is linear-Gaussian, so each particle carries its
-Kalman mean (``(d, 2)``) and covariance (``2 x 2``, the same for every coordinate) of
-``(d, r)`` (a Rao-Blackwellised particle filter): the likelihood of ``z_t`` is
-``N(z_t | mu_c(s) + h m, (h C h^T + sigma_o^2) I)``, ``h = (1 - b, 1)``, never sharper than
-the model's real errors. Only the discrete component, the phase and the speed are sampled.
+Given ``(c, s)`` the triple ``(d, f, r)`` is linear-Gaussian, so each particle carries its
+Kalman mean (``(d, 3)``) and covariance (``3 x 3``, the same for every coordinate) of
+``(d, f, r)`` (a Rao-Blackwellised particle filter): the likelihood of ``z_t`` is
+``N(z_t | mu_c(s) + h m, (h C h^T + sigma_o^2) I)``, ``h = (1 - b, b, 1)``, never sharper
+than the model's real errors. Only the discrete component, the phase and the speed are sampled.
 
 Model kinds, chosen per label by held-out likelihood on the demonstrations
 (:func:`fit_label`): ``"primitive"`` with ``K = 1, 2, 4, 8`` components (k-means over the
@@ -99,6 +100,8 @@ class PrimitiveModel(NamedTuple):
         Diffusion ``q`` of the deviation [m / sqrt(s)].
     dev_init : float
         Std of the start offset ``d`` [m].
+    goal_std : float
+        Std of the goal offset ``f`` [m] (0 for a motion in place).
     heldout_loglik : float
         Mean held-out log-likelihood per frame of the chosen kind (NaN if not measured).
     candidates : dict
@@ -117,6 +120,7 @@ class PrimitiveModel(NamedTuple):
     dev_gain: float
     dev_q: float
     dev_init: float
+    goal_std: float = 0.0
     heldout_loglik: float = math.nan
     candidates: Mapping[str, float] = {}
     n_trials: int = 0
@@ -143,6 +147,7 @@ class PrimitiveModel(NamedTuple):
                 "gain": float(self.dev_gain),
                 "q": float(self.dev_q),
                 "initial_std": float(self.dev_init),
+                "goal_std": float(self.goal_std),
             },
             "heldout_loglik": None
             if not math.isfinite(self.heldout_loglik)
@@ -170,7 +175,7 @@ class PrimitiveRepertoire(NamedTuple):
     comp_model : ndarray of int, shape (C,)
     comp_prior : ndarray, shape (C,)
         ``p(i) w_c``.
-    log_rate_mean, log_rate_std, dev_gain, dev_q, dev_init : ndarray, shape (C,)
+    log_rate_mean, log_rate_std, dev_gain, dev_q, dev_init, goal_std : ndarray, shape (C,)
     progress : ndarray, shape (C, P)
         ``b_c(s)``: fraction of the mean path's length covered (zeros for "in-place").
     """
@@ -187,6 +192,7 @@ class PrimitiveRepertoire(NamedTuple):
     dev_gain: Array
     dev_q: Array
     dev_init: Array
+    goal_std: Array
     progress: Array
 
     @property
@@ -242,7 +248,7 @@ def primitive_repertoire(
     if not sigma_o > 0:
         raise ValueError("sigma_o must be > 0")
     P = max(m.means.shape[1] for m in models)
-    means, cm, cp, lm, ls, g, q, e0, prog = [], [], [], [], [], [], [], [], []
+    means, cm, cp, lm, ls, g, q, e0, gs, prog = [], [], [], [], [], [], [], [], [], []
     for i, m in enumerate(models):
         for k in range(m.means.shape[0]):
             mu = m.means[k]
@@ -260,6 +266,7 @@ def primitive_repertoire(
             g.append(m.dev_gain)
             q.append(m.dev_q)
             e0.append(m.dev_init)
+            gs.append(m.goal_std)
     mean_start = np.mean([mm.means[:, 0].mean(axis=0) for mm in models], axis=0)
     return PrimitiveRepertoire(
         models,
@@ -274,6 +281,7 @@ def primitive_repertoire(
         np.asarray(g, dtype=float),
         np.asarray(q, dtype=float),
         np.asarray(e0, dtype=float),
+        np.asarray(gs, dtype=float),
         np.stack(prog),
     )
 
@@ -343,9 +351,10 @@ class PrimitiveState(NamedTuple):
         Component (and so model) of each particle.
     phase : ndarray, shape (N,)
     log_rate : ndarray, shape (N,)
-    dev_mean : ndarray, shape (N, d, 2)
-        Kalman mean of the start offset ``d`` and the deviation ``r`` per coordinate.
-    dev_cov : ndarray, shape (N, 2, 2)
+    dev_mean : ndarray, shape (N, d, 3)
+        Kalman mean of the start offset ``d``, the goal offset ``f`` and the deviation ``r``
+        per coordinate.
+    dev_cov : ndarray, shape (N, 3, 3)
         Their covariance (the same for every coordinate).
     logw : ndarray, shape (N,)
         Normalised log weights.
@@ -387,16 +396,17 @@ def init_primitive_state(
     rep: PrimitiveRepertoire, config: PrimitiveConfig, rng: np.random.Generator
 ) -> PrimitiveState:
     """Particles from the prior: components ``p(i) w_c`` (systematic), phase 0 (or uniform),
-    speed from the component's log-normal, start offset ``N(0, dev_init^2 I)`` and deviation 0
-    (their Kalman prior)."""
+    speed from the component's log-normal, start offset ``N(0, dev_init^2 I)``, goal offset
+    ``N(0, goal_std^2 I)`` and deviation 0 (their Kalman prior)."""
     config.validate()
     N = int(config.n_particles)
     comp = _systematic(rep.comp_prior, N, rng)
     phase = np.zeros(N) if config.start == "beginning" else rng.random(N)
     lr = rep.log_rate_mean[comp] + rep.log_rate_std[comp] * rng.standard_normal(N)
-    cov = np.zeros((N, 2, 2))
+    cov = np.zeros((N, 3, 3))
     cov[:, 0, 0] = rep.dev_init[comp] ** 2
-    return PrimitiveState(comp, phase, lr, np.zeros((N, rep.dim, 2)), cov, np.full(N, -math.log(N)))
+    cov[:, 1, 1] = rep.goal_std[comp] ** 2
+    return PrimitiveState(comp, phase, lr, np.zeros((N, rep.dim, 3)), cov, np.full(N, -math.log(N)))
 
 
 def primitive_step(
@@ -428,20 +438,21 @@ def primitive_step(
         phase = np.minimum(phase + dt * np.exp(lr), 1.0)
         g = rep.dev_gain[comp]
         a = np.exp(-g * dt)
-        m = m * np.stack([np.ones(N), a], axis=1)[:, None, :]  # d stays, r decays
+        m = m.copy()
+        m[:, :, 2] *= a[:, None]  # d and f stay, r decays
         C = C.copy()
-        C[:, 0, 1] *= a
-        C[:, 1, 0] *= a
-        C[:, 1, 1] = a * a * C[:, 1, 1] + rep.dev_q[comp] ** 2 * (1.0 - a * a) / (2.0 * g)
+        C[:, 2, :2] *= a[:, None]
+        C[:, :2, 2] *= a[:, None]
+        C[:, 2, 2] = a * a * C[:, 2, 2] + rep.dev_q[comp] ** 2 * (1.0 - a * a) / (2.0 * g)
     mu = _path_at(rep.means, comp, phase)
-    fade = 1.0 - _progress_at(rep.progress, comp, phase)
-    h = np.stack([fade, np.ones(N)], axis=1)  # (N, 2): x = mu + h . (d, r)
+    b = _progress_at(rep.progress, comp, phase)
+    h = np.stack([1.0 - b, b, np.ones(N)], axis=1)  # (N, 3): x = mu + h . (d, f, r)
     hm = np.einsum("ndk,nk->nd", m, h)
     logw = state.logw
     loglik = 0.0
     seen = bool(np.all(np.isfinite(z)))
     if seen:
-        Ch = np.einsum("nij,nj->ni", C, h)  # (N, 2)
+        Ch = np.einsum("nij,nj->ni", C, h)  # (N, 3)
         hCh = np.sum(h * Ch, axis=1)
         S = hCh + rep.sigma_o**2
         r = z - mu - hm
@@ -457,9 +468,9 @@ def primitive_step(
                 - 0.5 * d * (np.log(nu * math.pi * S))
                 - 0.5 * (nu + d) * np.log1p(q / nu)
             )
-            # the Student-t's EM weight: an outlier moves the latent state less
-            scale = (nu + d) / (nu + q) / S
-        K = Ch * scale[:, None]  # (N, 2)
+            # the Student-t's EM weight, at most 1: an outlier moves the latent state less
+            scale = np.minimum(1.0, (nu + d) / (nu + q)) / S
+        K = Ch * scale[:, None]  # (N, 3)
         m = m + r[:, :, None] * K[:, None, :]
         C = C - K[:, :, None] * Ch[:, None, :]
         C = 0.5 * (C + np.swapaxes(C, 1, 2))
@@ -621,19 +632,23 @@ def fit_component_model(
         lm[k] = r.mean()
         ls[k] = max(float(np.std(r)) if len(r) > 2 else pooled_std, 0.1)
     # residuals about the component's path: the start offset d (the first seen frame's;
-    # for a motion in place the recording's mean offset) and the deviation r_t, AR(1)
+    # for a motion in place the recording's mean offset), the goal offset f (the last seen
+    # frame's, faded in along the path) and the deviation r_t, AR(1)
     prog = (
         np.zeros((K, n_phase)) if kind == "in-place" else np.stack([_progress(mu) for mu in means])
     )
-    e_prev, e_next, dts, firsts = [], [], [], []
+    e_prev, e_next, dts, firsts, lasts = [], [], [], [], []
     for (t, z), c in zip(recs, assign, strict=True):
         s = (t - t[0]) / max(t[-1] - t[0], 1e-9)
         cc = np.full(len(t), c)
         e = z - _path_at(means, cc, s)
         ok = np.all(np.isfinite(e), axis=1)
         d0 = e[ok].mean(axis=0) if kind == "in-place" else e[ok][0]
+        f0 = np.zeros(d) if kind == "in-place" else e[ok][-1]
         firsts.append(d0)
-        e = e - (1.0 - _progress_at(prog, cc, s))[:, None] * d0
+        lasts.append(f0)
+        b = _progress_at(prog, cc, s)[:, None]
+        e = e - (1.0 - b) * d0 - b * f0
         both = ok[1:] & ok[:-1]
         e_prev.append(e[:-1][both])
         e_next.append(e[1:][both])
@@ -649,6 +664,7 @@ def fit_component_model(
     g = -math.log(a) / dt
     q = math.sqrt(max(innov, 1e-10) * 2.0 * g / (1.0 - a * a))
     e0 = float(np.sqrt(np.mean(np.square(firsts)))) if firsts else q / math.sqrt(2 * g)
+    gstd = 0.0 if kind == "in-place" else float(np.sqrt(np.mean(np.square(lasts))))
     tgt, act = (label.partition("/")[0], label.partition("/")[2]) if "/" in label else (None, label)
     return PrimitiveModel(
         label,
@@ -662,6 +678,7 @@ def fit_component_model(
         g,
         q,
         max(e0, 1e-3),
+        gstd,
         n_trials=n,
         n_frames=int(sum(len(t) for t, _ in recs)),
     )
@@ -675,8 +692,8 @@ def fit_label(
     rng: np.random.Generator,
     kinds: Sequence[str] = KINDS,
     components: Sequence[int] = COMPONENTS,
-    n_particles: int = 100,
-    max_scored: int = 12,
+    n_particles: int = 64,
+    max_scored: int = 8,
 ) -> PrimitiveModel:
     """The label's model, its kind and number of components chosen by held-out likelihood.
 
@@ -722,6 +739,18 @@ def fit_label(
 
 
 # ------------------------------------------------------------------------ reading
+
+
+def _nonneg(v: float, path: Any, where: str) -> float:
+    from mirrorsim.io import InputError
+
+    if v < 0:
+        raise InputError(
+            f"expected a non-negative number, found {v!r}",
+            path=path,
+            field=f"{where}.deviation.goal_std",
+        )
+    return v
 
 
 def model_from_dict(m: Mapping[str, Any], dim: int, path: Any, where: str) -> PrimitiveModel:
@@ -791,6 +820,9 @@ def model_from_dict(m: Mapping[str, Any], dim: int, path: Any, where: str) -> Pr
         num(dev, "gain", f"{where}.deviation"),
         num(dev, "q", f"{where}.deviation"),
         num(dev, "initial_std", f"{where}.deviation"),
+        _nonneg(num(dev, "goal_std", f"{where}.deviation", positive=False), path, where)
+        if "goal_std" in dev
+        else 0.0,
         float(h) if isinstance(h, (int, float)) and not isinstance(h, bool) else math.nan,
         dict(m.get("candidates") or {}),
         int(m.get("n_trials", 0) or 0),
