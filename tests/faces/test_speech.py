@@ -121,3 +121,48 @@ def test_closed_loop_hears_answers_and_commands(world, hearing):
     wrong = [u for u in res.utterances if u.heard != u.said]
     assert res.answers_right >= 0.85, wrong
     assert res.command_words_right >= 0.85, wrong
+
+
+@needs_espeak
+def test_dialogue_speech_hears_wav_lines(world, tmp_path):
+    import json
+
+    from typer.testing import CliRunner
+
+    from mirrorsim.cli import app
+    from mirrorsim.sim.shapes_render import write_png
+
+    write_png(tmp_path / "scene.png", world.image)
+    world.language.lexicon.save(tmp_path / "lexicon.json")
+    said = {}
+    for name, text in (
+        ("cmd", "grasp the red one"),
+        ("yes", "yes"),
+        ("clear", "point at the blue square"),
+    ):
+        said[name] = tmp_path / f"{name}.wav"
+        speech.speak(text, said[name], voice="en-us+f2")
+    wrong = tmp_path / "wrong.wav"
+    wrong.write_bytes(_wav(rate=22050))
+    lines = [str(said["cmd"]), str(wrong), str(said["yes"]), str(said["clear"])]
+    res = CliRunner().invoke(
+        app,
+        [
+            "dialogue",
+            "--speech",
+            "--lexicon",
+            str(tmp_path / "lexicon.json"),
+            "--image",
+            str(tmp_path / "scene.png"),
+        ],
+        input="\n".join(lines) + "\n",
+    )
+    assert res.exit_code == 0, res.output
+    out = [json.loads(line) for line in res.output.splitlines() if line.startswith("{")]
+    heard = [o["heard"] for o in out if "heard" in o]
+    assert heard == ["grasp the red one", "yes", "point at the blue square"]
+    assert "ask" in out[1]  # the robot asks about the red one, then acts on "yes"
+    err = next(o for o in out if "error" in o)
+    assert "line 2" in err["error"] and "22050 Hz" in err["error"] and str(wrong) in err["error"]
+    acts = [o for o in out if "act" in o]
+    assert [a["act"] for a in acts] == ["grasp", "point"]

@@ -19,11 +19,12 @@ file and what it is.
 from __future__ import annotations
 
 import io
+import json
 import shutil
 import subprocess
 import tempfile
 import wave
-from collections.abc import Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any, NamedTuple
 
@@ -42,6 +43,9 @@ __all__ = [
     "LoopResult",
     "closed_loop",
     "word_errors",
+    "speech_lines",
+    "speech_dialogue",
+    "print_json_line",
 ]
 
 #: The sample rate of the acoustic model (Hz).
@@ -360,3 +364,87 @@ def closed_loop(
         1.0 - errors / max(n_words, 1),
         sum(u.heard == u.said for u in cmds) / max(len(cmds), 1),
     )
+
+
+def speech_lines(
+    lines: Iterable[str],
+    hearing: Hearing,
+    pending: Callable[[], bool],
+    emit: Callable[[dict[str, Any]], None],
+) -> Iterator[str]:
+    """The dialogue's JSON Lines from spoken input: each line a WAV file's path (or text).
+
+    A line naming a ``.wav`` file is heard (as an answer while ``pending()``, else as a
+    command) and ``{"heard": ..., "wav": ...}`` is emitted first; a line that is already a
+    JSON message passes unchanged; other text is taken as typed. A bad WAV is emitted as
+    ``{"error": ...}`` and the session goes on.
+    """
+    for lineno, raw in enumerate(lines, start=1):
+        text = raw.strip()
+        if not text:
+            continue
+        if text.startswith("{"):
+            yield text
+            continue
+        if text.lower().endswith(".wav"):
+            expect = "answer" if pending() else "command"
+            try:
+                heard = hearing.hear(Path(text), expect=expect)
+            except InputError as exc:
+                emit({"error": f"line {lineno}: {exc}"})
+                continue
+            emit({"heard": heard, "wav": text})
+            if not heard:
+                emit({"say": "I did not catch that. Please say it again."})
+                continue
+            text = heard
+        yield json.dumps({"answer": text} if pending() else {"say": text})
+
+
+def speech_dialogue(
+    language: Any,
+    lines: Iterable[str],
+    emit: Callable[[dict[str, Any]], None],
+    *,
+    sure: float,
+    on_learn: Callable[[Any], Any] | None = None,
+    image_size: tuple[int, int] | None = None,
+    say: Callable[[dict[str, Any]], None] | None = None,
+) -> Any:
+    """``mirrorsim dialogue --speech``: :func:`~mirrorsim.language.dialogue.run_jsonl` with
+    spoken input (:func:`speech_lines`) and the robot's words said by ``say`` (espeak-ng).
+
+    Whether a question is pending is read from the replies as they are emitted: an
+    ``"ask"`` leaves one pending, an ``"act"`` or a ``"say"`` none, an ``"error"`` changes
+    nothing (as :func:`~mirrorsim.language.dialogue.respond` behaves).
+    """
+    from mirrorsim.language.dialogue import run_jsonl
+
+    hearing = Hearing(language.lexicon)
+    asked = [False]
+
+    def on_reply(reply: dict[str, Any]) -> None:
+        if "ask" in reply:
+            asked[0] = True
+        elif "act" in reply or ("say" in reply and "error" not in reply):
+            asked[0] = False
+        if say is not None:
+            say(reply)
+
+    return run_jsonl(
+        language,
+        speech_lines(lines, hearing, lambda: asked[0], emit),
+        emit,
+        sure=sure,
+        on_reply=on_reply,
+        on_learn=on_learn,
+        image_size=image_size,
+    )
+
+
+def print_json_line(reply: dict[str, Any]) -> None:
+    """Write one reply as a JSON line to standard output and flush it."""
+    import sys
+
+    sys.stdout.write(json.dumps(reply) + "\n")
+    sys.stdout.flush()

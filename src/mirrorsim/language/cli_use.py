@@ -243,6 +243,14 @@ def dialogue_command(
     speak: Annotated[
         bool, typer.Option("--speak", help="Say the robot's words with espeak-ng if installed.")
     ] = False,
+    speech: Annotated[
+        bool,
+        typer.Option(
+            "--speech",
+            help="A voice: each input line a 16 kHz WAV heard by PocketSphinx (or text); the "
+            "robot's words said by espeak-ng; JSON Lines out (mirrorsim.faces.speech).",
+        ),
+    ] = False,
     sure: Annotated[
         float, typer.Option("--sure", help="Probability above which the robot acts at once.")
     ] = 0.75,
@@ -286,6 +294,19 @@ def dialogue_command(
 
     if hasattr(sys.stdin, "reconfigure"):  # bytes that are not UTF-8: a line of U+FFFD,
         sys.stdin.reconfigure(errors="replace")  # answered, not a UnicodeDecodeError
+    if speech:
+        from mirrorsim.faces.speech import print_json_line, speech_dialogue
+
+        speech_dialogue(
+            lang,
+            sys.stdin,
+            print_json_line,
+            sure=sure,
+            on_learn=on_learn,
+            image_size=size,
+            say=Speaker(enabled=True),
+        )
+        return
     if jsonl:
 
         def emit(reply: dict) -> None:
