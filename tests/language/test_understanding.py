@@ -412,3 +412,21 @@ def test_a_weakly_grounded_word_that_fits_nothing_is_set_aside_a_well_grounded_o
     assert it.referent == 1 and not it.error
     assert it.notes == ("I set the word 'an' aside: nothing here fits it",)
     assert understand(lex, objects, "the blue oval").error == "nothing here fits the word 'oval'"
+
+
+def test_a_weak_word_gives_way_to_a_well_grounded_one_of_its_channel():
+    """ "the blue one" with "one" learned weakly near red: "blue" alone says the colour."""
+    from dataclasses import replace
+
+    items = dict(LEX.items)
+    items["one"] = replace(items["red"], word="one", distance=0.6)
+    lex = replace(LEX, items=items)
+    objects = [
+        obj("red", "circle", "small", (100, 200)),
+        obj("blue", "circle", "small", (300, 200)),
+    ]
+    it = understand(lex, objects, "the blue one")
+    assert it.reading.target == ("blue",)
+    assert it.referent == 1 and not it.ambiguous
+    # alone, the weak word is all there is to go by
+    assert read_utterance(lex, "the one").target == ("one",)

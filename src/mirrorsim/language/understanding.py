@@ -335,12 +335,24 @@ def read_utterance(lexicon: Any, utterance: str | Sequence[str]) -> Reading:
         return Reading(words, (), (), (), unknown)  # "the object": any object (object(X))
     spatial_pos = [i for i, w in enumerate(kept) if w in spatial]
     if not spatial_pos:
-        return Reading(words, tuple(w for w in kept if w in items), (), (), unknown)
+        return Reading(words, _one_per_channel(lexicon, kept), (), (), unknown)
     first, last = spatial_pos[0], spatial_pos[-1]
-    target = tuple(w for w in kept[:first] if w in items)
-    landmark = tuple(w for w in kept[last + 1 :] if w in items)
+    target = _one_per_channel(lexicon, kept[:first])
+    landmark = _one_per_channel(lexicon, kept[last + 1 :])
     relation = tuple(dict.fromkeys(kept[i] for i in spatial_pos))
     return Reading(words, target, landmark, relation, unknown)
+
+
+def _one_per_channel(lexicon: Any, words: Sequence[str]) -> tuple[str, ...]:
+    """The grounded words of one object phrase, one per channel where a weakly grounded
+    word competes with a well grounded one ("the purple one" with "one" learned weakly near
+    yellow: "purple" alone says the colour). A phrase names each attribute once (the
+    automaton's paths visit each class once, 4.3.3); words of one channel that are all well
+    grounded, or all weakly, are kept (synonyms, or nothing better to go by)."""
+    items = lexicon.items
+    grounded = [w for w in words if w in items]
+    strong = {items[w].channel for w in grounded if _naming(items[w]) > 0}
+    return tuple(w for w in grounded if _naming(items[w]) > 0 or items[w].channel not in strong)
 
 
 def _phrase_costs(lexicon: Any, words: Sequence[str], objects: Sequence[ObjectFeatures]):
