@@ -241,3 +241,19 @@ def test_dialogue_on_an_empty_scene_answers_every_line(files):
     replies = dialogue_jsonl(root / "lexicon.json", root / "empty.png", lines)
     assert replies[0] == {"say": "The scene has no objects."}
     assert "error" in replies[1] and replies[2] == replies[0]
+
+
+def test_dialogue_at_the_terminal_learns_a_word_shown_by_pointing(files, tmp_path):
+    root, xy = files
+    lex = tmp_path / "LEXICON.json"
+    lex.write_text((root / "lexicon.json").read_text())
+    x, y = xy[1]
+    typed = f"crimson is a colour\n@ {x:.0f},470,0,-1\npoint at the crimson one\n"
+    res = CliRunner().invoke(
+        app, ["dialogue", "--lexicon", str(lex), "--image", str(root / "scene.png")], input=typed
+    )
+    assert res.exit_code == 0, res.output
+    assert "Show me something crimson" in res.output
+    assert "Now I know 'crimson' (a colour word" in res.output
+    assert f"I point the object at ({x:.0f}, {y:.0f})" in res.output
+    assert (tmp_path / "LEXICON.v1.json").is_file()
