@@ -52,6 +52,7 @@ def _options(
 ) -> None:
     del version
 
+
 #: Wing modules that contribute commands; each has ``register(app: typer.Typer)``.
 #: The ``ground`` group is shared by the language modules (``mirrorsim.language.cli_group``).
 WINGS = (
