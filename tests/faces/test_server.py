@@ -113,7 +113,12 @@ BAD = [
     ('{"type": "ping", "id": "' + "x" * 65 + '"}', '"id"'),
     ('{"type": "say", "text": "' + "a" * 600 + '"}', "too long"),
     ("[" * 5000 + "]" * 5000, "not JSON"),
-    ("x" * 20000, "too long"),
+    ("x" * 20000, "not JSON"),
+    ('{"type": "ping", "pad": "' + "x" * 20000 + '"}', "too long"),
+    ("x" * 1_400_000, "too long"),
+    ('{"type": "hear"}', '"wav"'),
+    ('{"type": "hear", "wav": "not base64!"}', "not base64"),
+    ('{"type": "voice"}', '"on"'),
 ]
 
 
@@ -209,3 +214,36 @@ def test_the_load_refuses_other_addresses():
 
     with pytest.raises(ValueError, match="loopback"):
         run_load("10.0.0.1:80", sessions=1, messages=1)
+
+
+def test_voice_and_hearing_over_the_websocket(client):
+    import base64
+    import io
+    import wave
+
+    from mirrorsim.faces import speech
+
+    if speech.espeak_path() is None:
+        pytest.skip("espeak-ng is not installed (apt-get install espeak-ng)")
+    with client.websocket_connect("/ws") as ws:
+        ws.receive_json()
+        v = talk(ws, {"type": "voice", "on": True})
+        assert v["on"] is True and v["can_hear"] is True
+        wav = speech.speak("grasp the red one", voice="en-us+f2")
+        r = talk(ws, {"type": "hear", "wav": base64.b64encode(wav).decode()})
+        assert r["heard"] == "grasp the red one" and r["pending"] is True
+        ask = r["replies"][-1]
+        assert "ask" in ask
+        with wave.open(io.BytesIO(base64.b64decode(ask["audio"]))) as w:  # the question, said
+            assert w.getframerate() == 16000 and w.getnframes() > 8000
+        r = talk(ws, {"type": "hear", "wav": base64.b64encode(speech.speak("yes")).decode()})
+        assert r["heard"] == "yes" and r["replies"][-1]["act"] == "grasp"
+        buf = io.BytesIO()
+        with wave.open(buf, "wb") as w:
+            w.setnchannels(1), w.setsampwidth(2), w.setframerate(44100)
+            w.writeframes(bytes(8820))
+        r = talk(ws, {"type": "hear", "wav": base64.b64encode(buf.getvalue()).decode()})
+        assert r["type"] == "error" and "44100 Hz" in r["error"] and "16000 Hz" in r["error"]
+        assert talk(ws, {"type": "voice", "on": False})["on"] is False
+        r = talk(ws, {"type": "say", "text": "point at the blue square"})
+        assert all("audio" not in x for x in r["replies"])

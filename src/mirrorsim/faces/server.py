@@ -18,6 +18,13 @@ optional and echoed in the answer)::
                       "pending": true}
     page -> server   {"type": "answer", "answer": "yes" | "no", "id": 2}
     server -> page   {"type": "replies", "id": 2, "replies": [{"act": "grasp", ...}], ...}
+    page -> server   {"type": "voice", "on": true}  -> {"type": "voice", "on": .., "can_speak":
+                      .., "can_hear": ..}; then each question and saying carries "audio", a
+                      base64 16 kHz WAV of espeak-ng saying it
+    page -> server   {"type": "hear", "wav": "<base64 16 kHz mono 16-bit WAV>"}
+    server -> page   {"type": "replies", "heard": "grasp the red one", "replies": [...], ..}
+                     (heard by PocketSphinx as an answer while a question is pending, else
+                      as a command; a WAV at another rate is a protocol error saying so)
     page -> server   {"type": "play", "speed": 1.0}   (0 < speed <= 100; 0: as fast as it can)
     server -> page   {"type": "playing", "frames": 61}, then per frame
                      {"type": "frame", "frame": k, "t": .., "posterior": {...}, "decision": ..,
@@ -49,7 +56,8 @@ from mirrorsim.faces.world import World, lexicon_json, scene_json
 
 __all__ = ["create_app", "Session", "MAX_MESSAGE", "MAX_TEXT", "PAGE_FILES"]
 
-#: The largest message a session reads (characters); a longer one is a protocol error.
+#: The largest message a session reads (characters), but for ``hear`` (its WAV in base64,
+#: up to :data:`MAX_WAV`); a longer one is a protocol error.
 MAX_MESSAGE = 16_384
 #: The longest command text.
 MAX_TEXT = 500
@@ -59,7 +67,9 @@ PAGE_FILES = {
     "app.js": "text/javascript; charset=utf-8",
     "style.css": "text/css; charset=utf-8",
 }
-_TYPES = ("say", "answer", "play", "stop", "state", "ping")
+_TYPES = ("say", "answer", "hear", "voice", "play", "stop", "state", "ping")
+#: The largest WAV a ``hear`` message may carry (bytes): 30 s at 16 kHz, 16-bit.
+MAX_WAV = 30 * 16_000 * 2 + 44
 
 
 class ProtocolError(ValueError):
@@ -91,8 +101,8 @@ def parse_message(text: str) -> dict[str, Any]:
     ProtocolError
         Not JSON, not an object, an unknown ``type``, or a field of the wrong kind.
     """
-    if len(text) > MAX_MESSAGE:
-        raise ProtocolError(f"message too long: {len(text)} characters, at most {MAX_MESSAGE}")
+    if len(text) > 4 * MAX_WAV // 3 + 200:
+        raise ProtocolError(f"message too long: {len(text)} characters")
     try:
         msg = json.loads(text)
     except json.JSONDecodeError as exc:
@@ -104,6 +114,8 @@ def parse_message(text: str) -> dict[str, Any]:
     kind = msg.get("type")
     if kind not in _TYPES:
         raise ProtocolError(f'"type" must be one of {", ".join(_TYPES)}; found {kind!r}')
+    if kind != "hear" and len(text) > MAX_MESSAGE:
+        raise ProtocolError(f"message too long: {len(text)} characters, at most {MAX_MESSAGE}")
     _check_id(msg)
     if kind == "say":
         text_ = msg.get("text")
@@ -118,6 +130,13 @@ def parse_message(text: str) -> dict[str, Any]:
         ans = msg.get("answer")
         if not isinstance(ans, str) or ans.strip().lower() not in ("yes", "no"):
             raise ProtocolError('"answer" must be "yes" or "no"')
+    elif kind == "hear":
+        wav = msg.get("wav")
+        if not isinstance(wav, str) or not wav:
+            raise ProtocolError('"hear" needs "wav", a 16 kHz mono WAV in base64')
+    elif kind == "voice":
+        if not isinstance(msg.get("on"), bool):
+            raise ProtocolError('"voice" needs "on": true or false')
     elif kind == "play":
         speed = msg.get("speed", 1.0)
         if (
@@ -161,6 +180,7 @@ class Session:
         self.number = number
         self.dialogue = DialogueState(world.language)
         self.held: list[int] = []
+        self.voice = False
 
     def welcome(self) -> dict[str, Any]:
         rep = self.world.repertoire
@@ -223,6 +243,63 @@ class Session:
         return Follower(self.world.repertoire, particles=self.world.particles, rng=rng)
 
 
+class _Voice:
+    """The page's voice, shared by the sessions but holding none of their state.
+
+    espeak-ng runs as a subprocess per reply; the PocketSphinx decoder is made at the first
+    ``hear`` and used under a lock (one utterance at a time; it keeps nothing between them).
+    """
+
+    def __init__(self, world: World) -> None:
+        import importlib.util
+        import threading
+
+        from mirrorsim.faces.speech import espeak_path
+
+        self.world = world
+        self.can_speak = espeak_path() is not None
+        self.can_hear = importlib.util.find_spec("pocketsphinx") is not None
+        self._hearing: Any = None
+        self._lock = threading.Lock()
+
+    def hear(self, wav_b64: str, expect: str) -> str:
+        """The words in a base64 WAV (thread-safe). Raises ProtocolError for a bad WAV."""
+        import base64
+        import binascii
+
+        from mirrorsim.faces.speech import Hearing
+        from mirrorsim.io import InputError
+
+        if not self.can_hear:
+            raise ProtocolError("this server cannot hear: pocketsphinx is not installed")
+        try:
+            data = base64.b64decode(wav_b64, validate=True)
+        except (binascii.Error, ValueError):
+            raise ProtocolError('"wav" is not base64') from None
+        with self._lock:
+            if self._hearing is None:
+                self._hearing = Hearing(self.world.language.lexicon)
+            try:
+                return self._hearing.hear(data, name="the WAV", expect=expect)
+            except InputError as exc:
+                raise ProtocolError(str(exc)) from None
+
+    async def add_audio(self, replies: list[dict[str, Any]]) -> None:
+        """Add ``"audio"`` (a base64 WAV of espeak-ng saying it) to questions and sayings."""
+        import base64
+
+        from mirrorsim.faces.speech import speak
+
+        for r in replies:
+            text = r.get("ask") or r.get("say")
+            if text:
+                try:
+                    wav = await asyncio.to_thread(speak, str(text))
+                except RuntimeError:
+                    continue
+                r["audio"] = base64.b64encode(wav).decode("ascii")
+
+
 def create_app(world: World) -> FastAPI:
     """The FastAPI application serving ``world`` (see the module docstring).
 
@@ -231,6 +308,7 @@ def create_app(world: World) -> FastAPI:
     """
     app = FastAPI(title="mirrorsim faces", docs_url=None, redoc_url=None, openapi_url=None)
     numbers = itertools.count(1)
+    voice = _Voice(world)
     pages = {name: _page(name) for name in PAGE_FILES}
 
     @app.get("/")
@@ -279,6 +357,24 @@ def create_app(world: World) -> FastAPI:
                 }
             )
 
+        async def hear(wav: str) -> dict[str, Any]:
+            expect = "answer" if session.dialogue.pending is not None else "command"
+            heard = await asyncio.to_thread(voice.hear, wav, expect)
+            if not heard:
+                out: dict[str, Any] = {
+                    "type": "replies",
+                    "replies": [{"say": "I did not catch that. Please say it again."}],
+                    "pending": session.dialogue.pending is not None,
+                }
+            elif expect == "answer":
+                out = session.dialogue_step({"type": "answer", "answer": heard})
+            else:
+                out = session.dialogue_step({"type": "say", "text": heard})
+            out["heard"] = heard
+            if session.voice:
+                await voice.add_audio(out["replies"])
+            return out
+
         await send(session.welcome())
         try:
             while True:
@@ -292,8 +388,20 @@ def create_app(world: World) -> FastAPI:
                     msg = parse_message(raw["text"])
                     mid = msg.get("id")
                     kind = msg["type"]
-                    if kind in ("say", "answer"):
+                    if kind == "hear":
+                        out = await hear(msg["wav"])
+                    elif kind in ("say", "answer"):
                         out = session.dialogue_step(msg)
+                        if session.voice:
+                            await voice.add_audio(out["replies"])
+                    elif kind == "voice":
+                        session.voice = bool(msg["on"]) and voice.can_speak
+                        out = {
+                            "type": "voice",
+                            "on": session.voice,
+                            "can_speak": voice.can_speak,
+                            "can_hear": voice.can_hear,
+                        }
                     elif kind == "play":
                         if playing is not None and not playing.done():
                             playing.cancel()
