@@ -92,12 +92,12 @@ def test_batch_on_two_workers_sets_a_bad_file_aside(recordings, tmp_path, monkey
     obs.mkdir()
     for k in range(2):
         (obs / f"rec{k}.csv").write_bytes((root / "obs" / f"rec{k}.csv").read_bytes())
-    (obs / "broken.csv").write_text("t,x,y\n0.0,0.1,nan\n")
+    (obs / "broken.csv").write_text("t,x,y\n0.1,0.0,0.0\n0.0,0.1,0.1\n")  # time goes back
     serial = recognize_batch(
         obs, tmp_path / "s", scene=root / "scene.json", particles=200, serial=True
     )
     par = recognize_batch(obs, tmp_path / "p", scene=root / "scene.json", particles=200, workers=2)
-    assert set(par.errors) == {"broken.csv"} and "line 2" in par.errors["broken.csv"]
+    assert set(par.errors) == {"broken.csv"} and "line 3" in par.errors["broken.csv"]
     assert par.errors == serial.errors and par.done == 2
     for k in range(2):
         a = json.loads((tmp_path / "s" / f"rec{k}.json").read_text())
