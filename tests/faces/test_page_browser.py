@@ -83,3 +83,51 @@ def test_page_shows_scene_dialogue_bars_and_lexicon(browser, app, world, tmp_pat
     if keep:
         shutil.copy(shot, keep)
     assert np.isfinite(scene).all()
+
+
+def test_page_hears_a_spoken_command_through_the_microphone(app, tmp_path):
+    """Chromium's fake microphone plays a WAV that espeak-ng said; the page records it,
+    resamples it to 16 kHz and the server hears the command."""
+    import wave
+
+    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
+    from mirrorsim.faces import speech
+    from mirrorsim.faces.load import serve_in_thread
+
+    if speech.espeak_path() is None:
+        pytest.skip("espeak-ng is not installed (apt-get install espeak-ng)")
+    if not os.path.exists(CHROMIUM):
+        pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium)")
+    said = tmp_path / "said.wav"
+    pcm = speech.read_wav(speech.speak("point at the blue square", voice="en-us+f2"))
+    silence = bytes(2 * 16000)
+    with wave.open(str(said), "wb") as w:
+        w.setnchannels(1), w.setsampwidth(2), w.setframerate(16000)
+        w.writeframes(silence[: 2 * 4000] + pcm + silence * 3)
+    seconds = len(pcm) / 32000 + 0.25 + 0.6
+    flags = [
+        "--no-sandbox",
+        "--use-fake-ui-for-media-stream",
+        "--use-fake-device-for-media-stream",
+        f"--use-file-for-fake-audio-capture={said}",
+    ]
+    with sync_api.sync_playwright() as pw:
+        try:
+            b = pw.chromium.launch(executable_path=CHROMIUM, args=flags, headless=True)
+        except Exception as exc:
+            pytest.skip(f"Chromium at {CHROMIUM} cannot start: {str(exc)[:200]}")
+        with serve_in_thread(app) as address:
+            page = b.new_page()
+            page.goto(f"http://{address}/")
+            page.wait_for_selector("#overlay polygon.outline", timeout=15_000)
+            page.hover("#talk")
+            page.mouse.down()
+            page.wait_for_timeout(int(1000 * seconds))
+            page.mouse.up()
+            page.wait_for_function(
+                "document.getElementById('log').textContent.includes('(heard')", timeout=20_000
+            )
+            text = page.locator("#log").inner_text()
+        b.close()
+    assert "(heard) point at the blue square" in text, text
+    assert "I point the blue square" in text

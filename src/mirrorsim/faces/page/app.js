@@ -2,7 +2,7 @@
 "use strict";
 const SVG = "http://www.w3.org/2000/svg";
 const $ = (id) => document.getElementById(id);
-const state = { scene: null, labels: [], pending: false, nextId: 1 };
+const state = { scene: null, labels: [], pending: false, nextId: 1, voice: false };
 const ws = new WebSocket((location.protocol === "https:" ? "wss://" : "ws://") + location.host + "/ws");
 
 function el(tag, attrs, parent) {
@@ -141,7 +141,9 @@ ws.onmessage = (ev) => {
     drawBars(m.labels);
     log("robot", `I see ${m.scene.objects.length} objects. Tell me to point at or grasp one.`);
   } else if (m.type === "replies") {
+    if (m.heard !== undefined) log("person", m.heard ? `(heard) ${m.heard}` : "(heard nothing)");
     for (const r of m.replies) {
+      if (r.audio && state.voice) new Audio("data:audio/wav;base64," + r.audio).play().catch(() => {});
       if (r.ask) {
         const pts = Array.isArray(r.points_at[0]) ? r.points_at : [r.points_at];
         point(pts, "asked");
@@ -157,6 +159,10 @@ ws.onmessage = (ev) => {
       }
     }
     setPending(m.pending);
+  } else if (m.type === "voice") {
+    state.voice = m.on;
+    $("voice").checked = m.on;
+    if (!m.can_speak) log("", "this server cannot speak (no espeak-ng)", "error");
   } else if (m.type === "frame") {
     showFrame(m);
   } else if (m.type === "played") {
@@ -178,3 +184,59 @@ for (const a of ["yes", "no"]) {
   $(a).addEventListener("click", () => { log("person", a); send({ type: "answer", answer: a }); });
 }
 $("play").addEventListener("click", () => { $("play").disabled = true; send({ type: "play", speed: 1 }); });
+
+$("voice").addEventListener("change", () => send({ type: "voice", on: $("voice").checked }));
+
+// Hold to talk: record the microphone, resample to 16 kHz mono 16-bit WAV, send it to be heard.
+function wavBase64(samples, rate) {
+  const buf = new ArrayBuffer(44 + 2 * samples.length);
+  const v = new DataView(buf);
+  const str = (o, s) => { for (let i = 0; i < s.length; i++) v.setUint8(o + i, s.charCodeAt(i)); };
+  str(0, "RIFF"); v.setUint32(4, 36 + 2 * samples.length, true); str(8, "WAVEfmt ");
+  v.setUint32(16, 16, true); v.setUint16(20, 1, true); v.setUint16(22, 1, true);
+  v.setUint32(24, rate, true); v.setUint32(28, 2 * rate, true); v.setUint16(32, 2, true);
+  v.setUint16(34, 16, true); str(36, "data"); v.setUint32(40, 2 * samples.length, true);
+  for (let i = 0; i < samples.length; i++) {
+    const x = Math.max(-1, Math.min(1, samples[i]));
+    v.setInt16(44 + 2 * i, x < 0 ? x * 32768 : x * 32767, true);
+  }
+  let bin = "";
+  const bytes = new Uint8Array(buf);
+  for (let i = 0; i < bytes.length; i += 8192) bin += String.fromCharCode.apply(null, bytes.subarray(i, i + 8192));
+  return btoa(bin);
+}
+
+async function startTalking() {
+  if (state.recorder) return;
+  const stream = await navigator.mediaDevices.getUserMedia({ audio: true });
+  const chunks = [];
+  const rec = new MediaRecorder(stream);
+  rec.ondataavailable = (e) => chunks.push(e.data);
+  rec.onstop = async () => {
+    stream.getTracks().forEach((t) => t.stop());
+    const data = await new Blob(chunks).arrayBuffer();
+    const decoded = await new AudioContext().decodeAudioData(data);
+    const n = Math.ceil(decoded.duration * 16000);
+    const off = new OfflineAudioContext(1, n, 16000);
+    const src = off.createBufferSource();
+    src.buffer = decoded;
+    src.connect(off.destination);
+    src.start();
+    const out = await off.startRendering();
+    send({ type: "hear", wav: wavBase64(out.getChannelData(0), 16000) });
+  };
+  rec.start();
+  state.recorder = rec;
+  $("talk").textContent = "Listening...";
+}
+
+function stopTalking() {
+  if (!state.recorder) return;
+  state.recorder.stop();
+  state.recorder = null;
+  $("talk").textContent = "Hold to talk";
+}
+
+$("talk").addEventListener("mousedown", () => startTalking().catch((e) => log("", "no microphone: " + e, "error")));
+$("talk").addEventListener("mouseup", stopTalking);
+$("talk").addEventListener("mouseleave", stopTalking);
