@@ -50,3 +50,20 @@ def test_every_json_file_the_commands_write_carries_the_version(valid, cli, tmp_
         doc = json.loads(path.read_text())
         assert isinstance(doc, dict) and next(iter(doc)) == "mirrorsim_version", path
         assert doc["mirrorsim_version"] == mirrorsim.__version__, path
+
+
+def test_the_fuzz_runner_skips_with_the_reason_without_atheris(monkeypatch, capsys):
+    """``.ci/run`` calls ``fuzz/run.py``; where atheris has no wheel it must not fail CI."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[2] / "fuzz" / "run.py"
+    spec = importlib.util.spec_from_file_location("fuzz_run", path)
+    run = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(run)
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        run.importlib.util, "find_spec", lambda n: None if n == "atheris" else real(n)
+    )
+    assert run.main(["--seconds", "1"]) == 0
+    assert "skipped: atheris is not installed" in capsys.readouterr().out
