@@ -110,7 +110,7 @@ def test_file_round_trip_and_loader(tmp_path, rng):
     rep = L.learn_repertoire(L.demos_from_recordings(D.demonstrations(scene, 2, rng)))
     path = L.save_repertoire(tmp_path / "REPERTOIRE.json", rep)
     d = json.loads(path.read_text())
-    assert d["format"] == L.FORMAT and d["version"] == L.VERSION
+    assert d["format"] == L.FORMAT and d["version"] == rep.version == 1  # the attractor learner
     back = L.read_learned(path)
     assert back.labels == rep.labels
     for a, b in zip(back.models, rep.models, strict=True):
