@@ -6,6 +6,8 @@
   demo world, served by uvicorn in this process on a free port of 127.0.0.1. Each session
   sends commands from :data:`mirrorsim.faces.load.COMMANDS` one after the other (and the
   answer when the robot asks); the latency is the time from sending a message to its answer.
+* mirrorsim xN: ``mirrorsim serve --workers N`` in a subprocess (N uvicorn worker processes,
+  each with its own sessions), so the sessions' commands use both cores.
 * peer "bare echo": the same stack (FastAPI, uvicorn, websockets, the same client) with a
   handler that parses the message and answers at once: the floor the stack itself sets.
 
@@ -23,8 +25,11 @@ from __future__ import annotations
 
 import argparse
 import json
+import socket
+import subprocess
 import sys
 import time
+from contextlib import contextmanager
 
 from fastapi import FastAPI, WebSocket  # at the top: FastAPI reads annotations by name
 
@@ -44,6 +49,34 @@ def _echo_app():
             await ws.send_text(json.dumps({"type": "replies", "id": msg.get("id"), "replies": []}))
 
     return app
+
+
+@contextmanager
+def _served_by_workers(workers: int, seed: int, timeout: float = 120.0):
+    """``mirrorsim serve --workers N`` in a subprocess on a free port of 127.0.0.1."""
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    cmd = [sys.executable, "-m", "mirrorsim.cli", "serve", "--host", "127.0.0.1"]
+    cmd += ["--port", str(port), "--workers", str(workers), "--seed", str(seed)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + timeout
+        while True:
+            try:
+                socket.create_connection(("127.0.0.1", port), timeout=1).close()
+                break
+            except OSError:
+                if time.monotonic() > deadline or proc.poll() is not None:
+                    raise RuntimeError("mirrorsim serve --workers did not start") from None
+                time.sleep(0.2)
+        yield f"127.0.0.1:{port}"
+    finally:
+        proc.terminate()
+        try:
+            proc.wait(30)
+        except subprocess.TimeoutExpired:
+            proc.kill()
 
 
 def _respond_ms(world, repeats: int) -> float:
@@ -78,6 +111,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--messages", type=int, default=50)
     ap.add_argument("--think", type=float, default=0.5, help="seconds between messages, paced")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2, help="worker processes of the extra row")
     ap.add_argument("--json", action="store_true", help="print the table as JSON")
     args = ap.parse_args(argv)
     if args.quick:
@@ -90,8 +124,13 @@ def main(argv: list[str] | None = None) -> int:
     world = demo_world(args.seed)
     per_command = _respond_ms(world, 3 if args.quick else 10)
     rows = []
-    for name, app in (("mirrorsim", create_app(world)), ("bare echo", _echo_app())):
-        with serve_in_thread(app) as address:
+    servers = [
+        ("mirrorsim", lambda: serve_in_thread(create_app(world))),
+        (f"mirrorsim x{args.workers}", lambda: _served_by_workers(args.workers, args.seed)),
+        ("bare echo", lambda: serve_in_thread(_echo_app())),
+    ]
+    for name, served in servers:
+        with served() as address:
             run_load(address, sessions=2, messages=3)  # warm up (numba, imports)
             for load, think in (("back to back", 0.0), (f"paced {args.think:g} s", args.think)):
                 res = run_load(address, sessions=args.sessions, messages=args.messages, think=think)
@@ -101,21 +140,22 @@ def main(argv: list[str] | None = None) -> int:
     print(f"dialogue alone: {per_command:.1f} ms per command (respond, no network)")
     print(f"{args.sessions} sessions x {args.messages} messages on 127.0.0.1")
     print(
-        f"{'server':10s} {'load':14s} {'answered':>9s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s}"
+        f"{'server':13s} {'load':14s} {'answered':>9s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s}"
     )
     for r in rows:
         print(
-            f"{r['name']:10s} {r['load']:14s} {r['answered']:>4d}/{r['sent']:<4d} "
+            f"{r['name']:13s} {r['load']:14s} {r['answered']:>4d}/{r['sent']:<4d} "
             f"{r['p50_ms']:8.1f} {r['p95_ms']:8.1f} {r['max_ms']:8.1f}"
         )
-    ours = {r["load"]: r for r in rows if r["name"] == "mirrorsim"}
     peer = {r["load"]: r for r in rows if r["name"] == "bare echo"}
-    for load in ours:
-        ratio = ours[load]["p95_ms"] / max(peer[load]["p95_ms"], 1e-3)
-        met = ours[load]["p95_ms"] < 200 and ours[load]["answered"] == ours[load]["sent"]
+    for r in rows:
+        if r["name"] == "bare echo":
+            continue
+        ratio = r["p95_ms"] / max(peer[r["load"]]["p95_ms"], 1e-3)
+        met = r["p95_ms"] < 200 and r["answered"] == r["sent"]
         print(
-            f"{load}: p95 {ours[load]['p95_ms']:.1f} ms = {ratio:.1f} x the bare echo's; "
-            f"goal p95 < 200 ms, all answered: {'met' if met else 'NOT met'}"
+            f"{r['name']}, {r['load']}: p95 {r['p95_ms']:.1f} ms = {ratio:.1f} x the bare "
+            f"echo's; goal p95 < 200 ms, all answered: {'met' if met else 'NOT met'}"
         )
     return 0
 

@@ -47,8 +47,13 @@ def serve_command(
     ] = None,
     particles: Annotated[int, typer.Option(help="Particles of each session's filter.")] = 300,
     seed: Annotated[int, typer.Option(help="Random seed (demo scene, filters).")] = 0,
+    workers: Annotated[
+        int, typer.Option(help="Worker processes (each with its own sessions); 1: this one.")
+    ] = 1,
 ) -> None:
     """Serve the page: the scene with its objects, the dialogue, the partner's actions live."""
+    if workers < 1:
+        raise InputError(f"expected an integer >= 1, found {workers}", field="--workers")
     if not 0 < port < 65536:
         raise InputError(f"expected a port in 1..65535, found {port}", field="--port")
     bind = check_host(host)
@@ -66,7 +71,34 @@ def serve_command(
         seed=seed,
     )
     typer.echo(f"serving {world.source} on http://{bind}:{port}/ (Ctrl-C stops)", err=True)
-    uvicorn.run(create_app(world), host=bind, port=port, log_level="warning", ws="websockets")
+    if workers == 1:
+        uvicorn.run(create_app(world), host=bind, port=port, log_level="warning", ws="websockets")
+        return
+    import json
+    import os
+
+    from mirrorsim.faces.server import WORLD_ENV
+
+    # the files were checked above (load_world); each worker loads the same world again
+    os.environ[WORLD_ENV] = json.dumps(
+        {
+            "lexicon": None if lexicon is None else str(lexicon.resolve()),
+            "image": None if image is None else str(image.resolve()),
+            "scene": None if scene is None else str(scene.resolve()),
+            "observations": None if observations is None else str(observations.resolve()),
+            "particles": particles,
+            "seed": seed,
+        }
+    )
+    uvicorn.run(
+        "mirrorsim.faces.server:app_from_env",
+        factory=True,
+        workers=workers,
+        host=bind,
+        port=port,
+        log_level="warning",
+        ws="websockets",
+    )
 
 
 def register(app: typer.Typer) -> None:

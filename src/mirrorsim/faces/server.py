@@ -45,6 +45,7 @@ import asyncio
 import itertools
 import json
 import math
+import os
 from importlib import resources
 from typing import Any
 
@@ -187,6 +188,7 @@ class Session:
         return {
             "type": "welcome",
             "session": self.number,
+            "worker": os.getpid(),  # session numbers count per worker process
             "scene": scene_json(self.world),
             "lexicon": lexicon_json(self.world.language.lexicon),
             "labels": list(rep.labels),
@@ -427,3 +429,25 @@ def create_app(world: World) -> FastAPI:
                 playing.cancel()
 
     return app
+
+
+#: The environment variable through which ``mirrorsim serve --workers N`` tells each worker
+#: process which world to load (JSON of :func:`~mirrorsim.faces.world.load_world`'s arguments).
+WORLD_ENV = "MIRRORSIM_FACES_WORLD"
+
+
+def app_from_env() -> FastAPI:
+    """The app of one worker process of ``mirrorsim serve --workers N`` (a uvicorn factory).
+
+    Each worker loads its own world and holds its own sessions (a websocket stays with the
+    worker that accepted it).
+    """
+    from pathlib import Path
+
+    from mirrorsim.faces.world import load_world
+
+    spec = json.loads(os.environ.get(WORLD_ENV, "{}"))
+    for key in ("lexicon", "image", "scene", "observations"):
+        if spec.get(key) is not None:
+            spec[key] = Path(spec[key])
+    return create_app(load_world(**spec))
