@@ -715,7 +715,9 @@ def run_jsonl(
         except json.JSONDecodeError as exc:
             replies = [{"error": f"line {lineno}: not JSON ({exc.msg})"}]
         except (ValueError, RecursionError) as exc:  # a number too long for int(), deep nesting
-            replies = [{"error": f"line {lineno}: not JSON ({str(exc)[:120] or type(exc).__name__})"}]
+            replies = [
+                {"error": f"line {lineno}: not JSON ({str(exc)[:120] or type(exc).__name__})"}
+            ]
         else:
             far = None
             if isinstance(message, Mapping) and message.get("pointing") is not None:
