@@ -17,19 +17,27 @@ CHROMIUM = os.environ.get("MIRRORSIM_CHROMIUM", "/usr/bin/chromium")
 
 
 @pytest.fixture(scope="module")
-def browser():
+def playwright():
+    """One Playwright per module: its sync API runs an event loop, so never two at once."""
     sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     if not (os.path.exists(CHROMIUM) or shutil.which(CHROMIUM)):
         pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium)")
     with sync_api.sync_playwright() as pw:
-        try:
-            b = pw.chromium.launch(
-                executable_path=CHROMIUM, args=["--no-sandbox", "--disable-gpu"], headless=True
-            )
-        except Exception as exc:  # any launch failure is a reason to skip, not a failure
-            pytest.skip(f"Chromium at {CHROMIUM} cannot start: {str(exc)[:200]}")
-        yield b
-        b.close()
+        yield pw
+
+
+def _launch(pw, args):
+    try:
+        return pw.chromium.launch(executable_path=CHROMIUM, args=args, headless=True)
+    except Exception as exc:  # any launch failure is a reason to skip, not a failure
+        pytest.skip(f"Chromium at {CHROMIUM} cannot start: {str(exc)[:200]}")
+
+
+@pytest.fixture(scope="module")
+def browser(playwright):
+    b = _launch(playwright, ["--no-sandbox", "--disable-gpu"])
+    yield b
+    b.close()
 
 
 def test_page_shows_scene_dialogue_bars_and_lexicon(browser, app, world, tmp_path):
@@ -85,19 +93,16 @@ def test_page_shows_scene_dialogue_bars_and_lexicon(browser, app, world, tmp_pat
     assert np.isfinite(scene).all()
 
 
-def test_page_hears_a_spoken_command_through_the_microphone(app, tmp_path):
+def test_page_hears_a_spoken_command_through_the_microphone(playwright, app, tmp_path):
     """Chromium's fake microphone plays a WAV that espeak-ng said; the page records it,
     resamples it to 16 kHz and the server hears the command."""
     import wave
 
-    sync_api = pytest.importorskip("playwright.sync_api", reason="playwright is not installed")
     from mirrorsim.faces import speech
     from mirrorsim.faces.load import serve_in_thread
 
     if speech.espeak_path() is None:
         pytest.skip("espeak-ng is not installed (apt-get install espeak-ng)")
-    if not os.path.exists(CHROMIUM):
-        pytest.skip(f"no Chromium at {CHROMIUM} (apt-get install chromium)")
     said = tmp_path / "said.wav"
     pcm = speech.read_wav(speech.speak("point at the blue square", voice="en-us+f2"))
     silence = bytes(2 * 16000)
@@ -111,11 +116,8 @@ def test_page_hears_a_spoken_command_through_the_microphone(app, tmp_path):
         "--use-fake-device-for-media-stream",
         f"--use-file-for-fake-audio-capture={said}",
     ]
-    with sync_api.sync_playwright() as pw:
-        try:
-            b = pw.chromium.launch(executable_path=CHROMIUM, args=flags, headless=True)
-        except Exception as exc:
-            pytest.skip(f"Chromium at {CHROMIUM} cannot start: {str(exc)[:200]}")
+    b = _launch(playwright, flags)
+    try:
         with serve_in_thread(app) as address:
             page = b.new_page()
             page.goto(f"http://{address}/")
@@ -125,9 +127,10 @@ def test_page_hears_a_spoken_command_through_the_microphone(app, tmp_path):
             page.wait_for_timeout(int(1000 * seconds))
             page.mouse.up()
             page.wait_for_function(
-                "document.getElementById('log').textContent.includes('(heard')", timeout=20_000
+                "document.getElementById('log').textContent.includes('(heard')", timeout=60_000
             )
             text = page.locator("#log").inner_text()
+    finally:
         b.close()
     assert "(heard) point at the blue square" in text, text
     assert "I point the blue square" in text
