@@ -5,14 +5,20 @@ message passing only) and executed by the joint servos of the MuJoCo arm; the fi
 while the hand travels (it passes over every object) and lowered only beside the object.
 
 * ``touch``: raised to a point 3 cm before the object (on the line from the shoulder through
-  the object's centre), lowered, then moved until it should just reach the object's edge.
+  the object's centre), lowered, then moved towards it until the finger feels a contact
+  (:meth:`~mirrorsim.sim.table_world.TableWorld.finger_contact`, the touch sense; the aim is
+  2.5 cm inside the seen edge, since a tall object's silhouette from above is enlarged by
+  the perspective).
   Success: the finger's surface within :data:`TOUCH_TOL` of the object's (``mj_geomDistance``).
 * ``push``: the same approach, then a stroke through the object's centre to 4 cm beyond it,
   away from the shoulder. Success: the object moved at least :data:`PUSH_MIN` along that
   direction.
 
-Where the learned model says the hand cannot get to a point (its own predicted error at the
-goal above :data:`REACH_TOL`), the robot does not try and says so.
+Before it moves, the robot imagines the whole act with its model
+(:func:`mirrorsim.robot.body.plan_stroke`): from which remembered pose the approach and the
+straight stroke can be done. Where the learned model says the hand cannot get there (its own
+predicted error above :data:`REACH_TOL` at the approach point or at the stroke's end), the
+robot does not move and says so.
 """
 
 from __future__ import annotations
@@ -23,7 +29,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mirrorsim.robot.body import BodyModel, plan_reach
+from mirrorsim.robot.body import BodyModel, plan_stroke
 from mirrorsim.sim.table_world import TableWorld
 
 __all__ = [
@@ -48,6 +54,7 @@ TOUCH_TOL = 0.02
 REACH_TOL = 1.0
 _FINGER_R = 0.015
 _APPROACH = 0.03  # gap before the object where the finger is lowered, m
+_PRESS = 0.025  # a touch aims this far inside the seen edge and stops at the first contact, m
 _BEYOND = 0.04  # the push stroke ends this far past the object's centre, m
 _DT = 0.04  # time per planned joint target, s
 
@@ -77,27 +84,28 @@ class Outcome(NamedTuple):
     measured: dict[str, Any]
 
 
-def _move(
+def _joint_line(q0: ArrayLike, q1: ArrayLike, n: int) -> Array:
+    s = np.linspace(0.0, 1.0, n + 1)[1:, None]
+    return np.asarray(q0, dtype=float) + s * (
+        np.asarray(q1, dtype=float) - np.asarray(q0, dtype=float)
+    )
+
+
+def _follow(
     world: TableWorld,
-    body: BodyModel,
-    goal_world: ArrayLike,
+    path: Array,
     lift: float,
+    dt: float,
     on_step: Frame | None,
-    steps: int = 20,
-    dt: float = _DT,
-):
-    goal = world.world_to_arm(np.asarray(goal_world, dtype=float))
-    plan = plan_reach(body, world.joints(), goal, world.chain, steps=steps, tol=REACH_TOL)
-    if not plan.ok:
-        return plan, float("nan")
-    for q in plan.q:
+    until_touch: bool = False,
+) -> None:
+    for q in path:
         world.step(q, lift, dt)
         if on_step is not None:
             on_step(world)
-    world.step(plan.q[-1], lift, 0.2)
-    if on_step is not None:
-        on_step(world)
-    return plan, float(np.linalg.norm(world.hand_arm() - goal))
+        if until_touch and world.finger_contact():
+            world.step(world.joints(), lift, 0.1)  # stop where it felt the object
+            break
 
 
 def _settle(world: TableWorld, lift: float, seconds: float, on_step: Frame | None) -> None:
@@ -111,11 +119,7 @@ def _settle(world: TableWorld, lift: float, seconds: float, on_step: Frame | Non
 def go_home(world: TableWorld, on_step: Frame | None = None) -> None:
     """Raise the finger and servo back to :data:`HOME` in joint space."""
     _settle(world, 1.0, 0.3, on_step)
-    for s in np.linspace(0.0, 1.0, 11)[1:]:
-        q = (1 - s) * world.joints() + s * np.asarray(HOME)
-        world.step(q, 1.0, 0.08)
-        if on_step is not None:
-            on_step(world)
+    _follow(world, _joint_line(world.joints(), HOME, 10), 1.0, 0.08, on_step)
 
 
 def carry_out(
@@ -155,30 +159,25 @@ def carry_out(
     d = (p - base) / np.linalg.norm(p - base)
     before = world.object_positions()
     contact = radius + _FINGER_R
-    approach = p - (contact + _APPROACH) * d
-    plan, err = _move(world, body, approach, 1.0, on_step)
+    approach = world.world_to_arm(p - (contact + _APPROACH) * d)
+    end = world.world_to_arm(p - (contact - _PRESS) * d if verb == "touch" else p + _BEYOND * d)
+    pose, lead, stroke = plan_stroke(body, approach, end, world.chain, tol=REACH_TOL)
     measured: dict[str, Any] = {"unreachable": False}
-    if not plan.ok:
-        measured.update(unreachable=True, model_error_cm=round(plan.goal_error, 2))
+    if not (lead.ok and stroke.ok):
+        short = max(lead.goal_error, stroke.goal_error)
+        measured.update(unreachable=True, model_error_cm=round(short, 2))
         return Outcome(
             verb,
             False,
-            f"I cannot reach {label}: my hand would stay {plan.goal_error:.0f} cm short of it.",
+            f"I cannot reach {label}: my hand would stay {short:.0f} cm short of it.",
             measured,
         )
-    measured["reach_error_cm"] = round(err, 3)
+    _follow(world, _joint_line(world.joints(), pose, 12), 1.0, 0.08, on_step)
+    _follow(world, lead.q, 1.0, _DT, on_step)
+    measured["reach_error_cm"] = round(float(np.linalg.norm(world.hand_arm() - approach)), 3)
     _settle(world, 0.0, 0.5, on_step)
-    end = p - (contact - 0.005) * d if verb == "touch" else p + _BEYOND * d
-    plan, _ = _move(world, body, end, 0.0, on_step, steps=25, dt=0.06)
-    if not plan.ok:
-        measured.update(unreachable=True, model_error_cm=round(plan.goal_error, 2))
-        go_home(world, on_step)
-        return Outcome(
-            verb,
-            False,
-            f"I cannot {verb} {label} that far: my hand would stay {plan.goal_error:.0f} cm short.",
-            measured,
-        )
+    _follow(world, stroke.q, 0.0, 0.06, on_step, until_touch=verb == "touch")
+    _settle(world, 0.0, 0.2, on_step)
     if verb == "touch":
         dist = world.finger_distance(name)
         measured["hand_distance_m"] = round(dist, 4)

@@ -82,6 +82,11 @@ ROBOT_VERBS: Mapping[str, str] = MappingProxyType(
 )
 #: Height above the table of the plane on which seen centroids are placed, m.
 SEEN_HEIGHT = 0.04
+#: A word fits no object when all lie outside its category's 99 % ellipsoid (the dialogue's
+#: default, 1e-6, let "the orange block" fit a yellow cylinder with the lexicon learned at the
+#: table; at 0.01 every absent colour of 8 test scenes was refused and no referent of a
+#: full description changed, seed 0).
+NOTHING_FITS_TAIL = 0.01
 _LEADING = {"please", "robot", "can", "could", "you", "now"}
 
 
@@ -238,9 +243,15 @@ def understand_command(
         the object meant is not on the table (every question is answered "no").
     max_questions : int
     params : UnderstandParams, optional
+        Default: the dialogue's, with ``nothing_fits_tail`` :data:`NOTHING_FITS_TAIL`.
     """
     from mirrorsim.language.dialogue import DialogueState, converse
-    from mirrorsim.language.understanding import LexiconLanguage, UnderstandParams, known_words
+    from mirrorsim.language.understanding import (
+        LexiconLanguage,
+        UnderstandParams,
+        known_words,
+        read_utterance,
+    )
 
     verb, description = parse_command(command)
     if verb is None:
@@ -250,8 +261,16 @@ def understand_command(
         return Resolution(verb, None, 0, 0, f"What should I {verb}?", (), ())
     if not seen.objects:
         return Resolution(verb, None, 0, 0, "I see nothing on the table.", (), ())
-    lang = LexiconLanguage(lexicon, seen.objects, UnderstandParams() if params is None else params)
+    if params is None:
+        params = UnderstandParams(nothing_fits_tail=NOTHING_FITS_TAIL)
+    lang = LexiconLanguage(lexicon, seen.objects, params)
     description = view_words(description, known_words(lexicon))
+    reading = read_utterance(lexicon, description)
+    if reading.unknown and not (reading.target or reading.landmark):
+        # only function words besides the unknown ones: nothing to rank the objects by
+        s = "s" if len(reading.unknown) > 1 else ""
+        said = f"I do not know the word{s} " + ", ".join(f"'{w}'" for w in reading.unknown) + "."
+        return Resolution(verb, None, 0, 0, said, tuple(reading.unknown), ())
     und = lang.understand(description)
     state = DialogueState(lang)
     conv = converse(

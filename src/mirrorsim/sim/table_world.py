@@ -405,6 +405,12 @@ class TableWorld:
             )
         return float(best)
 
+    def finger_contact(self) -> bool:
+        """Whether the finger touches anything (the robot's touch sense)."""
+        c = self.data.contact[: self.data.ncon]
+        g = self._finger_geom
+        return bool(np.any((c.geom1 == g) | (c.geom2 == g))) if self.data.ncon else False
+
     def set_partner(self, xy: ArrayLike, z: float = 0.08) -> None:
         """Move the partner's (mocap) hand to ``xy`` (world m)."""
         self.data.mocap_pos[0, :2] = np.asarray(xy, dtype=float)

@@ -1,0 +1,405 @@
+"""The robot's loop: babble, learn the words, then carry out scripted spoken commands.
+
+:func:`build_robot` learns the robot's body (:func:`mirrorsim.robot.body.learn_body`) and its
+words (:func:`mirrorsim.robot.teacher.learn_table_words`) once. Each episode then lays out a
+fresh table (:func:`mirrorsim.sim.table_world.random_objects`), gives one command of a
+scripted kind (:data:`KINDS`), and records what the robot saw, asked, said and did, and what
+the physics says happened:
+
+* ``clear``: the intended object described by the fewest of its size, colour and shape
+  that single it out ("push the red box");
+* ``ambiguous``: described by one attribute that other objects share ("touch the
+  cylinder"): the robot must ask;
+* ``unknown``: a command in words the robot never heard ("push the blicket");
+* ``absent``: an object of a colour that is not on the table;
+* ``unreachable``: an object placed beyond the arm's reach (89 cm from the shoulder,
+  reach 70 cm).
+
+The first two must end with the verb carried out on the intended object; the last three
+with the robot not acting and saying why (its words and the JSON record both say it). An
+episode never raises for these: the loop goes on.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from itertools import combinations
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import numpy as np
+
+from mirrorsim.robot.act import carry_out
+from mirrorsim.robot.body import BodyModel, learn_body
+from mirrorsim.robot.commands import Seen, look, match_truth, understand_command
+from mirrorsim.robot.teacher import SHAPE_NOUNS
+from mirrorsim.sim.table_world import COLOURS, SHAPES, TableObject, TableWorld, random_objects
+
+__all__ = [
+    "KINDS",
+    "Robot",
+    "build_robot",
+    "script_command",
+    "run_episode",
+    "run_episodes",
+    "summarise",
+    "write_report",
+]
+
+#: The scripted command kinds, cycled over the episodes.
+KINDS = ("clear", "ambiguous", "unknown", "clear", "absent", "ambiguous", "unreachable")
+_NONSENSE = ("blicket", "dax", "wug", "zorble", "toma")
+
+
+class Robot(NamedTuple):
+    """What the robot learned before the episodes.
+
+    Attributes
+    ----------
+    body : BodyModel
+    lexicon : Lexicon
+    n_utterances : int
+        Utterances of the teacher it learned the words from.
+    seconds : dict
+        CPU seconds of ``babbling`` (with the learning) and ``words``.
+    """
+
+    body: BodyModel
+    lexicon: Any
+    n_utterances: int
+    seconds: dict[str, float]
+
+
+def build_robot(rng: np.random.Generator, *, quick: bool = False) -> Robot:
+    """Babble and learn the body, then learn the words from the table teacher."""
+    from mirrorsim.robot.teacher import learn_table_words
+
+    world = TableWorld(())
+    body = learn_body(world, rng, n_babble=500 if quick else 2000, max_iter=20 if quick else 40)
+    c0 = time.process_time()
+    lexicon, n = learn_table_words(rng, n_scenes=40 if quick else 80)
+    return Robot(body, lexicon, n, {"babbling": body.seconds, "words": time.process_time() - c0})
+
+
+def _attrs(o: TableObject) -> dict[str, str]:
+    return {"size": o.size, "colour": o.colour, "shape": o.shape}
+
+
+def _describe(o: TableObject, keys: Sequence[str]) -> str:
+    words = ["the"]
+    if "size" in keys:
+        words.append(o.size)
+    if "colour" in keys:
+        words.append(o.colour)
+    words.append(SHAPE_NOUNS[o.shape][0] if "shape" in keys else "one")
+    return " ".join(words)
+
+
+def _matching(objs: Sequence[TableObject], o: TableObject, keys: Sequence[str]) -> int:
+    a = _attrs(o)
+    return sum(all(_attrs(p)[k] == a[k] for k in keys) for p in objs)
+
+
+_SUBSETS = [("colour",), ("shape",), ("colour", "shape"), ("size", "colour"), ("size", "shape")]
+_SUBSETS += [("size", "colour", "shape")]
+
+
+def script_command(
+    rng: np.random.Generator, objs: Sequence[TableObject], kind: str
+) -> tuple[str, str | None, str]:
+    """A command of ``kind`` about ``objs``: ``(text, intended body name or None, kind)``.
+
+    The returned kind is the one realised: an ``ambiguous`` request on a table where no
+    attribute is shared becomes ``clear``; ``unreachable`` expects the far object to be the
+    last of ``objs``.
+    """
+    verb = "push" if rng.random() < 0.5 else "touch"
+    if kind == "unknown":
+        return f"{verb} the {rng.choice(_NONSENSE)}", None, kind
+    if kind == "absent":
+        present = {o.colour for o in objs}
+        free = [c for c in COLOURS if c not in present]
+        shape = SHAPES[int(rng.integers(len(SHAPES)))]
+        return f"{verb} the {rng.choice(free)} {SHAPE_NOUNS[shape][0]}", None, kind
+    if kind == "unreachable":
+        o = objs[-1]
+        keys = next(k for k in _SUBSETS if _matching(objs, o, k) == 1)
+        return f"{verb} {_describe(o, keys)}", o.name, kind
+    order = rng.permutation(len(objs))
+    if kind == "ambiguous":
+        for i in order:
+            o = objs[i]
+            shared = [
+                k for k in combinations(("size", "colour", "shape"), 1) if _matching(objs, o, k) > 1
+            ]
+            if shared:
+                keys = shared[int(rng.integers(len(shared)))]
+                return f"{verb} {_describe(o, keys)}", o.name, kind
+        kind = "clear"
+    o = objs[int(order[0])]
+    keys = next((k for k in _SUBSETS if _matching(objs, o, k) == 1), None)
+    if keys is None:  # two identical objects: the full description, still ambiguous
+        return f"{verb} {_describe(o, _SUBSETS[-1])}", o.name, "ambiguous"
+    return f"{verb} {_describe(o, keys)}", o.name, kind
+
+
+def _far_object(rng: np.random.Generator, objs: Sequence[TableObject]) -> TableObject:
+    used = {(o.colour, o.shape) for o in objs}
+    while True:
+        colour = tuple(COLOURS)[int(rng.integers(len(COLOURS)))]
+        shape = SHAPES[int(rng.integers(len(SHAPES)))]
+        if (colour, shape) not in used:
+            break
+    x = float(rng.uniform(-0.25, 0.25))
+    return TableObject(
+        f"obj{len(objs)}", shape, colour, "small", (x, 0.44), float(rng.uniform(0, np.pi))
+    )
+
+
+def _caption(frame: np.ndarray, text: str) -> np.ndarray:
+    import cv2
+
+    img = np.ascontiguousarray(frame)
+    cv2.rectangle(img, (0, 0), (img.shape[1], 22), (255, 255, 255), thickness=-1)
+    cv2.putText(img, text[:60], (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (0, 0, 0), 1, cv2.LINE_AA)
+    return img
+
+
+def run_episode(
+    robot: Robot,
+    rng: np.random.Generator,
+    index: int,
+    kind: str,
+    *,
+    n_objects: int = 5,
+    frames: list[np.ndarray] | None = None,
+) -> dict[str, Any]:
+    """One scripted episode; returns its JSON record (see :func:`write_report`).
+
+    ``frames``: a list to which the overhead camera's images (with the robot) are appended
+    while it acts, captioned with the command and then with what it said.
+    """
+    objs = list(random_objects(rng, n_objects))
+    if kind == "unreachable":
+        objs.append(_far_object(rng, objs))
+    command, intended, kind = script_command(rng, objs, kind)
+    world = TableWorld(objs)
+    rec: dict[str, Any] = {
+        "episode": index,
+        "kind": kind,
+        "command": command,
+        "objects": [
+            {"name": o.name, "shape": o.shape, "colour": o.colour, "size": o.size, "xy": list(o.xy)}
+            for o in objs
+        ],
+        "intended": intended,
+    }
+    try:
+        seen = look(world)
+        names = match_truth(world, seen)
+        rec["seen"] = len(seen.objects)
+        rec["missed"] = [o.name for o in objs if o.name not in names]
+        idx = names.index(intended) if intended in names else None
+        res = understand_command(robot.lexicon, seen, command, idx)
+        acted_on = names[res.target] if res.target is not None else None
+        rec["dialogue"] = {
+            "verb": res.verb,
+            "settled_on": acted_on,
+            "questions": res.questions,
+            "candidates": res.candidates,
+            "question_bound": math.ceil(math.log2(max(len(seen.objects), 1))),
+            "unknown_words": list(res.unknown_words),
+            "replies": [dict(r) for r in res.replies],
+        }
+        rec["right_object"] = intended is not None and acted_on == intended
+        if frames is not None:
+            on_step = _recorder(world, frames, f'"{command}"')
+            on_step(world)
+        else:
+            on_step = None
+        if res.target is None:
+            rec["outcome"] = {"acted": False, "done": False, "said": res.said, "measured": {}}
+        else:
+            label = _label(seen, res.target, res, command)
+            out = (
+                carry_out(
+                    world,
+                    robot.body,
+                    res.verb,
+                    acted_on if acted_on is not None else "",
+                    seen.xy[res.target],
+                    float(seen.radius[res.target]),
+                    label,
+                    on_step=on_step,
+                )
+                if acted_on is not None
+                else None
+            )
+            if out is None:  # perceived something that is not an object of the world
+                rec["outcome"] = {
+                    "acted": False,
+                    "done": False,
+                    "said": "I lost sight of it.",
+                    "measured": {},
+                }
+            else:
+                rec["outcome"] = {
+                    "acted": not out.measured.get("unreachable", False),
+                    "done": out.done,
+                    "said": out.said,
+                    "measured": out.measured,
+                }
+        if frames is not None:
+            for _ in range(8):
+                frames.append(_caption(world.render(width=320, height=320), rec["outcome"]["said"]))
+    finally:
+        world.close()
+    rec["success"] = _success(rec)
+    return rec
+
+
+def _label(seen: Seen, target: int, res, command: str) -> str:
+    words = command.split()[1:]
+    return " ".join(words) if words else "it"
+
+
+def _recorder(world: TableWorld, frames: list[np.ndarray], caption: str):
+    def on_step(w: TableWorld) -> None:
+        frames.append(_caption(w.render(width=320, height=320), caption))
+
+    return on_step
+
+
+def _success(rec: dict[str, Any]) -> bool:
+    """Clear and ambiguous: the intended object, the verb done. Others: not acted, said why."""
+    out = rec["outcome"]
+    if rec["kind"] in ("clear", "ambiguous"):
+        return bool(rec["right_object"] and out["done"])
+    if rec["kind"] == "unknown":
+        return not out["acted"] and bool(rec["dialogue"]["unknown_words"]) and "know" in out["said"]
+    if rec["kind"] == "absent":
+        return not out["acted"] and rec["dialogue"]["settled_on"] is None
+    return bool(out["measured"].get("unreachable")) and "cannot reach" in out["said"]
+
+
+def run_episodes(
+    n: int, seed: int, *, quick: bool = False, video: Path | None = None, video_episode: int = 0
+) -> dict[str, Any]:
+    """Build the robot and run ``n`` episodes; the report as a JSON-ready dict.
+
+    ``video``: where to write a GIF of episode ``video_episode`` (MuJoCo renderer, imageio).
+    """
+    if n < 1:
+        raise ValueError(f"need at least one episode, found {n}")
+    rng = np.random.default_rng(seed)
+    t0 = time.perf_counter()
+    robot = build_robot(rng, quick=quick)
+    episodes = []
+    c0 = time.process_time()
+    video_note = None
+    for i in range(n):
+        frames: list[np.ndarray] | None = [] if video is not None and i == video_episode else None
+        episodes.append(run_episode(robot, rng, i, KINDS[i % len(KINDS)], frames=frames))
+        if frames:
+            import imageio.v2 as imageio
+
+            Path(video).parent.mkdir(parents=True, exist_ok=True)
+            imageio.mimsave(video, frames, duration=0.08, loop=0)
+            video_note = str(video)
+    report = summarise(robot, episodes)
+    report["seed"] = seed
+    report["quick"] = quick
+    report["seconds"] = {
+        **{k: round(v, 2) for k, v in robot.seconds.items()},
+        "episodes_cpu": round(time.process_time() - c0, 2),
+        "wall_total": round(time.perf_counter() - t0, 2),
+    }
+    report["video"] = video_note
+    return report
+
+
+def summarise(robot: Robot, episodes: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """Success rates by kind, questions against the bound, the body's error."""
+    by_kind: dict[str, dict[str, int]] = {}
+    for e in episodes:
+        k = by_kind.setdefault(e["kind"], {"episodes": 0, "success": 0})
+        k["episodes"] += 1
+        k["success"] += int(e["success"])
+    cmd = [e for e in episodes if e["kind"] in ("clear", "ambiguous")]
+    right = sum(e["right_object"] for e in cmd)
+    done = sum(e["right_object"] and e["outcome"]["done"] for e in cmd)
+    asked = [e["dialogue"]["questions"] for e in cmd]
+    within = sum(e["dialogue"]["questions"] <= e["dialogue"]["question_bound"] for e in cmd)
+    fail = [e for e in episodes if e["kind"] not in ("clear", "ambiguous")]
+    return {
+        "body": {
+            "fk_rms_heldout_cm": robot.body.heldout_rms,
+            "fk_rms_train_cm": robot.body.train_rms,
+            "babbled": robot.body.n_babble,
+            "heldout": robot.body.n_heldout,
+            "iterations": robot.body.n_iter,
+            "vision": "hand site read from the simulator (a stand-in for seeing the hand)",
+        },
+        "words": {
+            "teacher": "table teacher on rendered MuJoCo scenes (perceived features)",
+            "utterances": robot.n_utterances,
+            "words": sorted(robot.lexicon.items),
+        },
+        "commands": {
+            "n": len(cmd),
+            "on_intended_object": right,
+            "carried_out_on_intended_object": done,
+            "rate": done / len(cmd) if cmd else None,
+            "questions_total": int(sum(asked)),
+            "questions_max": int(max(asked, default=0)),
+            "within_ceil_log2_n": within,
+        },
+        "refusals": {
+            "n": len(fail),
+            "handled": sum(e["success"] for e in fail),
+        },
+        "by_kind": by_kind,
+        "episodes": list(episodes),
+    }
+
+
+def write_report(report: dict[str, Any], out: Path) -> tuple[Path, Path]:
+    """Write ``out/robot.json`` and ``out/robot.md``; returns their paths."""
+    from mirrorsim.io import atomic_write_json, atomic_write_text
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    jp, mp = out / "robot.json", out / "robot.md"
+    atomic_write_json(jp, report)
+    c, b = report["commands"], report["body"]
+    lines = [
+        "# The robot: babbling to spoken commands",
+        "",
+        f"seed {report.get('seed')}, {len(report['episodes'])} episodes"
+        + (" (quick)" if report.get("quick") else ""),
+        "",
+        f"- forward kinematics after babbling {b['babbled']} poses: held-out RMS "
+        f"{b['fk_rms_heldout_cm']:.4f} cm ({b['heldout']} configurations; {b['vision']})",
+        f"- commands carried out on the intended object: {c['carried_out_on_intended_object']} of {c['n']}"
+        f" (referent right {c['on_intended_object']}); questions {c['questions_total']} in all, at most "
+        f"{c['questions_max']}; within ceil(log2 n) in {c['within_ceil_log2_n']} of {c['n']}",
+        f"- unknown words, absent and unreachable objects said and not acted on: "
+        f"{report['refusals']['handled']} of {report['refusals']['n']}",
+        f"- words learned from {report['words']['utterances']} utterances of the table teacher: "
+        + ", ".join(report["words"]["words"]),
+        "",
+        "| # | kind | command | settled on | intended | questions | said | success |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for e in report["episodes"]:
+        d = e.get("dialogue", {})
+        lines.append(
+            f"| {e['episode']} | {e['kind']} | {e['command']} | {d.get('settled_on')} | {e['intended']} | "
+            f"{d.get('questions', 0)} | {e['outcome']['said']} | {'yes' if e['success'] else 'NO'} |"
+        )
+    if report.get("seconds"):
+        lines += ["", "CPU seconds: " + ", ".join(f"{k} {v}" for k, v in report["seconds"].items())]
+    atomic_write_text(mp, "\n".join(lines) + "\n")
+    return jp, mp
