@@ -64,6 +64,7 @@ WINGS = (
     "mirrorsim.studies.cli",
     "mirrorsim.cli_data",
     "mirrorsim.faces.cli",
+    "mirrorsim.robot.cli",
 )
 
 

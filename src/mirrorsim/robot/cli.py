@@ -1,0 +1,64 @@
+"""``mirrorsim robot run``: the robot's loop from babbling to spoken commands (issue 12).
+
+Heavy imports (MuJoCo, the learners) stay inside the command so ``mirrorsim --help`` is fast.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from mirrorsim.io import InputError
+
+__all__ = ["register", "run_command", "robot_app"]
+
+robot_app = typer.Typer(
+    help="The robot at the MuJoCo table: babbling, words, spoken commands.",
+    no_args_is_help=True,
+)
+
+
+@robot_app.command("run")
+def run_command(
+    episodes: Annotated[int, typer.Option(help="Scripted episodes (one command each).")] = 7,
+    seed: Annotated[int, typer.Option(help="Random seed (babbling, teacher, scenes).")] = 0,
+    out: Annotated[Path, typer.Option(help="Folder for robot.json, robot.md, robot.gif.")] = Path(
+        "out/robot"
+    ),
+    video: Annotated[bool, typer.Option(help="Write a GIF of the first episode.")] = False,
+    quick: Annotated[
+        bool, typer.Option(help="Less babbling and a shorter lesson (about a minute).")
+    ] = False,
+) -> None:
+    """Babble, learn the words, carry out N scripted commands; report success rates."""
+    if episodes < 1:
+        raise InputError(f"expected at least 1 episode, found {episodes}", field="--episodes")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"expected a folder, found a file: {out}", field="--out")
+    from mirrorsim.robot.episode import run_episodes, write_report
+    from mirrorsim.sim.arm import RenderUnavailable
+
+    try:
+        report = run_episodes(
+            episodes, seed, quick=quick, video=out / "robot.gif" if video else None
+        )
+    except RenderUnavailable as exc:
+        typer.echo(f"the robot needs the MuJoCo renderer to see the table: {exc}", err=True)
+        raise typer.Exit(1) from None
+    jp, mp = write_report(report, out)
+    c, r = report["commands"], report["refusals"]
+    typer.echo(
+        f"commands carried out on the intended object: {c['carried_out_on_intended_object']}/{c['n']}; "
+        f"refusals said: {r['handled']}/{r['n']}; "
+        f"FK RMS after babbling {report['body']['fk_rms_heldout_cm']:.4f} cm"
+    )
+    typer.echo(
+        f"report: {jp} and {mp}" + (f"; video: {report['video']}" if report["video"] else "")
+    )
+
+
+def register(app: typer.Typer) -> None:
+    """Add ``mirrorsim robot`` to the application."""
+    app.add_typer(robot_app, name="robot")
