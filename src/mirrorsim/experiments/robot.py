@@ -1,0 +1,99 @@
+"""The robot: one loop from motor babbling to spoken commands, in a MuJoCo table top (issue 12).
+
+The robot babbles (random joint configurations of the chapter-2 arm in the table world, its
+hand read from the simulator as a stand-in for seeing it) and learns its forward kinematics
+with the chapter-2 network learner; a teacher points at objects on rendered table scenes and
+names them, and the robot learns the words from what its overhead camera perceives; then it
+carries out scripted spoken commands ("push the small red box", "touch the cylinder") with
+yes/no questions when they are ambiguous (an oracle answers), its own inverse kinematics by
+message passing on the learned network, and the outcome checked in the physics. Commands
+with unknown words, absent objects and objects out of reach must be refused in words.
+(:mod:`mirrorsim.robot`.)
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from mirrorsim.experiments.base import Comparison, ExperimentResult
+
+NAME = "robot"
+TITLE = "The robot: from motor babbling to spoken commands at a MuJoCo table"
+THESIS = "Ch. 2 and 4 (issue 12)"
+CHAPTER = 4
+QUICK_SECONDS = 60.0
+
+
+def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
+    from mirrorsim.robot.episode import run_episodes, write_report
+
+    out = Path(out)
+    n = 7 if quick else 28
+    report = run_episodes(n, seed, quick=quick)
+    write_report(report, out)
+    c, r, b = report["commands"], report["refusals"], report["body"]
+    rate = c["rate"] if c["rate"] is not None else float("nan")
+    comparisons = [
+        Comparison(
+            "commands carried out on the intended object",
+            round(100 * rate, 1),
+            None,
+            "%",
+            goal=">= 95",
+            met=bool(c["n"] and rate >= 0.95),
+            note=f"{c['carried_out_on_intended_object']} of {c['n']} clear or ambiguous commands; "
+            f"referent right in {c['on_intended_object']}; push: moved >= 5 cm away from the shoulder, "
+            "touch: finger within 2 cm (MuJoCo)",
+        ),
+        Comparison(
+            "commands with at most ceil(log2 n) questions (n objects seen)",
+            f"{c['within_ceil_log2_n']} of {c['n']}",
+            None,
+            "",
+            goal="all",
+            met=bool(c["within_ceil_log2_n"] == c["n"]),
+            note=f"{c['questions_total']} questions in all, at most {c['questions_max']} for one command",
+        ),
+        Comparison(
+            "forward-kinematics RMS after babbling (held-out configurations)",
+            round(b["fk_rms_heldout_cm"], 4),
+            0.01,
+            "cm",
+            goal="< 0.5",
+            met=bool(b["fk_rms_heldout_cm"] < 0.5),
+            note=f"{b['babbled']} babbled poses, {b['heldout']} held out; {b['vision']}",
+        ),
+        Comparison(
+            "unknown words, absent and unreachable objects said, not acted on",
+            f"{r['handled']} of {r['n']}",
+            None,
+            "",
+            goal="all",
+            met=bool(r["handled"] == r["n"]),
+        ),
+    ]
+    secs = report["seconds"]
+    summary = (
+        f"{n} scripted episodes at the MuJoCo table (seed {seed}). After babbling {b['babbled']} poses the "
+        f"learned forward kinematics had a held-out RMS of {b['fk_rms_heldout_cm']:.4f} cm. The words were "
+        f"learned from {report['words']['utterances']} utterances of a teacher at the table, on the "
+        f"perceived overhead images. Of {c['n']} clear or ambiguous commands, "
+        f"{c['carried_out_on_intended_object']} were carried out on the intended object (checked in the "
+        f"physics), with {c['questions_total']} yes/no questions in all; {r['handled']} of {r['n']} "
+        f"commands about unknown words, absent or unreachable objects were refused in words. CPU seconds: "
+        f"babbling {secs['babbling']}, words {secs['words']}, episodes {secs['episodes_cpu']}."
+    )
+    return ExperimentResult(
+        name=NAME,
+        title=TITLE,
+        thesis=THESIS,
+        summary=summary,
+        figures={k: v for k, v in report.items() if k != "episodes"}
+        | {
+            "episodes": [
+                {k: v for k, v in e.items() if k != "dialogue"} for e in report["episodes"]
+            ]
+        },
+        comparisons=comparisons,
+        plots=[],
+    )

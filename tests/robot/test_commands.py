@@ -1,0 +1,85 @@
+"""Commands: parsing, the lexicon learned at the table, the dialogue's questions, refusals."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mirrorsim.robot.commands import (
+    look,
+    match_truth,
+    parse_command,
+    understand_command,
+    view_words,
+)
+from mirrorsim.sim.arm import RenderUnavailable
+from mirrorsim.sim.table_world import TableObject, TableWorld
+
+
+def test_parse_command():
+    assert parse_command("Please push the small red box!") == ("push", "the small red box")
+    assert parse_command("tap the cup") == ("touch", "the cup")
+    assert parse_command("grasp the cup") == (None, "grasp the cup")
+
+
+def test_view_words_only_for_nouns_the_lexicon_lacks():
+    assert view_words("the red box") == "the red square"
+    assert view_words("the red box", known={"box", "red"}) == "the red box"
+
+
+@pytest.fixture(scope="module")
+def lexicon():
+    from mirrorsim.robot.teacher import learn_table_words
+
+    try:
+        lex, n = learn_table_words(np.random.default_rng(0), n_scenes=40)
+    except RenderUnavailable as exc:
+        pytest.skip(str(exc))
+    return lex
+
+
+@pytest.fixture(scope="module")
+def table():
+    objs = [
+        TableObject("a", "box", "red", "small", (-0.2, 0.0)),
+        TableObject("b", "cylinder", "red", "large", (0.0, 0.1)),
+        TableObject("c", "box", "blue", "large", (0.2, 0.0)),
+        TableObject("d", "cup", "yellow", "small", (0.05, -0.15)),
+    ]
+    world = TableWorld(objs)
+    seen = look(world)
+    return world, seen, match_truth(world, seen)
+
+
+@pytest.mark.slow
+def test_the_words_are_learned(lexicon):
+    for w in ("red", "blue", "box", "cylinder", "small", "large"):
+        assert w in lexicon.items, w
+    assert lexicon.word_class("red") == "colour"
+    assert lexicon.word_class("box") == "shape"
+
+
+@pytest.mark.slow
+def test_clear_and_ambiguous_commands(lexicon, table):
+    world, seen, names = table
+    assert sorted(n for n in names if n) == ["a", "b", "c", "d"]
+    r = understand_command(lexicon, seen, "touch the blue box", names.index("c"))
+    assert r.verb == "touch" and names[r.target] == "c" and r.questions == 0
+    bound = math.ceil(math.log2(len(seen.objects)))
+    for meant in ("a", "b"):
+        r = understand_command(lexicon, seen, "push the red one", names.index(meant))
+        assert names[r.target] == meant
+        assert 1 <= r.questions <= bound
+
+
+@pytest.mark.slow
+def test_refusals_are_said(lexicon, table):
+    _, seen, names = table
+    r = understand_command(lexicon, seen, "push the blicket", None)
+    assert r.target is None and r.unknown_words == ("blicket",) and "blicket" in r.said
+    r = understand_command(lexicon, seen, "touch the green sphere", None)
+    assert r.target is None and "green" in r.said
+    r = understand_command(lexicon, seen, "sing a song", None)
+    assert r.verb is None and "push or touch" in r.said
