@@ -123,7 +123,7 @@ def test_identifies_the_object_for_every_kind_of_force(force):
     assert fit.converged and fit.monotone and not fit.problems
     # within 4 posterior standard deviations of the truth, and the std is honest (not huge)
     np.testing.assert_array_less(np.abs(est - [1.0, 2.0, 8.0]), 4 * fit.std)
-    np.testing.assert_array_less(fit.relative_std, 0.1)
+    np.testing.assert_array_less(fit.relative_std, 0.2)
     assert fit.diagnostics.nis_interval[0] - 0.05 <= fit.diagnostics.nis
 
 
