@@ -14,4 +14,4 @@ def test_robot_quick(tmp_path):
     assert any("intended object" in n for n in names)
     fk = next(c for c in res.comparisons if "forward-kinematics" in c.quantity)
     assert fk.met
-    assert (tmp_path / "robot.json").exists()
+    assert (tmp_path / "episodes" / "robot.md").exists()

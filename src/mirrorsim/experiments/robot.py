@@ -30,7 +30,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     out = Path(out)
     n = 7 if quick else 28
     report = run_episodes(n, seed, quick=quick)
-    write_report(report, out)
+    write_report(report, out / "episodes")  # out/robot.json is the runner's
     c, r, b = report["commands"], report["refusals"], report["body"]
     rate = c["rate"] if c["rate"] is not None else float("nan")
     comparisons = [
