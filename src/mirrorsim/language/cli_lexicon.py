@@ -43,8 +43,11 @@ def learn_command(
     for line, reason in data.skipped:
         typer.echo(f"{corpus}:{line}: skipped: {reason}", err=True)
     try:
-        lex = learn_lexicon(
-            data, LearnParams(min_count=min_count, threshold=threshold), progress=True
+        lex, report = learn_lexicon(
+            data,
+            LearnParams(min_count=min_count, threshold=threshold),
+            progress=True,
+            return_report=True,
         )
     except ValueError as exc:
         raise InputError(f"nothing could be learned: {exc}", path=corpus) from None
@@ -54,10 +57,14 @@ def learn_command(
         )
     lex.save(out)
     reasons = ", ".join(f"{k}: {v}" for k, v in data.skip_reasons().items()) or "none"
+    learner = ", ".join(f"{k}: {v}" for k, v in report.set_aside.items()) or "none"
     cats = lex.categories()
     typer.echo(
         f"lexicon: {out} from {len(data)} samples ({len(data.skipped)} lines skipped: {reasons}); "
-        f"{lex.meta['n_simple']} simple, {lex.meta['n_complex']} complex; {lex.meta['seconds']:.2f} s"
+        f"{len(data.spread)} kept as multiple-instance bags (pointing spread over several objects); "
+        f"set aside by the learner: {learner}; "
+        f"{lex.meta['n_simple']} simple, {lex.meta['n_complex']} complex, "
+        f"{lex.meta['n_spatial_examples']} relation examples; {lex.meta['seconds']:.2f} s"
     )
     for channel, words in cats.items():
         typer.echo(f"  {channel}: {' '.join(words) if words else '-'}")

@@ -37,6 +37,7 @@ from collections import Counter
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any, NamedTuple
 
 import numpy as np
@@ -179,8 +180,12 @@ class LearnParams(NamedTuple):
     evidence_alpha : float or None
         Family-wise error rate of the evidence tests: the threshold is at least the
         Bonferroni one-sided z for ``evidence_alpha / (words x channels)`` (3.3 for 40
-        words and 3 channels), so that one corpus's many tests ground no function word by
-        chance; None: ``min_evidence`` alone.
+        words and 3 channels), so that one pass's many tests ground no function word by
+        chance (the passes are not counted: with them the threshold, 3.7, lost the
+        project teacher's "large", z 3.5, and with it "big"); None: ``min_evidence`` alone.
+    spatial_rayleigh : float
+        Least Rayleigh statistic ``n R^2`` of a spatial term's directions
+        (:func:`~mirrorsim.language.spatial.learn_spatial_terms`; 4: chance about 2 %).
     """
 
     min_count: int = 3
@@ -208,6 +213,7 @@ class LearnParams(NamedTuple):
     min_evidence: float | None = 3.0
     evidence: str = "between"
     evidence_alpha: float | None = 0.05
+    spatial_rayleigh: float = 4.0
 
 
 @dataclass(frozen=True)
@@ -501,6 +507,19 @@ class LearnReport(NamedTuple):
         sample index -> (first, second, target_phrase) of the grounded complex samples.
     word_models : WordModels
         The round-2 models.
+    kept : ndarray of int, shape (n_samples,)
+        Index into the given corpus of each sample used (every per-sample array above is
+        over these samples; all of them for a corpus from ``read_corpus``).
+    lines : ndarray of int, shape (n_samples,)
+        Corpus line of each sample used.
+    n_salient : ndarray, shape (n_samples,)
+        Effective number of objects the gesture covers (``exp`` of the salience's entropy;
+        the object count without pointing): above about 2 the sample was a spread bag.
+    set_aside : Mapping[str, int]
+        Samples the learner did not use, or used only in part, by reason: ``no objects``,
+        ``no words`` (not used), ``no word seen N times (round 2)`` (none of its words in
+        the vocabulary), ``complex, no relation phrase grounded`` (left out of the spatial
+        terms).
     """
 
     simple: np.ndarray
@@ -509,6 +528,10 @@ class LearnReport(NamedTuple):
     isolation_rows: Mapping[str, np.ndarray]
     pairs: Mapping[int, tuple[int, int, int]]
     word_models: WordModels
+    kept: np.ndarray | None = None
+    lines: np.ndarray | None = None
+    n_salient: np.ndarray | None = None
+    set_aside: Mapping[str, int] = MappingProxyType({})
 
 
 class WordModels(NamedTuple):
@@ -1032,13 +1055,22 @@ def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: b
     cand = np.ones((k, len(words) + 1), dtype=bool)
     dmax = np.maximum(_channel_scale(models.distances, classes, p.candidate_scale), 1e-12)
     cand[: len(chan), : len(words)] = (
-        models.distances >= np.maximum(p.candidate_ratio * dmax, p.candidate_floor)
+        (models.distances >= np.maximum(p.candidate_ratio * dmax, p.candidate_floor))
+        & (models.distances > 0)  # 0: no evidence (min_evidence)
     ).T
     cand[: len(chan), len(words)] = False
+    # A channel where no word passed the evidence test gets a uniform emission row after
+    # masking: the features alone then decide which words it explains (how the size words
+    # of the project's teacher are found before the contrast pass); the words whose final
+    # class has no evidence in the last pass are made ungrounded below.
     bw = baum_welch(hmm0, seqs, feats, max_iter=p.hmm_iter, fixed_emission_mask=cand)
     after = word_class_posteriors(bw.posteriors, seqs, len(words) + 1)
     final = np.argmax(after[: len(words)], axis=1)
     final = np.where([w in known for w in words], final, len(chan))
+    if p.min_evidence is not None:
+        # an object class needs the evidence of this pass (a gated distance of 0 has none)
+        held = models.distances[np.arange(len(words)), np.minimum(final, len(chan) - 1)] > 0
+        final = np.where((final < len(chan)) & ~held, len(chan), final)
     return models, scores, known, referents, bw, after, final, cache
 
 
@@ -1053,8 +1085,17 @@ def _learn_lexicon(
     from mirrorsim.language.features import CHANNELS, spatial_features
 
     p = LearnParams() if params is None else params
-    samples = list(getattr(corpus, "samples", corpus))
-    samples = [s for s in samples if s.n_objects >= 1 and len(s.words) >= 1]
+    given = list(getattr(corpus, "samples", corpus))
+    kept = np.array(
+        [i for i, s in enumerate(given) if s.n_objects >= 1 and len(s.words) >= 1], dtype=int
+    )
+    set_aside = Counter()
+    for s in given:
+        if s.n_objects < 1:
+            set_aside["no objects"] += 1
+        elif len(s.words) < 1:
+            set_aside["no words"] += 1
+    samples = [given[i] for i in kept]
     if not samples:
         raise ValueError("no usable samples: every sample needs at least one word and one object")
     t0 = time.perf_counter()
@@ -1200,6 +1241,7 @@ def _learn_lexicon(
             threshold=p.spatial_threshold,
             min_count=p.min_count,
             background_features=np.array(all_pairs),
+            min_rayleigh=p.spatial_rayleigh,
         )
 
     # a word grounded as a spatial term is no function word (the parser must not take it
@@ -1253,7 +1295,31 @@ def _learn_lexicon(
     )
     if not return_report:
         return lex
-    report = LearnReport(~complex_, referents, iso, iso_rows, pairs, models)
+    vocab = set(models.words)
+    for r, smp in enumerate(samples):
+        if not vocab.intersection(smp.words):
+            set_aside[f"no word seen {p.min_count} times (round 2)"] += 1
+        elif complex_[r] and r not in pairs:
+            set_aside["complex, no relation phrase grounded"] += 1
+    from mirrorsim.language.attention import effective_number
+
+    report = LearnReport(
+        ~complex_,
+        referents,
+        iso,
+        iso_rows,
+        pairs,
+        models,
+        kept,
+        np.array([smp.line for smp in samples], dtype=int),
+        np.array(
+            [
+                float(smp.n_objects) if smp.salience is None else effective_number(smp.salience)
+                for smp in samples
+            ]
+        ),
+        dict(set_aside),
+    )
     return lex, report
 
 

@@ -252,6 +252,7 @@ def learn_spatial_terms(
     prior: float = 0.5,
     background_features: np.ndarray | None = None,
     min_resultant: float = 0.5,
+    min_rayleigh: float = 0.0,
 ) -> tuple[dict[str, SpatialTerm], dict[str, float]]:
     """Learn the spatial words from relation phrases and their pair features (4.3.4).
 
@@ -277,6 +278,11 @@ def learn_spatial_terms(
         vectors, so a word used for opposite directions (the "of" of "left of" / "right
         of") has a mean near 0 and a flat, elongated Gaussian that can still differ from
         the background; such a word names no direction and stays ungrounded.
+    min_rayleigh : float
+        Least Rayleigh statistic ``n R^2`` of the word's ``n`` directions (``R`` the length
+        of their mean; ``exp(-n R^2)`` is about the chance that ``n`` random directions line
+        up as well): a word seen in a handful of relation phrases that were cut wrongly
+        ("and" of "big and green") can have a mean direction by chance. 0: no test.
 
     Returns
     -------
@@ -305,7 +311,12 @@ def learn_spatial_terms(
         bg = weighted_gaussian(bg_v, reg_covar=reg_covar)
         d = bhattacharyya_distance(pos, bg)
         dists[w] = d
-        if d >= threshold and float(np.hypot(*pos.mean)) >= min_resultant:
+        rayleigh = float(has.sum() * np.sum(np.mean(v[has], axis=0) ** 2))
+        if (
+            d >= threshold
+            and float(np.hypot(*pos.mean)) >= min_resultant
+            and rayleigh >= min_rayleigh
+        ):
             terms[w] = SpatialTerm(
                 w,
                 pos.mean,
