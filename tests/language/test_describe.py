@@ -147,3 +147,24 @@ def test_descriptions_resolve_over_random_scenes():
 def test_bad_target():
     with pytest.raises(ValueError, match="target"):
         describe(LEX, [obj("red", "circle", "small", (1, 1))], 3)
+
+
+def test_a_word_is_not_said_of_an_object_it_does_not_fit():
+    """With "large" the only size word, a small object is not called large (the word must
+    explain the target better than its background does), even where that would single it out
+    for our own understanding."""
+    meanings = {w: ("colour", m, 0.004 * I3) for w, m in COLOURS.items()}
+    meanings |= {w: ("shape", m, 0.004 * I4) for w, m in SHAPES.items()}
+    meanings["large"] = ("size", SIZES["large"], [[2e-5]])
+    lex = hand_lexicon(meanings)
+    scene = [obj("red", "circle", "small", (100, 100)), obj("red", "circle", "large", (300, 300))]
+    from mirrorsim.language.describe import _fitting
+
+    nearest = best_words(lex, scene[0])
+    assert nearest["size"][0] == "large"  # the only size word is the nearest one ...
+    assert "size" not in _fitting(lex, scene[0], nearest)  # ... but it does not fit
+    assert set(_fitting(lex, scene[1], best_words(lex, scene[1]))) == {"colour", "shape", "size"}
+    small = describe(lex, scene, 0)
+    assert "size" not in small.channels  # "the red circle above the large red circle"
+    assert small.resolved and small.landmark == 1 and "size" in small.landmark_channels
+    assert "size" in describe(lex, scene, 1).channels  # "the large one"

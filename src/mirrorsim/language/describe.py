@@ -226,6 +226,13 @@ def _gain(lexicon: Any, word: str, obj: ObjectFeatures) -> float:
     return float(logpdf(f, it.mean, it.cov) - logpdf(f, it.background_mean, it.background_cov))
 
 
+def _fitting(lexicon: Any, obj: ObjectFeatures, best: dict[str, tuple[str, float]]):
+    """The channels whose nearest word explains the object better than its background does
+    (:func:`_gain` > 0): a word is not said of an object it does not fit ("huge" of a tiny
+    object, when the lexicon grounds no other size word)."""
+    return {c: wd for c, wd in best.items() if _gain(lexicon, wd[0], obj) > 0}
+
+
 def _subsets(
     chans: Sequence[str],
     best: dict[str, tuple[str, float]],
@@ -319,7 +326,9 @@ def describe(
     if order not in ("likely", "short"):
         raise ValueError(f"order: expected 'likely' or 'short', found {order!r}")
     p = UnderstandParams() if params is None else params
-    best = best_words(lexicon, objects[target], p.synonym_distance)
+    best = _fitting(
+        lexicon, objects[target], best_words(lexicon, objects[target], p.synonym_distance)
+    )
     chans = [c for c in _channel_order(lexicon) if c in best]
     subsets = _subsets(chans, best, lexicon, order, objects[target])
     for sub, phrase in subsets:
@@ -333,7 +342,7 @@ def describe(
         if b == target:
             continue
         rel, dist = nearest_relation(lexicon, objects, target, b, p.synonym_distance)
-        bbest = best_words(lexicon, objects[b], p.synonym_distance)
+        bbest = _fitting(lexicon, objects[b], best_words(lexicon, objects[b], p.synonym_distance))
         bchans = [c for c in _channel_order(lexicon) if c in bbest]
         lm_phrase = None
         for sub, phrase in _subsets(bchans, bbest, lexicon, order, objects[b]):
@@ -344,7 +353,9 @@ def describe(
     tries.sort(key=lambda t: (t[0], t[1]))
     for _, _, b, rel, lm in tries:
         if lm is None:
-            bbest = best_words(lexicon, objects[b], p.synonym_distance)
+            bbest = _fitting(
+                lexicon, objects[b], best_words(lexicon, objects[b], p.synonym_distance)
+            )
             lm = (_plain_phrase(lexicon, {c: w for c, (w, _) in bbest.items()})[0], tuple(bbest))
         lm_phrase, lm_sub = lm
         for sub, phrase in subsets:
