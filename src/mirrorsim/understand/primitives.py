@@ -357,7 +357,9 @@ class PrimitiveState(NamedTuple):
     dev_cov : ndarray, shape (N, 3, 3)
         Their covariance (the same for every coordinate).
     logw : ndarray, shape (N,)
-        Normalised log weights.
+        Log weights, normalised within each model's particles.
+    log_evidence : ndarray, shape (M,)
+        ``log p(i) + log p(z_1:t | i)``: the unnormalised log posterior over the models.
     """
 
     comp: IntArray
@@ -366,6 +368,7 @@ class PrimitiveState(NamedTuple):
     dev_mean: Array
     dev_cov: Array
     logw: Array
+    log_evidence: Array
 
 
 def _path_at(means: Array, comp: IntArray, phase: Array) -> Array:
@@ -395,18 +398,42 @@ def _systematic(w: Array, n: int, rng: np.random.Generator) -> IntArray:
 def init_primitive_state(
     rep: PrimitiveRepertoire, config: PrimitiveConfig, rng: np.random.Generator
 ) -> PrimitiveState:
-    """Particles from the prior: components ``p(i) w_c`` (systematic), phase 0 (or uniform),
-    speed from the component's log-normal, start offset ``N(0, dev_init^2 I)``, goal offset
-    ``N(0, goal_std^2 I)`` and deviation 0 (their Kalman prior)."""
+    """Particles from the prior: a bank of filters, one per internal model.
+
+    Every model gets ``N / M`` particles (to within one), its components by their weights
+    (systematic), so that no model is ever lost to resampling; the prior ``p(i)`` enters the
+    log evidence. Phase 0 (or uniform), speed from the component's log-normal, start offset
+    ``N(0, dev_init^2 I)``, goal offset ``N(0, goal_std^2 I)`` and deviation 0 (their Kalman
+    prior).
+    """
     config.validate()
     N = int(config.n_particles)
-    comp = _systematic(rep.comp_prior, N, rng)
+    M = rep.n_models
+    if N < M:
+        raise ValueError(f"n_particles must be >= the number of models ({M}), found {N}")
+    counts = np.full(M, N // M) + (np.arange(M) < N % M)
+    comps = []
+    for i in range(M):
+        idx = np.flatnonzero(rep.comp_model == i)
+        w = rep.comp_prior[idx]
+        comps.append(idx[_systematic(w / w.sum(), int(counts[i]), rng)])
+    comp = np.concatenate(comps)
     phase = np.zeros(N) if config.start == "beginning" else rng.random(N)
     lr = rep.log_rate_mean[comp] + rep.log_rate_std[comp] * rng.standard_normal(N)
     cov = np.zeros((N, 3, 3))
     cov[:, 0, 0] = rep.dev_init[comp] ** 2
     cov[:, 1, 1] = rep.goal_std[comp] ** 2
-    return PrimitiveState(comp, phase, lr, np.zeros((N, rep.dim, 3)), cov, np.full(N, -math.log(N)))
+    with np.errstate(divide="ignore"):
+        log_prior = np.log(rep.prior)
+    return PrimitiveState(
+        comp,
+        phase,
+        lr,
+        np.zeros((N, rep.dim, 3)),
+        cov,
+        -np.log(counts[rep.comp_model[comp]]),
+        log_prior,
+    )
 
 
 def primitive_step(
@@ -427,12 +454,22 @@ def primitive_step(
     mean : ndarray, shape (d,)
         Filtered hand position (weighted mean of ``mu_c(s) + h m``).
     ess : float
+        Effective sample size of all particles' weights ``p(i | z) w_k``.
     loglik : float
         ``log p(z_t | z_1:t-1)`` (0 for a missing frame).
+
+    The particles form a bank of filters, one per model (see :func:`init_primitive_state`):
+    weights are normalised and resampled within each model, and the posterior over the
+    models is ``p(i | z_1:t) ∝ p(i) p(z_1:t | i)`` from their evidences (Monte Carlo
+    estimates, unbiased per model), so a model is never lost to impoverishment.
     """
     z = np.asarray(z, dtype=float).reshape(rep.dim)
     N, d, _ = state.dev_mean.shape
+    M = rep.n_models
     comp, phase, lr, m, C = state.comp, state.phase, state.log_rate, state.dev_mean, state.dev_cov
+    lab = rep.comp_model[comp]
+    counts = np.bincount(lab, minlength=M)
+    log_ev = state.log_evidence
     if dt > 0:
         lr = lr + config.rate_walk * math.sqrt(dt) * rng.standard_normal(N)
         phase = np.minimum(phase + dt * np.exp(lr), 1.0)
@@ -475,23 +512,48 @@ def primitive_step(
         C = C - K[:, :, None] * Ch[:, None, :]
         C = 0.5 * (C + np.swapaxes(C, 1, 2))
         lw = logw + ll
-        mx = float(lw.max())
-        if not math.isfinite(mx):  # every particle lost: start again from the prior here
+        if not np.isfinite(lw).any():  # every particle lost: start again from the prior here
             fresh = init_primitive_state(rep, config._replace(start="anywhere"), rng)
             return primitive_step(rep, config, fresh, z, 0.0, rng)
-        lse = mx + math.log(float(np.sum(np.exp(lw - mx))))
-        loglik = lse
-        logw = lw - lse
-    w = np.exp(logw)
+        # per model: log p(z_t | z_1:t-1, i), the increment of its evidence
+        mx = np.full(M, -np.inf)
+        np.maximum.at(mx, lab, lw)
+        ok = np.isfinite(mx)
+        shift = np.where(ok, mx, 0.0)
+        sums = np.bincount(lab, weights=np.exp(lw - shift[lab]), minlength=M)
+        with np.errstate(divide="ignore"):
+            lse = np.where(ok, shift + np.log(np.maximum(sums, 1e-300)), -np.inf)
+        old = _logsumexp(log_ev)
+        log_ev = log_ev + lse
+        loglik = _logsumexp(log_ev) - old
+        # a model whose particles all underflowed keeps them, evenly weighted (its
+        # evidence is -inf, its posterior 0)
+        logw = np.where(ok[lab], lw - np.where(ok, lse, 0.0)[lab], -np.log(counts[lab]))
+    post = np.exp(log_ev - _logsumexp(log_ev))
+    w_in = np.exp(logw)
+    w = post[lab] * w_in
     w = w / w.sum()
-    post = np.bincount(rep.comp_model[comp], weights=w, minlength=rep.n_models)
     mean = w @ (mu + hm)
     ess = 1.0 / float(np.sum(w * w))
-    if ess < config.ess_fraction * N:
-        idx = _systematic(w, N, rng)
-        comp, phase, lr, m, C = comp[idx], phase[idx], lr[idx], m[idx], C[idx]
-        logw = np.full(N, -math.log(N))
-    return PrimitiveState(comp, phase, lr, m, C, logw), post, mean, ess, loglik
+    # resampling within each model whose own ESS is low (the bank never mixes models)
+    ess_in = 1.0 / np.bincount(lab, weights=w_in * w_in, minlength=M)
+    low = np.flatnonzero(ess_in < config.ess_fraction * counts)
+    if low.size:
+        take = np.arange(N)
+        logw = logw.copy()
+        for i in low:
+            sel = np.flatnonzero(lab == i)
+            take[sel] = sel[_systematic(w_in[sel], sel.size, rng)]
+            logw[sel] = -math.log(sel.size)
+        comp, phase, lr, m, C = comp[take], phase[take], lr[take], m[take], C[take]
+    return PrimitiveState(comp, phase, lr, m, C, logw, log_ev), post, mean, ess, loglik
+
+
+def _logsumexp(a: Array) -> float:
+    mx = float(np.max(a))
+    if not math.isfinite(mx):
+        return mx
+    return mx + math.log(float(np.sum(np.exp(a - mx))))
 
 
 def run_primitive_filter(
