@@ -85,7 +85,7 @@ CELLS = [
     BASE._replace(name="force in mN", unit=1000.0),
     BASE._replace(name="weak force 0.3 N, var 0.5", scale=0.3, noise=(0.5, 0.5), trials=15),
 ]
-QUICK = ["base", "noise 1, 1", "1 trial x 100", "M B K 10 0.05 0.5", "white", "force in mN"]
+QUICK = ["base", "1 trial x 100", "M B K 10 0.05 0.5", "white", "force in mN"]
 
 
 def make_data(cell: Cell, rng: np.random.Generator):
@@ -308,7 +308,7 @@ def heat_map(rows: list[dict], path: Path) -> None:
 
 def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--quick", action="store_true", help="6 cells x 3 seeds (about a minute)")
+    p.add_argument("--quick", action="store_true", help="5 cells x 3 seeds (about a minute of CPU)")
     p.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 8, quick 3)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
