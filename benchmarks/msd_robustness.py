@@ -247,9 +247,7 @@ def run_cell(cell: Cell, seeds: int, seed0: int) -> dict:
     ours = stats_of(est[accepted], true, bound)
     if determined:
         met = bool(
-            ours["n"] >= 2
-            and np.all(ours["std_ratio"] <= 1.5)
-            and np.all(ours["bias_std"] <= 2.0)
+            ours["n"] >= 2 and np.all(ours["std_ratio"] <= 1.5) and np.all(ours["bias_std"] <= 2.0)
         )
     else:
         met = not wrong.any()

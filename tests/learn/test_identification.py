@@ -175,11 +175,12 @@ def test_a_single_sinusoid_does_not_excite_the_object():
         identify_object(us, ys, DT)
     assert "0.2 Hz" in str(exc.value)
     # a constant offset adds the missing number: then it is accepted and right
-    fit = identify_object([u + 2.0 for u in us], [
-        simulate(plant, u + 2.0, np.zeros(2), rng).outputs for u in us
-    ], DT)
-    np.testing.assert_array_less(np.abs([fit.M, fit.B, fit.K] - np.array([1.0, 0.5, 8.0])),
-                                 4 * fit.std)
+    fit = identify_object(
+        [u + 2.0 for u in us], [simulate(plant, u + 2.0, np.zeros(2), rng).outputs for u in us], DT
+    )
+    np.testing.assert_array_less(
+        np.abs([fit.M, fit.B, fit.K] - np.array([1.0, 0.5, 8.0])), 4 * fit.std
+    )
 
 
 def test_negative_damping_is_reported_nonphysical():

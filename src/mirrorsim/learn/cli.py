@@ -284,7 +284,9 @@ def object_command(
         f"(expected {lo:.3f}-{hi:.3f}{'' if inn['nis_ok'] else ', OUTSIDE'})"
     )
 
-    problems = [Problem(p["kind"], p["message"], tuple(p["parameters"])) for p in result["problems"]]
+    problems = [
+        Problem(p["kind"], p["message"], tuple(p["parameters"])) for p in result["problems"]
+    ]
     nonphysical = [p for p in problems if p.kind == "nonphysical"]
     for p in problems:
         typer.echo(f"{p.kind}: {p.message}", err=True)

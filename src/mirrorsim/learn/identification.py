@@ -300,9 +300,7 @@ def _regression(trials: Sequence[tuple[Array, Array]], lag: int = 0):
     )
 
 
-def consistent_starts(
-    trials: Sequence[tuple[Array, Array]], q: Array
-) -> dict[str, Array]:
+def consistent_starts(trials: Sequence[tuple[Array, Array]], q: Array) -> dict[str, Array]:
     """Starting weights (3,) for the learner: bias-compensated LS, instrumental variables, OLS.
 
     Parameters
@@ -535,9 +533,13 @@ def excitation(
     scale = np.where(scale > 0, scale, np.inf)
     R = cov / np.outer(scale, scale)
     if not np.all(np.isfinite(R)):
-        return np.inf, np.array([1.0, 0.0, 0.0]), (
-            "the estimate is at a boundary (a parameter is zero or infinite): the data do "
-            "not determine M, B and K"
+        return (
+            np.inf,
+            np.array([1.0, 0.0, 0.0]),
+            (
+                "the estimate is at a boundary (a parameter is zero or infinite): the data do "
+                "not determine M, B and K"
+            ),
         )
     lam, vec = np.linalg.eigh(0.5 * (R + R.T))
     lam = np.clip(lam, 1e-300, None)
@@ -578,9 +580,7 @@ def excitation(
     return cond, worst, hint
 
 
-def problems_of(
-    mbk: Array, std: Array, converged: bool, n_iter: int
-) -> tuple[Problem, ...]:
+def problems_of(mbk: Array, std: Array, converged: bool, n_iter: int) -> tuple[Problem, ...]:
     """Non-physical values, undetermined parameters and non-convergence of an estimate.
 
     Parameters
@@ -611,7 +611,8 @@ def problems_of(
         out.append(
             Problem(
                 "nonphysical",
-                "non-physical estimate for a passive object: " + ", ".join(bad)
+                "non-physical estimate for a passive object: "
+                + ", ".join(bad)
                 + "; check the units and sign of u, y and ydot and that the force excites "
                 "the object",
                 bad_names,
@@ -705,9 +706,7 @@ def _suspicious(run: _Run, dt: float) -> bool:
     innovations the model does not explain (Ljung-Box p < 0.001 or NIS outside its interval)."""
     mbk, std, _ = _mbk(run.w, dt, run.W)
     bad = [p for p in problems_of(mbk, std, True, 0) if p.kind != "poorly-determined"]
-    return bool(
-        not run.fit.converged or bad or run.diag.ljung_box_p < 1e-3 or not run.diag.nis_ok
-    )
+    return bool(not run.fit.converged or bad or run.diag.ljung_box_p < 1e-3 or not run.diag.nis_ok)
 
 
 def identify_object(
