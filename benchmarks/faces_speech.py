@@ -77,8 +77,14 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     rates, pitches = ((140, 210), (35, 65)) if args.quick else (RATES, PITCHES)
     lex = demo_world(args.seed).language.lexicon
+    print(
+        f"voices {', '.join(VOICES)}; rates {rates} wpm; pitches {pitches}; {args.commands} commands each"
+    )
+    print(
+        f"{'hearer':16s} {'voice':13s} {'answers':>8s} {'cmd words':>10s} {'commands':>9s} {'n':>8s}"
+    )
     rows = []
-    for name, hearing in (("mirrorsim", Hearing(lex)), ("open vocabulary", _OpenVocabulary())):
+    for name, make in (("mirrorsim", lambda: Hearing(lex)), ("open vocabulary", _OpenVocabulary)):
         t0 = time.perf_counter()
         res = closed_loop(
             lex,
@@ -87,23 +93,19 @@ def main(argv: list[str] | None = None) -> int:
             pitches=pitches,
             commands=args.commands,
             seed=args.seed,
-            hearing=hearing,
+            hearing=make(),
         )
-        rows.append((name, res, time.perf_counter() - t0))
-    print(
-        f"voices {', '.join(VOICES)}; rates {rates} wpm; pitches {pitches}; {args.commands} commands each"
-    )
-    print(
-        f"{'hearer':16s} {'voice':13s} {'answers':>8s} {'cmd words':>10s} {'commands':>9s} {'n':>8s}"
-    )
-    for name, res, seconds in rows:
+        rows.append((name, res))
         for voice in (*VOICES, "all"):
             utts = [u for u in res.utterances if voice in ("all", u.voice)]
             a, w, c, na, nc = _rates(utts)
             print(
                 f"{name:16s} {voice:13s} {100 * a:7.1f}% {100 * w:9.1f}% {100 * c:8.1f}% {na:>3d}+{nc:<4d}"
             )
-        print(f"{name:16s} {len(res.utterances)} utterances in {seconds:.1f} s")
+        print(
+            f"{name:16s} {len(res.utterances)} utterances in {time.perf_counter() - t0:.1f} s",
+            flush=True,
+        )
     ours, peer = rows[0][1], rows[1][1]
     print(
         f"command words: {100 * ours.command_words_right:.1f}% = "
