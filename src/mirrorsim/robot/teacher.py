@@ -42,12 +42,13 @@ _FRAMES = ("{np}", "this is {np}", "that is {np}", "look at {np}", "here is {np}
 
 def _phrase(rng: np.random.Generator, o) -> str:
     while True:
-        use = rng.random(3) < (0.4, 0.8, 0.8)  # size, colour, shape
+        use = rng.random(3) < (0.5, 0.8, 0.8)  # size, colour, shape
         if use.any():
             break
     words = []
     if use[0]:
-        words.append(str(rng.choice(SIZE_WORDS[o.size])))
+        syn = SIZE_WORDS[o.size]  # the first word most of the time, as for the nouns
+        words.append(syn[0] if rng.random() < 0.75 else str(rng.choice(syn[1:])))
     if use[1]:
         words.append(o.colour)
     nouns = SHAPE_NOUNS[o.shape]
