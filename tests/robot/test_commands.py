@@ -83,3 +83,24 @@ def test_refusals_are_said(lexicon, table):
     assert r.target is None and "green" in r.said
     r = understand_command(lexicon, seen, "sing a song", None)
     assert r.verb is None and "push or touch" in r.said
+
+
+def test_scripted_commands_say_what_their_kind_needs():
+    from mirrorsim.robot.episode import script_command
+
+    objs = [
+        TableObject("a", "box", "red", "small", (-0.2, 0.0)),
+        TableObject("b", "cylinder", "red", "large", (0.0, 0.1)),
+        TableObject("c", "box", "blue", "large", (0.2, 0.0)),
+    ]
+    for seed in range(10):
+        rng = np.random.default_rng(seed)
+        text, meant, kind, m = script_command(rng, objs, "clear")
+        assert kind == "clear" and m == 1 and meant in "abc"
+        text, meant, kind, m = script_command(rng, objs, "ambiguous")
+        assert kind == "ambiguous" and m >= 2
+        text, meant, kind, m = script_command(rng, objs, "absent")
+        assert meant is None and not any(c in text for c in ("red", "blue"))
+        text, meant, kind, m = script_command(rng, objs, "unknown")
+        verb, description = parse_command(text)
+        assert verb in ("push", "touch") and meant is None

@@ -55,6 +55,15 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             note=f"{c['questions_total']} questions in all, at most {c['questions_max']} for one command",
         ),
         Comparison(
+            "commands with at most ceil(log2 m) questions (m objects the description fits)",
+            f"{c['within_ceil_log2_matching']} of {c['n']}",
+            None,
+            "",
+            goal="all",
+            met=bool(c["within_ceil_log2_matching"] == c["n"]),
+            note="m from the truth: how many objects on the table share the words of the command",
+        ),
+        Comparison(
             "forward-kinematics RMS after babbling (held-out configurations)",
             round(b["fk_rms_heldout_cm"], 4),
             0.01,

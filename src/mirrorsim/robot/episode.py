@@ -108,8 +108,11 @@ _SUBSETS += [("size", "colour", "shape")]
 
 def script_command(
     rng: np.random.Generator, objs: Sequence[TableObject], kind: str
-) -> tuple[str, str | None, str]:
-    """A command of ``kind`` about ``objs``: ``(text, intended body name or None, kind)``.
+) -> tuple[str, str | None, str, int]:
+    """A command of ``kind`` about ``objs``: ``(text, intended name or None, kind, matching)``.
+
+    ``matching`` is how many objects of the table the description fits in truth (0 for
+    unknown words and absent objects).
 
     The returned kind is the one realised: an ``ambiguous`` request on a table where no
     attribute is shared becomes ``clear``; ``unreachable`` expects the far object to be the
@@ -117,16 +120,16 @@ def script_command(
     """
     verb = "push" if rng.random() < 0.5 else "touch"
     if kind == "unknown":
-        return f"{verb} the {rng.choice(_NONSENSE)}", None, kind
+        return f"{verb} the {rng.choice(_NONSENSE)}", None, kind, 0
     if kind == "absent":
         present = {o.colour for o in objs}
         free = [c for c in COLOURS if c not in present]
         shape = SHAPES[int(rng.integers(len(SHAPES)))]
-        return f"{verb} the {rng.choice(free)} {SHAPE_NOUNS[shape][0]}", None, kind
+        return f"{verb} the {rng.choice(free)} {SHAPE_NOUNS[shape][0]}", None, kind, 0
     if kind == "unreachable":
         o = objs[-1]
         keys = next(k for k in _SUBSETS if _matching(objs, o, k) == 1)
-        return f"{verb} {_describe(o, keys)}", o.name, kind
+        return f"{verb} {_describe(o, keys)}", o.name, kind, 1
     order = rng.permutation(len(objs))
     if kind == "ambiguous":
         for i in order:
@@ -136,13 +139,14 @@ def script_command(
             ]
             if shared:
                 keys = shared[int(rng.integers(len(shared)))]
-                return f"{verb} {_describe(o, keys)}", o.name, kind
+                return f"{verb} {_describe(o, keys)}", o.name, kind, _matching(objs, o, keys)
         kind = "clear"
     o = objs[int(order[0])]
     keys = next((k for k in _SUBSETS if _matching(objs, o, k) == 1), None)
     if keys is None:  # two identical objects: the full description, still ambiguous
-        return f"{verb} {_describe(o, _SUBSETS[-1])}", o.name, "ambiguous"
-    return f"{verb} {_describe(o, keys)}", o.name, kind
+        full = _SUBSETS[-1]
+        return f"{verb} {_describe(o, full)}", o.name, "ambiguous", _matching(objs, o, full)
+    return f"{verb} {_describe(o, keys)}", o.name, kind, 1
 
 
 def _far_object(rng: np.random.Generator, objs: Sequence[TableObject]) -> TableObject:
@@ -184,7 +188,7 @@ def run_episode(
     objs = list(random_objects(rng, n_objects))
     if kind == "unreachable":
         objs.append(_far_object(rng, objs))
-    command, intended, kind = script_command(rng, objs, kind)
+    command, intended, kind, matching = script_command(rng, objs, kind)
     world = TableWorld(objs)
     rec: dict[str, Any] = {
         "episode": index,
@@ -195,6 +199,7 @@ def run_episode(
             for o in objs
         ],
         "intended": intended,
+        "matching": matching,
     }
     try:
         seen = look(world)
@@ -210,6 +215,7 @@ def run_episode(
             "questions": res.questions,
             "candidates": res.candidates,
             "question_bound": math.ceil(math.log2(max(len(seen.objects), 1))),
+            "matching_bound": math.ceil(math.log2(max(matching, 1))),
             "unknown_words": list(res.unknown_words),
             "replies": [dict(r) for r in res.replies],
         }
@@ -332,6 +338,7 @@ def summarise(robot: Robot, episodes: Sequence[dict[str, Any]]) -> dict[str, Any
     done = sum(e["right_object"] and e["outcome"]["done"] for e in cmd)
     asked = [e["dialogue"]["questions"] for e in cmd]
     within = sum(e["dialogue"]["questions"] <= e["dialogue"]["question_bound"] for e in cmd)
+    within_m = sum(e["dialogue"]["questions"] <= e["dialogue"]["matching_bound"] for e in cmd)
     fail = [e for e in episodes if e["kind"] not in ("clear", "ambiguous")]
     return {
         "body": {
@@ -355,6 +362,7 @@ def summarise(robot: Robot, episodes: Sequence[dict[str, Any]]) -> dict[str, Any
             "questions_total": int(sum(asked)),
             "questions_max": int(max(asked, default=0)),
             "within_ceil_log2_n": within,
+            "within_ceil_log2_matching": within_m,
         },
         "refusals": {
             "n": len(fail),
@@ -384,7 +392,8 @@ def write_report(report: dict[str, Any], out: Path) -> tuple[Path, Path]:
         f"{b['fk_rms_heldout_cm']:.4f} cm ({b['heldout']} configurations; {b['vision']})",
         f"- commands carried out on the intended object: {c['carried_out_on_intended_object']} of {c['n']}"
         f" (referent right {c['on_intended_object']}); questions {c['questions_total']} in all, at most "
-        f"{c['questions_max']}; within ceil(log2 n) in {c['within_ceil_log2_n']} of {c['n']}",
+        f"{c['questions_max']}; within ceil(log2 n), n objects seen, in {c['within_ceil_log2_n']} of {c['n']}; "
+        f"within ceil(log2 m), m objects the description fits, in {c['within_ceil_log2_matching']} of {c['n']}",
         f"- unknown words, absent and unreachable objects said and not acted on: "
         f"{report['refusals']['handled']} of {report['refusals']['n']}",
         f"- words learned from {report['words']['utterances']} utterances of the table teacher: "
