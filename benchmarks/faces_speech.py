@@ -68,6 +68,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--quick", action="store_true", help="rates 140, 210; pitches 35, 65")
     ap.add_argument("--commands", type=int, default=4, help="commands per voice, rate, pitch")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--no-peer", action="store_true", help="skip the (slow) open-vocabulary peer")
     args = ap.parse_args(argv)
     from mirrorsim.faces.speech import Hearing, closed_loop, espeak_path
     from mirrorsim.faces.world import demo_world
@@ -84,7 +85,8 @@ def main(argv: list[str] | None = None) -> int:
         f"{'hearer':16s} {'voice':13s} {'answers':>8s} {'cmd words':>10s} {'commands':>9s} {'n':>8s}"
     )
     rows = []
-    for name, make in (("mirrorsim", lambda: Hearing(lex)), ("open vocabulary", _OpenVocabulary)):
+    hearers = [("mirrorsim", lambda: Hearing(lex)), ("open vocabulary", _OpenVocabulary)]
+    for name, make in hearers[:1] if args.no_peer else hearers:
         t0 = time.perf_counter()
         res = closed_loop(
             lex,
@@ -106,11 +108,13 @@ def main(argv: list[str] | None = None) -> int:
             f"{name:16s} {len(res.utterances)} utterances in {time.perf_counter() - t0:.1f} s",
             flush=True,
         )
-    ours, peer = rows[0][1], rows[1][1]
-    print(
-        f"command words: {100 * ours.command_words_right:.1f}% = "
-        f"{ours.command_words_right / max(peer.command_words_right, 1e-9):.2f} x the open vocabulary's"
-    )
+    ours = rows[0][1]
+    if not args.no_peer:
+        peer = rows[1][1]
+        print(
+            f"command words: {100 * ours.command_words_right:.1f}% = "
+            f"{ours.command_words_right / max(peer.command_words_right, 1e-9):.2f} x the open vocabulary's"
+        )
     print(
         f"goal answers >= 95 %: {100 * ours.answers_right:.1f}% "
         f"{'met' if ours.answers_right >= 0.95 else 'NOT met'}; "
