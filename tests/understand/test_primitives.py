@@ -288,3 +288,16 @@ def test_demos_with_unseen_frames_learn(tmp_path):
     for kinds in (("attractor",), L.PHASE_KINDS):
         rep = L.learn_repertoire(demos, L.LearnConfig(kinds=kinds))
         assert set(rep.labels) == set(recs) and np.isfinite(rep.sigma_o)
+
+
+def test_streaming_equals_the_whole_recording(learned):
+    from mirrorsim.understand.filter import ActionFilter
+
+    rep = L.to_repertoire(learned)
+    t, z = _reach(np.random.default_rng(8), (0.3, 0.4))
+    z[6] = np.nan
+    whole = recognize(rep, z, t, FilterConfig(n_particles=120), rng=np.random.default_rng(1))
+    pf = ActionFilter(rep, FilterConfig(n_particles=120), rng=np.random.default_rng(1))
+    for k in range(len(t)):
+        step = pf.update(z[k], dt=0.0 if k == 0 else t[k] - t[k - 1])
+        assert_allclose(step.posterior, whole.posterior[k], atol=1e-12)

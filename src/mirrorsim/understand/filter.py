@@ -1311,7 +1311,10 @@ class ActionFilter:
 
     Parameters
     ----------
-    repertoire : Repertoire
+    repertoire : Repertoire or PrimitiveRepertoire
+        A phase-indexed repertoire streams through
+        :func:`mirrorsim.understand.primitives.primitive_step` (its ``FilterStep`` has
+        ``cov`` NaN, ``kl`` 0, ``injected`` 0); ``state`` is then a ``PrimitiveState``.
     config : FilterConfig
     rng : numpy.random.Generator
 
@@ -1332,8 +1335,21 @@ class ActionFilter:
         self.repertoire = repertoire
         self.config = config.validate()
         self._rng = rng
-        self._state = init_state(repertoire, config, rng)
         self._first = True
+        if isinstance(repertoire, Repertoire):
+            self._phase = None
+            self._state = init_state(repertoire, config, rng)
+        else:  # a phase-indexed repertoire (REPERTOIRE.json version 2)
+            from mirrorsim.understand.primitives import PrimitiveConfig, init_primitive_state
+
+            self._phase = PrimitiveConfig(
+                n_particles=config.n_particles,
+                ess_fraction=config.ess_fraction,
+                start=config.start,
+                observation=config.observation,
+                dof=config.dof,
+            )
+            self._state = init_primitive_state(repertoire, self._phase, rng)
 
     @property
     def state(self) -> FilterState:
@@ -1348,10 +1364,18 @@ class ActionFilter:
         """
         if dt is None:
             dt = 0.0 if self._first else self.config.dt
+        self._first = False
+        if self._phase is not None:
+            from mirrorsim.understand.primitives import primitive_step
+
+            self._state, post, mean, ess, _ = primitive_step(
+                self.repertoire, self._phase, self._state, z, float(dt), self._rng
+            )
+            d = self.repertoire.dim
+            return FilterStep(post, mean, np.full((d, d), np.nan), ess, 0.0, 0, False, False)
         self._state, step = filter_step(
             self.repertoire, self.config, self._state, z, float(dt), self._rng
         )
-        self._first = False
         return step
 
 
