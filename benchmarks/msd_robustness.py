@@ -312,12 +312,12 @@ def main(argv=None) -> int:
     p.add_argument(
         "--out", type=Path, default=Path("out/benchmarks"), help="where the heat map goes"
     )
-    p.add_argument("--cells", default=None, help="comma-separated cell names (default: all)")
+    p.add_argument("--cells", default=None, help="cell names separated by ';' (default: all)")
     a = p.parse_args(argv)
     seeds = a.seeds or (3 if a.quick else 8)
     cells = [c for c in CELLS if c.name in QUICK] if a.quick else CELLS
     if a.cells:
-        wanted = [n.strip() for n in a.cells.split(",")]
+        wanted = [n.strip() for n in a.cells.split(";")]
         unknown = sorted(set(wanted) - {c.name for c in CELLS})
         if unknown:
             p.error(f"unknown cell(s) {unknown}; known: {[c.name for c in CELLS]}")
