@@ -83,6 +83,14 @@ def _run_one(name: str, seed: int, out: str, quick: bool):
         return experiments.run(name, seed=seed, out=Path(out), quick=quick)
 
 
+def _unavailable() -> tuple[type[Exception], ...]:
+    """What makes an experiment skipped rather than failed: a data set or OpenGL not here."""
+    from mirrorsim.datasets import DataUnavailable
+    from mirrorsim.sim.arm import RenderUnavailable
+
+    return (DataUnavailable, RenderUnavailable)
+
+
 @app.command()
 def experiment(
     name: Annotated[
@@ -100,11 +108,9 @@ def experiment(
             f"unknown experiment {name!r}; available: {', '.join(experiments.available())}",
             field="NAME",
         )
-    from mirrorsim.datasets import DataUnavailable
-
     try:
         result = experiments.run(name, seed=seed, out=out / name, quick=quick)
-    except DataUnavailable as exc:
+    except _unavailable() as exc:
         err.print(f"{name}: {exc}", markup=False, soft_wrap=True)
         raise typer.Exit(1) from None
     for c in result.comparisons:
@@ -140,7 +146,7 @@ def demo(
 
     names = experiments.available()
     start = time.perf_counter()
-    from mirrorsim.datasets import DataUnavailable
+    unavailable = _unavailable()
 
     results, failures, skipped = {}, {}, {}
     with Progress(console=err, transient=True, disable=not err.is_terminal) as bar:
@@ -157,7 +163,7 @@ def demo(
                 try:
                     results[n] = fut.result()
                     err.print(f"  {n}: done in {results[n].seconds:.1f} s")
-                except DataUnavailable as exc:
+                except unavailable as exc:
                     skipped[n] = str(exc)
                     err.print(f"  {n}: skipped: {exc}", markup=False)
                 except Exception as exc:  # one failed experiment must not hide the others
