@@ -22,15 +22,16 @@ from the frames seen so far):
 * ``dtw-1nn`` : 1-nearest-neighbour dynamic time warping over the training recordings,
   Euclidean frame cost, open end (the prefix seen so far against the best-matching
   prefix of each demonstration; at 100 % the template's end is free too, as in any
-  online use), written plainly with numba; one-hot;
+  online use), written plainly with numba (``dtaidistance`` 2.5.1 installs, but the
+  per-prefix open-end costs of every frame are one pass of this recursion); one-hot;
 * ``end-point`` : the label whose demonstrations' mean end point is nearest the current
   hand position; one-hot;
 * ``promp-phase`` : a movement-primitive phase-estimation baseline in the spirit of ProMPs
   (Paraschos et al. 2013), written plainly: per label the mean and per-phase variance of the
   demonstrations resampled to 50 phase points; a prefix is scored under every label and
   every phase reached (uniform speed from phase 0), the best phase kept, and the labels'
-  scores normalised (softmax of the log-likelihood); no library for ProMPs installs
-  that is kept up (``promp`` on PyPI has had no release since 2019).
+  scores normalised (softmax of the log-likelihood); written plainly because no ProMP
+  package installs here (``pip download promp``: no matching distribution).
 
 Measures: accuracy of the argmax at 25/50/75/100 % of each held-out recording (the frame
 ``ceil(f T) - 1``); decision time (``decide``: 0.7 held 5 frames) as the fraction of the
