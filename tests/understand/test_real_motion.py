@@ -162,3 +162,15 @@ def test_kinect_card_validation_split(shared_data):
         n += 1
     assert n == 60
     assert end / n >= 0.95 and half / n >= 0.9
+
+
+def test_too_few_particles_for_a_version_2_repertoire_exit_2(tmp_path):
+    demos = _write_demos(tmp_path / "DEMOS.csv", np.random.default_rng(1), n=4)
+    rep = tmp_path / "R.json"
+    assert _cli("repertoire", "learn", "--demos", str(demos), "--out", str(rep)).returncode == 0
+    obs = tmp_path / "OBS.csv"
+    obs.write_text("t,x,y\n0,0,0\n0.05,0.01,0.01\n")
+    proc = _cli(
+        "recognize", "--repertoire", str(rep), "--observations", str(obs), "--particles", "1"
+    )
+    assert proc.returncode == 2 and "--particles" in proc.stderr and "Traceback" not in proc.stderr

@@ -155,13 +155,20 @@ def recognition_document(
     from mirrorsim.understand.decision import decide
     from mirrorsim.understand.filter import FilterConfig, recognize
     from mirrorsim.understand.io import Observations, read_observations
-    from mirrorsim.understand.repertoire import target_marginal
+    from mirrorsim.understand.repertoire import Repertoire, target_marginal
 
     # a recording already read (a ROS bag's, mirrorsim.faces.rosbag) or an OBS.csv
     obs = (
         observations if isinstance(observations, Observations) else read_observations(observations)
     )
     rep = _repertoire(scene, repertoire, obs.z.shape[1], obs.path)
+    if not isinstance(rep, Repertoire) and particles < rep.n_models:
+        # the phase-indexed filter is a bank of filters: at least one particle per model
+        raise InputError(
+            f"expected at least {rep.n_models} particles (one per model of the repertoire), "
+            f"found {particles}",
+            field="--particles",
+        )
     result = recognize(
         rep,
         obs.z,
