@@ -82,11 +82,15 @@ def main() -> int:
     pool_ratio = by["ProcessPool x2"][2] / by["Dask x2"][2]
     ov = by["Dask x2"][4]
     print(f"\n{n} seeds of {args.experiment} (quick), {os.cpu_count()} cores")
-    print(f"speed-up Dask 2 workers / 1 worker: {speedup:.2f}x (goal >= 1.8: "
-          f"{'met' if speedup >= 1.8 else 'NOT met'})")
+    print(
+        f"speed-up Dask 2 workers / 1 worker: {speedup:.2f}x (goal >= 1.8: "
+        f"{'met' if speedup >= 1.8 else 'NOT met'})"
+    )
     print(f"ProcessPool x2 wall / Dask x2 wall: {pool_ratio:.2f}")
-    print(f"executor overhead per task (Dask x2): {100 * ov:.1f} % (goal < 5 %: "
-          f"{'met' if ov < 0.05 else 'NOT met'})")
+    print(
+        f"executor overhead per task (Dask x2): {100 * ov:.1f} % (goal < 5 %: "
+        f"{'met' if ov < 0.05 else 'NOT met'})"
+    )
     print(f"results equal to the serial run: {all(r[5] for r in rows)}")
     return 0 if all(r[5] for r in rows) else 1
 

@@ -69,9 +69,7 @@ def evaluate(corpus, truth: dict, lex, report, params) -> dict:
         w: lex.word_class(w) for w in function if lex.word_class(w) not in ("ungrounded", "unknown")
     }
     lines = truth.get("lines", {})
-    kinds = [
-        (lines.get(str(s.line)) or {}).get("kind") == "simple" for s in corpus.samples
-    ]
+    kinds = [(lines.get(str(s.line)) or {}).get("kind") == "simple" for s in corpus.samples]
     simple_acc = float(np.mean(np.asarray(report.simple) == np.asarray(kinds)))
     return {
         "isolated": iso,

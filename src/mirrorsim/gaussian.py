@@ -554,7 +554,7 @@ def batch_logpdf(x: ArrayLike, mean: ArrayLike, cov: ArrayLike) -> Array:
     """
     xa = np.asarray(x, dtype=np.float64)
     m = np.asarray(mean, dtype=np.float64)
-    L = np.linalg.cholesky(symmetrize(cov))
+    L = np.asarray(np.linalg.cholesky(symmetrize(cov)), dtype=np.float64)
     return _batch_chol_logpdf(xa - m, L)
 
 
@@ -566,7 +566,8 @@ def batch_predict_linear(
     m = np.einsum("...ij,...j->...i", Fa, np.asarray(mean, dtype=np.float64))
     if b is not None:
         m = m + np.asarray(b, dtype=np.float64)
-    P = symmetrize(Fa @ np.asarray(cov, dtype=np.float64) @ np.swapaxes(Fa, -1, -2) + Q)
+    Qa = np.asarray(Q, dtype=np.float64)
+    P = symmetrize(Fa @ np.asarray(cov, dtype=np.float64) @ np.swapaxes(Fa, -1, -2) + Qa)
     return m, P
 
 
@@ -597,7 +598,7 @@ def batch_condition_linear(
         pred = pred + np.asarray(b, dtype=np.float64)
     PHt = P @ np.swapaxes(Ha, -1, -2)
     S = symmetrize(Ha @ PHt + np.asarray(R, dtype=np.float64))
-    L = np.linalg.cholesky(S)
+    L = np.asarray(np.linalg.cholesky(S), dtype=np.float64)
     # K = P H^T S^-1 by a solve with S (no explicit inverse)
     gain = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)
     innov = np.asarray(y, dtype=np.float64) - pred

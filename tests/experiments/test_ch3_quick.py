@@ -35,8 +35,8 @@ def test_quick_experiment_writes_json_and_png(tmp_path, name):
 
 
 def test_recognition_picks_the_target_of_simple_recordings():
-    from mirrorsim.understand.evaluation import run_filter, target_decision
     from mirrorsim.sim.demonstrator import make_recording
+    from mirrorsim.understand.evaluation import run_filter, target_decision
     from mirrorsim.understand.repertoire import build_repertoire
 
     rng = np.random.default_rng(11)

@@ -790,7 +790,9 @@ def fit_word_models(
                     padded,
                     None
                     if within
-                    else PaddedBags(bank.x[neg_rows], bank.mask[neg_rows], bank.log_prior[neg_rows]),
+                    else PaddedBags(
+                        bank.x[neg_rows], bank.mask[neg_rows], bank.log_prior[neg_rows]
+                    ),
                     fit_bg,
                     fit.positive,
                     within=within,

@@ -376,7 +376,9 @@ def attended_score(
     ``s_n = sum_i phi_ni q_ni`` with ``q = pi+ N(x|+) / (pi+ N(x|+) + pi- N(x|-))`` (the
     well-defined factor of Eq. 4.2) and ``phi`` the salience prior; shape (n_bags,).
     """
-    q = 1.0 / (1.0 + np.exp(-np.clip(_log_odds(bags.x, positive, background, background_prior), -50, 50)))
+    q = 1.0 / (
+        1.0 + np.exp(-np.clip(_log_odds(bags.x, positive, background, background_prior), -50, 50))
+    )
     return np.sum(np.where(bags.mask, np.exp(bags.log_prior) * q, 0.0), axis=1)
 
 

@@ -153,7 +153,7 @@ class LinearModel(ForwardModelBase):
             EB[len(ia) + k, i, j] = 1.0
         if not names:
             names = tuple(f"A[{i},{j}]" for i, j in ia) + tuple(f"B[{i},{j}]" for i, j in ib)
-        C = np.eye(n) if C_out is None else C_out
+        C = np.eye(n) if C_out is None else np.asarray(C_out, dtype=np.float64)
         return cls(np.where(fa, 0.0, A), np.where(fb, 0.0, B), EA, EB, C, names)
 
     def params_of(self, A: ArrayLike, B: ArrayLike) -> Array:
@@ -167,7 +167,8 @@ class LinearModel(ForwardModelBase):
             [self.EA.reshape(self.param_dim, -1), self.EB.reshape(self.param_dim, -1)], axis=1
         ).T
         target = np.concatenate([(A - self.A0).ravel(), (B - self.B0).ravel()])
-        return np.linalg.lstsq(design, target, rcond=None)[0]
+        w: Array = np.linalg.lstsq(design, target, rcond=None)[0]
+        return w
 
     # ------------------------------------------------------------------ dimensions
 
@@ -191,23 +192,26 @@ class LinearModel(ForwardModelBase):
 
     def A(self, w: ArrayLike) -> Array:
         """State matrix ``A(w)``, shape (n, n)."""
-        return self.A0 + np.tensordot(np.asarray(w, dtype=float), self.EA, axes=1)
+        out: Array = self.A0 + np.tensordot(np.asarray(w, dtype=float), self.EA, axes=1)
+        return out
 
     def B(self, w: ArrayLike) -> Array:
         """Control matrix ``B(w)``, shape (n, m)."""
-        return self.B0 + np.tensordot(np.asarray(w, dtype=float), self.EB, axes=1)
+        out: Array = self.B0 + np.tensordot(np.asarray(w, dtype=float), self.EB, axes=1)
+        return out
 
     # ------------------------------------------------------------------ protocol
 
     def step(self, x: ArrayLike, u: ArrayLike, w: ArrayLike) -> Array:
         """``A(w) x + B(w) u``, shape (n,)."""
-        return self.A(w) @ np.asarray(x, dtype=float) + self.B(w) @ np.atleast_1d(
-            np.asarray(u, dtype=float)
-        )
+        ua = np.atleast_1d(np.asarray(u, dtype=float))
+        out: Array = self.A(w) @ np.asarray(x, dtype=float) + self.B(w) @ ua
+        return out
 
     def output(self, x: ArrayLike) -> Array:
         """``C_out x``, shape (p,)."""
-        return self.C_out @ np.asarray(x, dtype=float)
+        out: Array = self.C_out @ np.asarray(x, dtype=float)
+        return out
 
     def jac_x(self, x: ArrayLike, u: ArrayLike, w: ArrayLike) -> Array:
         """``df/dx = A(w)``, shape (n, n)."""
@@ -221,7 +225,8 @@ class LinearModel(ForwardModelBase):
         """``df/dw``, shape (n, s): column ``k`` is ``EA_k x + EB_k u`` (linear in x, u)."""
         x = np.asarray(x, dtype=float)
         u = np.atleast_1d(np.asarray(u, dtype=float))
-        return (self.EA @ x + self.EB @ u).T
+        out: Array = (self.EA @ x + self.EB @ u).T
+        return out
 
     def jac_g(self, x: ArrayLike) -> Array:
         """``dg/dx = C_out``, shape (p, n)."""

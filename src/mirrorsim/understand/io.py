@@ -301,9 +301,7 @@ def read_observations(path: str | os.PathLike[str]) -> Observations:
         not strictly increasing, no data rows or no frame seen; each names the file, its
         line and the column.
     """
-    table = read_csv_table(
-        path, required=("t", "x", "y"), optional=("z",), unseen=("x", "y", "z")
-    )
+    table = read_csv_table(path, required=("t", "x", "y"), optional=("z",), unseen=("x", "y", "z"))
     if len(table) == 0:
         raise InputError("empty recording: no data rows after the header", path=path, line=2)
     t = table["t"]

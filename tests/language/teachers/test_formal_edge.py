@@ -121,13 +121,15 @@ def test_scenes_are_consistent(corpus):
             x0, y0, x1, y1 = o["bbox"]
             assert 0 <= x0 <= x <= x1 < 640 and 0 <= y0 <= y <= y1 < 480, o
             # the centroid pixel shows the object, in a colour that looks like its name
-            patch = hsv[int(round(y)) - 1:int(round(y)) + 2, int(round(x)) - 1:int(round(x)) + 2]
+            patch = hsv[
+                int(round(y)) - 1 : int(round(y)) + 2, int(round(x)) - 1 : int(round(x)) + 2
+            ]
             h, s, _ = np.median(patch.reshape(-1, 3), axis=0)
             assert s > 110, f"{name} {o}: centroid pixel not saturated (s={s})"
             near = min(HUE, key=lambda c: min(abs(h - HUE[c]), 180 - abs(h - HUE[c])))
             assert near == o["colour"], f"{name} {o}: hue {h} looks {near}"
             # area of the object: saturated pixels of its hue inside its bbox
-            box = hsv[y0:y1 + 1, x0:x1 + 1].astype(int)
+            box = hsv[y0 : y1 + 1, x0 : x1 + 1].astype(int)
             dh = np.abs(box[..., 0] - HUE[o["colour"]])
             area = np.sum((np.minimum(dh, 180 - dh) < 12) & (box[..., 1] > 110))
             (big if o["size"] == "big" else small).append(area)
@@ -163,7 +165,7 @@ def test_targets_and_relations(corpus):
             assert lm != t and rec["relation"] in SPATIAL and len(spatial) == 1
             assert meanings[words[spatial[0]]]["category"] == rec["relation"]
             before = [meanings[w] for w in words[: spatial[0]] if meanings[w]["channel"]]
-            after = [meanings[w] for w in words[spatial[0] + 1:] if meanings[w]["channel"]]
+            after = [meanings[w] for w in words[spatial[0] + 1 :] if meanings[w]["channel"]]
             assert before and 1 <= len(after) <= 2, line["utterance"]
             assert all(objects[t][m["channel"]] == m["category"] for m in before)
             assert all(objects[lm][m["channel"]] == m["category"] for m in after)

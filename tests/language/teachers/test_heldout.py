@@ -179,7 +179,7 @@ def test_every_utterance_is_true_of_its_scene(corpus):
             assert meanings[words[j]]["category"] == rec["relation"]
             lm = _index_of(objects, rec["landmark_xy"])
             t_stated = _stated(words[:j], meanings)
-            l_stated = _stated(words[j + 1:], meanings)
+            l_stated = _stated(words[j + 1 :], meanings)
             assert t_stated and _fits(objects[t], t_stated), line["utterance"]
             assert l_stated and _fits(objects[lm], l_stated), line["utterance"]
             assert heldout.listen(objects, line["utterance"]) == t
@@ -213,18 +213,22 @@ def test_pointing_is_finite_and_near_the_target(corpus):
 
 def test_determinism_and_variety(tmp_path):
     """The same seed gives the same files; another seed gives other lines."""
-    runs = [heldout.write_corpus(tmp_path / name, 8, seed, image_size=SIZE)
-            for name, seed in (("a", 0), ("b", 0), ("c", 1))]
+    runs = [
+        heldout.write_corpus(tmp_path / name, 8, seed, image_size=SIZE)
+        for name, seed in (("a", 0), ("b", 0), ("c", 1))
+    ]
     text = [r["corpus"].read_text() for r in runs]
     assert text[0] == text[1]
     assert runs[0]["truth"].read_text() == runs[1]["truth"].read_text()
     for i in (1, 8):
         name = f"{i:04d}.png"
-        assert (tmp_path / "a" / "img" / name).read_bytes() == \
-            (tmp_path / "b" / "img" / name).read_bytes()
+        assert (tmp_path / "a" / "img" / name).read_bytes() == (
+            tmp_path / "b" / "img" / name
+        ).read_bytes()
     assert text[2] != text[0]
-    assert (tmp_path / "c" / "img" / "0001.png").read_bytes() != \
-        (tmp_path / "a" / "img" / "0001.png").read_bytes()
+    assert (tmp_path / "c" / "img" / "0001.png").read_bytes() != (
+        tmp_path / "a" / "img" / "0001.png"
+    ).read_bytes()
     utterances = {json.loads(x)["utterance"] for t in (text[0], text[2]) for x in t.splitlines()}
     assert len(utterances) > 8
 
@@ -267,7 +271,9 @@ def test_listener_on_other_phrasings():
     assert heldout.listen(objs, "the star, the huge one") == 0
     assert heldout.listen(objs, "red star left of the navy egg") == 0
     assert heldout.listen(objs, "the star to the right of the egg") == 2
-    assert heldout.listen(objs, "the star close to the egg") is None  # the egg is nearest to both stars
+    assert (
+        heldout.listen(objs, "the star close to the egg") is None
+    )  # the egg is nearest to both stars
     assert heldout.listen(objs, "the thing in front of the egg") == 3
     assert heldout.listen(objs, "the egg behind the heart, teal in colour") == 1
     assert heldout.listen(objs, "the green circle") is None

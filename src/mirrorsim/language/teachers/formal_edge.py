@@ -398,17 +398,22 @@ def _wood(rng, h, w):
     if vertical:
         h, w = w, h
     ys, xs = np.mgrid[0:h, 0:w].astype(np.float32)
-    wave = cv2.resize(rng.standard_normal((4, 6)).astype(np.float32), (w, h),
-                      interpolation=cv2.INTER_CUBIC)
-    jitter = cv2.resize(rng.standard_normal((h // 6, 5)).astype(np.float32), (w, h),
-                        interpolation=cv2.INTER_CUBIC)
+    wave = cv2.resize(
+        rng.standard_normal((4, 6)).astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC
+    )
+    jitter = cv2.resize(
+        rng.standard_normal((h // 6, 5)).astype(np.float32), (w, h), interpolation=cv2.INTER_CUBIC
+    )
     period = rng.uniform(6.0, 11.0)
     v = ys + rng.normal(0, 0.02) * xs + rng.uniform(3, 7) * wave
     phase = v * (2 * math.pi / period) + 1.3 * jitter
     rings = (0.5 + 0.5 * np.sin(phase)) ** 4
     contrast = 0.6 + 0.4 * cv2.resize(rng.random((h // 10, 4)).astype(np.float32), (w, h))
-    streak = cv2.resize(rng.standard_normal((h // 2, max(2, w // 50))).astype(np.float32),
-                        (w, h), interpolation=cv2.INTER_LINEAR)
+    streak = cv2.resize(
+        rng.standard_normal((h // 2, max(2, w // 50))).astype(np.float32),
+        (w, h),
+        interpolation=cv2.INTER_LINEAR,
+    )
     lum = 1.0 - rng.uniform(0.07, 0.12) * contrast * rings - 0.02 * streak
     plank = rng.uniform(110, 180)
     pos = (v - rng.uniform(0, plank)) / plank
@@ -419,10 +424,10 @@ def _wood(rng, h, w):
     lum *= 1.0 - 0.2 * np.exp(-0.5 * (seam / 1.1) ** 2)
     if vertical:
         lum = np.ascontiguousarray(lum.T)
-    base = np.array([rng.uniform(150, 172), rng.uniform(188, 204), rng.uniform(214, 232)],
-                    np.float32)
+    base = np.array(
+        [rng.uniform(150, 172), rng.uniform(188, 204), rng.uniform(214, 232)], np.float32
+    )
     return lum[..., None] * base
-
 
 
 class _Renderer:
@@ -464,7 +469,7 @@ class _Renderer:
             self._wood = _wood(rng, HEIGHT + _PAD, WIDTH + _PAD)
         self._scenes += 1
         oy, ox = rng.integers(0, _PAD + 1, size=2)
-        crop = self._wood[oy:oy + HEIGHT, ox:ox + WIDTH]
+        crop = self._wood[oy : oy + HEIGHT, ox : ox + WIDTH]
         if rng.random() < 0.5:
             crop = crop[:, ::-1]
         if rng.random() < 0.5:
@@ -527,12 +532,18 @@ class _Renderer:
             m = cv2.moments(mask)
             xy = (m["m10"] / m["m00"] + x0, m["m01"] / m["m00"] + y0)
             ys_, xs_ = np.nonzero(mask >= 128)
-            bbox = (int(xs_.min() + x0), int(ys_.min() + y0),
-                    int(xs_.max() + x0), int(ys_.max() + y0))
+            bbox = (
+                int(xs_.min() + x0),
+                int(ys_.min() + y0),
+                int(xs_.max() + x0),
+                int(ys_.max() + y0),
+            )
             out.append(_Thing(colour, shape, size, poly, xy, bbox))
         img = cv2.GaussianBlur(img, (3, 3), 0.7)  # optics
         oy, ox = rng.integers(0, 256, size=2)
-        img = cv2.scaleAdd(self._noise[oy:oy + HEIGHT, ox:ox + WIDTH], rng.uniform(2.0, 4.0), img)
+        img = cv2.scaleAdd(
+            self._noise[oy : oy + HEIGHT, ox : ox + WIDTH], rng.uniform(2.0, 4.0), img
+        )
         np.clip(img, 0, 255, out=img)
         return img.astype(np.uint8), out
 
@@ -595,8 +606,9 @@ def _relation_holds(objects, t, l, rel, max_deg):
         return not strict or len(d) == 1 or d[1][0] >= 1.3 * d[0][0]
     lx, ly = objects[l]["xy"]
     dx, dy = tx - lx, ty - ly
-    along, across = {"left": (-dx, dy), "right": (dx, dy), "above": (-dy, dx),
-                     "below": (dy, dx)}[rel]
+    along, across = {"left": (-dx, dy), "right": (dx, dy), "above": (-dy, dx), "below": (dy, dx)}[
+        rel
+    ]
     return along > 0 and abs(across) <= math.tan(math.radians(max_deg)) * along
 
 
@@ -692,12 +704,12 @@ def _parse(utterance):
     if len(spatial) > 1:
         return None
     i = spatial[0]
-    before, after = tokens[:i], tokens[i + 1:]
+    before, after = tokens[:i], tokens[i + 1 :]
     t = _attrs_of(before)
     if t == {} and "is" in after:
         # inverted order: "to the left of the yellow one is the red circle"
         k = len(after) - 1 - after[::-1].index("is")
-        t, lm = _attrs_of(after[k + 1:]), _attrs_of(after[:k])
+        t, lm = _attrs_of(after[k + 1 :]), _attrs_of(after[:k])
     else:
         lm = _attrs_of(after)
     if t is None or lm is None:
@@ -721,8 +733,11 @@ def _check_objects(objects):
             if key not in o:
                 raise ValueError(f"{NAME}.listen: objects[{i}] has no field {key!r}")
         xy = o["xy"]
-        if (not isinstance(xy, (list, tuple, np.ndarray)) or len(xy) != 2
-                or not all(np.isfinite(float(v)) for v in xy)):
+        if (
+            not isinstance(xy, (list, tuple, np.ndarray))
+            or len(xy) != 2
+            or not all(np.isfinite(float(v)) for v in xy)
+        ):
             raise ValueError(
                 f"{NAME}.listen: objects[{i}]['xy'] must be two finite numbers, got {xy!r}"
             )
@@ -764,7 +779,9 @@ def listen(objects, utterance):
 # --------------------------------------------------------------------------------------------
 
 _SUBSETS = [
-    dict.fromkeys(c) for r in (1, 2, 3) for c in itertools.combinations(("colour", "shape", "size"), r)
+    dict.fromkeys(c)
+    for r in (1, 2, 3)
+    for c in itertools.combinations(("colour", "shape", "size"), r)
 ]
 
 
@@ -1119,9 +1136,14 @@ def _write_png(path, image):
     image : numpy.ndarray, shape (h, w, 3), uint8
     """
     ok, buf = cv2.imencode(
-        ".png", image,
-        [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
-         cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY],
+        ".png",
+        image,
+        [
+            cv2.IMWRITE_PNG_COMPRESSION,
+            1,
+            cv2.IMWRITE_PNG_STRATEGY,
+            cv2.IMWRITE_PNG_STRATEGY_HUFFMAN_ONLY,
+        ],
     )
     if not ok:  # pragma: no cover - OpenCV failure
         raise OSError(f"{NAME}: could not encode {path}")
@@ -1241,12 +1263,16 @@ def write_corpus(out, n=270, seed=0):
             text, kind, l, rel, _ = _describe(objects, t, rng.random() < _P_COMPLEX, rng)
             _check_words(text)
             origin, direction, at_target = _pointing(objects, t, rng)
-            lines.append({
-                "image": name,
-                "utterance": text,
-                "pointing": {"origin": _r(origin),
-                             "direction": [round(direction[0], 4), round(direction[1], 4)]},
-            })
+            lines.append(
+                {
+                    "image": name,
+                    "utterance": text,
+                    "pointing": {
+                        "origin": _r(origin),
+                        "direction": [round(direction[0], 4), round(direction[1], 4)],
+                    },
+                }
+            )
             truth_lines[str(len(lines))] = {
                 "kind": kind,
                 "target_xy": objects[t]["xy"],
@@ -1288,11 +1314,18 @@ def _command(objects, t, rng):
     else:
         attrs = _sub(objects[t], [_pick(rng, ("colour", "shape", "size"))])
     p = _Phrase(attrs, rng)
-    forms = [f"take the {p.np}", f"could you pick up the {p.np}", f"please hand me the {p.np}",
-             f"pick up the {p.np}, please", f"would you give me the {p.np}"]
+    forms = [
+        f"take the {p.np}",
+        f"could you pick up the {p.np}",
+        f"please hand me the {p.np}",
+        f"pick up the {p.np}, please",
+        f"would you give me the {p.np}",
+    ]
     if p.adjs:
-        forms += [f"please grasp the {p.rel_head} which is {p.clause}",
-                  f"would you take the {p.rel_head} that is {p.clause}"]
+        forms += [
+            f"please grasp the {p.rel_head} which is {p.clause}",
+            f"would you take the {p.rel_head} that is {p.clause}",
+        ]
     text = _pick(rng, forms)
     if rng.random() < 0.5:
         text = text[0].upper() + text[1:] + ("?" if text.startswith(("could", "would")) else ".")
@@ -1356,15 +1389,17 @@ def write_tests(out, n=200, seed=1):
                 if listen(objects, text) != t:  # pragma: no cover - a grammar bug
                     raise RuntimeError(f"{NAME}: test item {text!r} does not single out {t}")
             _check_words(text)
-            items.append({
-                "image": name,
-                "kind": kind,
-                "utterance": text,
-                "target_xy": objects[t]["xy"],
-                "landmark_xy": None if l is None else objects[l]["xy"],
-                "objects": objects,
-                "matching": matching,
-            })
+            items.append(
+                {
+                    "image": name,
+                    "kind": kind,
+                    "utterance": text,
+                    "target_xy": objects[t]["xy"],
+                    "landmark_xy": None if l is None else objects[l]["xy"],
+                    "objects": objects,
+                    "matching": matching,
+                }
+            )
     path = root / "tests.jsonl"
     _write_jsonl(path, items)
     return path

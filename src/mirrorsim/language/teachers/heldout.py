@@ -78,8 +78,11 @@ _COLOURS_RGB = {
 _SHAPES = ("star", "pentagon", "heart", "cross", "flower", "egg")
 _SIZES = ("small", "medium", "large")
 _SIZE_RADIUS_CM = {"small": 2.6, "medium": 3.9, "large": 5.7}
-_SIZE_WORDS = {"large": ("huge", "large"), "medium": ("middling", "medium"),
-               "small": ("tiny", "little")}
+_SIZE_WORDS = {
+    "large": ("huge", "large"),
+    "medium": ("middling", "medium"),
+    "small": ("tiny", "little"),
+}
 _RELATION_PHRASES = {
     "left": ("on the left-hand side of", "to the left of", "leftwards of"),
     "right": ("on the right-hand side of", "to the right of", "rightwards of"),
@@ -88,9 +91,17 @@ _RELATION_PHRASES = {
     "near": ("close to", "beside", "alongside"),
 }
 _SPATIAL_WORDS = {
-    "left": "left", "leftwards": "left", "right": "right", "rightwards": "right",
-    "behind": "above", "beyond": "above", "back": "above", "front": "below",
-    "close": "near", "beside": "near", "alongside": "near",
+    "left": "left",
+    "leftwards": "left",
+    "right": "right",
+    "rightwards": "right",
+    "behind": "above",
+    "beyond": "above",
+    "back": "above",
+    "front": "below",
+    "close": "near",
+    "beside": "near",
+    "alongside": "near",
 }
 _GENERIC_NOUNS = ("thing", "object", "piece", "item")
 _COLOUR_APPOSITIVES = ("the {c} one", "{c} in colour", "the one that is {c}")
@@ -98,17 +109,29 @@ _SIZE_APPOSITIVES = ("the {z} one", "{z} in size", "a rather {z} one")
 _BOTH_APPOSITIVES = ("the {z} {c} one",)
 _RELATIVE_CLAUSES = ("which is {a}", "which happens to be {a}", "that is {a}")
 _SIMPLE_FRAMES = (
-    "{np}, over here", "look at {np} here", "this here is {np}", "what I am pointing at is {np}",
-    "now then, {np}", "and here we have {np}", "do take note of {np}, just here",
-    "{np}, if you please", "over here, you see, is {np}",
+    "{np}, over here",
+    "look at {np} here",
+    "this here is {np}",
+    "what I am pointing at is {np}",
+    "now then, {np}",
+    "and here we have {np}",
+    "do take note of {np}, just here",
+    "{np}, if you please",
+    "over here, you see, is {np}",
 )
 _COMPLEX_FRAMES = (
-    "{t}, which sits {r} {l}", "{t}, the one {r} {l}", "I mean {t} {r} {l}",
-    "now then, {t}, which you will find {r} {l}", "{t} that is {r} {l}",
+    "{t}, which sits {r} {l}",
+    "{t}, the one {r} {l}",
+    "I mean {t} {r} {l}",
+    "now then, {t}, which you will find {r} {l}",
+    "{t} that is {r} {l}",
 )
 _COMMAND_FRAMES = (
-    "would you be so kind as to pick up {np}", "please lift {np}, if you would",
-    "kindly hand me {np}", "I should like you to take {np}", "do be a dear and fetch {np}",
+    "would you be so kind as to pick up {np}",
+    "please lift {np}, if you would",
+    "kindly hand me {np}",
+    "I should like you to take {np}",
+    "do be a dear and fetch {np}",
 )
 
 _CONTENT = {}
@@ -124,15 +147,28 @@ for _w, _r in _SPATIAL_WORDS.items():
 
 # Words other programs may use: the listener understands them, the teacher never says them.
 _LISTENER_EXTRA = {
-    "big": ("size", "large"), "small": ("size", "small"), "mid": ("size", "medium"),
-    "green": ("colour", "green"), "blue": ("colour", "blue"), "purple": ("colour", "purple"),
-    "pink": ("colour", "pink"), "grey": ("colour", "grey"), "gray": ("colour", "grey"),
-    "white": ("colour", "white"), "black": ("colour", "black"),
-    "circle": ("shape", "circle"), "square": ("shape", "square"),
-    "triangle": ("shape", "triangle"), "rectangle": ("shape", "rectangle"),
-    "above": ("spatial", "above"), "below": ("spatial", "below"),
-    "under": ("spatial", "below"), "beneath": ("spatial", "below"), "near": ("spatial", "near"),
-    "next": ("spatial", "near"), "nearby": ("spatial", "near"),
+    "big": ("size", "large"),
+    "small": ("size", "small"),
+    "mid": ("size", "medium"),
+    "green": ("colour", "green"),
+    "blue": ("colour", "blue"),
+    "purple": ("colour", "purple"),
+    "pink": ("colour", "pink"),
+    "grey": ("colour", "grey"),
+    "gray": ("colour", "grey"),
+    "white": ("colour", "white"),
+    "black": ("colour", "black"),
+    "circle": ("shape", "circle"),
+    "square": ("shape", "square"),
+    "triangle": ("shape", "triangle"),
+    "rectangle": ("shape", "rectangle"),
+    "above": ("spatial", "above"),
+    "below": ("spatial", "below"),
+    "under": ("spatial", "below"),
+    "beneath": ("spatial", "below"),
+    "near": ("spatial", "near"),
+    "next": ("spatial", "near"),
+    "nearby": ("spatial", "near"),
 }
 
 _TOKEN = re.compile(r"[a-z0-9']+")
@@ -164,10 +200,18 @@ def _vocabulary():
     dict
         ``{word: {"channel": str or None, "category": str or None}}``.
     """
-    templates = (list(_GENERIC_NOUNS) + list(_COLOUR_APPOSITIVES) + list(_SIZE_APPOSITIVES)
-                 + list(_BOTH_APPOSITIVES) + list(_RELATIVE_CLAUSES) + list(_SIMPLE_FRAMES)
-                 + list(_COMPLEX_FRAMES) + list(_COMMAND_FRAMES) + ["the", "and rather"]
-                 + [p for ps in _RELATION_PHRASES.values() for p in ps])
+    templates = (
+        list(_GENERIC_NOUNS)
+        + list(_COLOUR_APPOSITIVES)
+        + list(_SIZE_APPOSITIVES)
+        + list(_BOTH_APPOSITIVES)
+        + list(_RELATIVE_CLAUSES)
+        + list(_SIMPLE_FRAMES)
+        + list(_COMPLEX_FRAMES)
+        + list(_COMMAND_FRAMES)
+        + ["the", "and rather"]
+        + [p for ps in _RELATION_PHRASES.values() for p in ps]
+    )
     words = set()
     for t in templates:
         words.update(_tokens(re.sub(r"\{[a-z]+\}", " ", t)))
@@ -262,8 +306,10 @@ def _check_size(image_size):
         raise ValueError(f"image_size must be a (width, height) pair, got {image_size!r}") from None
     ok = all(not isinstance(v, bool) and isinstance(v, (int, np.integer)) for v in (w, h))
     if not ok or not (160 <= w <= 4096 and 120 <= h <= 4096):
-        raise ValueError("image_size must be (width, height) with width 160-4096 and height "
-                         f"120-4096 pixels, got {image_size!r}")
+        raise ValueError(
+            "image_size must be (width, height) with width 160-4096 and height "
+            f"120-4096 pixels, got {image_size!r}"
+        )
     return int(w), int(h)
 
 
@@ -456,8 +502,11 @@ def _resolve(objects, xy, utterance):
         The fitting objects (empty when the description states nothing).
     """
     words = _tokens(utterance)
-    spatial = [i for i, w in enumerate(words)
-               if (_CONTENT.get(w) or _LISTENER_EXTRA.get(w) or (None,))[0] == "spatial"]
+    spatial = [
+        i
+        for i, w in enumerate(words)
+        if (_CONTENT.get(w) or _LISTENER_EXTRA.get(w) or (None,))[0] == "spatial"
+    ]
     if not spatial:
         stated = _parse(words)
         if not stated:
@@ -465,12 +514,15 @@ def _resolve(objects, xy, utterance):
         return [k for k, o in enumerate(objects) if _fits(o, stated)]
     i = spatial[0]
     relation = (_CONTENT.get(words[i]) or _LISTENER_EXTRA.get(words[i]))[1]
-    t_stated, l_stated = _parse(words[:i]), _parse(words[i + 1:])
+    t_stated, l_stated = _parse(words[:i]), _parse(words[i + 1 :])
     if not l_stated:
         return []
     landmarks = [k for k, o in enumerate(objects) if _fits(o, l_stated)]
-    return [k for k, o in enumerate(objects) if _fits(o, t_stated)
-            and any(_holds(relation, xy, k, lm) for lm in landmarks)]
+    return [
+        k
+        for k, o in enumerate(objects)
+        if _fits(o, t_stated) and any(_holds(relation, xy, k, lm) for lm in landmarks)
+    ]
 
 
 def listen(objects, utterance):
@@ -692,8 +744,9 @@ def _complex_utterance(objects, xy, t, rng):
     tuple or None
         ``(utterance, landmark index, relation)``, or None when no clear relation works.
     """
-    pairs = [(lm, r) for lm in range(len(objects)) for r in _RELATION_PHRASES
-             if _clear(r, xy, t, lm)]
+    pairs = [
+        (lm, r) for lm in range(len(objects)) for r in _RELATION_PHRASES if _clear(r, xy, t, lm)
+    ]
     order = rng.permutation(len(pairs))
     o = objects[t]
     for p in order[:6]:
@@ -701,13 +754,16 @@ def _complex_utterance(objects, xy, t, rng):
         l_attrs = _describe_attrs(objects, lm, rng, unique=True)
         if l_attrs is None:
             continue
-        sets = sorted(_SUBSETS, key=lambda s: (len(s) + rng.random() * 1.5
-                                               - (0.6 if "shape" in s else 0.0)))
+        sets = sorted(
+            _SUBSETS, key=lambda s: len(s) + rng.random() * 1.5 - (0.6 if "shape" in s else 0.0)
+        )
         for s in sets:
             t_attrs = {c: o[c] for c in s}
             text = _pick(rng, _COMPLEX_FRAMES).format(
-                t=_noun_phrase(t_attrs, rng), r=_pick(rng, _RELATION_PHRASES[rel]),
-                l=_noun_phrase(l_attrs, rng))
+                t=_noun_phrase(t_attrs, rng),
+                r=_pick(rng, _RELATION_PHRASES[rel]),
+                l=_noun_phrase(l_attrs, rng),
+            )
             if _resolve(objects, xy, text) == [t]:
                 return text, lm, rel
     return None
@@ -779,8 +835,10 @@ class _Camera:
             Pixel coordinates.
         """
         v = (np.asarray(pts, dtype=float) - self.centre) @ self.rot.T
-        return np.stack([self.cx + self.focal * v[:, 0] / v[:, 2],
-                         self.cy + self.focal * v[:, 1] / v[:, 2]], axis=1)
+        return np.stack(
+            [self.cx + self.focal * v[:, 0] / v[:, 2], self.cy + self.focal * v[:, 1] / v[:, 2]],
+            axis=1,
+        )
 
 
 def _sample_camera(rng, w, h):
@@ -807,11 +865,18 @@ def _sample_camera(rng, w, h):
     cz, sz = math.cos(yaw), math.sin(yaw)
     rz = np.array([[cz, sz, 0.0], [-sz, cz, 0.0], [0.0, 0.0, 1.0]])
     fwd, right, down = rz @ fwd, rz @ right, rz @ down
-    right, down = (math.cos(roll) * right + math.sin(roll) * down,
-                   -math.sin(roll) * right + math.cos(roll) * down)
+    right, down = (
+        math.cos(roll) * right + math.sin(roll) * down,
+        -math.sin(roll) * right + math.cos(roll) * down,
+    )
     centre = np.array([rng.uniform(-3.0, 3.0), 0.0, rng.uniform(30.0, 36.0)])
-    return _Camera(centre, np.stack([right, down, fwd]), 0.94 * w,
-                   w / 2 + rng.uniform(-0.01, 0.01) * w, h / 2 + rng.uniform(-0.01, 0.01) * h)
+    return _Camera(
+        centre,
+        np.stack([right, down, fwd]),
+        0.94 * w,
+        w / 2 + rng.uniform(-0.01, 0.01) * w,
+        h / 2 + rng.uniform(-0.01, 0.01) * h,
+    )
 
 
 def _outline(shape):
@@ -836,13 +901,32 @@ def _outline(shape):
         p = np.stack([np.cos(a), np.sin(a)], 1)
     elif shape == "heart":
         t = np.linspace(0, 2 * np.pi, 44, endpoint=False)
-        p = np.stack([16 * np.sin(t) ** 3,
-                      13 * np.cos(t) - 5 * np.cos(2 * t) - 2 * np.cos(3 * t) - np.cos(4 * t)], 1)
+        p = np.stack(
+            [
+                16 * np.sin(t) ** 3,
+                13 * np.cos(t) - 5 * np.cos(2 * t) - 2 * np.cos(3 * t) - np.cos(4 * t),
+            ],
+            1,
+        )
         p = p[::-1] / 17.0
     elif shape == "cross":
         a, b = 0.34, 1.0
-        p = np.array([[a, -b], [a, -a], [b, -a], [b, a], [a, a], [a, b],
-                      [-a, b], [-a, a], [-b, a], [-b, -a], [-a, -a], [-a, -b]])
+        p = np.array(
+            [
+                [a, -b],
+                [a, -a],
+                [b, -a],
+                [b, a],
+                [a, a],
+                [a, b],
+                [-a, b],
+                [-a, a],
+                [-b, a],
+                [-b, -a],
+                [-a, -a],
+                [-a, -b],
+            ]
+        )
     elif shape == "flower":
         t = np.linspace(0, 2 * np.pi, 54, endpoint=False)
         r = 0.5 + 0.5 * np.abs(np.cos(3 * t)) ** 0.7
@@ -907,10 +991,16 @@ def _sample_tokens(rng, k):
     shapes = list(rng.choice(_SHAPES, size=int(rng.integers(2, 5)), replace=False))
     out = []
     while len(out) < k:
-        c = str(colours[rng.integers(len(colours))]) if rng.random() < 0.85 else \
-            str(rng.choice(list(_COLOURS_RGB)))
-        s = str(shapes[rng.integers(len(shapes))]) if rng.random() < 0.85 else \
-            str(rng.choice(_SHAPES))
+        c = (
+            str(colours[rng.integers(len(colours))])
+            if rng.random() < 0.85
+            else str(rng.choice(list(_COLOURS_RGB)))
+        )
+        s = (
+            str(shapes[rng.integers(len(shapes))])
+            if rng.random() < 0.85
+            else str(rng.choice(_SHAPES))
+        )
         z = _SIZES[int(rng.integers(3))]
         if (c, s, z) not in out:
             out.append((c, s, z))
@@ -954,11 +1044,16 @@ def _place(rng, cam, w, h, horizon_y, k):
             if any(np.hypot(*(centre - q.base.mean(0))) < reach + q.reach + 3.5 for q in placed):
                 continue
             height = 0.16 * r + 0.5
-            pts = np.concatenate([np.c_[base, np.zeros(len(base))],
-                                  np.c_[base, np.full(len(base), height)]])
+            pts = np.concatenate(
+                [np.c_[base, np.zeros(len(base))], np.c_[base, np.full(len(base), height)]]
+            )
             uv = cam.project(pts)
-            if (uv[:, 0].min() < margin or uv[:, 0].max() > w - margin
-                    or uv[:, 1].min() < horizon_y + margin or uv[:, 1].max() > h - margin):
+            if (
+                uv[:, 0].min() < margin
+                or uv[:, 0].max() > w - margin
+                or uv[:, 1].min() < horizon_y + margin
+                or uv[:, 1].max() > h - margin
+            ):
                 continue
             placed.append(_Token(c, s, z, base, height, reach))
             break
@@ -1041,8 +1136,9 @@ def _wall(rng, w, strip):
             col = rng.uniform(60, 170, size=3)
             col = (col * 0.6 + col.mean() * 0.4).tolist()
             if rng.random() < 0.3:
-                cv2.ellipse(img, (x + bw, shelf_y - int(bh * 0.4)), (bw, int(bh * 0.4)),
-                            0, 0, 360, col, -1)
+                cv2.ellipse(
+                    img, (x + bw, shelf_y - int(bh * 0.4)), (bw, int(bh * 0.4)), 0, 0, 360, col, -1
+                )
             else:
                 cv2.rectangle(img, (x, shelf_y - bh), (x + bw, shelf_y), col, -1)
         x += bw + int(rng.uniform(2, 30) * s)
@@ -1050,8 +1146,13 @@ def _wall(rng, w, strip):
     cv2.rectangle(img, (0, lower), (w, strip), (90, 112, 130), -1)
     for _ in range(int(rng.integers(2, 6))):
         x0 = int(rng.uniform(0, w))
-        cv2.rectangle(img, (x0, lower + int(8 * s)), (x0 + int(rng.uniform(20, 70) * s), strip),
-                      (70, 92, 110), -1)
+        cv2.rectangle(
+            img,
+            (x0, lower + int(8 * s)),
+            (x0 + int(rng.uniform(20, 70) * s), strip),
+            (70, 92, 110),
+            -1,
+        )
     return cv2.GaussianBlur(img, (0, 0), 3.5 * s)
 
 
@@ -1118,9 +1219,13 @@ def _visible(ids, k_objects, offset=1):
         if len(xs) == 0:
             out.append((None, None, 0))
             continue
-        out.append(([round(float(xs.mean()), 1), round(float(ys.mean()), 1)],
-                    [float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1)],
-                    len(xs)))
+        out.append(
+            (
+                [round(float(xs.mean()), 1), round(float(ys.mean()), 1)],
+                [float(xs.min()), float(ys.min()), float(xs.max() + 1), float(ys.max() + 1)],
+                len(xs),
+            )
+        )
     return out
 
 
@@ -1152,17 +1257,27 @@ def _render_scene(rng, w, h, assets):
     # table cloth through the plane's homography, below the wall
     table_pts = np.array([[-40.0, 30.0], [40.0, 30.0], [40.0, 80.0], [-40.0, 80.0]])
     img_pts = cam.project(np.c_[table_pts, np.zeros(4)])
-    h_img_table = cv2.getPerspectiveTransform(table_pts.astype(np.float32),
-                                              img_pts.astype(np.float32))
+    h_img_table = cv2.getPerspectiveTransform(
+        table_pts.astype(np.float32), img_pts.astype(np.float32)
+    )
     phi = math.radians(rng.uniform(-8.0, 8.0))
     res = 6.0
     off = rng.uniform(-3.0, 3.0, size=2)
-    a_tex = np.array([[res * math.cos(phi), -res * math.sin(phi), res * (90 + off[0])],
-                      [res * math.sin(phi), res * math.cos(phi), res * (15 + off[1])],
-                      [0.0, 0.0, 1.0]])
+    a_tex = np.array(
+        [
+            [res * math.cos(phi), -res * math.sin(phi), res * (90 + off[0])],
+            [res * math.sin(phi), res * math.cos(phi), res * (15 + off[1])],
+            [0.0, 0.0, 1.0],
+        ]
+    )
     cloth = assets["cloths"][int(rng.integers(len(assets["cloths"])))]
-    img = cv2.warpPerspective(cloth, h_img_table @ np.linalg.inv(a_tex), (w, h),
-                              flags=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REFLECT)
+    img = cv2.warpPerspective(
+        cloth,
+        h_img_table @ np.linalg.inv(a_tex),
+        (w, h),
+        flags=cv2.INTER_LINEAR,
+        borderMode=cv2.BORDER_REFLECT,
+    )
     strip = min(h, int(math.ceil(horizon)) + 4)
     table = np.full((h, w), 255, np.uint8)
     if strip > 0:
@@ -1175,8 +1290,15 @@ def _render_scene(rng, w, h, assets):
         a = (mask.astype(np.float32) / 255.0)[..., None]
         top = img[:strip].astype(np.float32)
         img[:strip] = (wall * a + top * (1 - a)).astype(np.uint8)
-        cv2.line(img, tuple(e[0]), tuple(e[1]), (40, 52, 66), max(1, int(3 * w / 640)),
-                 cv2.LINE_AA, shift=4)
+        cv2.line(
+            img,
+            tuple(e[0]),
+            tuple(e[1]),
+            (40, 52, 66),
+            max(1, int(3 * w / 640)),
+            cv2.LINE_AA,
+            shift=4,
+        )
 
     # light and shadows
     az = rng.uniform(0, 2 * np.pi)
@@ -1193,8 +1315,9 @@ def _render_scene(rng, w, h, assets):
         cv2.fillPoly(shadow, [bi, si], 255, cv2.LINE_8, shift=4)
         for i in range(n):
             j = (i + 1) % n
-            cv2.fillConvexPoly(shadow, np.array([bi[i], bi[j], si[j], si[i]]), 255,
-                               cv2.LINE_8, shift=4)
+            cv2.fillConvexPoly(
+                shadow, np.array([bi[i], bi[j], si[j], si[i]]), 255, cv2.LINE_8, shift=4
+            )
         cv2.fillPoly(contact, [bi], 255, cv2.LINE_8, shift=4)
     s = w / 640.0
     ys, xs = np.nonzero(shadow[::4, ::4])
@@ -1209,8 +1332,9 @@ def _render_scene(rng, w, h, assets):
     ld /= np.linalg.norm(ld) + 1e-9
     yy, xx = assets["grid"]  # a coarse grid: the light pool is smooth
     pool = 1.0 + 0.10 * (((xx - w / 2) * ld[0] + (yy - h / 2) * ld[1]) / (0.5 * w))
-    pool = cv2.resize(np.clip(pool * 200.0, 0, 255).astype(np.uint8), (w, h),
-                      interpolation=cv2.INTER_LINEAR)
+    pool = cv2.resize(
+        np.clip(pool * 200.0, 0, 255).astype(np.uint8), (w, h), interpolation=cv2.INTER_LINEAR
+    )
     dark = cv2.addWeighted(shadow, -0.52, contact, -0.30, 255.0)
     shade = cv2.multiply(dark, pool, scale=1.0 / 200.0)
     img = cv2.multiply(img, cv2.merge([shade, shade, shade]), scale=1.0 / 255.0)
@@ -1258,21 +1382,32 @@ def _render_scene(rng, w, h, assets):
         a = (m.astype(np.float32) / 255.0)[..., None]
         roi = img[y0:y1, x0:x1]
         img[y0:y1, x0:x1] = np.clip(roi * (1 - a) + col * a, 0, 255).astype(np.uint8)
-        cv2.fillPoly(ids[y0:y1, x0:x1], [ti - np.array([x0, y0]) * 16], int(k + 1),
-                     cv2.LINE_8, shift=4)
+        cv2.fillPoly(
+            ids[y0:y1, x0:x1], [ti - np.array([x0, y0]) * 16], int(k + 1), cv2.LINE_8, shift=4
+        )
         rim = np.clip(rgb * 1.25 + 25, 0, 255).tolist()
         cv2.polylines(img, [ti], True, rim, 1, cv2.LINE_AA, shift=4)
 
     vis = _visible(ids, len(tokens))
-    objects = [{"xy": xy, "bbox": bb, "colour": tok.colour, "shape": tok.shape, "size": tok.size,
-                "_pixels": npx} for tok, (xy, bb, npx) in zip(tokens, vis, strict=True)]
+    objects = [
+        {
+            "xy": xy,
+            "bbox": bb,
+            "colour": tok.colour,
+            "shape": tok.shape,
+            "size": tok.size,
+            "_pixels": npx,
+        }
+        for tok, (xy, bb, npx) in zip(tokens, vis, strict=True)
+    ]
     arm_height = 12.0
     shift = -ld * arm_height / math.tan(elev) * 0.9 * assets["px_per_cm"]
     norm = np.linalg.norm(shift)
     if norm > 0.08 * w:
         shift *= 0.08 * w / norm
-    side = assets["side"] if rng.random() < 0.85 else ("right" if assets["side"] == "left"
-                                                       else "left")
+    side = (
+        assets["side"] if rng.random() < 0.85 else ("right" if assets["side"] == "left" else "left")
+    )
     cast = np.array([rng.uniform(0.95, 1.05), 1.0, rng.uniform(0.95, 1.05)], np.float32)
     gain = cv2.merge([cv2.convertScaleAbs(assets["vig"], alpha=200.0 * float(c)) for c in cast])
     sleeve = _pick(rng, [(62, 60, 58), (130, 98, 70), (150, 170, 182), (60, 80, 50)])
@@ -1321,10 +1456,12 @@ def _exit_point(p, d, w, h):
         ``(point, edge)`` with edge "left", "right", "top" or "bottom".
     """
     best = (np.inf, "left")
-    for t, e in (((0 - p[0]) / d[0] if d[0] < 0 else np.inf, "left"),
-                 ((w - p[0]) / d[0] if d[0] > 0 else np.inf, "right"),
-                 ((0 - p[1]) / d[1] if d[1] < 0 else np.inf, "top"),
-                 ((h - p[1]) / d[1] if d[1] > 0 else np.inf, "bottom")):
+    for t, e in (
+        ((0 - p[0]) / d[0] if d[0] < 0 else np.inf, "left"),
+        ((w - p[0]) / d[0] if d[0] > 0 else np.inf, "right"),
+        ((0 - p[1]) / d[1] if d[1] < 0 else np.inf, "top"),
+        ((h - p[1]) / d[1] if d[1] > 0 else np.inf, "bottom"),
+    ):
         if t < best[0]:
             best = (t, e)
     return p + best[0] * d, best[1]
@@ -1456,13 +1593,29 @@ def _draw_strokes(img, strokes, colours, thin=1.0):
         col = colours[tone]
         if kind == "line":
             p, q = (np.round(np.asarray(v) * 16).astype(int) for v in geom)
-            cv2.line(img, tuple(int(x) for x in p), tuple(int(x) for x in q), col,
-                     max(1, int(round(width * thin))), aa, shift=4)
+            cv2.line(
+                img,
+                tuple(int(x) for x in p),
+                tuple(int(x) for x in q),
+                col,
+                max(1, int(round(width * thin))),
+                aa,
+                shift=4,
+            )
         else:
             c, axes, ang = geom
-            cv2.ellipse(img, (int(round(c[0] * 16)), int(round(c[1] * 16))),
-                        (max(1, int(axes[0] * thin * 16)), max(1, int(axes[1] * thin * 16))),
-                        ang, 0, 360, col, -1, aa, shift=4)
+            cv2.ellipse(
+                img,
+                (int(round(c[0] * 16)), int(round(c[1] * 16))),
+                (max(1, int(axes[0] * thin * 16)), max(1, int(axes[1] * thin * 16))),
+                ang,
+                0,
+                360,
+                col,
+                -1,
+                aa,
+                shift=4,
+            )
 
 
 def _finish(img, gain, noise_bank, rng):
@@ -1488,7 +1641,7 @@ def _finish(img, gain, noise_bank, rng):
     soft = cv2.GaussianBlur(img, (3, 3), 0.6)
     out = cv2.multiply(soft, gain, scale=1.0 / 200.0).astype(np.int16)
     oy, ox = int(rng.integers(h)), int(rng.integers(w))
-    out += noise_bank[oy:oy + h, ox:ox + w]
+    out += noise_bank[oy : oy + h, ox : ox + w]
     np.clip(out, 0, 255, out=out)
     return out.astype(np.uint8)
 
@@ -1518,9 +1671,12 @@ def _assets(rng, w, h):
     skin = _pick(rng, [(150, 180, 224), (120, 150, 200), (80, 112, 160), (60, 82, 120)])
     return {
         "cloths": [_cloth(rng, k) for k in range(3)],
-        "vig": vig, "noise": np.round(noise).astype(np.int16), "grid": grid,
+        "vig": vig,
+        "noise": np.round(noise).astype(np.int16),
+        "grid": grid,
         "side": "left" if rng.random() < 0.5 else "right",
-        "skin": skin, "px_per_cm": 0.94 * w / 60.0,
+        "skin": skin,
+        "px_per_cm": 0.94 * w / 60.0,
     }
 
 
@@ -1547,8 +1703,11 @@ def _photograph(rng, scene, assets, aim):
     """
     h, w = scene.ids.shape
     if aim is None:
-        return _finish(scene.img, scene.gain, assets["noise"], rng), \
-            [_public(o) for o in scene.objects], None
+        return (
+            _finish(scene.img, scene.gain, assets["noise"], rng),
+            [_public(o) for o in scene.objects],
+            None,
+        )
     for _ in range(4):
         tip, d = _plan_arm(rng, scene, aim, w, h)
         strokes = _arm_strokes(tip, d, w, h)
@@ -1561,19 +1720,36 @@ def _photograph(rng, scene, assets, aim):
         return _photograph(rng, scene, assets, None)
     img = scene.img.copy()
     sh = np.zeros((h, w), np.uint8)
-    moved = [(kind, ((geom[0] + scene.shadow_shift, geom[1] + scene.shadow_shift)
-                     if kind == "line" else (geom[0] + scene.shadow_shift,) + geom[1:]),
-              width, tone) for kind, geom, width, tone in strokes]
+    moved = [
+        (
+            kind,
+            (
+                (geom[0] + scene.shadow_shift, geom[1] + scene.shadow_shift)
+                if kind == "line"
+                else (geom[0] + scene.shadow_shift,) + geom[1:]
+            ),
+            width,
+            tone,
+        )
+        for kind, geom, width, tone in strokes
+    ]
     _draw_strokes(sh, moved, {"skin": 255, "skin_dark": 255, "sleeve": 255, "nail": 255})
-    pts = np.array([p for kind, geom, _, _ in moved
-                    for p in ((geom[0], geom[1]) if kind == "line" else (geom[0],))])
+    pts = np.array(
+        [
+            p
+            for kind, geom, _, _ in moved
+            for p in ((geom[0], geom[1]) if kind == "line" else (geom[0],))
+        ]
+    )
     pad = int(60 * w / 640.0)
     x0, y0 = np.maximum(np.floor(pts.min(0)).astype(int) - pad, 0)
     x1, y1 = np.minimum(np.ceil(pts.max(0)).astype(int) + pad, [w, h])
     if x1 > x0 and y1 > y0:
         sh[y0:y1, x0:x1] = cv2.multiply(
             cv2.GaussianBlur(sh[y0:y1, x0:x1], (0, 0), 6.0 * w / 640.0),
-            scene.table[y0:y1, x0:x1], scale=1.0 / 255.0)
+            scene.table[y0:y1, x0:x1],
+            scale=1.0 / 255.0,
+        )
         sh[ids == 255] = 0
         roi = img[y0:y1, x0:x1]
         dark = 1.0 - 0.32 * sh[y0:y1, x0:x1].astype(np.float32) / 255.0
@@ -1582,19 +1758,41 @@ def _photograph(rng, scene, assets, aim):
     sleeve = np.array(scene.sleeve, np.float32)
     ld = scene.light_dir
     off = np.r_[ld * 5 * w / 640.0]
-    base = {"skin": tuple((skin * 0.72).tolist()), "skin_dark": tuple((skin * 0.62).tolist()),
-            "sleeve": tuple((sleeve * 0.7).tolist()), "nail": tuple((skin * 0.72).tolist())}
+    base = {
+        "skin": tuple((skin * 0.72).tolist()),
+        "skin_dark": tuple((skin * 0.62).tolist()),
+        "sleeve": tuple((sleeve * 0.7).tolist()),
+        "nail": tuple((skin * 0.72).tolist()),
+    }
     _draw_strokes(img, strokes, base)
-    lit = [(kind, ((geom[0] + off, geom[1] + off) if kind == "line" else (geom[0] + off,)
-                   + geom[1:]), width, tone) for kind, geom, width, tone in strokes]
-    _draw_strokes(img, lit, {"skin": tuple(skin.tolist()),
-                             "skin_dark": tuple((skin * 0.86).tolist()),
-                             "sleeve": tuple(sleeve.tolist()),
-                             "nail": tuple(np.clip(skin * 1.15 + 20, 0, 255).tolist())}, thin=0.7)
+    lit = [
+        (
+            kind,
+            ((geom[0] + off, geom[1] + off) if kind == "line" else (geom[0] + off,) + geom[1:]),
+            width,
+            tone,
+        )
+        for kind, geom, width, tone in strokes
+    ]
+    _draw_strokes(
+        img,
+        lit,
+        {
+            "skin": tuple(skin.tolist()),
+            "skin_dark": tuple((skin * 0.86).tolist()),
+            "sleeve": tuple(sleeve.tolist()),
+            "nail": tuple(np.clip(skin * 1.15 + 20, 0, 255).tolist()),
+        },
+        thin=0.7,
+    )
     photo = _finish(img, scene.gain, assets["noise"], rng)
-    objects = [dict(_public(o), xy=xy, bbox=bb) for o, (xy, bb, _) in zip(scene.objects, vis, strict=True)]
-    pointing = {"origin": [round(float(tip[0]), 1), round(float(tip[1]), 1)],
-                "direction": [round(float(d[0]), 4), round(float(d[1]), 4)]}
+    objects = [
+        dict(_public(o), xy=xy, bbox=bb) for o, (xy, bb, _) in zip(scene.objects, vis, strict=True)
+    ]
+    pointing = {
+        "origin": [round(float(tip[0]), 1), round(float(tip[1]), 1)],
+        "direction": [round(float(d[0]), 4), round(float(d[1]), 4)],
+    }
     return photo, objects, pointing
 
 
@@ -1693,8 +1891,12 @@ def _write_png(path, img):
     OSError
         When the file cannot be written.
     """
-    params = [cv2.IMWRITE_PNG_COMPRESSION, 1, cv2.IMWRITE_PNG_STRATEGY,
-              cv2.IMWRITE_PNG_STRATEGY_RLE]
+    params = [
+        cv2.IMWRITE_PNG_COMPRESSION,
+        1,
+        cv2.IMWRITE_PNG_STRATEGY,
+        cv2.IMWRITE_PNG_STRATEGY_RLE,
+    ]
     if not cv2.imwrite(str(path), img, params):
         raise OSError(f"could not write {path}")
 
@@ -1770,15 +1972,25 @@ def write_corpus(out, n=270, seed=0, *, image_size=(640, 480)):
                     "kind": "complex" if lm is not None else "simple",
                     "target_xy": objects[t]["xy"],
                     "landmark_xy": objects[lm]["xy"] if lm is not None else None,
-                    "relation": rel, "pointed_at_target": pointing is not None and aim == t}
+                    "relation": rel,
+                    "pointed_at_target": pointing is not None and aim == t,
+                }
     corpus = out / "corpus.jsonl"
     with open(corpus, "w", encoding="utf-8") as f:
         for line in lines:
             f.write(json.dumps(line) + "\n")
     truth = out / "truth.json"
     with open(truth, "w", encoding="utf-8") as f:
-        json.dump({"style": NAME, "meanings": _MEANINGS, "relations": _RELATIONS,
-                   "lines": truth_lines, "scenes": scenes}, f)
+        json.dump(
+            {
+                "style": NAME,
+                "meanings": _MEANINGS,
+                "relations": _RELATIONS,
+                "lines": truth_lines,
+                "scenes": scenes,
+            },
+            f,
+        )
     return {"corpus": corpus, "truth": truth, "images": out / "img"}
 
 
@@ -1823,7 +2035,7 @@ def write_tests(out, n=200, seed=1, *, image_size=(640, 480)):
             objs = [_public(o) for o in scene.objects]
             xy = np.array([o["xy"] for o in objs])
             k = len(objs)
-            for t in rng.permutation(k)[:min(int(rng.integers(3, 6)), k, n - len(items))]:
+            for t in rng.permutation(k)[: min(int(rng.integers(3, 6)), k, n - len(items))]:
                 t = int(t)
                 u = rng.random()
                 item = None
@@ -1840,9 +2052,17 @@ def write_tests(out, n=200, seed=1, *, image_size=(640, 480)):
                     text = _pick(rng, _SIMPLE_FRAMES).format(np=_noun_phrase(attrs, rng))
                     item = ("simple", text, None)
                 kind, text, lxy = item
-                items.append({"image": name, "kind": kind, "utterance": text,
-                              "target_xy": objs[t]["xy"], "landmark_xy": lxy, "objects": objs,
-                              "matching": _resolve(objs, xy, text)})
+                items.append(
+                    {
+                        "image": name,
+                        "kind": kind,
+                        "utterance": text,
+                        "target_xy": objs[t]["xy"],
+                        "landmark_xy": lxy,
+                        "objects": objs,
+                        "matching": _resolve(objs, xy, text),
+                    }
+                )
     path = out / "tests.jsonl"
     with open(path, "w", encoding="utf-8") as f:
         for item in items:
