@@ -22,6 +22,7 @@ __all__ = ["connect", "run_tasks", "worker_setup"]
 
 #: How long to wait for a given scheduler before calling it unreachable (seconds).
 CONNECT_TIMEOUT_S = 10.0
+_PROFILER_ENV = "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED"
 
 
 def worker_setup() -> None:
@@ -84,14 +85,25 @@ def connect(
     n = (os.cpu_count() or 1) if workers is None else workers
     if n < 1:
         raise InputError(f"expected an integer >= 1, found {workers}", field="--workers")
-    cluster = LocalCluster(
-        n_workers=n,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        silence_logs=40,  # logging.ERROR: a worker that dies is reported by the study itself
-    )
+    # The workers' statistical profiler samples every thread each 10 ms and holds the GIL while
+    # it does: a quick recognition task took 1.8 s in a worker against 1.3 s without it. The
+    # worker processes (and those their nannies restart) read it from the environment.
+    saved = os.environ.get(_PROFILER_ENV)
+    os.environ[_PROFILER_ENV] = "False"
+    try:
+        cluster = LocalCluster(
+            n_workers=n,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            silence_logs=40,  # logging.ERROR: a worker that dies is reported by the study itself
+        )
+    finally:
+        if saved is None:
+            os.environ.pop(_PROFILER_ENV, None)
+        else:
+            os.environ[_PROFILER_ENV] = saved
     try:
         client = Client(cluster, set_as_default=False)
         client.register_worker_callbacks(worker_setup)
