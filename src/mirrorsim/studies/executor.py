@@ -22,7 +22,6 @@ __all__ = ["connect", "run_tasks", "worker_setup"]
 
 #: How long to wait for a given scheduler before calling it unreachable (seconds).
 CONNECT_TIMEOUT_S = 10.0
-_PROFILER_ENV = "DASK_DISTRIBUTED__WORKER__PROFILE__ENABLED"
 
 
 def worker_setup() -> None:
@@ -87,10 +86,10 @@ def connect(
         raise InputError(f"expected an integer >= 1, found {workers}", field="--workers")
     # The workers' statistical profiler samples every thread each 10 ms and holds the GIL while
     # it does: a quick recognition task took 1.8 s in a worker against 1.3 s without it. The
-    # worker processes (and those their nannies restart) read it from the environment.
-    saved = os.environ.get(_PROFILER_ENV)
-    os.environ[_PROFILER_ENV] = "False"
-    try:
+    # workers inherit the configuration of this process when the cluster starts them.
+    import dask
+
+    with dask.config.set({"distributed.worker.profile.enabled": False}):
         cluster = LocalCluster(
             n_workers=n,
             threads_per_worker=1,
@@ -99,11 +98,6 @@ def connect(
             dashboard_address=None,
             silence_logs=40,  # logging.ERROR: a worker that dies is reported by the study itself
         )
-    finally:
-        if saved is None:
-            os.environ.pop(_PROFILER_ENV, None)
-        else:
-            os.environ[_PROFILER_ENV] = saved
     try:
         client = Client(cluster, set_as_default=False)
         client.register_worker_callbacks(worker_setup)
