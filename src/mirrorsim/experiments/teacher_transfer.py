@@ -678,42 +678,44 @@ def main(
                 )
                 + f"; {dev}",
             ),
-            Comparison(
-                f"{s.name}: understanding on new scenes, simple",
-                _pct(r["simple"]),
-                None,
-                "%",
-                ">= 95",
-                _met(r["simple"], 95),
-                f"{r['n_simple']} items; {dev}",
-            ),
-            Comparison(
-                f"{s.name}: understanding on new scenes, complex",
-                _pct(r["complex"]),
-                None,
-                "%",
-                ">= 90",
-                _met(r["complex"], 90),
-                f"{r['n_complex']} items; {dev}",
-            ),
-            Comparison(
-                f"{s.name}: our descriptions resolved by its own listener",
-                _pct(r["resolved"]),
-                None,
-                "%",
-                ">= 90",
-                _met(r["resolved"], 90),
-                f"{r['n_described']} targets; {dev}",
-            ),
-            Comparison(
-                f"{s.name}: dialogue success within ceil(log2 n) questions",
-                _pct(r["dialogue_in_bound"]),
-                None,
-                "%",
-                ">= 95",
-                _met(r["dialogue_in_bound"], 95),
-                f"{r['n_commands']} commands; success at any count {_pct(r['dialogue'])} %; "
-                f"mean questions {r['questions']:.2f} vs mean ceil(log2 n) {r['bound']:.2f}; {dev}",
+            *(
+                Comparison(
+                    f"{s.name}: {what}",
+                    _pct(r[key]),
+                    None,
+                    "%",
+                    f">= {goal}",
+                    _met(r[key], goal),
+                    f"{r[count]} {items}; {extra}{dev}",
+                )
+                for key, what, goal, count, items, extra in (
+                    ("simple", "understanding on new scenes, simple", 95, "n_simple", "items", ""),
+                    (
+                        "complex",
+                        "understanding on new scenes, complex",
+                        90,
+                        "n_complex",
+                        "items",
+                        "",
+                    ),
+                    (
+                        "resolved",
+                        "our descriptions resolved by its own listener",
+                        90,
+                        "n_described",
+                        "targets",
+                        "",
+                    ),
+                    (
+                        "dialogue_in_bound",
+                        "dialogue success within ceil(log2 n) questions",
+                        95,
+                        "n_commands",
+                        "commands",
+                        f"success at any count {_pct(r['dialogue'])} %; mean questions "
+                        f"{r['questions']:.2f} vs mean ceil(log2 n) {r['bound']:.2f}; ",
+                    ),
+                )
             ),
         ]
     if k > 1:
