@@ -25,6 +25,8 @@ GAIN_RTOL = 0.1
 #: minimum-jerk reach slows down faster than an attractor's, so the fitted goal lies a
 #: few centimetres beyond the cup (measured: up to 6.5 cm in y).
 HUMAN_GOAL_ATOL = 0.08
+#: The version-1 learner (one attractor per label); the API's default is version 2.
+V1 = L.LearnConfig(kinds=L.ATTRACTOR_KINDS)
 
 
 def _attractor_demos(rng, goals, gains, sigma_i=0.05, sigma_o=0.004, trials=10, steps=60, dt=0.04):
@@ -52,7 +54,9 @@ def _attractor_demos(rng, goals, gains, sigma_i=0.05, sigma_o=0.004, trials=10, 
 def test_recovers_goals_and_gains_of_attractor_demos(rng, refine):
     goals = {"cup-A/reach": np.array([-0.2, 0.4]), "cup-B/reach": np.array([0.25, 0.35])}
     gains = {"cup-A/reach": 2.0, "cup-B/reach": 3.5}
-    rep = L.learn_repertoire(_attractor_demos(rng, goals, gains), L.LearnConfig(refine=refine))
+    rep = L.learn_repertoire(
+        _attractor_demos(rng, goals, gains), L.LearnConfig(refine=refine, kinds=L.ATTRACTOR_KINDS)
+    )
     assert rep.labels == ("cup-A/reach", "cup-B/reach")
     for m in rep.models:
         assert_allclose(m.goal, goals[m.label], atol=GOAL_ATOL)
@@ -65,7 +69,7 @@ def test_recovers_goals_and_gains_of_attractor_demos(rng, refine):
 
 def test_human_demos_give_goals_near_the_cups_and_stop_down_models(rng):
     scene = T.thesis_scene()
-    rep = L.learn_repertoire(L.demos_from_recordings(D.demonstrations(scene, 4, rng)))
+    rep = L.learn_repertoire(L.demos_from_recordings(D.demonstrations(scene, 4, rng)), V1)
     assert set(rep.labels) == set(T.action_labels(scene))
     assert rep.labels[-2:] == ("stop", "down")
     for m in rep.models:
@@ -107,7 +111,7 @@ def test_savgol_equals_scipy(rng):
 
 def test_file_round_trip_and_loader(tmp_path, rng):
     scene = T.thesis_scene()
-    rep = L.learn_repertoire(L.demos_from_recordings(D.demonstrations(scene, 2, rng)))
+    rep = L.learn_repertoire(L.demos_from_recordings(D.demonstrations(scene, 2, rng)), V1)
     path = L.save_repertoire(tmp_path / "REPERTOIRE.json", rep)
     d = json.loads(path.read_text())
     assert d["format"] == L.FORMAT and d["version"] == rep.version == 1  # the attractor learner
@@ -135,7 +139,7 @@ def test_file_round_trip_and_loader(tmp_path, rng):
 )
 def test_bad_repertoire_file_names_the_field(tmp_path, rng, patch, field):
     rep = L.learn_repertoire(
-        _attractor_demos(rng, {"a": np.array([0.1, 0.3])}, {"a": 2.0}, trials=2)
+        _attractor_demos(rng, {"a": np.array([0.1, 0.3])}, {"a": 2.0}, trials=2), V1
     )
     d = {**rep.to_dict(), **patch}
     with pytest.raises(InputError) as err:
@@ -194,7 +198,7 @@ def test_recognition_with_a_learned_repertoire_finds_the_target(rng):
 
     scene = T.thesis_scene()
     rep = L.to_repertoire(
-        L.learn_repertoire(L.demos_from_recordings(D.demonstrations(scene, 4, rng)))
+        L.learn_repertoire(L.demos_from_recordings(D.demonstrations(scene, 4, rng)), V1)
     )
     hits = 0
     labels = T.action_labels(scene)[:6]

@@ -301,3 +301,30 @@ def test_streaming_equals_the_whole_recording(learned):
     for k in range(len(t)):
         step = pf.update(z[k], dt=0.0 if k == 0 else t[k] - t[k - 1])
         assert_allclose(step.posterior, whole.posterior[k], atol=1e-12)
+
+
+def test_the_api_and_the_cli_learn_the_same_version_2_repertoire(tmp_path):
+    """``learn_repertoire(demos)`` with the default config is what ``repertoire learn`` writes."""
+    import subprocess
+    import sys
+
+    rng = np.random.default_rng(4)
+    demos = _demonstrations(_demos(rng, n=6))
+    lines = ["trial,label,t,x,y"] + [
+        f"{k},{lab},{float(t)!r},{float(x)!r},{float(y)!r}"
+        for k, lab, t, (x, y) in zip(demos.trial, demos.label, demos.t, demos.z, strict=True)
+    ]
+    path, out = tmp_path / "DEMOS.csv", tmp_path / "REPERTOIRE.json"
+    path.write_text("\n".join(lines) + "\n")
+    proc = subprocess.run(
+        [sys.executable, "-m", "mirrorsim.cli", "repertoire", "learn", "--demos", str(path)]
+        + ["--out", str(out)],
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 0, proc.stderr
+    cli = json.loads(out.read_text())
+    api = json.loads(json.dumps(L.learn_repertoire(L.read_demos(path)).to_dict()))
+    assert cli["version"] == api["version"] == 2
+    assert cli["models"] == api["models"]
+    assert L.LearnConfig().kinds == L.PHASE_KINDS

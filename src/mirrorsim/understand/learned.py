@@ -63,6 +63,7 @@ __all__ = [
     "READ_VERSIONS",
     "MODEL_KINDS",
     "PHASE_KINDS",
+    "ATTRACTOR_KINDS",
     "Demonstrations",
     "LearnConfig",
     "LearnedModel",
@@ -88,8 +89,10 @@ READ_VERSIONS = (1, 2)
 #: The model kinds of :func:`learn_repertoire`: the version-1 attractor, and the
 #: phase-indexed kinds of :mod:`mirrorsim.understand.primitives`.
 MODEL_KINDS = ("attractor", "primitive", "in-place")
-#: The phase-indexed kinds (REPERTOIRE.json version 2), the default of the CLI.
+#: The phase-indexed kinds (REPERTOIRE.json version 2), the default of the CLI and the API.
 PHASE_KINDS = ("primitive", "in-place")
+#: The version-1 learner's kinds (one linear attractor / potential field per label).
+ATTRACTOR_KINDS = ("attractor",)
 
 
 @dataclass(frozen=True)
@@ -151,11 +154,12 @@ class LearnConfig:
     prior : {"uniform", "counts"}
         Prior over the learned models: uniform, or proportional to the number of trials.
     kinds : tuple of str
-        ``("attractor",)`` (the default here, kept for the Python API of version 1): one
-        linear attractor / potential field per label, a version-1 file. Any non-empty
-        subset of :data:`PHASE_KINDS` (what ``mirrorsim repertoire learn`` uses by default):
-        phase-indexed models of :mod:`mirrorsim.understand.primitives`, the kind chosen per
-        label by held-out likelihood, a version-2 file.
+        Any non-empty subset of :data:`PHASE_KINDS` (the default, as in ``mirrorsim
+        repertoire learn``): phase-indexed models of :mod:`mirrorsim.understand.primitives`,
+        the kind chosen per label by held-out likelihood, a version-2 file. Or
+        :data:`ATTRACTOR_KINDS` (``("attractor",)``, ``--kinds attractor``): one linear
+        attractor / potential field per label, a version-1 file (``refine``,
+        ``min_obstacle_gain``, ``stop_gain``, ``stop_travel`` and ``sigma_f`` apply to it only).
     seed : int
         Seed of the k-means starts and the held-out halves (version 2).
     """
@@ -167,7 +171,7 @@ class LearnConfig:
     sigma_f: float = 0.002
     smooth_window: int = 7
     prior: str = "uniform"
-    kinds: tuple[str, ...] = ("attractor",)
+    kinds: tuple[str, ...] = PHASE_KINDS
     seed: int = 0
 
 
@@ -581,7 +585,12 @@ def fit_label(
 def learn_repertoire(
     demos: Demonstrations, config: LearnConfig = LearnConfig()
 ) -> LearnedRepertoire:
-    """Fit every label of ``demos`` (stage 1 least squares, stage 2 potential field).
+    """Fit every label of ``demos``: phase-indexed models (default) or attractors.
+
+    With ``config.kinds`` a subset of :data:`PHASE_KINDS` (the default) each label gets the
+    phase-indexed model that explains held-out demonstrations best (a version-2
+    repertoire, see :func:`_learn_phase_indexed`); with :data:`ATTRACTOR_KINDS` a linear
+    attractor (stage 1 least squares, stage 2 potential field; a version-1 repertoire).
 
     Parameters
     ----------
