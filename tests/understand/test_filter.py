@@ -18,6 +18,15 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from mirrorsim.understand.filter.kernels import (
+    field_arrays,
+    gather_parallel,
+    predict_parallel,
+    predict_serial,
+    weigh,
+    weigh_chunks,
+    weigh_serial,
+)
 from numpy.testing import assert_allclose
 
 from mirrorsim.gaussian import Moment, condition_linear, kl_divergence, predict_linear
@@ -26,15 +35,7 @@ from mirrorsim.understand.filter import (
     RESAMPLING,
     ActionFilter,
     FilterConfig,
-    _field_arrays,
-    _gather_parallel,
-    _predict_parallel,
-    _predict_serial,
-    _weigh,
-    _weigh_chunks,
-    _weigh_serial,
     filter_step,
-    gaussian_kl,
     init_state,
     kl_impoverishment,
     model_posterior,
@@ -148,11 +149,11 @@ def test_kernel_matches_the_field_and_the_likelihood():
     noise = rng.standard_normal((N, 2))
     z = np.array([0.05, 0.1])
     dt = 0.03
-    out, ll = _predict_serial(
+    out, ll = predict_serial(
         x,
         model,
         noise,
-        *_field_arrays(rep),
+        *field_arrays(rep),
         rep.sigma_i,
         rep.sigma_f,
         dt,
@@ -227,11 +228,7 @@ def test_kl_measure_equals_direct_computation():
         - d
     )
     assert_allclose(kl_impoverishment(x, w, z), direct, rtol=1e-8)
-    assert_allclose(
-        gaussian_kl(Moment(mu_x, sx), Moment(z, sz)),
-        kl_divergence(Moment(mu_x, sx), Moment(z, sz)),
-        rtol=1e-10,
-    )
+    assert_allclose(kl_divergence(Moment(mu_x, sx), Moment(z, sz)), direct, rtol=1e-8)
 
 
 @pytest.mark.parametrize("q_target", [0.0, 1.0, 10.0, 100.0])
@@ -389,14 +386,14 @@ def test_serial_and_parallel_kernels_agree_bit_for_bit():
         rng.normal(0.1, 0.2, (N, 2)),
         rng.integers(0, rep.n_models, N),
         rng.standard_normal((N, 2)),
-        *_field_arrays(rep),
+        *field_arrays(rep),
         rep.sigma_i,
         rep.sigma_f,
         0.04,
         np.array([0.1, 0.2]),
         1.0 / rep.sigma_o**2,
     )
-    for a, b in zip(_predict_serial(*args), _predict_parallel(*args), strict=True):
+    for a, b in zip(predict_serial(*args), predict_parallel(*args), strict=True):
         assert_allclose(a, b, rtol=0, atol=0)
 
 
@@ -408,7 +405,7 @@ def test_fused_weighting_equals_the_reference_summaries():
     logw = np.log(rng.dirichlet(np.ones(N)))
     ll = -0.5 * np.sum((x - [0.21, 0.28]) ** 2, axis=1) / 0.01**2
     z = np.array([0.21, 0.28])
-    lw, w, post, mu, cov, sz, ess, mll = _weigh(logw, ll, x, model, z, M)
+    lw, w, post, mu, cov, sz, ess, mll = weigh(logw, ll, x, model, z, M)
     ref_w = np.exp(logw + ll - (logw + ll).max())
     ref_w /= ref_w.sum()
     assert_allclose(w, ref_w, rtol=1e-10)
@@ -422,7 +419,7 @@ def test_fused_weighting_equals_the_reference_summaries():
     assert mll == ll.max()
     floor = 1e-12 * np.eye(2)
     assert_allclose(
-        gaussian_kl(Moment(mu, cov + floor), Moment(z, sz + floor)),
+        kl_divergence(Moment(mu, cov + floor), Moment(z, sz + floor)),
         kl_impoverishment(x, ref_w, z),
         rtol=1e-8,
     )
@@ -437,12 +434,12 @@ def test_chunked_weighting_equals_serial(n_chunks):
     logw = np.log(rng.dirichlet(np.ones(N)))
     z = np.array([0.22, 0.18])
     ll = -0.5 * np.sum((x - z) ** 2, axis=1) / 0.01**2
-    ser = _weigh_serial(logw, ll, x, model, z, M)
-    par = _weigh_chunks(logw, ll, x, model, z, M, n_chunks)
+    ser = weigh_serial(logw, ll, x, model, z, M)
+    par = weigh_chunks(logw, ll, x, model, z, M, n_chunks)
     for a, b in zip(ser, par, strict=True):
         assert_allclose(a, b, rtol=1e-10, atol=1e-15)
     idx = np.sort(rng.integers(0, N, N))
-    xg, mg = _gather_parallel(x, model, idx)
+    xg, mg = gather_parallel(x, model, idx)
     assert_allclose(xg, x[idx], rtol=0, atol=0)
     assert np.array_equal(mg, model[idx])
 

@@ -4,7 +4,7 @@
   (moments, Kolmogorov-Smirnov distance, the ziggurat's tail) and the streams of two
   seeds, and successive deviates of one, are uncorrelated.
 * Given the noise it drew, the fused kernel moves the particles exactly as
-  ``_predict_serial`` does and its summaries equal ``_weigh``'s and ``gaussian_kl``'s;
+  ``predict_serial`` does and its summaries equal ``weigh``'s and ``kl_divergence``'s;
   serial and parallel runs agree bit for bit.
 * The fused systematic resampling picks exactly the ancestors of ``resample_indices``.
 * A returned state is never changed by later steps (the work arrays are reused).
@@ -16,28 +16,31 @@ import math
 
 import numpy as np
 import pytest
+from mirrorsim.understand.filter.impoverishment import kl_small
+from mirrorsim.understand.filter.kernels import (
+    chunk_bounds,
+    combine_chunks,
+    field_arrays,
+    model_std,
+    predict_serial,
+    step_parallel,
+    step_serial,
+    weigh,
+)
+from mirrorsim.understand.filter.resampling import (
+    systematic_parallel,
+    systematic_plan,
+    systematic_serial,
+)
+from mirrorsim.understand.filter.rng import stream_normals
 from numpy.testing import assert_allclose
 
-from mirrorsim.gaussian import Moment
+from mirrorsim.gaussian import Moment, kl_divergence
 from mirrorsim.understand.filter import (
     PARALLEL_MIN_PARTICLES,
     STEP_CHUNK,
     FilterConfig,
-    _chunk_bounds,
-    _combine_chunks,
-    _field_arrays,
-    _kl_small,
-    _model_std,
-    _normals,
-    _predict_serial,
-    _step_parallel,
-    _step_serial,
-    _systematic_parallel,
-    _systematic_plan,
-    _systematic_serial,
-    _weigh,
     filter_step,
-    gaussian_kl,
     init_state,
     resample_indices,
 )
@@ -55,7 +58,7 @@ def _phi(x):
 
 def test_chunk_normals_are_standard_normal():
     n = 1_000_000
-    e = _normals(np.uint64(12345), n)
+    e = stream_normals(np.uint64(12345), n)
     assert np.all(np.isfinite(e))
     assert abs(e.mean()) < Z_BOUND / math.sqrt(n)
     assert abs(e.var() - 1.0) < Z_BOUND * math.sqrt(2.0 / n)
@@ -76,14 +79,16 @@ def test_chunk_normals_are_standard_normal():
 
 def test_chunk_streams_are_uncorrelated_and_seeded():
     n = 200_000
-    a = _normals(np.uint64(1), n)
-    b = _normals(np.uint64(2), n)
-    assert np.array_equal(a, _normals(np.uint64(1), n))
+    a = stream_normals(np.uint64(1), n)
+    b = stream_normals(np.uint64(2), n)
+    assert np.array_equal(a, stream_normals(np.uint64(1), n))
     assert abs(np.corrcoef(a, b)[0, 1]) < Z_BOUND / math.sqrt(n)
     assert abs(np.corrcoef(a[:-1], a[1:])[0, 1]) < Z_BOUND / math.sqrt(n)
     # neighbouring seeds give unrelated streams (splitmix64 seeding)
     assert abs(
-        np.corrcoef(_normals(np.uint64(2**63), n), _normals(np.uint64(2**63 + 1), n))[0, 1]
+        np.corrcoef(stream_normals(np.uint64(2**63), n), stream_normals(np.uint64(2**63 + 1), n))[
+            0, 1
+        ]
     ) < (Z_BOUND / math.sqrt(n))
 
 
@@ -105,7 +110,7 @@ def _fused_inputs(rep, n, rng):
 
 def _run_fused(kernel, rep, x, model, logw, z, dt, seeds):
     n, d = x.shape
-    bounds = _chunk_bounds(n)
+    bounds = chunk_bounds(n)
     nc = bounds.shape[0] - 1
     out = (
         np.empty((n, d)),
@@ -114,8 +119,8 @@ def _run_fused(kernel, rep, x, model, logw, z, dt, seeds):
         np.full((nc, rep.n_models), np.nan),
         np.full((nc, 4 + d + 2 * d * d), np.nan),
     )
-    std = _model_std(rep.sigma_i, rep.sigma_f, dt)
-    args = (x, model, logw, *_field_arrays(rep), std, dt, z, 1.0 / rep.sigma_o**2)
+    std = model_std(rep.sigma_i, rep.sigma_f, dt)
+    args = (x, model, logw, *field_arrays(rep), std, dt, z, 1.0 / rep.sigma_o**2)
     kernel(args, out, seeds, bounds)
     return out
 
@@ -127,26 +132,26 @@ def test_fused_step_equals_the_reference_kernels(dim):
     rng = np.random.default_rng(dim)
     n, dt = 2 * STEP_CHUNK + 123, 0.03
     x, model, logw, z = _fused_inputs(rep, n, rng)
-    bounds = _chunk_bounds(n)
+    bounds = chunk_bounds(n)
     seeds = rng.bit_generator.random_raw(bounds.shape[0] - 1)
-    x_out, lw, w, post, acc = _run_fused(_step_serial, rep, x, model, logw, z, dt, seeds)
+    x_out, lw, w, post, acc = _run_fused(step_serial, rep, x, model, logw, z, dt, seeds)
 
-    # the reference: the same noise through _predict_serial and _weigh
+    # the reference: the same noise through predict_serial and weigh
     noise = np.concatenate(
         [
-            _normals(seeds[c], dim * (bounds[c + 1] - bounds[c])).reshape(-1, dim)
+            stream_normals(seeds[c], dim * (bounds[c + 1] - bounds[c])).reshape(-1, dim)
             for c in range(bounds.shape[0] - 1)
         ]
     )
     inv_var = 1.0 / rep.sigma_o**2
-    args = (*_field_arrays(rep), rep.sigma_i, rep.sigma_f, dt, z, inv_var)
-    x_ref, ll = _predict_serial(x, model, noise, *args)
+    args = (*field_arrays(rep), rep.sigma_i, rep.sigma_f, dt, z, inv_var)
+    x_ref, ll = predict_serial(x, model, noise, *args)
     assert_allclose(x_out, x_ref, rtol=0, atol=0)
     assert_allclose(lw, logw + ll, rtol=0, atol=0)
-    lw_ref, w_ref, post_ref, mu_ref, cov_ref, sz_ref, ess_ref, mll_ref = _weigh(
+    lw_ref, w_ref, post_ref, mu_ref, cov_ref, sz_ref, ess_ref, mll_ref = weigh(
         logw, ll, x_ref, model, z, rep.n_models
     )
-    posterior, mu, cov, ess, mll, lse, kl, f, mass = _combine_chunks(post, acc, z, n)
+    posterior, mu, cov, ess, mll, lse, kl, f, mass = combine_chunks(post, acc, z, n)
     assert_allclose(posterior, post_ref, rtol=1e-10, atol=1e-15)
     assert_allclose(mu, mu_ref, rtol=1e-12)
     assert_allclose(cov, cov_ref, rtol=1e-8)
@@ -158,20 +163,20 @@ def test_fused_step_equals_the_reference_kernels(dim):
     assert_allclose(mass.sum(), w_common.sum(), rtol=1e-12)
     assert_allclose(
         kl,
-        gaussian_kl(
+        kl_divergence(
             Moment(mu_ref, cov_ref + 1e-12 * np.eye(dim)), Moment(z, sz_ref + 1e-12 * np.eye(dim))
         ),
         rtol=1e-8,
     )
 
-    par = _run_fused(_step_parallel, rep, x, model, logw, z, dt, seeds)
+    par = _run_fused(step_parallel, rep, x, model, logw, z, dt, seeds)
     for a, b in zip((x_out, lw, w, post, acc), par, strict=True):
         assert_allclose(a, b, rtol=0, atol=0)
 
 
 def _chunk_weights(rng, n, zero_chunk):
     """Weights on one scale, and the same on per-chunk scales as the fused kernel keeps them."""
-    bounds = _chunk_bounds(n)
+    bounds = chunk_bounds(n)
     nc = bounds.shape[0] - 1
     w = rng.dirichlet(np.full(n, 0.3))
     w[rng.random(n) < 0.2] = 0.0
@@ -195,8 +200,8 @@ def test_fused_systematic_resampling_picks_the_same_ancestors(n, zero_chunk):
         x = rng.normal(size=(n, 2))
         model = rng.integers(0, 9, n)
         idx = resample_indices(w, n, "systematic", np.random.default_rng(100 + seed))
-        plan = _systematic_plan(mass, f, np.random.default_rng(100 + seed).random(), n)
-        for kernel in (_systematic_serial, _systematic_parallel):
+        plan = systematic_plan(mass, f, np.random.default_rng(100 + seed).random(), n)
+        for kernel in (systematic_serial, systematic_parallel):
             x_res, m_res = np.empty((n, 2)), np.empty(n, dtype=np.int64)
             kernel((w_chunk, x, model, bounds, x_res, m_res), plan)
             assert np.array_equal(m_res, model[idx])
@@ -204,16 +209,16 @@ def test_fused_systematic_resampling_picks_the_same_ancestors(n, zero_chunk):
 
 
 @pytest.mark.parametrize("dim", [2, 3])
-def test_compiled_kl_equals_gaussian_kl(dim):
+def test_compiled_kl_equals_kl_divergence(dim):
     rng = np.random.default_rng(dim)
     floor = 1e-12 * np.eye(dim)
     for _ in range(20):
         a, b = rng.normal(size=(2, dim, dim))
         cp, cq = 1e-4 * a @ a.T, 1e-4 * b @ b.T
         mp, mq = rng.normal(0, 0.01, (2, dim))
-        ref = gaussian_kl(Moment(mp, cp + floor), Moment(mq, cq + floor))
-        assert_allclose(_kl_small(mp, cp, mq, cq), ref, rtol=1e-9)
-    assert _kl_small(mp, cp, mp, cp) == pytest.approx(0.0, abs=1e-12)
+        ref = kl_divergence(Moment(mp, cp + floor), Moment(mq, cq + floor))
+        assert_allclose(kl_small(mp, cp, mq, cq), ref, rtol=1e-9)
+    assert kl_small(mp, cp, mp, cp) == pytest.approx(0.0, abs=1e-12)
 
 
 @pytest.mark.parametrize("n", [500, PARALLEL_MIN_PARTICLES + 1000])
