@@ -451,14 +451,21 @@ def kl_divergence(p: Moment, q: Moment) -> float:
     """``KL(p || q)`` between two Gaussians in moment form.
 
     ``KL = [tr(Sq^-1 Sp) + (mq-mp)^T Sq^-1 (mq-mp) - d + log|Sq| - log|Sp|] / 2``.
+
+    The one KL of the library (the particle filter's impoverishment measure, Eq. 3.13,
+    calls it; its kernels use the compiled twin
+    :func:`mirrorsim.understand.filter.impoverishment.kl_small`, tested equal). The
+    triangular solves are ``numpy.linalg`` ones: scipy's threaded triangular solve cost
+    ~10 ms per call for a 2 x 2 matrix on a loaded 2-core machine, against microseconds.
     """
     Lq = cholesky(q.cov)
-    A = linalg.solve_triangular(Lq, cholesky(p.cov), lower=True)
-    z = linalg.solve_triangular(Lq, q.mean - p.mean, lower=True)
+    Lp = cholesky(p.cov)
+    A = np.linalg.solve(Lq, Lp)
+    z = np.linalg.solve(Lq, q.mean - p.mean)
     trace = float(np.sum(A * A))
     maha = float(z @ z)
-    ld = 2.0 * (np.sum(np.log(np.diagonal(Lq))) - np.sum(np.log(np.diagonal(cholesky(p.cov)))))
-    return float(0.5 * (trace + maha - p.dim + ld))
+    ld = 2.0 * float(np.sum(np.log(np.diagonal(Lq))) - np.sum(np.log(np.diagonal(Lp))))
+    return 0.5 * (trace + maha - p.dim + ld)
 
 
 def bhattacharyya_distance(p: Moment, q: Moment) -> float:
