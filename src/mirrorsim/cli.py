@@ -99,8 +99,20 @@ def experiment(
     quick: Annotated[bool, typer.Option(help="A small, fast version.")] = False,
     seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("out"),
+    workers: Annotated[
+        int | None,
+        typer.Option(
+            help="Run the experiment's folds on a local Dask cluster of N workers (gre3d3)."
+        ),
+    ] = None,
+    scheduler: Annotated[
+        str | None,
+        typer.Option(help="Run the experiment's folds on the Dask cluster at this address."),
+    ] = None,
 ) -> None:
     """Run one experiment: writes NAME.json and PNG plots under OUT/NAME."""
+    import inspect
+
     from mirrorsim import experiments
 
     if name not in experiments.available():
@@ -108,8 +120,27 @@ def experiment(
             f"unknown experiment {name!r}; available: {', '.join(experiments.available())}",
             field="NAME",
         )
+    settings: dict[str, object] = {}
+    if workers is not None:
+        if workers < 1:
+            raise InputError(f"expected an integer >= 1, found {workers}", field="--workers")
+        settings["workers"] = workers
+    if scheduler is not None:
+        settings["scheduler"] = scheduler
+    accepts = inspect.signature(experiments.load(name).main).parameters
+    for key in settings:
+        if key not in accepts:
+            raise InputError(
+                f"experiment {name!r} has no folds to run on a cluster; --{key} applies to: "
+                + ", ".join(
+                    n
+                    for n in experiments.available()
+                    if key in inspect.signature(experiments.load(n).main).parameters
+                ),
+                field=f"--{key}",
+            )
     try:
-        result = experiments.run(name, seed=seed, out=out / name, quick=quick)
+        result = experiments.run(name, seed=seed, out=out / name, quick=quick, **settings)
     except _unavailable() as exc:
         err.print(f"{name}: {exc}", markup=False, soft_wrap=True)
         raise typer.Exit(1) from None

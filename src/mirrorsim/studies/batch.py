@@ -103,7 +103,7 @@ def recognize_batch(
         If ``obs_dir`` is not a folder or holds no ``*.csv``, or the scheduler is unreachable,
         before any work starts.
     """
-    from mirrorsim.studies.executor import connect, run_tasks
+    from mirrorsim.studies.executor import map_tasks
 
     obs_dir, out_dir = Path(obs_dir), Path(out_dir)
     if not obs_dir.is_dir():
@@ -144,16 +144,16 @@ def recognize_batch(
         else:
             todo.append((f, k))
     resumed = len(rows)
-    outcomes: list[dict[str, Any]] = []
     items = [(str(f), str(out_dir), k, settings) for f, k in todo]
-    if serial:
-        from mirrorsim.progress import track
-
-        outcomes = [recognize_one(*it) for it in track(items, "recognize")]
-    elif items:
-        with connect(scheduler, workers) as client:
-            names = [f"mirrorsim-recognize-{k}" for _, k in todo]
-            outcomes = [r for _, r in run_tasks(client, recognize_one, items, names, "recognize")]
+    outcomes = map_tasks(
+        recognize_one,
+        items,
+        "recognize",
+        scheduler=scheduler,
+        workers=workers,
+        serial=serial,
+        keys=[f"mirrorsim-recognize-{k}" for _, k in todo],
+    )
     errors = {}
     for r in outcomes:
         if "error" in r:

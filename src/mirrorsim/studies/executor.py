@@ -11,14 +11,16 @@ resubmitted (``distributed.scheduler.allowed-failures``).
 
 from __future__ import annotations
 
+import hashlib
 import os
+import pickle
 from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from typing import Any
 
 from mirrorsim.io import InputError
 
-__all__ = ["connect", "run_tasks", "worker_setup"]
+__all__ = ["connect", "map_tasks", "run_tasks", "task_key", "worker_setup"]
 
 #: How long to wait for a given scheduler before calling it unreachable (seconds).
 CONNECT_TIMEOUT_S = 10.0
@@ -153,3 +155,71 @@ def run_tasks(
             yield index[fut.key], fut.result()
     finally:
         client.cancel([f for f in futures if not f.done()])
+
+
+def task_key(prefix: str, *inputs: Any) -> str:
+    """A stable key for a task: ``prefix`` and a SHA-256 of its pickled inputs (16 hex digits)."""
+    h = hashlib.sha256(pickle.dumps(inputs, protocol=pickle.HIGHEST_PROTOCOL))
+    return f"{prefix}-{h.hexdigest()[:16]}"
+
+
+def map_tasks(
+    fn: Callable[..., Any],
+    items: Sequence[tuple[Any, ...]],
+    description: str,
+    *,
+    shared: tuple[Any, ...] = (),
+    scheduler: str | None = None,
+    workers: int | None = None,
+    keys: Sequence[str] | None = None,
+    serial: bool | None = None,
+) -> list[Any]:
+    """``fn(*shared, *item)`` for every item, in the order of ``items``.
+
+    With neither ``scheduler`` nor ``workers`` (or with ``serial=True``) the tasks run here, one
+    after the other (the serial reference, and what a task of a sweep does: no cluster inside a
+    cluster). Otherwise (or with ``serial=False``) they run on :func:`connect`'s cluster; ``shared`` (the data every task reads, for example a
+    corpus) is sent to each worker once rather than with every task.
+
+    Parameters
+    ----------
+    fn : callable
+        A module-level function of an installed package (the workers import it).
+    items : sequence of tuple
+        The arguments that differ between tasks.
+    description : str
+        The progress bar's label.
+    shared : tuple
+        Leading arguments common to every task.
+    scheduler, workers
+        As :func:`connect`.
+    keys : sequence of str, optional
+        One stable key per task; by default :func:`task_key` of the function's name and the
+        task's index and item (a key must be unique within one call).
+    serial : bool, optional
+        Force one way or the other; by default, serial unless a cluster is named.
+
+    Raises
+    ------
+    InputError
+        From :func:`connect` (bad ``workers``, unreachable scheduler), before any work starts.
+    Exception
+        The first failing task's exception.
+    """
+    from mirrorsim.progress import track
+
+    if serial is None:
+        serial = scheduler is None and workers is None
+    if serial:
+        return [fn(*shared, *item) for item in track(items, description)]
+    if keys is None:
+        keys = [task_key(f"mirrorsim-{fn.__name__}", i, item) for i, item in enumerate(items)]
+    results: list[Any] = [None] * len(items)
+    if not items:
+        return results
+    with connect(scheduler, workers) as client:
+        scattered = tuple(client.scatter(list(shared), broadcast=True)) if shared else ()
+        args = [(*scattered, *item) for item in items]
+        for i, result in run_tasks(client, fn, args, keys, description):
+            results[i] = result
+    return results
