@@ -16,6 +16,17 @@ import math
 
 import numpy as np
 import pytest
+from numpy.testing import assert_allclose
+
+from mirrorsim.gaussian import Moment, kl_divergence
+from mirrorsim.understand.filter import (
+    PARALLEL_MIN_PARTICLES,
+    STEP_CHUNK,
+    FilterConfig,
+    filter_step,
+    init_state,
+    resample_indices,
+)
 from mirrorsim.understand.filter.impoverishment import kl_small
 from mirrorsim.understand.filter.kernels import (
     chunk_bounds,
@@ -33,17 +44,6 @@ from mirrorsim.understand.filter.resampling import (
     systematic_serial,
 )
 from mirrorsim.understand.filter.rng import stream_normals
-from numpy.testing import assert_allclose
-
-from mirrorsim.gaussian import Moment, kl_divergence
-from mirrorsim.understand.filter import (
-    PARALLEL_MIN_PARTICLES,
-    STEP_CHUNK,
-    FilterConfig,
-    filter_step,
-    init_state,
-    resample_indices,
-)
 from mirrorsim.understand.repertoire import build_repertoire
 
 #: z-score bound of the statistical checks (a failure by chance is ~1e-6 per check).
