@@ -164,7 +164,7 @@ def test_size_words_separate_against_contrast_backgrounds(lesson, learned):
 def test_contrast_rows_select_other_categories(lesson, learned):
     """Synonyms share a category, function words name none; a category word's contrast
     samples name another category of the channel and no synonym."""
-    from mirrorsim.language.lexicon import LearnParams, _banks, _Categories, _contrast_rows
+    from mirrorsim.language.lexicon_learning import LearnParams, _banks, _Categories, _contrast_rows
 
     corpus, truth = lesson
     lex, rep = learned
@@ -204,7 +204,7 @@ def test_contrast_rows_select_other_categories(lesson, learned):
 
 
 def test_channel_scale_median_ignores_one_sharp_category():
-    from mirrorsim.language.lexicon import _channel_scale
+    from mirrorsim.language.lexicon_learning import _channel_scale
 
     d = np.array([[30.0, 0.1], [3.0, 0.0], [3.2, 1.0], [0.1, 1.4], [0.0, 0.05]])
     classes = np.array([0, 0, 0, 1, 2])  # 2 = ungrounded
@@ -214,7 +214,7 @@ def test_channel_scale_median_ignores_one_sharp_category():
 
 
 def test_first_classes_relative_to_the_channel_scale():
-    from mirrorsim.language.lexicon import LearnParams, _first_classes
+    from mirrorsim.language.lexicon_learning import LearnParams, _first_classes
 
     # channels colour, shape, size; "small" 0.41 / 0.45 / 0.39 as on GRE3D3
     d = np.array(
