@@ -8,8 +8,9 @@ Commands
     of 2.4 and print M, B, K with their posterior standard deviations, whether the learner
     converged and how well the model explains the data (innovation whiteness and NIS).
     Exit code 2 for bad input or data that do not excite the object, 3 for an estimate it
-    refuses (non-physical unless ``--allow-nonphysical``, M or K not determined, not
-    converged); see :mod:`mirrorsim.learn.identification` and docs/object-learning.md.
+    refuses (non-physical unless ``--allow-nonphysical``; M, B or K with a relative std
+    above 20 % unless ``--allow-uncertain``; not converged); see
+    :mod:`mirrorsim.learn.identification` and docs/object-learning.md.
 ``mirrorsim learn simulate-object --out TRIALS.csv``
     Write an example TRIALS.csv from the simulated object, to try the command above.
 
@@ -152,7 +153,7 @@ def learn_object(
     mirrorsim.learn.identification.NotExcited
         The data do not determine M, B, K (the message says what is missing).
     """
-    from mirrorsim.learn.identification import identify_object
+    from mirrorsim.learn.identification import POOR_REL_STD, identify_object
     from mirrorsim.models.linear import msd_model
 
     fit = identify_object(
@@ -198,6 +199,7 @@ def learn_object(
             "nis_ok": d.nis_ok,
         },
         "relative_std": {n: float(v) for n, v in zip("MBK", fit.relative_std, strict=True)},
+        "uncertainty_threshold": POOR_REL_STD,
         "information_condition": fit.relative_cond,
         "physical": fit.physical,
         "undetermined": list(fit.undetermined),
@@ -237,16 +239,31 @@ def object_command(
             help="Write a non-physical estimate (M <= 0, B < 0 or K < 0) anyway, flagged.",
         ),
     ] = False,
+    allow_uncertain: Annotated[
+        bool,
+        typer.Option(
+            "--allow-uncertain",
+            help="Write an estimate whose M, B or K has a relative std above 20 % (or above "
+            "100 %: undetermined) anyway, flagged.",
+        ),
+    ] = False,
 ) -> None:
     """Learn an object's M, B, K (Eq. 2.75) from recorded trials and print them.
 
     Exit codes: 0 the estimate is accepted; 2 bad input, or data that do not excite the
     object (the message says what is missing); 3 the estimate is refused: non-physical
-    (unless --allow-nonphysical), M or K not determined by the data, or not converged
-    (the JSON, when written, carries the flags).
+    (unless --allow-nonphysical), M, B or K with a relative std above 20 % by the fit's
+    own posterior (unless --allow-uncertain; nothing written), or not converged (the JSON,
+    when written, carries the flags).
     """
     from mirrorsim.io import atomic_write_json
-    from mirrorsim.learn.identification import NotExcited, Problem, verdict
+    from mirrorsim.learn.identification import (
+        POOR_REL_STD,
+        UNCERTAIN_KINDS,
+        NotExcited,
+        Problem,
+        verdict,
+    )
 
     trials = read_trials(data, dt)
     if noise_var is not None and not (noise_var > 0 and np.isfinite(noise_var)):
@@ -297,7 +314,22 @@ def object_command(
             err=True,
         )
         raise typer.Exit(EXIT_REFUSED)
-    code, reasons = verdict(problems, allow_nonphysical=allow_nonphysical)
+    uncertain = [p for p in problems if p.kind in UNCERTAIN_KINDS]
+    if uncertain and not allow_uncertain:
+        rel = result["relative_std"]
+        names = sorted({n for p in uncertain for n in p.parameters}, key="MBK".index)
+        typer.echo(
+            "refused (exit 3): the data do not determine "
+            + ", ".join(f"{n} (relative std {100 * rel[n]:.3g} %)" for n in names)
+            + f" to within the accepted {100 * POOR_REL_STD:.3g} %; nothing written "
+            "(--allow-uncertain writes it, flagged; longer or more varied trials, "
+            "or less noise, determine it better)",
+            err=True,
+        )
+        raise typer.Exit(EXIT_REFUSED)
+    code, reasons = verdict(
+        problems, allow_nonphysical=allow_nonphysical, allow_uncertain=allow_uncertain
+    )
     if out is not None:
         atomic_write_json(out, result)
         typer.echo(f"wrote {out}" + (" (flagged)" if problems else ""))

@@ -27,7 +27,9 @@ a user's recordings need before its M, B, K can be believed:
    well conditioned, or the data do not excite the object, and the reason names the force
    band missing (below, near or above the resonance ``f0``).
 5. **Physical checks** (:func:`problems_of`): ``M <= 0``, ``B < 0`` or ``K < 0`` for a
-   passive object, and a parameter whose posterior standard deviation exceeds its estimate.
+   passive object, a parameter whose posterior standard deviation exceeds its estimate, and
+   one whose relative standard deviation exceeds :data:`POOR_REL_STD` (20 %): refused
+   unless the caller allows uncertain estimates (:func:`verdict`).
 
 The command line (``mirrorsim learn object``) maps a refusal of kind ``"data"`` to exit
 code 2 and the other problems to exit code 3 (docs/object-learning.md).
@@ -61,6 +63,7 @@ __all__ = [
     "EXCITATION_MAX_COND",
     "MIN_EQUATIONS_PER_UNKNOWN",
     "POOR_REL_STD",
+    "UNCERTAIN_KINDS",
     "verdict",
 ]
 
@@ -73,10 +76,13 @@ EXCITATION_MAX_COND = 1e6
 #: A data set must have at least this many observed values per unknown (M, B, K and the
 #: initial state of every trial).
 MIN_EQUATIONS_PER_UNKNOWN = 2.0
-#: A parameter whose relative posterior std exceeds this is flagged "poorly determined" in
-#: the output and the JSON (its 3-sigma interval is wider than +-50 %); no exit code of its
-#: own.
-POOR_REL_STD = 1.0 / 6.0
+#: A parameter whose relative posterior std (the fit's own estimate of its uncertainty: the
+#: Cramer-Rao bound is unknown to a user) exceeds this is "poorly determined": the estimate
+#: is refused (exit 3) unless the user asks for it (``allow_uncertain``, ``--allow-uncertain``
+#: on the command line), and then it is written flagged. 20 % is where issue 10's goal stops
+#: demanding an answer (std within 1.5x the bound wherever the bound is below 20 %); its
+#: 2-sigma interval is then wider than +-40 %.
+POOR_REL_STD = 0.2
 #: Smallest ratio of :func:`excitation_order` accepted (the force must be persistently
 #: exciting of order 3: more than one sinusoid, or a constant part).
 MIN_EXCITATION_RATIO = 1e-3
@@ -95,8 +101,8 @@ class Problem(NamedTuple):
     Attributes
     ----------
     kind : str
-        ``"nonphysical"``, ``"undetermined"``, ``"not-converged"`` (exit 3, see
-        :func:`verdict`) or ``"poorly-determined"`` (a flag only).
+        ``"nonphysical"``, ``"undetermined"``, ``"poorly-determined"`` or
+        ``"not-converged"`` (each exit 3, see :func:`verdict`).
     message : str
     parameters : tuple of str
         The parameters concerned (``"M"``, ``"B"``, ``"K"``).
@@ -594,7 +600,8 @@ def problems_of(mbk: Array, std: Array, converged: bool, n_iter: int) -> tuple[P
     tuple of Problem
         ``nonphysical`` for ``M <= 0``, ``B < 0`` or ``K < 0``; ``undetermined`` for each
         parameter whose posterior std exceeds ``|estimate|``; ``poorly-determined`` for
-        each other parameter whose std exceeds :data:`POOR_REL_STD` ``|estimate|``;
+        each other parameter whose std exceeds :data:`POOR_REL_STD` ``|estimate|`` (the
+        message gives each estimate, its std and relative std against the threshold);
         ``not-converged``.
     """
     names = ("M", "B", "K")
@@ -641,7 +648,9 @@ def problems_of(mbk: Array, std: Array, converged: bool, n_iter: int) -> tuple[P
                 "poorly-determined",
                 f"poorly determined (relative std above {100 * POOR_REL_STD:.3g} %): "
                 + ", ".join(
-                    f"{n} = {mbk[i]:.4g} +- {std[i]:.3g}" for i, n in enumerate(names) if n in poor
+                    f"{n} = {mbk[i]:.4g} +- {std[i]:.3g} ({100 * std[i] / abs(mbk[i]):.3g} %)"
+                    for i, n in enumerate(names)
+                    if n in poor
                 ),
                 poor,
             )
@@ -657,17 +666,36 @@ def problems_of(mbk: Array, std: Array, converged: bool, n_iter: int) -> tuple[P
     return tuple(out)
 
 
+#: Problems about how well the data determine the estimate (refused unless
+#: ``allow_uncertain``).
+UNCERTAIN_KINDS = ("undetermined", "poorly-determined")
+
+
 def verdict(
-    problems: Sequence[Problem], *, allow_nonphysical: bool = False
+    problems: Sequence[Problem],
+    *,
+    allow_nonphysical: bool = False,
+    allow_uncertain: bool = False,
 ) -> tuple[int, tuple[Problem, ...]]:
     """The exit code of ``mirrorsim learn object`` for an estimate's problems.
+
+    Parameters
+    ----------
+    problems : sequence of Problem
+        From :func:`problems_of` (``ObjectFit.problems``).
+    allow_nonphysical : bool
+        Accept a non-physical estimate (it stays flagged in ``problems``).
+    allow_uncertain : bool
+        Accept an estimate whose M, B or K is undetermined or poorly determined (relative
+        std above :data:`POOR_REL_STD`); it stays flagged.
 
     Returns
     -------
     code : int
-        0 accepted; 3 refused: non-physical (unless ``allow_nonphysical``), M or K
-        undetermined, or not converged. (Exit 2, data that do not excite the object, is
-        raised earlier as :class:`NotExcited`.)
+        0 accepted; 3 refused: non-physical (unless ``allow_nonphysical``), any of M, B, K
+        undetermined or with a relative std above :data:`POOR_REL_STD` (unless
+        ``allow_uncertain``), or not converged. (Exit 2, data that do not excite the
+        object, is raised earlier as :class:`NotExcited`.)
     reasons : tuple of Problem
         The problems that refuse it.
     """
@@ -676,7 +704,7 @@ def verdict(
         for p in problems
         if (p.kind == "nonphysical" and not allow_nonphysical)
         or p.kind == "not-converged"
-        or (p.kind == "undetermined" and set(p.parameters) & {"M", "K"})
+        or (p.kind in UNCERTAIN_KINDS and not allow_uncertain)
     )
     return (3 if reasons else 0), reasons
 
