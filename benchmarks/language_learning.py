@@ -85,7 +85,7 @@ def timing(sizes, repeats: int) -> list[tuple[int, float]]:
 
 
 def teacher_quality(seeds) -> tuple[float, int, int, list[str]]:
-    from mirrorsim.experiments.word_learning import isolation_rate
+    from mirrorsim.language.evaluation import isolation_rate
     from mirrorsim.language.lexicon import learn_lexicon
 
     hits = total = right = content_n = 0

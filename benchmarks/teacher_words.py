@@ -52,7 +52,7 @@ def write_style(style: str, folder: Path, n: int, seed: int) -> dict[str, Path]:
 
 def evaluate(corpus, truth: dict, lex, report, params) -> dict:
     """The per-corpus figures of the table (see the module docstring)."""
-    from mirrorsim.experiments.word_learning import isolation_rate
+    from mirrorsim.language.evaluation import isolation_rate
 
     iso, n_bags = isolation_rate(corpus, report)
     meanings = truth["meanings"]

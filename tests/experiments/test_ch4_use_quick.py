@@ -69,7 +69,7 @@ def test_disambiguation_quick_with_perceived_variant(tmp_path):
 
 
 def test_listener_is_exact_without_noise():
-    from mirrorsim.experiments.describing import listener, singles_out
+    from mirrorsim.language.listener import listener, singles_out
     from mirrorsim.language.scene import COLOURS, Scene, SceneObject
 
     objs = (

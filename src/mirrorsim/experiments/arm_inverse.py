@@ -34,11 +34,11 @@ def figure_eight(start: np.ndarray, T: int, ax: float = 12.0, ay: float = 8.0) -
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.plotting import new_figure, save_figure
     from mirrorsim.learn.babbling import TARGET_RMS, learn_arm
     from mirrorsim.learn.kinematics import InverseConfig, infer_joint_trajectory
     from mirrorsim.models.kinematics import THESIS_ARM, joint_positions, within_limits
     from mirrorsim.models.network import NetworkOutput
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
     from mirrorsim.sim.arm import ArmSim, ArmSpec, RenderUnavailable, write_png
 

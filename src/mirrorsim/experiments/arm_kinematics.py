@@ -35,10 +35,10 @@ def _first_at_or_below(values: np.ndarray, level: float) -> int | None:
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.plotting import new_figure, save_figure
     from mirrorsim.learn.kinematics import LearnerConfig, fit_forward_kinematics, rms_error
     from mirrorsim.models.kinematics import THESIS_ARM, forward_kinematics, sample_configurations
     from mirrorsim.models.network import forward
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
 
     out = Path(out)

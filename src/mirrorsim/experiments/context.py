@@ -72,7 +72,7 @@ def _first_below(x: np.ndarray, level: float, hold: int = 5) -> int | None:
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.plotting import new_figure, save_figure
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import context_demo
     from mirrorsim.sim.tabletop import thesis_scene

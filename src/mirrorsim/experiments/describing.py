@@ -7,7 +7,8 @@ description. The share resolved to the right object is Table 4.2's measure (thes
 for the system's descriptions, 87.1 % for people's). The teacher's own descriptions of the
 same targets are the "people" column.
 
-The listener shares no code with the describer: it is rule-based, reads each word by the
+The listener (:func:`mirrorsim.language.listener.listener`) shares no code with the
+describer: it is rule-based, reads each word by the
 teacher's true meanings (:func:`mirrorsim.language.teacher.word_meanings`), sees the true
 categories of the objects (kind, colour, size), each misperceived with probability
 ``miss``, and their centres with pixel noise, checks a relation by the direction from the
@@ -22,104 +23,18 @@ from pathlib import Path
 import numpy as np
 
 from mirrorsim.experiments.base import Comparison, ExperimentResult
-from mirrorsim.experiments.plotting import new_figure, save_figure
+from mirrorsim.language.evaluation import DESCRIBE_AMBIGUITY
+from mirrorsim.language.lessons import lesson_samples, train_lexicon
+from mirrorsim.language.listener import listener
+from mirrorsim.plotting import new_figure, save_figure
 
 NAME = "describing"
 TITLE = "Describing an object so that a listener finds it"
 THESIS = "4.5.3, Table 4.2"
 CHAPTER = 4
 
-#: The describer's margin: a description is clear when no other object is at least this
-#: share as probable as the target under the (calibrated) understanding.
-AMBIGUITY = 0.1
-
-_CHANNEL_ATTR = {"colour": "colour", "shape": "kind", "size": "size"}
-
-
-def _read(utterance: str):
-    """(target categories, relation, landmark categories) by the teacher's true meanings."""
-    from mirrorsim.language.evaluation import read_by_meanings
-    from mirrorsim.language.features import tokenize
-
-    return read_by_meanings(tokenize(utterance))
-
-
-def _fits(obj_cats: dict, wanted: dict) -> bool:
-    return all(obj_cats.get(ch) == cat for ch, cat in wanted.items())
-
-
-def _candidates(utterance: str, cats: list[dict], xy: np.ndarray) -> list[int]:
-    from mirrorsim.language.teacher import relation_between
-
-    target, rel, landmark = _read(utterance)
-    n = len(cats)
-    cand = [a for a in range(n) if _fits(cats[a], target)]
-    if rel is None:
-        return cand
-    return [
-        a
-        for a in cand
-        if any(
-            b != a and _fits(cats[b], landmark) and relation_between(xy[a], xy[b], 45.0) == rel
-            for b in range(n)
-        )
-    ]
-
-
-def _true_cats(scene) -> list[dict]:
-    return [{ch: getattr(o, attr) for ch, attr in _CHANNEL_ATTR.items()} for o in scene.objects]
-
-
-def singles_out(utterance: str, scene) -> bool:
-    """Whether the description fits exactly one object of the scene, by the true meanings."""
-    xy = np.array([o.center for o in scene.objects])
-    return len(_candidates(utterance, _true_cats(scene), xy)) == 1
-
-
-def listener(
-    utterance: str,
-    scene,
-    rng: np.random.Generator,
-    *,
-    miss: float = 0.03,
-    jitter: float = 4.0,
-) -> int:
-    """The object an independent, rule-based listener picks for ``utterance`` in ``scene``.
-
-    Parameters
-    ----------
-    utterance : str
-    scene : Scene (ground truth: kinds, colours, sizes, centres)
-    rng : numpy.random.Generator
-    miss : probability of misperceiving each category of each object
-    jitter : standard deviation of the perceived centres, pixels
-
-    Returns
-    -------
-    int
-        The chosen object (a guess among the best-fitting ones).
-    """
-    from mirrorsim.language.scene import COLOURS, SHAPE_KINDS, SIZES
-
-    options = {"colour": tuple(COLOURS), "shape": SHAPE_KINDS, "size": tuple(SIZES)}
-    cats = []
-    for c in _true_cats(scene):
-        seen = dict(c)
-        for ch, val in c.items():
-            if rng.random() < miss:
-                seen[ch] = str(rng.choice([v for v in options[ch] if v != val]))
-        cats.append(seen)
-    xy = np.array([o.center for o in scene.objects]) + jitter * rng.normal(size=(len(cats), 2))
-    cand = _candidates(utterance, cats, xy)
-    if not cand:  # nothing fits all: the objects that fit the most of the target's words
-        target, _, _ = _read(utterance)
-        score = np.array([sum(c.get(ch) == v for ch, v in target.items()) for c in cats])
-        cand = list(np.flatnonzero(score == score.max()))
-    return int(rng.choice(cand))
-
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.understanding import lesson_samples, train_lexicon
     from mirrorsim.language.describe import describe
     from mirrorsim.language.understanding import UnderstandParams, calibrate_temperature
 
@@ -130,7 +45,8 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     # training utterances, and wants a clear margin (ambiguity_ratio)
     grid = np.geomspace(0.1, 10.0, 13 if quick else 31)
     params = UnderstandParams(
-        temperature=calibrate_temperature(lex, train.samples, grid), ambiguity_ratio=AMBIGUITY
+        temperature=calibrate_temperature(lex, train.samples, grid),
+        ambiguity_ratio=DESCRIBE_AMBIGUITY,
     )
     test = lesson_samples(rng, n_test)
     ours, short, people, self_resolved, spatial, lengths = [], [], [], [], [], []

@@ -17,7 +17,6 @@ from pathlib import Path
 import numpy as np
 
 from mirrorsim.experiments.base import Comparison, ExperimentResult
-from mirrorsim.experiments.plotting import new_figure, save_figure
 from mirrorsim.language.disambiguation import (
     build_tree,
     draw_tree,
@@ -28,6 +27,8 @@ from mirrorsim.language.disambiguation import (
     tree_to_json,
 )
 from mirrorsim.language.kb import KnowledgeBase
+from mirrorsim.language.lessons import observe, train_lexicon
+from mirrorsim.plotting import new_figure, save_figure
 
 NAME = "disambiguation"
 TITLE = "Resolving ambiguous commands with yes/no questions"
@@ -90,8 +91,8 @@ def ambiguous_query(kb: KnowledgeBase, rng: np.random.Generator, min_candidates:
 def perceived_variant(rng: np.random.Generator, n_scenes: int) -> dict:
     """The same comparison on scenes seen through a learned lexicon.
 
-    A lexicon is learned from a teacher's corpus (experiment ``understanding``'s
-    perception model); random scenes of 6-10 shapes are observed with perceptual noise and
+    A lexicon is learned from a teacher's corpus (the perception model of
+    :mod:`mirrorsim.language.lessons`); random scenes of 6-10 shapes are observed with perceptual noise and
     turned into a knowledge base through the lexicon
     (:func:`mirrorsim.language.understanding.scene_facts`: nearest category per channel,
     spatial terms per pair). An ambiguous query is an attribute with at least three answers
@@ -101,7 +102,6 @@ def perceived_variant(rng: np.random.Generator, n_scenes: int) -> dict:
     -------
     dict with the mean questions per rule, the mean bound and the number of scenes.
     """
-    from mirrorsim.experiments.understanding import observe, train_lexicon
     from mirrorsim.language.scene import SceneSpec
     from mirrorsim.language.scene import random_scene as random_shapes
     from mirrorsim.language.understanding import scene_facts

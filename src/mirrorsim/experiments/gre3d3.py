@@ -49,7 +49,6 @@ import numpy as np
 
 from mirrorsim.datasets import shared_data
 from mirrorsim.experiments.base import Comparison, ExperimentResult
-from mirrorsim.experiments.plotting import new_figure, save_figure
 from mirrorsim.language.content_selection import (
     LANDMARK_ATTRIBUTES,
     RELATION,
@@ -57,6 +56,8 @@ from mirrorsim.language.content_selection import (
     attribute_set,
     dice,
 )
+from mirrorsim.language.evaluation import DESCRIBE_AMBIGUITY
+from mirrorsim.plotting import new_figure, save_figure
 
 __all__ = ["attribute_set", "designs", "dice", "main", "read_attributes", "scores"]
 
@@ -136,7 +137,6 @@ def scores(ours: list[frozenset[str]], people: list[frozenset[str]]) -> dict:
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.describing import AMBIGUITY
     from mirrorsim.language.content_selection import ContentSelector, select_description
     from mirrorsim.language.describe import describe
     from mirrorsim.language.gre3d3 import gre3d3_corpus, participant_folds
@@ -184,7 +184,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             labelled = [samples[i] for i in train]
             params = UnderstandParams(temperature=calibrate_temperature(lex, labelled, grid))
             # the describer wants the margin of the describing experiment
-            strict = params._replace(ambiguity_ratio=AMBIGUITY)
+            strict = params._replace(ambiguity_ratio=DESCRIBE_AMBIGUITY)
 
             def selector_without(dz: int | None, train=train) -> ContentSelector:
                 rows = [i for i in train if dz is None or design[trials[i].scene] != dz]

@@ -101,9 +101,8 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     from mirrorsim.language.features import Corpus
     from mirrorsim.language.gre3d3 import gre3d3_corpus, participant_folds
     from mirrorsim.language.lexicon import learn_lexicon
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
-
-    from .plotting import new_figure, save_figure
 
     root = shared_data("gre3d3", "descriptions.xml")
     out = Path(out)

@@ -107,9 +107,9 @@ def steps_to_pick(resp: np.ndarray, context: np.ndarray, pair: np.ndarray) -> li
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.plotting import new_figure, save_figure
     from mirrorsim.learn.mosaic import MosaicConfig, fit_mosaic
     from mirrorsim.models.linear import msd_model, params_to_mbk
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
     from mirrorsim.sim.msd import mosaic_objects, sum_of_sinusoids
 

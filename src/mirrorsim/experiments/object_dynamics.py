@@ -43,11 +43,11 @@ def _first_converged(rel_err: np.ndarray, within: float) -> int | None:
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.plotting import new_figure, save_figure
     from mirrorsim.gaussian import Moment
     from mirrorsim.learn.distal import distal_learning
     from mirrorsim.learn.trajectory import trajectory_learner
     from mirrorsim.models.linear import mbk_to_params, msd_model, params_to_mbk
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.sim.msd import MassSpringDamper, sum_of_sinusoids
 
     out = Path(out)

@@ -76,7 +76,7 @@ def main(
     seed: int = 0, out: Path = Path("out"), quick: bool = False, particles: int = 500
 ) -> ExperimentResult:
     """Fig. 3.1-3.2 and Table 3.2; ``particles`` is our filter's size (a sweep's setting)."""
-    from mirrorsim.experiments.plotting import new_figure, save_figure
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import make_recording
     from mirrorsim.understand.repertoire import build_repertoire

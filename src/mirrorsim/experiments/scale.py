@@ -46,7 +46,7 @@ def _context_scene(scene, true_target: str, rng: np.random.Generator, n_likely: 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
     import numba
 
-    from mirrorsim.experiments.plotting import new_figure, save_figure
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import reach
     from mirrorsim.sim.tabletop import APPROACHES, large_scene

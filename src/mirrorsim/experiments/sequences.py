@@ -140,7 +140,7 @@ def _ms(v: float | None) -> str:
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.plotting import new_figure, save_figure
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import sequence
     from mirrorsim.sim.tabletop import APPROACHES, simple_scene

@@ -42,7 +42,7 @@ THESIS_DIFF_MS = (33.3, 99.33)
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.plotting import new_figure, save_figure
+    from mirrorsim.plotting import new_figure, save_figure
     from mirrorsim.progress import track
     from mirrorsim.sim.demonstrator import make_recording
     from mirrorsim.understand.filter import FilterConfig, recognize

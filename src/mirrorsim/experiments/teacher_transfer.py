@@ -43,8 +43,8 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from mirrorsim.experiments.base import Comparison, ExperimentResult
-from mirrorsim.experiments.plotting import new_figure, save_figure
 from mirrorsim.language.evaluation import (
+    DESCRIBE_AMBIGUITY,
     PROJECT,
     Style,
     TestItem,
@@ -54,6 +54,7 @@ from mirrorsim.language.evaluation import (
     nearest_index,
     read_tests,
 )
+from mirrorsim.plotting import new_figure, save_figure
 
 NAME = "teacher-transfer"
 TITLE = "Word learning and language use across teachers"
@@ -70,9 +71,6 @@ N_MATRIX = 270
 CURVE = (25, 50, 100, 200, 500, 1000, 2000)
 QUICK_CURVE = (25, 100, 270)
 N_TEST, N_TEST_QUICK = 200, 30
-#: The describer's margin (as the describing experiment): no other object at least this
-#: share as probable as the target under the calibrated understanding.
-DESCRIBE_AMBIGUITY = 0.1
 
 __all__ = [
     "CURVE",

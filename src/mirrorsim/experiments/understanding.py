@@ -9,154 +9,25 @@ accuracy is also given on the descriptions that do (checked against the scene's 
 categories with the teacher's true meanings): that is the setting of Table 4.3, whose
 participants described the target so that a listener could select it.
 
-The objects are observed through a perception model: the exact features of each shape
-(colour constancy as :func:`~mirrorsim.language.scene.true_features`, the superellipse of
-the shape fitted once per kind) with Gaussian perceptual noise on every channel and the
-centroid, so the experiment runs in seconds; ``mirrorsim ground understand`` runs the same
-understanding on perceived images.
+The objects are observed through the perception model of :mod:`mirrorsim.language.lessons`
+(exact features with Gaussian perceptual noise), so the experiment runs in seconds;
+``mirrorsim ground understand`` runs the same understanding on perceived images.
 """
 
 from __future__ import annotations
 
-from functools import cache
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
 from mirrorsim.experiments.base import Comparison, ExperimentResult
-from mirrorsim.experiments.plotting import new_figure, save_figure
+from mirrorsim.language.lessons import lesson_samples, train_lexicon
+from mirrorsim.plotting import new_figure, save_figure
 
 NAME = "understanding"
 TITLE = "Finding the referent of a description"
 THESIS = "4.5.3, Table 4.3"
 CHAPTER = 4
-
-
-class Noise(NamedTuple):
-    """Perceptual noise of the observation model (standard deviations)."""
-
-    colour: float = 0.03
-    shape: float = 0.04
-    size: float = 0.06  # relative
-    centroid: float = 1.5  # pixels
-
-
-_NOISE = Noise()
-
-
-@cache
-def _shape_vector(kind: str) -> tuple[float, ...]:
-    """The superellipse shape vector of a kind (scale- and rotation-free), fitted once."""
-    from mirrorsim.language.perception import fit_superellipse
-    from mirrorsim.language.scene import SceneObject, outline, resample_outline
-
-    o = SceneObject(kind, "red", "large", np.array([0.0, 0.0]), 40.0, 0.0, (1.0, 0.0, 0.0))
-    pts = resample_outline(outline(o))
-    return tuple(float(v) for v in fit_superellipse(pts).shape_vector())
-
-
-def observe(scene, rng: np.random.Generator, noise: Noise = _NOISE):
-    """The scene's objects as a noisy perception sees them, in scene order.
-
-    Returns
-    -------
-    tuple of ObjectFeatures
-    """
-    from mirrorsim.language.features import ObjectFeatures
-    from mirrorsim.language.perception import TABLE_WHITE
-    from mirrorsim.language.scene import outline
-    from mirrorsim.sim.shapes_render import RenderParams
-
-    white = TABLE_WHITE / max(RenderParams().table_rgb)
-    out = []
-    for o in scene.objects:
-        poly = outline(o)
-        x, y = poly[:, 0], poly[:, 1]
-        cross = x * np.roll(y, -1) - np.roll(x, -1) * y
-        area = 0.5 * cross.sum()
-        c = np.array(
-            [((x + np.roll(x, -1)) * cross).sum(), ((y + np.roll(y, -1)) * cross).sum()]
-        ) / (6 * area)
-        c = c + noise.centroid * rng.normal(size=2)
-        colour = np.clip(np.asarray(o.rgb) * white + noise.colour * rng.normal(size=3), 0, 1)
-        shape = np.asarray(_shape_vector(o.kind)) + noise.shape * rng.normal(size=4)
-        size = abs(area) / (scene.width * scene.height) * np.exp(noise.size * rng.normal())
-        out.append(
-            ObjectFeatures(
-                c,
-                [x.min(), y.min(), x.max(), y.max()],
-                {"colour": colour, "shape": shape, "size": [size]},
-            )
-        )
-    return tuple(out)
-
-
-def _nearest(scene, xy) -> int:
-    return int(np.argmin([np.hypot(*(o.center - np.asarray(xy))) for o in scene.objects]))
-
-
-class Lesson(NamedTuple):
-    """Teacher scenes with their samples and ground truth."""
-
-    scenes: tuple
-    samples: tuple
-    truth: tuple  # per sample: the teacher's truth line
-
-
-def lesson_samples(
-    rng: np.random.Generator, n: int, noise: Noise = _NOISE, *, focused_only: bool = False
-):
-    """A teacher's lesson as samples (target and landmark set for evaluation only).
-
-    Parameters
-    ----------
-    rng : numpy.random.Generator
-    n : number of utterances
-    noise : perceptual noise
-    focused_only : drop samples whose pointing salience is too spread (as the corpus
-        reader does for learning)
-    """
-    from mirrorsim.language.attention import attend
-    from mirrorsim.language.features import Pointing, Sample, tokenize
-    from mirrorsim.language.teacher import TeacherParams, teach
-
-    les = teach(rng, TeacherParams(n_samples=n))
-    scenes, samples, truth = [], [], []
-    for k, (scene, rec) in enumerate(zip(les.scenes, les.records, strict=True)):
-        tr = les.truth["lines"][str(k + 1)]
-        objs = observe(scene, rng, noise)
-        pt = Pointing.make(rec["pointing"]["origin"], rec["pointing"]["direction"])
-        att = attend(pt, objs)
-        if focused_only and not att.focused:
-            continue
-        lm = _nearest(scene, tr["landmark_xy"]) if "landmark_xy" in tr else None
-        samples.append(
-            Sample(
-                rec["utterance"],
-                tokenize(rec["utterance"]),
-                objs,
-                att.salience,
-                pt,
-                target=_nearest(scene, tr["target_xy"]),
-                landmark=lm,
-            )
-        )
-        scenes.append(scene)
-        truth.append(tr)
-    return Lesson(tuple(scenes), tuple(samples), tuple(truth))
-
-
-def train_lexicon(rng: np.random.Generator, n: int, noise: Noise = _NOISE):
-    """Learn a lexicon from a teacher's lesson of ``n`` utterances; returns (lexicon, lesson)."""
-    from mirrorsim.language.lexicon import learn_lexicon
-
-    les = lesson_samples(rng, n, noise, focused_only=True)
-    # the learner must not read the targets: strip them
-    blind = [
-        s.__class__(s.utterance, s.words, s.objects, s.salience, s.pointing) for s in les.samples
-    ]
-    return learn_lexicon(blind), les
 
 
 def _outcomes(lex, samples, pointing: bool, params) -> tuple[np.ndarray, np.ndarray]:
@@ -172,7 +43,7 @@ def _outcomes(lex, samples, pointing: bool, params) -> tuple[np.ndarray, np.ndar
 
 
 def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
-    from mirrorsim.experiments.describing import singles_out
+    from mirrorsim.language.listener import singles_out
     from mirrorsim.language.understanding import UnderstandParams, calibrate_temperature
 
     rng = np.random.default_rng(seed)

@@ -44,8 +44,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     from mirrorsim.language.corpus import read_corpus
     from mirrorsim.language.lexicon import learn_lexicon
     from mirrorsim.language.teacher import write_lesson
-
-    from .plotting import new_figure, save_figure
+    from mirrorsim.plotting import new_figure, save_figure
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

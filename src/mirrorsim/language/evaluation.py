@@ -17,9 +17,10 @@ The project's teacher (:mod:`mirrorsim.language.teacher`) writes corpora but no 
 and has no listener of its own; :data:`PROJECT` adds both in the interface of
 ``docs/teacher-styles.md``: test items on new scenes from :func:`~mirrorsim.language.teacher.teach`
 (its simple and complex utterances, plus commands "grasp the red one" that fit every object
-of the named colour or shape), and a rule-based listener that reads the words by
-:func:`~mirrorsim.language.teacher.word_meanings` and checks a relation by
-:func:`~mirrorsim.language.teacher.relation_between` within :data:`LISTENER_DEG`.
+of the named colour or shape), and the rule-based listener of :mod:`mirrorsim.language.listener`
+(the words read by :func:`~mirrorsim.language.teacher.word_meanings`, a relation checked
+within :data:`~mirrorsim.language.listener.LISTENER_DEG`), which answers only when the words
+fit one object. ``read_by_meanings`` and ``LISTENER_DEG`` are re-exported from there.
 """
 
 from __future__ import annotations
@@ -34,9 +35,11 @@ from typing import Any
 import numpy as np
 
 from mirrorsim.io import InputError
+from mirrorsim.language.listener import LISTENER_DEG, matching, read_by_meanings
 
 __all__ = [
     "CLASSES",
+    "DESCRIBE_AMBIGUITY",
     "GROUNDED",
     "LISTENER_DEG",
     "PROJECT",
@@ -370,85 +373,15 @@ class Style:
         )
 
 
-_CHANNEL_ATTR = {"colour": "colour", "shape": "shape", "size": "size"}
-
-
-def read_by_meanings(
-    words: Sequence[str], meanings: Mapping[str, Mapping[str, Any]] | None = None
-) -> tuple[dict[str, str], str | None, dict[str, str]]:
-    """Read words by true meanings: (target categories, relation, landmark categories).
-
-    Parameters
-    ----------
-    words : sequence of str
-        The tokens of a description.
-    meanings : mapping word -> {"channel", "category"}, optional
-        Default: the project teacher's :func:`~mirrorsim.language.teacher.word_meanings`.
-
-    Returns
-    -------
-    (dict, str or None, dict)
-        ``{channel: category}`` of the object words before the first spatial word (all of
-        them without one), the first spatial word's category, and the object words after the
-        last spatial word.
-    """
-    if meanings is None:
-        from mirrorsim.language.teacher import word_meanings
-
-        meanings = word_meanings()
-    rel_pos = [
-        i for i, w in enumerate(words) if (meanings.get(w) or {}).get("channel") == "spatial"
-    ]
-
-    def cats(ws):
-        out = {}
-        for w in ws:
-            m = meanings.get(w) or {}
-            if m.get("channel") in _CHANNEL_ATTR:
-                out[m["channel"]] = m["category"]
-        return out
-
-    if not rel_pos:
-        return cats(words), None, {}
-    return (
-        cats(words[: rel_pos[0]]),
-        meanings[words[rel_pos[0]]]["category"],
-        cats(words[rel_pos[-1] + 1 :]),
-    )
-
-
-#: The project listener accepts a relation within this angle of its axis (the teacher uses
-#: one only within 30 degrees).
-LISTENER_DEG = 45.0
-
-
-def _project_matching(objects: Sequence[Mapping[str, Any]], utterance: str) -> list[int]:
-    from mirrorsim.language.features import tokenize
-    from mirrorsim.language.teacher import relation_between
-
-    target, rel, landmark = read_by_meanings(tokenize(utterance))
-
-    def fits(o, wanted):
-        return all(o.get(_CHANNEL_ATTR[ch]) == cat for ch, cat in wanted.items())
-
-    cand = [a for a, o in enumerate(objects) if fits(o, target)]
-    if rel is None:
-        return cand
-    return [
-        a
-        for a in cand
-        if any(
-            b != a
-            and fits(objects[b], landmark)
-            and relation_between(objects[a]["xy"], objects[b]["xy"], LISTENER_DEG) == rel
-            for b in range(len(objects))
-        )
-    ]
+#: The describer's margin in the experiments that measure descriptions (describing, gre3d3,
+#: teacher-transfer): a description is clear when no other object is at least this share as
+#: probable as the target under the (calibrated) understanding.
+DESCRIBE_AMBIGUITY = 0.1
 
 
 def _project_listen(objects: list, utterance: str) -> int | None:
     """The project listener: the one object the words fit (teacher's meanings), or None."""
-    cand = _project_matching(objects, utterance)
+    cand = matching(objects, utterance)
     return cand[0] if len(cand) == 1 else None
 
 
@@ -507,7 +440,7 @@ def _project_tests(out, n: int = 200, seed: int = 1) -> Path:
                 "target_xy": tr["target_xy"],
                 "landmark_xy": tr.get("landmark_xy"),
                 "objects": objs,
-                "matching": _project_matching(objs, rec["utterance"]),
+                "matching": matching(objs, rec["utterance"]),
             }
         )
     shape_word = {
@@ -537,7 +470,7 @@ def _project_tests(out, n: int = 200, seed: int = 1) -> Path:
                 "target_xy": [float(v) for v in tgt.center],
                 "landmark_xy": None,
                 "objects": objs,
-                "matching": _project_matching(objs, np_),
+                "matching": matching(objs, np_),
             }
         )
     path = out / "tests.jsonl"
