@@ -47,8 +47,15 @@ import numpy as np
 from scipy import optimize
 
 from mirrorsim.learn.identification import NotExcited, identify_object, verdict
-from mirrorsim.models.linear import mbk_jacobian, mbk_to_params, msd_model, params_to_mbk
-from mirrorsim.sim.msd import MassSpringDamper, closed_loop, make_force, simulate, sum_of_sinusoids
+from mirrorsim.models.linear import mbk_jacobian, mbk_to_params, params_to_mbk
+from mirrorsim.sim.msd import (
+    MassSpringDamper,
+    closed_loop,
+    euler_responses,
+    make_force,
+    simulate,
+    sum_of_sinusoids,
+)
 
 DT = 0.01
 
@@ -115,24 +122,23 @@ def truth(cell: Cell) -> np.ndarray:
 
 
 def crb(cell: Cell, us, ys) -> np.ndarray:
-    """Relative Cramer-Rao std (3,) of (M, B, K), initial states unknown (nuisance)."""
+    """Relative Cramer-Rao std (3,) of (M, B, K), initial states unknown (nuisance).
+
+    The output sensitivities to the weights are the object's own responses to the inputs
+    ``x1_t``, ``x2_t``, ``u_t`` of its velocity row (:func:`mirrorsim.sim.msd.euler_responses`),
+    those to the initial state its free responses; the information of the weights is the
+    Schur complement of the initial states'.
+    """
     true = truth(cell)
     w = mbk_to_params(*true, dt=DT)
-    model = msd_model(DT)
-    A = model.A(w)
-    Qi = np.diag(1.0 / np.asarray(cell.noise))
+    qi = 1.0 / np.asarray(cell.noise)
     info = np.zeros((3, 3))
     for u, _ in zip(us, ys, strict=True):
-        xs = np.vstack([np.zeros(2), model.rollout(np.zeros(2), u[:, None], w)])
-        Sw = np.zeros((2, 3))
-        Sx = np.eye(2)
-        Iww, Iwx, Ixx = Sw.T @ Qi @ Sw, Sw.T @ Qi @ Sx, Sx.T @ Qi @ Sx
-        for t in range(u.shape[0]):
-            Sw = A @ Sw + model.jac_w(xs[t], u[t : t + 1], w)
-            Sx = A @ Sx
-            Iww += Sw.T @ Qi @ Sw
-            Iwx += Sw.T @ Qi @ Sx
-            Ixx += Sx.T @ Qi @ Sx
+        forced, free = euler_responses(w[0], w[1], w[2] * u, DT)
+        sens = euler_responses(w[0], w[1], np.stack([forced[:-1, 0], forced[:-1, 1], u]), DT)[0]
+        Iww = np.einsum("jti,i,kti->jk", sens, qi, sens)
+        Iwx = np.einsum("jti,i,kti->jk", sens, qi, free)
+        Ixx = np.einsum("jti,i,kti->jk", free, qi, free)
         info += Iww - Iwx @ np.linalg.solve(Ixx, Iwx.T)
     G = mbk_jacobian(w, DT)
     try:
@@ -154,27 +160,29 @@ def fit_ols(us, ys) -> np.ndarray:
 
 
 def fit_oe(cell: Cell, us, ys) -> np.ndarray:
-    """Output-error ML: simulate Eq. 2.75 from free x0 per trial, weighted least squares."""
-    model = msd_model(DT)
+    """Output-error ML: Eq. 2.75 from a free x0 per trial, least squares weighted by the true
+    noise, started at the truth. The initial states enter linearly and are solved for at
+    every weight (variable projection: the same minimum as over weights and states
+    together), the weights by ``scipy.optimize.least_squares``."""
     sq = 1.0 / np.sqrt(np.asarray(cell.noise))
     w_true = mbk_to_params(*truth(cell), dt=DT)
 
-    def resid(theta):
-        w = theta[:3]
+    def resid(w):
         out = []
-        for k, (u, y) in enumerate(zip(us, ys, strict=True)):
-            x0 = theta[3 + 2 * k : 5 + 2 * k]
-            xs = np.vstack([x0, model.rollout(x0, u[:, None], w)])
-            r = (xs - y) * sq
-            out.append(r.ravel())
+        for u, y in zip(us, ys, strict=True):
+            forced, free = euler_responses(w[0], w[1], w[2] * u, DT)
+            G = (free * sq).reshape(2, -1).T
+            r = ((forced - y) * sq).ravel()
+            x0 = np.linalg.lstsq(G, -r, rcond=None)[0]
+            out.append(r + G @ x0)
         return np.concatenate(out)
 
-    theta0 = np.concatenate([w_true, *[y[0] for y in ys]])
-    scale = np.concatenate([np.maximum(np.abs(w_true), 1e-6), np.ones(2 * len(ys))])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        res = optimize.least_squares(resid, theta0, x_scale=scale, max_nfev=200)
-    return to_mbk(res.x[:3])
+        res = optimize.least_squares(
+            resid, w_true, x_scale=np.maximum(np.abs(w_true), 1e-6), max_nfev=200
+        )
+    return to_mbk(res.x)
 
 
 class Outcome(NamedTuple):

@@ -276,3 +276,19 @@ def test_closed_loop_feeds_back_the_noisy_outputs():
         x = A @ x + Bm @ quiet.controls[t]
         np.testing.assert_allclose(quiet.states[t + 1], x, atol=1e-12)
     assert np.sqrt(np.mean((quiet.states[1:, 0] - y_star[:, 0]) ** 2)) < 0.1
+
+
+def test_euler_responses_are_the_simulated_object():
+    """The filtered forced and free responses add up to :func:`simulate` from any x0."""
+    from mirrorsim.sim.msd import MassSpringDamper, euler_responses, simulate
+
+    rng = np.random.default_rng(3)
+    plant = MassSpringDamper(1.3, 2.1, 7.0)
+    u = rng.normal(size=(2, 300))
+    x0 = np.array([0.3, -0.7])
+    a, c, g = -plant.K / plant.M * plant.dt, 1 - plant.B / plant.M * plant.dt, plant.dt / plant.M
+    forced, free = euler_responses(a, c, g * u, plant.dt)
+    assert forced.shape == (2, 301, 2) and free.shape == (2, 301, 2)
+    for k in range(2):
+        ref = simulate(plant, u[k], x0).states
+        np.testing.assert_allclose(forced[k] + x0[0] * free[0] + x0[1] * free[1], ref, atol=1e-12)

@@ -24,12 +24,13 @@ from typing import Literal, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import linalg
+from scipy import linalg, signal
 
 __all__ = [
     "MassSpringDamper",
     "Simulation",
     "simulate",
+    "euler_responses",
     "OBJECTS",
     "make_object",
     "random_object",
@@ -210,6 +211,52 @@ def simulate(
 #: Named objects. Each value is a seeded factory ``(rng, **overrides) -> MassSpringDamper``;
 #: the fixed ones ignore ``rng``. The three "mosaic" objects differ in all of M, B and K.
 OBJECTS: dict[str, Callable[..., MassSpringDamper]] = {}
+
+
+def euler_responses(a: float, c: float, v: ArrayLike, dt: float) -> tuple[Array, Array]:
+    """States of the Euler object of Eq. 2.75 driven through its velocity row, by IIR filters.
+
+    The recursion ``x1_{t+1} = x1_t + dt x2_t``, ``x2_{t+1} = a x1_t + c x2_t + v_t``
+    (``a = -K/M dt``, ``c = 1 - B/M dt``, ``v_t = dt/M u_t`` for a force ``u``) is linear in
+    its initial state and its input, so its states are the sum of a forced response (from
+    rest) and of the responses to the two unit initial states. Both are computed by
+    :func:`scipy.signal.lfilter` on the position's second-order recursion (no Python loop
+    over time steps), for the output-error fits and Cramer-Rao bounds of
+    ``benchmarks/msd_robustness.py`` and the output-error start of
+    :func:`mirrorsim.learn.identification.identify_object`.
+
+    Parameters
+    ----------
+    a, c : float
+        The velocity row's weights on ``x1_t`` and ``x2_t``.
+    v : array_like, shape (..., T)
+        Inputs of the velocity row; leading axes are independent sequences.
+    dt : float
+
+    Returns
+    -------
+    forced : ndarray, shape (..., T + 1, 2)
+        ``(x1_t, x2_t)`` for ``t = 0 .. T`` from ``x_0 = 0``.
+    free : ndarray, shape (2, T + 1, 2)
+        The unforced states from ``x_0 = (1, 0)`` and from ``x_0 = (0, 1)``.
+    """
+    v = np.asarray(v, dtype=float)
+    T = v.shape[-1]
+    den = np.array([1.0, -(1.0 + c), c - a * dt])
+    # x1 = dt z^-2 / den(z^-1) v, one step past T for the last velocity (x2_T = diff / dt)
+    drive = np.zeros(v.shape[:-1] + (T + 2,))
+    drive[..., 2:] = dt * v
+    x1 = signal.lfilter([1.0], den, drive, axis=-1)
+    # unforced: x1_0 = x0[0], x1_1 = x0[0] + dt x0[1], as impulses through the same filter
+    imp = np.zeros((2, T + 2))
+    imp[0, 0], imp[0, 1] = 1.0, -c
+    imp[1, 1] = dt
+    g1 = signal.lfilter([1.0], den, imp, axis=-1)
+
+    def states(pos: Array) -> Array:
+        return np.stack([pos[..., :-1], np.diff(pos, axis=-1) / dt], axis=-1)
+
+    return states(x1), states(g1)
 
 
 def _register(
