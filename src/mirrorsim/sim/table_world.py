@@ -12,7 +12,9 @@ The world, built as MJCF in code (:func:`build_world_mjcf`):
   so that ``q = 0`` points across the table (world ``+y``). At the tip hangs a **finger** on a
   vertical slide (joint ``lift``): raised, it passes over every object; lowered, it stops 1 cm
   above the table and touches and pushes objects (only the finger collides with them);
-* the **partner's hand**: a mocap body on the far side (``mocap_pos`` moves it);
+* the **partner's hand**: a mocap body on the far side; :meth:`TableWorld.replay_partner`
+  moves it along a path frame by frame and reads back where the simulator put it (the
+  partner's shoulder is :attr:`WorldSpec.partner_base`, facing the robot);
 * an **overhead camera** ``"overhead"``: perspective (``fovy`` :data:`FOVY`), 1.2 m above the
   table, looking straight down; :meth:`TableWorld.pixel_to_table` and
   :meth:`TableWorld.table_to_pixel` map between its pixels and table coordinates with the
@@ -21,6 +23,9 @@ The world, built as MJCF in code (:func:`build_world_mjcf`):
 Coordinates: world metres, ``x`` to the robot's right, ``y`` away from the robot, ``z`` up.
 The arm's own frame (what its joints and its learned model speak about) is centimetres with
 the origin at the shoulder and ``x`` along world ``+y`` (:meth:`TableWorld.world_to_arm`).
+The partner's frame (:meth:`TableWorld.world_to_partner`) is metres from the partner's
+shoulder, ``x`` to the partner's right and ``y`` away from the partner: the robot's own
+table frame turned by 180 degrees about the table's centre.
 
 Rendering for the robot's eyes hides the arm and the partner (geom group
 :data:`ROBOT_GROUP`): the robot looks at the table before it reaches out. Like
@@ -160,6 +165,9 @@ class WorldSpec:
         Objects' density, kg / m^3.
     friction : float
         Sliding friction of objects, table and finger.
+    partner_base : tuple of 2 float
+        The partner's shoulder on the far side, metres (the robot's ``base`` turned by
+        180 degrees about the table's centre); the partner faces ``-y``.
     """
 
     chain: PlanarChain = THESIS_ARM
@@ -169,6 +177,7 @@ class WorldSpec:
     timestep: float = 0.002
     density: float = 400.0
     friction: float = 0.5
+    partner_base: tuple[float, float] = (0.0, 0.55)
 
 
 def _rgba(colour: str) -> str:
@@ -329,6 +338,7 @@ class TableWorld:
             o.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.name) for o in self.objects
         }
         self._cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
+        self._partner = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "partner")
         self._renderers: dict[tuple[int, int], object] = {}
         self.reset()
 
@@ -343,6 +353,21 @@ class TableWorld:
         """The arm's frame (cm) -> world table coordinates (m), shape (..., 2)."""
         a = np.asarray(x_cm, dtype=float) / 100.0
         return np.stack([-a[..., 1], a[..., 0]], axis=-1) + np.asarray(self.spec.base)
+
+    def world_to_partner(self, xy: ArrayLike) -> Array:
+        """World table coordinates (m) -> the partner's frame (m), shape (..., 2).
+
+        Origin at the partner's shoulder (:attr:`WorldSpec.partner_base`), ``x`` to the
+        partner's right (world ``-x``), ``y`` away from the partner (world ``-y``).
+        """
+        p = np.asarray(xy, dtype=float) - np.asarray(self.spec.partner_base)
+        out: Array = -p
+        return out
+
+    def partner_to_world(self, p: ArrayLike) -> Array:
+        """The partner's frame (m) -> world table coordinates (m), shape (..., 2)."""
+        out: Array = np.asarray(self.spec.partner_base) - np.asarray(p, dtype=float)
+        return out
 
     # ------------------------------------------------------------------ state
     def reset(self, q: ArrayLike = (0.0, 1.2, 1.2)) -> None:
@@ -416,6 +441,38 @@ class TableWorld:
         self.data.mocap_pos[0, :2] = np.asarray(xy, dtype=float)
         self.data.mocap_pos[0, 2] = z
         mujoco.mj_forward(self.model, self.data)
+
+    def partner_hand(self) -> Array:
+        """Where the simulator has the partner's hand, world metres, shape (2,)."""
+        return self.data.xpos[self._partner, :2].copy()
+
+    def replay_partner(self, path: ArrayLike, z: float = 0.08, on_frame=None) -> Array:
+        """Move the partner's hand along ``path`` frame by frame; where the simulator had it.
+
+        Parameters
+        ----------
+        path : array_like, shape (T, 2)
+            World positions, metres, one per frame.
+        z : float
+            Height of the hand above the table, m.
+        on_frame : callable, optional
+            Called with the world after each frame (to record a video).
+
+        Returns
+        -------
+        ndarray, shape (T, 2)
+            The hand body's position read from the simulator after each frame.
+        """
+        xy = np.asarray(path, dtype=float)
+        if xy.ndim != 2 or xy.shape[1] != 2 or not np.isfinite(xy).all():
+            raise ValueError(f"partner path must be finite with shape (T, 2), found {xy.shape}")
+        out = np.empty_like(xy)
+        for k, p in enumerate(xy):
+            self.set_partner(p, z)
+            out[k] = self.partner_hand()
+            if on_frame is not None:
+                on_frame(self)
+        return out
 
     # ------------------------------------------------------------------ camera
     def _renderer(self, width: int, height: int):
