@@ -18,18 +18,10 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
-from mirrorsim.understand.filter.kernels import (
-    field_arrays,
-    gather_parallel,
-    predict_parallel,
-    predict_serial,
-    weigh,
-    weigh_chunks,
-    weigh_serial,
-)
 from numpy.testing import assert_allclose
 
 from mirrorsim.gaussian import Moment, condition_linear, kl_divergence, predict_linear
+from mirrorsim.models.pairs import pair_from_forward_model
 from mirrorsim.understand.decision import held_above
 from mirrorsim.understand.filter import (
     RESAMPLING,
@@ -43,13 +35,21 @@ from mirrorsim.understand.filter import (
     resample_indices,
     weighted_moments,
 )
+from mirrorsim.understand.filter.kernels import (
+    field_arrays,
+    gather_parallel,
+    predict_parallel,
+    predict_serial,
+    weigh,
+    weigh_chunks,
+    weigh_serial,
+)
 from mirrorsim.understand.repertoire import (
     DT_REF,
     add_pair,
     build_repertoire,
     field_velocity,
     goal_directed_repertoire,
-    pair_from_forward_model,
     simulate,
     target_marginal,
     with_prior,

@@ -253,7 +253,8 @@ class Still:
 
 
 def test_pairs_survive_concatenation_and_are_checked():
-    from mirrorsim.understand.repertoire import CoupledPair, add_pair
+    from mirrorsim.models.pairs import CoupledPair
+    from mirrorsim.understand.repertoire import add_pair
 
     a = add_pair(build_repertoire(SCENE), "mine", Still(), sigma_i=0.1)
     assert isinstance(Still(), CoupledPair)

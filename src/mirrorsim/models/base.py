@@ -28,6 +28,7 @@ __all__ = [
     "ForwardModelBase",
     "numerical_jacobian",
     "check_jacobians",
+    "step_batch",
 ]
 
 Array = NDArray[np.float64]
@@ -119,6 +120,14 @@ class ForwardModelBase:
     def output(self, x: Array) -> Array:
         return np.asarray(x, dtype=float)
 
+    def step_batch(self, x: ArrayLike, u: ArrayLike, w: ArrayLike) -> Array:
+        """``f(x_k, u_k, w)`` for a batch: ``x`` (n, state_dim), ``u`` (n, control_dim) -> (n, state_dim).
+
+        One :meth:`step` per row here; the models of :mod:`mirrorsim.models` override it
+        with one vectorised call.
+        """
+        return _step_rows(self, x, u, w)
+
     def jac_x(self, x: Array, u: Array, w: Array) -> Array:
         return numerical_jacobian(lambda v: self.step(v, u, w), x)
 
@@ -177,3 +186,35 @@ def check_jacobians(
         np.testing.assert_allclose(analytic, numeric, rtol=rtol, atol=atol, err_msg=name)
         report[name] = float(np.max(np.abs(analytic - numeric))) if analytic.size else 0.0
     return report
+
+
+def step_batch(model: ForwardModel, x: ArrayLike, u: ArrayLike, w: ArrayLike) -> Array:
+    """``f(x_k, u_k, w)`` for a batch of states and commands, any :class:`ForwardModel`.
+
+    The model's own ``step_batch`` where it has one (every :class:`ForwardModelBase`),
+    else one ``step`` per row.
+
+    Parameters
+    ----------
+    model : ForwardModel
+    x : array_like, shape (n, state_dim)
+    u : array_like, shape (n, control_dim)
+    w : array_like, shape (param_dim,)
+
+    Returns
+    -------
+    ndarray, shape (n, state_dim)
+    """
+    batched = getattr(model, "step_batch", None)
+    if batched is not None:
+        return np.asarray(batched(x, u, w), dtype=float)
+    return _step_rows(model, x, u, w)
+
+
+def _step_rows(model: ForwardModel, x: ArrayLike, u: ArrayLike, w: ArrayLike) -> Array:
+    """One ``model.step`` per row of ``x`` and ``u``, stacked."""
+    xa = np.atleast_2d(np.asarray(x, dtype=float))
+    ua = np.asarray(u, dtype=float).reshape(xa.shape[0], -1)
+    wa = np.asarray(w, dtype=float)
+    rows = [np.asarray(model.step(xk, uk, wa), dtype=float) for xk, uk in zip(xa, ua, strict=True)]
+    return np.stack(rows)

@@ -227,6 +227,10 @@ class KinematicChainModel(ForwardModelBase):
     def step(self, x: Array, u: Array, w: Array) -> Array:
         return forward_kinematics(self.chain, u, w)
 
+    def step_batch(self, x: ArrayLike, u: ArrayLike, w: ArrayLike) -> Array:
+        """``FK(u_k; l = w)`` for a batch of configurations ``u`` (n, n_joints): (n, 2)."""
+        return np.atleast_2d(forward_kinematics(self.chain, np.atleast_2d(u), w))
+
     def jac_x(self, x: Array, u: Array, w: Array) -> Array:
         return np.zeros((2, 2))
 

@@ -208,6 +208,13 @@ class LinearModel(ForwardModelBase):
         out: Array = self.A(w) @ np.asarray(x, dtype=float) + self.B(w) @ ua
         return out
 
+    def step_batch(self, x: ArrayLike, u: ArrayLike, w: ArrayLike) -> Array:
+        """``A(w) x_k + B(w) u_k`` for a batch: ``x`` (N, n), ``u`` (N, m) -> (N, n)."""
+        xa = np.atleast_2d(np.asarray(x, dtype=float))
+        ua = np.asarray(u, dtype=float).reshape(xa.shape[0], -1)
+        out: Array = xa @ self.A(w).T + ua @ self.B(w).T
+        return out
+
     def output(self, x: ArrayLike) -> Array:
         """``C_out x``, shape (p,)."""
         out: Array = self.C_out @ np.asarray(x, dtype=float)

@@ -299,6 +299,14 @@ class NetworkModel(ForwardModelBase):
     def step(self, x: Array, u: Array, w: Array) -> Array:
         return forward(self.spec, w, self._input(x, u))
 
+    def step_batch(self, x: ArrayLike, u: ArrayLike, w: ArrayLike) -> Array:
+        """``net(u_k)`` or ``net([x_k, u_k])`` for a batch, one pass: shape (n, out_dim)."""
+        ua = np.atleast_2d(np.asarray(u, dtype=float))
+        if self.inputs == "xu":
+            xa = np.asarray(x, dtype=float).reshape(ua.shape[0], self.state_dim)
+            ua = np.hstack([xa, ua])
+        return np.atleast_2d(forward(self.spec, w, ua))
+
     def jac_x(self, x: Array, u: Array, w: Array) -> Array:
         if self.inputs == "u":
             return np.zeros((self.state_dim, self.state_dim))

@@ -17,16 +17,34 @@ obstacle ``o_i`` placed in front of the target to force the side of the approach
 ``stop`` has ``gain = k = 0``; ``down`` is attracted by the start position. Any
 goal-directed model (goal, gain, noise), for example one learned from demonstrations,
 fits the same arrays through :func:`goal_directed_repertoire`.
+
+The internal models themselves live in :mod:`mirrorsim.models` (the hub): each model is a
+coupled pair (:mod:`mirrorsim.models.pairs`). :func:`repertoire_from_pairs` compiles
+:class:`~mirrorsim.models.pairs.FieldPair` s into the arrays the particle filter's kernels
+read (each pair hands over its :meth:`~mirrorsim.models.pairs.FieldPair.kernel_params`) and
+keeps any other :class:`~mirrorsim.models.pairs.CoupledPair` (a forward model learned in
+chapter 2 with its inverse model, for one) as a pair that the filter calls once per step;
+:func:`build_repertoire`, :func:`goal_directed_repertoire` and :func:`add_pair` all go
+through it.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping, Sequence
-from typing import Any, NamedTuple, Protocol, runtime_checkable
+from collections.abc import Mapping, Sequence
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mirrorsim.models.inverse import PotentialField, field_command
+from mirrorsim.models.pairs import (
+    DT_REF,
+    CoupledPair,
+    FieldPair,
+    KernelArrays,
+    KernelParams,
+    stack_kernel_params,
+)
 from mirrorsim.understand.io import APPROACHES, Scene, scene_from_dict
 
 __all__ = [
@@ -41,16 +59,11 @@ __all__ = [
     "field_velocity",
     "target_marginal",
     "simulate",
-    "CoupledPair",
+    "repertoire_from_pairs",
     "add_pair",
-    "pair_from_forward_model",
-    "propagate_pairs",
 ]
 
 Array = NDArray[np.float64]
-
-#: The frame interval at which ``sigma_f`` is specified (25 fps, 3.4.1).
-DT_REF = 0.04
 
 
 class FieldParams(NamedTuple):
@@ -111,21 +124,6 @@ class FieldParams(NamedTuple):
 
 #: The table-top defaults.
 DEFAULT_FIELD = FieldParams()
-
-
-@runtime_checkable
-class CoupledPair(Protocol):
-    """Any coupled inverse-forward pair, batched over particles (pluggable models).
-
-    ``inverse(x)`` is the mean motor command ``E[u | x, i]`` for states ``x`` of shape
-    (n, d); ``forward(x, u, dt)`` the mean next state. The filter adds the model's noises
-    (``sigma_i`` to the command, ``sigma_f`` to the state) around them, as for the
-    built-in potential fields, and calls each pair once per step on all of its particles.
-    """
-
-    def inverse(self, x: Array) -> Array: ...
-
-    def forward(self, x: Array, u: Array, dt: float) -> Array: ...
 
 
 class Repertoire(NamedTuple):
@@ -208,15 +206,7 @@ def _check(rep: Repertoire) -> Repertoire:
     if rep.goal.ndim != 2 or rep.goal.shape[0] != M or rep.goal.shape[1] not in (2, 3):
         raise ValueError(f"goal must have shape ({M}, 2 or 3), found {rep.goal.shape}")
     d = rep.goal.shape[1]
-    for name in (
-        "gain",
-        "max_speed",
-        "obstacle_gain",
-        "obstacle_radius",
-        "sigma_i",
-        "sigma_f",
-        "prior",
-    ):
+    for name in (*(f for f in KernelArrays._fields if f not in ("goal", "obstacle")), "prior"):
         a = getattr(rep, name)
         if a.shape != (M,):
             raise ValueError(f"{name} must have shape ({M},), found {a.shape}")
@@ -247,17 +237,16 @@ def field_velocity(rep: Repertoire, x: ArrayLike, model: ArrayLike) -> Array:
     ndarray, shape (n, d)
         Velocities [m/s].
     """
-    x = np.atleast_2d(np.asarray(x, dtype=float))
     m = np.asarray(model, dtype=np.int64)
-    a = rep.gain[m, None] * (rep.goal[m] - x)
-    diff = x - rep.obstacle[m]
-    rho = rep.obstacle_radius[m]
-    bump = rep.obstacle_gain[m] * np.exp(-np.sum(diff * diff, axis=1) / (2.0 * rho * rho)) / rho
-    a = a + bump[:, None] * diff
-    speed = np.sqrt(np.sum(a * a, axis=1))
-    vmax = rep.max_speed[m]
-    scale = np.where(speed > vmax, vmax / np.maximum(speed, 1e-300), 1.0)
-    return a * scale[:, None]
+    return field_command(
+        x,
+        rep.goal[m],
+        rep.gain[m],
+        rep.max_speed[m],
+        rep.obstacle[m],
+        rep.obstacle_gain[m],
+        rep.obstacle_radius[m],
+    )
 
 
 def _normalise(weights: Mapping[str, float], names: Sequence[str]) -> dict[str, float]:
@@ -358,7 +347,19 @@ def build_repertoire(
     if not isinstance(scene, Scene):
         scene = scene_from_dict(scene)
     d = scene.dim
-    labels, targets, actions, goals, obstacles, gains, kgains = [], [], [], [], [], [], []
+    labels: list[str] = []
+    targets: list[str | None] = []
+    actions: list[str] = []
+    pairs: list[CoupledPair] = []
+
+    def add(label: str, tgt: str | None, act: str, field: PotentialField) -> None:
+        still = act in ("stop", "down")
+        sigma_i = params.still_sigma_i if still else params.sigma_i
+        labels.append(label)
+        targets.append(tgt)
+        actions.append(act)
+        pairs.append(FieldPair(field, sigma_i, params.sigma_f))
+
     for tgt in scene.targets:
         direction = tgt.position - scene.start
         planar = direction[:2]
@@ -371,50 +372,33 @@ def build_repertoire(
         for act in APPROACHES:
             if act not in scene.actions:
                 continue
-            labels.append(f"{tgt.id}/{act}")
-            targets.append(tgt.id)
-            actions.append(act)
-            goals.append(tgt.position)
-            gains.append(params.gain)
             front = tgt.position - min(params.obstacle_front, 0.6 * norm) * along
             if act == "approach-straight":
-                obstacles.append(front)
-                kgains.append(0.0)
+                obstacle, k = front, 0.0
             else:
                 sign = -1.0 if act == "approach-from-left" else 1.0  # obstacle on the other side
-                obstacles.append(front + sign * params.obstacle_offset * left)
-                kgains.append(params.obstacle_gain)
+                obstacle, k = front + sign * params.obstacle_offset * left, params.obstacle_gain
+            field = PotentialField(
+                tgt.position, params.gain, params.max_speed, obstacle, k, params.obstacle_radius
+            )
+            add(f"{tgt.id}/{act}", tgt.id, act, field)
     for act, gain in (("stop", 0.0), ("down", params.down_gain)):
         if act in scene.actions:
-            labels.append(act)
-            targets.append(None)
-            actions.append(act)
-            goals.append(scene.start)
-            gains.append(gain)
-            obstacles.append(scene.start)
-            kgains.append(0.0)
-    M = len(labels)
+            field = PotentialField(
+                scene.start, gain, params.max_speed, scene.start, 0.0, params.obstacle_radius
+            )
+            add(act, None, act, field)
     prior = context_prior(scene, targets, actions, affordance=affordance, prior_floor=prior_floor)
-    rep = Repertoire(
-        labels=tuple(labels),
-        target=tuple(targets),
-        action=tuple(actions),
-        goal=np.array(goals, dtype=float).reshape(M, d),
-        gain=np.array(gains, dtype=float),
-        max_speed=np.full(M, params.max_speed),
-        obstacle=np.array(obstacles, dtype=float).reshape(M, d),
-        obstacle_gain=np.array(kgains, dtype=float),
-        obstacle_radius=np.full(M, params.obstacle_radius),
-        sigma_i=np.array(
-            [params.still_sigma_i if a in ("stop", "down") else params.sigma_i for a in actions]
-        ),
-        sigma_f=np.full(M, params.sigma_f),
+    return repertoire_from_pairs(
+        labels,
+        pairs,
         prior=prior,
-        sigma_o=float(params.sigma_o),
-        start=np.asarray(scene.start, dtype=float),
-        start_std=float(params.start_std),
+        sigma_o=params.sigma_o,
+        start=scene.start,
+        start_std=params.start_std,
+        target=targets,
+        action=actions,
     )
-    return _check(rep)
 
 
 def goal_directed_repertoire(
@@ -462,22 +446,112 @@ def goal_directed_repertoire(
     p = np.ones(M) if prior is None else vec(prior)
     if np.any(p < 0) or p.sum() <= 0:
         raise ValueError("prior must be >= 0 with a positive sum")
+    gain, vmax, sig_i, sig_f = vec(gains), vec(max_speed), vec(sigma_i), vec(sigma_f)
+    pairs = [
+        FieldPair(PotentialField(goals[k], gain[k], vmax[k]), sig_i[k], sig_f[k]) for k in range(M)
+    ]
+    return repertoire_from_pairs(
+        labels,
+        pairs,
+        prior=p / p.sum(),
+        sigma_o=sigma_o,
+        start=np.asarray(start, dtype=float).reshape(d),
+        start_std=start_std,
+        target=target,
+        action=action,
+    )
+
+
+def _row(
+    pair: CoupledPair, start: Array, label: str, sigma_i: float | None, sigma_f: float | None
+) -> tuple[KernelParams, bool]:
+    """The kernel row of one model and whether it is a Python pair (see :func:`add_pair`).
+
+    A :class:`~mirrorsim.models.pairs.FieldPair` hands over its own parameters; any other
+    pair gets a placeholder row (no field) with its noises: ``sigma_i`` / ``sigma_f`` as
+    given, else the pair's attributes of those names, else (``sigma_f`` only) the table
+    top's.
+    """
+    if isinstance(pair, FieldPair):
+        if pair.field.dim != start.shape[0]:
+            raise ValueError(
+                f"model {label!r}: its field has dimension {pair.field.dim}, the repertoire {start.shape[0]}"
+            )
+        return pair.kernel_params(), False
+    if not isinstance(pair, CoupledPair):
+        raise ValueError(
+            f"model {label!r} must be a CoupledPair (inverse(x), forward(x, u, dt)), found {type(pair).__name__}"
+        )
+    si = getattr(pair, "sigma_i", None) if sigma_i is None else sigma_i
+    sf = getattr(pair, "sigma_f", None) if sigma_f is None else sigma_f
+    if si is None:
+        raise ValueError(f"model {label!r}: sigma_i must be given (or be an attribute of its pair)")
+    sf = DEFAULT_FIELD.sigma_f if sf is None else sf
+    return KernelParams(start, 0.0, np.inf, start, 0.0, 1.0, float(si), float(sf)), True
+
+
+def repertoire_from_pairs(
+    labels: Sequence[str],
+    pairs: Sequence[CoupledPair],
+    *,
+    start: ArrayLike,
+    sigma_o: float = DEFAULT_FIELD.sigma_o,
+    start_std: float = DEFAULT_FIELD.start_std,
+    prior: ArrayLike | None = None,
+    target: Sequence[str | None] | None = None,
+    action: Sequence[str] | None = None,
+) -> Repertoire:
+    """A repertoire of ``M`` coupled pairs from the hub, :mod:`mirrorsim.models.pairs`.
+
+    Field pairs (:class:`~mirrorsim.models.pairs.FieldPair`) become rows of the arrays
+    that the filter's compiled kernels read; any other :class:`CoupledPair` (for example
+    :func:`~mirrorsim.models.pairs.pair_from_forward_model` of a model learned in chapter
+    2 and its inverse model) is kept in ``pairs`` and called by the filter once per step
+    on its particles. Its noises are its ``sigma_i`` and ``sigma_f`` attributes
+    (``sigma_f`` defaults to the table top's).
+
+    Parameters
+    ----------
+    labels : sequence of str, length M
+        Unique.
+    pairs : sequence of CoupledPair, length M
+    start : array_like, shape (d,)
+        ``p(x_0)`` is ``N(start, start_std^2 I)`` (Eq. 3.8).
+    sigma_o, start_std : float
+        Observation noise; the spread of the initial state.
+    prior : array_like, shape (M,), optional
+        ``p(i | c)``, summing to 1; uniform if omitted.
+    target, action : optional per-model annotations (default: None and the label).
+
+    Returns
+    -------
+    Repertoire
+    """
+    labels = tuple(labels)
+    M = len(labels)
+    if len(pairs) != M:
+        raise ValueError(f"{M} labels but {len(pairs)} pairs")
+    if M == 0:
+        raise ValueError("a repertoire needs at least one model")
+    x0 = np.asarray(start, dtype=float).reshape(-1)
+    rows, python = [], []
+    for k, pair in enumerate(pairs):
+        row, is_python = _row(pair, x0, labels[k], None, None)
+        rows.append(row)
+        if is_python:
+            python.append((k, pair))
+    arr = stack_kernel_params(rows)
+    p = np.full(M, 1.0 / M) if prior is None else np.asarray(prior, dtype=float).reshape(M)
     rep = Repertoire(
         labels=labels,
         target=tuple(target) if target is not None else (None,) * M,
         action=tuple(action) if action is not None else labels,
-        goal=goals,
-        gain=vec(gains),
-        max_speed=vec(max_speed),
-        obstacle=goals.copy(),
-        obstacle_gain=np.zeros(M),
-        obstacle_radius=np.ones(M),
-        sigma_i=vec(sigma_i),
-        sigma_f=vec(sigma_f),
-        prior=p / p.sum(),
+        **arr._asdict(),
+        prior=p,
         sigma_o=float(sigma_o),
-        start=np.asarray(start, dtype=float).reshape(d),
+        start=x0,
         start_std=float(start_std),
+        pairs=tuple(python),
     )
     return _check(rep)
 
@@ -497,19 +571,7 @@ def concat_repertoires(
     if a.dim != b.dim:
         raise ValueError("repertoires must have the same dimension")
     wa, wb = prior_weights
-    cat = {
-        f: np.concatenate([getattr(a, f), getattr(b, f)])
-        for f in (
-            "goal",
-            "gain",
-            "max_speed",
-            "obstacle",
-            "obstacle_gain",
-            "obstacle_radius",
-            "sigma_i",
-            "sigma_f",
-        )
-    }
+    cat = {f: np.concatenate([getattr(a, f), getattr(b, f)]) for f in KernelArrays._fields}
     prior = np.concatenate([wa * a.prior, wb * b.prior])
     return _check(
         a._replace(
@@ -528,13 +590,16 @@ def add_pair(
     label: str,
     pair: CoupledPair,
     *,
-    sigma_i: float,
-    sigma_f: float = DEFAULT_FIELD.sigma_f,
+    sigma_i: float | None = None,
+    sigma_f: float | None = None,
     prior_weight: float | None = None,
     target: str | None = None,
     action: str | None = None,
 ) -> Repertoire:
-    """Append a user's coupled pair as one more internal model.
+    """Append a coupled pair of :mod:`mirrorsim.models.pairs` as one more internal model.
+
+    A :class:`~mirrorsim.models.pairs.FieldPair` joins the compiled arrays; any other pair
+    is called by the filter once per step on its particles.
 
     Parameters
     ----------
@@ -543,8 +608,10 @@ def add_pair(
         Its (unique) label.
     pair : CoupledPair
         Batched ``inverse(x)`` and ``forward(x, u, dt)``.
-    sigma_i, sigma_f : float
-        Command noise [m/s] and state noise per 25-fps frame [m] added around the pair.
+    sigma_i, sigma_f : float, optional
+        Command noise and state noise per 25-fps frame added around a Python pair; by
+        default its ``sigma_i`` / ``sigma_f`` attributes (``sigma_f``: the table top's).
+        A field pair carries its own.
     prior_weight : float, optional
         Its prior mass after the addition (the others are scaled by ``1 - prior_weight``);
         default ``1 / (M + 1)``.
@@ -554,91 +621,18 @@ def add_pair(
     w = 1.0 / (M + 1) if prior_weight is None else float(prior_weight)
     if not 0 < w < 1:
         raise ValueError("prior_weight must lie in (0, 1)")
-    one = np.ones(1)
-    start = rep.start[None]
+    row, is_python = _row(pair, rep.start, label, sigma_i, sigma_f)
+    arr = stack_kernel_params([row])
     return _check(
         rep._replace(
             labels=(*rep.labels, label),
             target=(*rep.target, target),
             action=(*rep.action, action if action is not None else label),
-            goal=np.concatenate([rep.goal, start]),
-            gain=np.concatenate([rep.gain, 0 * one]),
-            max_speed=np.concatenate([rep.max_speed, np.inf * one]),
-            obstacle=np.concatenate([rep.obstacle, start]),
-            obstacle_gain=np.concatenate([rep.obstacle_gain, 0 * one]),
-            obstacle_radius=np.concatenate([rep.obstacle_radius, one]),
-            sigma_i=np.concatenate([rep.sigma_i, sigma_i * one]),
-            sigma_f=np.concatenate([rep.sigma_f, sigma_f * one]),
-            prior=np.concatenate([(1 - w) * rep.prior, w * one]),
-            pairs=(*rep.pairs, (M, pair)),
+            **{f: np.concatenate([getattr(rep, f), v]) for f, v in arr._asdict().items()},
+            prior=np.concatenate([(1 - w) * rep.prior, [w]]),
+            pairs=(*rep.pairs, (M, pair)) if is_python else rep.pairs,
         )
     )
-
-
-class _ForwardModelPair:
-    """:class:`CoupledPair` from a :class:`mirrorsim.models.base.ForwardModel` and an inverse."""
-
-    def __init__(self, model: Any, w: ArrayLike, inverse: Callable[[Array], Array]) -> None:
-        self.model = model
-        self.w = np.asarray(w, dtype=float)
-        self._inverse = inverse
-
-    def inverse(self, x: Array) -> Array:
-        return np.asarray(self._inverse(x), dtype=float)
-
-    def forward(self, x: Array, u: Array, dt: float) -> Array:
-        step = getattr(self.model, "step_batch", None)
-        if step is not None:
-            return np.asarray(step(x, u, self.w), dtype=float)
-        # ForwardModel.step is per state: one call per particle of this model
-        return np.stack([self.model.step(xk, uk, self.w) for xk, uk in zip(x, u, strict=True)])
-
-
-def pair_from_forward_model(
-    model: Any, w: ArrayLike, inverse: Callable[[Array], Array]
-) -> CoupledPair:
-    """Couple a forward model of :mod:`mirrorsim.models` (e.g. one learned in chapter 2) with
-    an inverse model, as a :class:`CoupledPair`.
-
-    The model's own step interval is used (it must equal the frame interval); its state is
-    the observed position. ``ForwardModel.step`` works on one state, so unless the model
-    has a batched ``step_batch(x, u, w)`` this pair costs one Python call per particle of
-    its model per frame: fine for a few hundred particles, slow beyond.
-
-    Parameters
-    ----------
-    model : ForwardModel
-        ``state_dim`` = the scene's dimension.
-    w : array_like, shape (param_dim,)
-        Its parameters (e.g. the posterior mean of a learned model).
-    inverse : callable, (n, d) -> (n, control_dim)
-        The paired controller.
-    """
-    return _ForwardModelPair(model, w, inverse)
-
-
-def propagate_pairs(
-    rep: Repertoire,
-    x_prev: Array,
-    model: NDArray[np.int64],
-    x_new: Array,
-    dt: float,
-    rng: np.random.Generator,
-) -> None:
-    """Overwrite ``x_new`` for the particles driven by user pairs (in place, for the filter).
-
-    For each pair, its particles get ``u = inverse(x) + sigma_i e1`` and
-    ``x' = forward(x, u, dt) + sigma_f sqrt(dt / DT_REF) e2`` (Eq. 3.9).
-    """
-    d = x_prev.shape[1]
-    for idx, pair in rep.pairs:
-        sel = np.flatnonzero(model == idx)
-        if sel.size == 0:
-            continue
-        xp = x_prev[sel]
-        u = pair.inverse(xp) + rep.sigma_i[idx] * rng.standard_normal((sel.size, d))
-        noise = rep.sigma_f[idx] * np.sqrt(dt / DT_REF) * rng.standard_normal((sel.size, d))
-        x_new[sel] = pair.forward(xp, u, dt) + noise
 
 
 def target_marginal(posterior: ArrayLike, rep: Repertoire) -> tuple[tuple[str, ...], Array]:
@@ -702,7 +696,8 @@ def simulate(
         m = int(models[k])
         prev = x[k - 1][None]
         if m in pairs:
-            u = pairs[m].inverse(prev) + rep.sigma_i[m] * rng.standard_normal((1, d))
+            u = np.asarray(pairs[m].inverse(prev), dtype=float)
+            u = u + rep.sigma_i[m] * rng.standard_normal(u.shape)
             mean = pairs[m].forward(prev, u, dt)[0]
         else:
             u = field_velocity(rep, prev, [m]) + rep.sigma_i[m] * rng.standard_normal((1, d))

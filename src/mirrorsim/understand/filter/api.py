@@ -10,8 +10,8 @@ internal model that drives it and a log weight. One step of the filter is
    ``x_t ~ p(x_t | x_{t-1}, u, i)`` through the forward model, drawn as their sum
    ``x_t = x_{t-1} + dt psi_i(x_{t-1}) + e``, ``e ~ N(0, (dt^2 sigma_i^2 + sigma_f^2 dt/0.04) I)``,
    which has exactly the distribution of the two draws (user pairs added with
-   :func:`mirrorsim.understand.repertoire.add_pair` draw ``u`` then ``x`` through one
-   vectorised call per pair);
+   :func:`mirrorsim.understand.repertoire.add_pair`, :mod:`mirrorsim.models.pairs`, draw
+   ``u`` then ``x`` through one vectorised call per pair);
 3. weights, Eq. 3.10, in log space: ``log w_t = log w_{t-1} + log N(z_t | x_t, sigma_o^2 I)``;
 4. the posterior over actions ``p(i_t | z_1:t) = sum_k w^k [i^k = i]`` (Monte Carlo
    marginalisation, 3.3.1), the belief moments (Eq. 3.11) and the impoverishment measure
@@ -49,6 +49,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.gaussian import Moment
+from mirrorsim.models.pairs import DT_REF, propagate_pairs
 from mirrorsim.progress import track
 from mirrorsim.understand.decision import HOLD, THRESHOLD, Decision, Segment, decide, segment
 from mirrorsim.understand.filter.impoverishment import COV_FLOOR
@@ -76,7 +77,7 @@ from mirrorsim.understand.filter.resampling import (
     systematic_plan,
     systematic_serial,
 )
-from mirrorsim.understand.repertoire import DT_REF, Repertoire, propagate_pairs
+from mirrorsim.understand.repertoire import Repertoire
 
 __all__ = [
     "SWITCHING",
@@ -356,7 +357,7 @@ def filter_step(
             inv_var,
         )
         # user-supplied coupled pairs: one vectorised call per pair
-        propagate_pairs(rep, state.x, model, x, float(dt), rng)
+        propagate_pairs(rep.pairs, rep.sigma_i, rep.sigma_f, state.x, model, x, float(dt), rng)
         lw, w, posterior, mu, cov, ess, max_ll, kl = weigh_at(state.logw, x, model, z, inv_var, M)
     else:
         x = state.x

@@ -1,0 +1,324 @@
+"""Inverse models (controllers), batched over states: ``u = pi(x)`` (thesis 2.3.2, 3.3, Table 3.1).
+
+An inverse model maps states to the mean motor command, ``E[u | x, i]``; a coupled pair
+(:mod:`mirrorsim.models.pairs`) adds its noise and a forward model. Every inverse model
+here has ``command(x)`` for ``x`` of shape (n, d), one call for all the particles (or
+samples) that it drives:
+
+* :class:`PotentialField`: the goal-directed field of the table top (3.4): a saturated
+  attraction to a goal and a Gaussian-bump repulsion from an imaginary obstacle, velocity
+  commands; :func:`field_command` is its arithmetic over per-row parameters (what the
+  particle filter's compiled kernels compute, tested equal);
+* :class:`LinearFeedback`: ``u = l + L x``, the control law of LQR / control by inference
+  over a horizon (:func:`mirrorsim.learn.control.plan_lq`'s ``offset`` and ``feedback``);
+* :class:`KinematicReach`: a reach of a redundant arm with a learned kinematics model,
+  by the single-slice control posterior of Eq. 2.19-2.20 (control by inference with the
+  model linearised, as :func:`mirrorsim.learn.control.single_slice_control` computes it
+  for one state; tested equal), batched: the command is the next joint configuration.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Protocol, runtime_checkable
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from mirrorsim.gaussian import batch_condition_linear
+
+__all__ = [
+    "InverseModel",
+    "OutputModel",
+    "field_command",
+    "PotentialField",
+    "LinearFeedback",
+    "KinematicReach",
+]
+
+Array = NDArray[np.float64]
+
+
+@runtime_checkable
+class InverseModel(Protocol):
+    """A controller batched over states: ``command(x)``, (n, d) -> (n, control_dim)."""
+
+    def command(self, x: Array) -> Array: ...
+
+
+@runtime_checkable
+class OutputModel(Protocol):
+    """A batched output map ``y = g(q)`` and its Jacobian (a learned network:
+    :class:`mirrorsim.models.network.NetworkOutput`)."""
+
+    def output(self, q: ArrayLike) -> Array: ...
+
+    def jac_g(self, q: ArrayLike) -> Array: ...
+
+
+def field_command(
+    x: ArrayLike,
+    goal: ArrayLike,
+    gain: ArrayLike,
+    max_speed: ArrayLike,
+    obstacle: ArrayLike,
+    obstacle_gain: ArrayLike,
+    obstacle_radius: ArrayLike,
+) -> Array:
+    """The potential field ``psi(x)`` of 3.4 for each row, vectorised.
+
+    ``a(x) = gain (goal - x) + k exp(-|x - o|^2 / (2 rho^2)) (x - o) / rho`` and
+    ``psi(x) = a(x) min(1, vmax / |a(x)|)``.
+
+    Parameters
+    ----------
+    x : array_like, shape (n, d)
+    goal, obstacle : array_like, shape (n, d) or (d,)
+    gain, max_speed, obstacle_gain, obstacle_radius : array_like, shape (n,) or scalar
+        ``max_speed = inf`` for no saturation, ``obstacle_gain = 0`` for no obstacle.
+
+    Returns
+    -------
+    ndarray, shape (n, d)
+        Velocities.
+    """
+    xa = np.atleast_2d(np.asarray(x, dtype=float))
+    n = xa.shape[0]
+
+    def col(v: ArrayLike) -> Array:
+        return np.broadcast_to(np.asarray(v, dtype=float), (n,))
+
+    a = col(gain)[:, None] * (np.asarray(goal, dtype=float) - xa)
+    diff = xa - np.asarray(obstacle, dtype=float)
+    rho = col(obstacle_radius)
+    bump = col(obstacle_gain) * np.exp(-np.sum(diff * diff, axis=1) / (2.0 * rho * rho)) / rho
+    a = a + bump[:, None] * diff
+    speed = np.sqrt(np.sum(a * a, axis=1))
+    vmax = col(max_speed)
+    scale = np.where(speed > vmax, vmax / np.maximum(speed, 1e-300), 1.0)
+    out: Array = a * scale[:, None]
+    return out
+
+
+@dataclass(frozen=True)
+class PotentialField:
+    """A goal-directed potential field (3.4), the inverse model of one table-top action.
+
+    Parameters
+    ----------
+    goal : ndarray, shape (d,)
+    gain : float
+        Attraction gain [1/s]; 0 for ``stop``.
+    max_speed : float
+        Speed saturation [m/s]; ``inf`` for none.
+    obstacle : ndarray, shape (d,)
+        The imaginary obstacle ``o`` (any point when ``obstacle_gain = 0``).
+    obstacle_gain : float
+        Repulsion strength ``k`` [m/s]; 0 for no obstacle.
+    obstacle_radius : float
+        Width ``rho`` of the bump [m], > 0.
+    """
+
+    goal: Array
+    gain: float
+    max_speed: float = np.inf
+    obstacle: Array | None = None
+    obstacle_gain: float = 0.0
+    obstacle_radius: float = 1.0
+
+    def __post_init__(self) -> None:
+        goal = np.asarray(self.goal, dtype=float).reshape(-1)
+        obstacle = goal if self.obstacle is None else np.asarray(self.obstacle, dtype=float)
+        if obstacle.shape != goal.shape:
+            raise ValueError(
+                f"PotentialField.obstacle must have the goal's shape {goal.shape}, found {obstacle.shape}"
+            )
+        if not self.obstacle_radius > 0 or not self.max_speed > 0:
+            raise ValueError(
+                "PotentialField.obstacle_radius and max_speed must be > 0, found "
+                f"{self.obstacle_radius}, {self.max_speed}"
+            )
+        object.__setattr__(self, "goal", goal)
+        object.__setattr__(self, "obstacle", obstacle)
+        for name in ("gain", "max_speed", "obstacle_gain", "obstacle_radius"):
+            object.__setattr__(self, name, float(getattr(self, name)))
+
+    @property
+    def dim(self) -> int:
+        return int(self.goal.shape[0])
+
+    def command(self, x: Array) -> Array:
+        """``psi(x)``, shape (n, d) for ``x`` of shape (n, d)."""
+        return field_command(
+            x,
+            self.goal,
+            self.gain,
+            self.max_speed,
+            self.goal if self.obstacle is None else self.obstacle,
+            self.obstacle_gain,
+            self.obstacle_radius,
+        )
+
+
+class _Plan(Protocol):
+    """A plan with a time-varying linear control law (``LQPlan``)."""
+
+    @property
+    def feedback(self) -> Array: ...
+
+    @property
+    def offset(self) -> Array: ...
+
+
+@dataclass(frozen=True)
+class LinearFeedback:
+    """The linear control law ``u = l + L x`` (LQR, control by inference over a horizon).
+
+    Parameters
+    ----------
+    feedback : ndarray, shape (m, n)
+        ``L``.
+    offset : ndarray, shape (m,)
+        ``l``.
+    """
+
+    feedback: Array
+    offset: Array
+
+    def __post_init__(self) -> None:
+        L = np.atleast_2d(np.asarray(self.feedback, dtype=float))
+        off = np.asarray(self.offset, dtype=float).reshape(-1)
+        if off.shape != (L.shape[0],):
+            raise ValueError(
+                f"LinearFeedback.offset must have shape ({L.shape[0]},), found {off.shape}"
+            )
+        object.__setattr__(self, "feedback", L)
+        object.__setattr__(self, "offset", off)
+
+    @classmethod
+    def from_plan(cls, plan: _Plan, t: int = 0) -> LinearFeedback:
+        """The law of step ``t`` of a plan with ``feedback`` (T, m, n) and ``offset`` (T, m)
+        arrays (:class:`mirrorsim.learn.control.LQPlan`)."""
+        return cls(
+            np.asarray(plan.feedback, dtype=float)[t],
+            np.asarray(plan.offset, dtype=float)[t],
+        )
+
+    def command(self, x: Array) -> Array:
+        """``l + L x``, shape (n, m) for ``x`` of shape (n, n_state)."""
+        out: Array = np.atleast_2d(np.asarray(x, dtype=float)) @ self.feedback.T + self.offset
+        return out
+
+
+@dataclass(frozen=True)
+class KinematicReach:
+    """A reach of a (redundant) arm towards ``goal`` through a learned kinematics model ``g``.
+
+    The state is the hand position ``x``, the command the next joint configuration. For
+    each state:
+
+    1. the posture ``q(x)``: ``posture_steps`` single-slice steps from ``rest`` that put
+       ``g(q)`` on ``x`` (each one the step below with ``x* = x``, linearised at the
+       current ``q``; a damped least-squares solution, the redundancy resolved towards
+       ``rest``);
+    2. the desired next hand position ``x* = x + dt psi(x)``, ``psi`` the saturated
+       attraction ``gain (goal - x)`` (speed at most ``max_speed``);
+    3. the command, the mean of the single-slice control posterior (Eq. 2.19-2.20) with
+       the control prior ``q' ~ N(q, joint_var I)`` and the task ``x* ~ N(g(q'), task_var I)``
+       linearised at ``q``: ``q' = q + K^-1 J^T (J K^-1 J^T + R)^-1 (x* - g(q))``, clipped
+       to the joint limits.
+
+    With the forward model ``x' = g(q')`` (:class:`mirrorsim.models.network.NetworkModel`
+    with ``inputs="u"``, the learned network) it is a coupled pair
+    (:func:`mirrorsim.models.pairs.pair_from_forward_model`).
+
+    Parameters
+    ----------
+    model : OutputModel
+        ``g`` and ``dg/dq``, batched (``NetworkOutput`` of the learned weights).
+    goal : ndarray, shape (d,)
+    rest : ndarray, shape (c,)
+        The posture the redundancy is resolved towards (the arm's start configuration).
+    lower, upper : ndarray, shape (c,), optional
+        Joint limits (none by default).
+    gain : float
+        Hand attraction [1/s].
+    max_speed : float
+        Hand speed saturation [unit/s].
+    dt : float
+        The frame interval the command is for [s].
+    joint_var, task_var : float
+        ``K^-1`` [rad^2] and ``R`` [unit^2] of the control posterior.
+    posture_steps : int
+        Steps of the posture estimate.
+    """
+
+    model: OutputModel
+    goal: Array
+    rest: Array
+    lower: Array | None = None
+    upper: Array | None = None
+    gain: float = 3.0
+    max_speed: float = np.inf
+    dt: float = 0.04
+    joint_var: float = 0.01
+    task_var: float = 0.01
+    posture_steps: int = 4
+    _eye: Array = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "goal", np.asarray(self.goal, dtype=float).reshape(-1))
+        object.__setattr__(self, "rest", np.asarray(self.rest, dtype=float).reshape(-1))
+        c = self.rest.shape[0]
+        for name in ("lower", "upper"):
+            v = getattr(self, name)
+            if v is not None:
+                v = np.asarray(v, dtype=float).reshape(-1)
+                if v.shape != (c,):
+                    raise ValueError(
+                        f"KinematicReach.{name} must have shape ({c},), found {v.shape}"
+                    )
+                object.__setattr__(self, name, v)
+        for name in ("joint_var", "task_var", "dt"):
+            if not getattr(self, name) > 0:
+                raise ValueError(f"KinematicReach.{name} must be > 0, found {getattr(self, name)}")
+        if self.posture_steps < 1:
+            raise ValueError(
+                f"KinematicReach.posture_steps must be >= 1, found {self.posture_steps}"
+            )
+        object.__setattr__(self, "_eye", np.eye(c))
+
+    def _clip(self, q: Array) -> Array:
+        lo = -np.inf if self.lower is None else self.lower
+        hi = np.inf if self.upper is None else self.upper
+        out: Array = np.clip(q, lo, hi)
+        return out
+
+    def control_step(self, q: Array, target: Array) -> Array:
+        """The single-slice control posterior's mean (Eq. 2.19-2.20) from ``q`` (n, c)
+        towards the hand positions ``target`` (n, d), clipped to the limits; shape (n, c)."""
+        n = q.shape[0]
+        d = target.shape[1]
+        J = np.asarray(self.model.jac_g(q), dtype=float).reshape(n, d, q.shape[1])
+        g = np.asarray(self.model.output(q), dtype=float).reshape(n, d)
+        P = self.joint_var * self._eye
+        R = self.task_var * np.eye(d)
+        # prior N(q, K^-1); the task x* = g(q) + J (q' - q) + N(0, R)
+        b = g - np.einsum("nkc,nc->nk", J, q)
+        res = batch_condition_linear(q, P, J, b, R, target)
+        return self._clip(res.mean)
+
+    def posture(self, x: Array) -> Array:
+        """The joint configuration ``q(x)`` that puts the modelled hand on ``x``; shape (n, c)."""
+        xa = np.atleast_2d(np.asarray(x, dtype=float))
+        q = np.broadcast_to(self.rest, (xa.shape[0], self.rest.shape[0])).copy()
+        for _ in range(self.posture_steps):
+            q = self.control_step(q, xa)
+        return q
+
+    def command(self, x: Array) -> Array:
+        """The next joint configuration, shape (n, c), for hand positions ``x`` (n, d)."""
+        xa = np.atleast_2d(np.asarray(x, dtype=float))
+        q = self.posture(xa)
+        v = field_command(xa, self.goal, self.gain, self.max_speed, self.goal, 0.0, 1.0)
+        return self.control_step(q, xa + self.dt * v)
