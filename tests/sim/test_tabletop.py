@@ -1,4 +1,7 @@
-"""Contract tests over the table-top scene registry, and the SCENE.json round trip."""
+"""Contract tests over the table-top scene registry, and the SCENE.json round trip.
+
+The simulator writes SCENE.json; the package's one reader is :mod:`mirrorsim.understand.io`.
+"""
 
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ from numpy.testing import assert_allclose
 
 from mirrorsim.io import InputError
 from mirrorsim.sim import tabletop as T
+from mirrorsim.understand.io import scene_from_dict, tabletop_scene
 
 ATOL = 1e-12
 
@@ -72,8 +76,11 @@ def test_scene_json_round_trip():
         {"cup-A": 0.8}, {"approach-from-right": 0.9}
     )
     d = json.loads(json.dumps(scene.to_dict()))
-    back = T.scene_from_dict(d)
+    back = tabletop_scene(scene_from_dict(d))
     assert back.to_dict() == scene.to_dict()
+    uniform = tabletop_scene(scene_from_dict(T.thesis_scene().to_dict()))
+    assert uniform.prior_targets is None and uniform.prior_actions is None
+    assert uniform.to_dict() == T.thesis_scene().to_dict()
 
 
 def test_affordance_prior_follows_shared_handles():
@@ -87,14 +94,42 @@ def test_affordance_prior_follows_shared_handles():
     ("patch", "field"),
     [
         ({"start": [0.0]}, "start"),
-        ({"targets": []}, "targets"),
+        ({"targets": [], "actions": ["approach-straight"]}, "targets"),
         ({"targets": [{"id": "a", "position": [0, 1], "handle": "up"}]}, "targets[0].handle"),
-        ({"prior": {"targets": {"cup-Z": 1.0}}}, "prior.targets"),
+        ({"prior": {"targets": {"cup-Z": 1.0}}}, "prior.targets.cup-Z"),
         ({"actions": ["fly"]}, "actions"),
     ],
 )
 def test_bad_scene_names_the_field(patch, field):
+    """The one SCENE.json reader (understand/io) names the field of what the simulator wrote."""
     d = {**T.thesis_scene().to_dict(), **patch}
     with pytest.raises(InputError) as err:
-        T.scene_from_dict(d, "SCENE.json")
+        scene_from_dict(d, "SCENE.json")
     assert err.value.field == field and err.value.path == "SCENE.json"
+
+
+def test_demos_command_reads_scene_json_with_the_one_reader(tmp_path):
+    """`repertoire demos --scene` reads through understand/io: its errors name the field."""
+    from typer.testing import CliRunner
+
+    from mirrorsim.cli import app
+
+    runner = CliRunner()
+    scene = tmp_path / "SCENE.json"
+    scene.write_text(json.dumps(T.thesis_scene().with_prior({"cup-A": 0.8}, None).to_dict()))
+    ok = runner.invoke(
+        app, ["repertoire", "demos", "--scene", str(scene), "--out", str(tmp_path / "d.csv")]
+    )
+    assert ok.exit_code == 0, ok.output
+    scene.write_text(json.dumps({**T.thesis_scene().to_dict(), "prior": {"targets": {"x": 1}}}))
+    bad = runner.invoke(
+        app, ["repertoire", "demos", "--scene", str(scene), "--out", str(tmp_path / "e.csv")]
+    )
+    # (main() turns an InputError into exit 2 with its message)
+    assert isinstance(bad.exception, InputError) and bad.exception.field == "prior.targets.x"
+    scene.write_text(json.dumps({"start": [0, 0], "targets": [], "actions": ["stop"]}))
+    empty = runner.invoke(
+        app, ["repertoire", "demos", "--scene", str(scene), "--out", str(tmp_path / "f.csv")]
+    )
+    assert isinstance(empty.exception, InputError) and empty.exception.field == "targets"
+    assert not (tmp_path / "e.csv").exists() and not (tmp_path / "f.csv").exists()

@@ -17,7 +17,11 @@ A scene is written as the SCENE.json of issue #3::
      "actions": ["approach-from-left", "approach-straight", "approach-from-right", "stop", "down"],
      "prior": {"targets": {"cup-A": 0.8, ...}, "actions": {"approach-from-right": 0.9, ...}}}
 
-``actions`` and ``prior`` are optional (defaults: all five actions, uniform prior).
+``actions`` and ``prior`` are optional (defaults: all five actions, uniform prior). The
+prior's numbers are probabilities (unlisted ids share the rest). :meth:`Scene.to_dict` writes
+the file; the one reader is :func:`mirrorsim.understand.io.read_scene` (``sim/`` imports no
+wing, so the reading is done there), and :func:`mirrorsim.understand.io.tabletop_scene` turns
+what it reads into this module's :class:`Scene`.
 
 Seeded factories build the scenes of the experiments: :func:`thesis_scene` (the two
 cups of Fig. 3.3), :func:`simple_scene` (two targets at random places, like the 'simple'
@@ -26,14 +30,12 @@ recordings of 3.4.1), :func:`complex_scene` (three to five targets, the 'complex
 
 from __future__ import annotations
 
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-
-from mirrorsim.io import InputError
 
 __all__ = [
     "ACTIONS",
@@ -47,7 +49,6 @@ __all__ = [
     "obstacle_center",
     "via_point",
     "action_labels",
-    "scene_from_dict",
     "thesis_scene",
     "simple_scene",
     "complex_scene",
@@ -118,9 +119,9 @@ class Scene:
     actions : tuple of str
         Subset of :data:`ACTIONS`.
     prior_targets : dict or None
-        Unnormalised prior over target ids (missing ids get 0); None = uniform.
+        Prior probability per target id (unlisted ids share the rest); None = uniform.
     prior_actions : dict or None
-        Unnormalised prior over action names; None = uniform.
+        Prior probability per action name (unlisted actions share the rest); None = uniform.
     geometry : Geometry
     """
 
@@ -222,103 +223,6 @@ def action_labels(scene: Scene) -> list[str]:
     labels = [f"{t.id}/{a}" for t in scene.targets for a in APPROACHES if a in scene.actions]
     labels += [a for a in ("stop", "down") if a in scene.actions]
     return labels
-
-
-def _vector(value: Any, where: str, path: Any, dim: int | None = None) -> Array:
-    try:
-        v = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise InputError(
-            f"expected a list of numbers, found {value!r}", path=path, field=where
-        ) from None
-    if v.ndim != 1 or v.shape[0] not in (2, 3) or (dim is not None and v.shape[0] != dim):
-        want = f"{dim}" if dim is not None else "2 or 3"
-        raise InputError(f"expected {want} coordinates, found {value!r}", path=path, field=where)
-    if not np.all(np.isfinite(v)):
-        raise InputError(f"expected finite coordinates, found {value!r}", path=path, field=where)
-    return v
-
-
-def _prior(value: Any, known: Sequence[str], where: str, path: Any) -> dict[str, float] | None:
-    if value is None:
-        return None
-    if not isinstance(value, Mapping):
-        raise InputError(
-            f"expected an object of probabilities, found {value!r}", path=path, field=where
-        )
-    out = {}
-    for k, p in value.items():
-        if k not in known:
-            raise InputError(
-                f"unknown id {k!r}; expected one of {', '.join(known)}", path=path, field=where
-            )
-        if not isinstance(p, (int, float)) or not np.isfinite(p) or p < 0:
-            raise InputError(
-                f"expected a non-negative number for {k!r}, found {p!r}", path=path, field=where
-            )
-        out[str(k)] = float(p)
-    if out and sum(out.values()) <= 0:
-        raise InputError("the probabilities sum to zero", path=path, field=where)
-    return out
-
-
-def scene_from_dict(d: Any, path: Any = None) -> Scene:
-    """Validate a SCENE.json dictionary and build the :class:`Scene`.
-
-    Raises
-    ------
-    InputError
-        Naming the field that is missing or wrong (unknown ids in the prior, bad
-        coordinates, duplicate ids, unknown actions or handles).
-    """
-    if not isinstance(d, Mapping):
-        raise InputError("expected a JSON object with 'start' and 'targets'", path=path)
-    if "start" not in d:
-        raise InputError("missing key 'start'", path=path, field="start")
-    start = _vector(d["start"], "start", path)
-    targets_raw = d.get("targets")
-    if not isinstance(targets_raw, list) or not targets_raw:
-        raise InputError("expected a non-empty list of targets", path=path, field="targets")
-    targets = []
-    for i, t in enumerate(targets_raw):
-        where = f"targets[{i}]"
-        if not isinstance(t, Mapping) or "id" not in t or "position" not in t:
-            raise InputError("expected an object with 'id' and 'position'", path=path, field=where)
-        handle = t.get("handle", "none")
-        if handle not in HANDLES:
-            raise InputError(
-                f"expected handle 'left', 'right' or 'none', found {handle!r}",
-                path=path,
-                field=f"{where}.handle",
-            )
-        tid = str(t["id"])
-        if "/" in tid or tid in ("stop", "down"):
-            raise InputError(
-                f"target id {tid!r} may not contain '/' or be 'stop'/'down'", path=path, field=where
-            )
-        if any(tid == o.id for o in targets):
-            raise InputError(f"duplicate target id {tid!r}", path=path, field=f"{where}.id")
-        targets.append(
-            Target(tid, _vector(t["position"], f"{where}.position", path, start.shape[0]), handle)
-        )
-    actions = d.get("actions", list(ACTIONS))
-    if not isinstance(actions, list) or not actions:
-        raise InputError("expected a non-empty list of actions", path=path, field="actions")
-    for a in actions:
-        if a not in ACTIONS:
-            raise InputError(
-                f"unknown action {a!r}; expected some of {', '.join(ACTIONS)}",
-                path=path,
-                field="actions",
-            )
-    prior = d.get("prior") or {}
-    if not isinstance(prior, Mapping):
-        raise InputError(
-            "expected an object with 'targets' and/or 'actions'", path=path, field="prior"
-        )
-    pt = _prior(prior.get("targets"), [t.id for t in targets], "prior.targets", path)
-    pa = _prior(prior.get("actions"), list(actions), "prior.actions", path)
-    return Scene(start, tuple(targets), tuple(dict.fromkeys(actions)), pt, pa)
 
 
 # ----------------------------------------------------------------------------- factories

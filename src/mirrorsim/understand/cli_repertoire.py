@@ -108,13 +108,16 @@ def demos_command(
     """Simulate labelled demonstrations by the human-like demonstrator (minimum-jerk reaches)."""
     import numpy as np
 
-    from mirrorsim.io import atomic_write_json, read_json
+    from mirrorsim.io import atomic_write_json
     from mirrorsim.sim.demonstrator import demonstrations, write_demos
-    from mirrorsim.sim.tabletop import scene_from_dict, thesis_scene
+    from mirrorsim.sim.tabletop import thesis_scene
+    from mirrorsim.understand.io import read_scene, tabletop_scene
 
     if trials < 1:
         raise InputError(f"expected at least 1 trial, found {trials}", field="--trials")
-    sc = thesis_scene() if scene is None else scene_from_dict(read_json(scene), scene)
+    sc = thesis_scene() if scene is None else tabletop_scene(read_scene(scene))
+    if not sc.targets:
+        raise InputError("expected at least one target to demonstrate", path=scene, field="targets")
     recs = demonstrations(sc, trials, np.random.default_rng(seed), with_retreat=retreat)
     write_demos(out, recs)
     if scene_out is not None:

@@ -1,5 +1,9 @@
 """Readers for the chapter-3 files: SCENE.json (the table top) and OBS.csv (a recording).
 
+This is the one SCENE.json reader of the package (the simulator's table top,
+:mod:`mirrorsim.sim.tabletop`, writes the file; :func:`tabletop_scene` turns what is read
+here into its scene).
+
 SCENE.json::
 
     {"start": [x, y],
@@ -23,12 +27,16 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any, NamedTuple
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 
 from mirrorsim.io import InputError, read_csv_table, read_json
+from mirrorsim.sim.tabletop import ACTIONS, APPROACHES, HANDLES
+
+if TYPE_CHECKING:
+    from mirrorsim.sim import tabletop
 
 __all__ = [
     "ACTIONS",
@@ -39,17 +47,16 @@ __all__ = [
     "Observations",
     "scene_from_dict",
     "read_scene",
+    "tabletop_scene",
     "read_observations",
     "observations_from_arrays",
 ]
 
 Array = NDArray[np.float64]
 
-#: The approach actions instantiated for every target (3.4, Fig. 3.3).
-APPROACHES = ("approach-from-left", "approach-straight", "approach-from-right")
-#: All actions a scene may list; ``stop`` and ``down`` are not tied to a target.
-ACTIONS = (*APPROACHES, "stop", "down")
-HANDLES = ("left", "right", "none")
+# ACTIONS (all actions a scene may list; ``stop`` and ``down`` are not tied to a target),
+# APPROACHES (those instantiated for every target, 3.4, Fig. 3.3) and HANDLES are the table
+# top's, from :mod:`mirrorsim.sim.tabletop`.
 
 
 class Target(NamedTuple):
@@ -256,6 +263,25 @@ def scene_from_dict(data: Any, path: str | os.PathLike[str] | None = None) -> Sc
 def read_scene(path: str | os.PathLike[str]) -> Scene:
     """Read and validate SCENE.json (see the module docstring)."""
     return scene_from_dict(read_json(path), path=Path(path))
+
+
+def tabletop_scene(scene: Scene) -> tabletop.Scene:
+    """The scene as the simulator's table top (default geometry), for the demonstrator.
+
+    This module holds the one SCENE.json reader; the simulator (:mod:`mirrorsim.sim`, which
+    imports no wing) writes scenes with :meth:`mirrorsim.sim.tabletop.Scene.to_dict`, and a
+    scene read here is turned into its :class:`~mirrorsim.sim.tabletop.Scene` by this function.
+    An empty prior table becomes ``None`` (uniform), as the simulator writes it.
+    """
+    from mirrorsim.sim import tabletop
+
+    return tabletop.Scene(
+        scene.start.copy(),
+        tuple(tabletop.Target(t.id, t.position.copy(), t.handle) for t in scene.targets),
+        tuple(scene.actions),
+        dict(scene.prior_targets) or None,
+        dict(scene.prior_actions) or None,
+    )
 
 
 def observations_from_arrays(t, z, *, path=None) -> Observations:
