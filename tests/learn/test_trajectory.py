@@ -364,3 +364,18 @@ def test_batched_sweeps_equal_single_sweeps(rng):
         assert_allclose(b.means, ms, rtol=RTS_TOL, atol=RTS_TOL)
         assert_allclose(b.covs, Ps, rtol=RTS_TOL, atol=RTS_TOL)
         assert_allclose(b.log_likelihood, ll, rtol=RTS_TOL)
+
+
+def test_one_convergence_warning_for_the_chapter_2_learners():
+    """Trajectory learning and MOSAIC's EP issue the same class (defined in _warnings)."""
+    import warnings
+
+    from mirrorsim import _warnings
+    from mirrorsim.learn import mosaic, trajectory
+
+    assert trajectory.ConvergenceWarning is _warnings.ConvergenceWarning
+    assert mosaic.ConvergenceWarning is _warnings.ConvergenceWarning
+    with warnings.catch_warnings():
+        warnings.simplefilter("error", _warnings.ConvergenceWarning)
+        with pytest.raises(mosaic.ConvergenceWarning):
+            warnings.warn("stopped", trajectory.ConvergenceWarning, stacklevel=1)

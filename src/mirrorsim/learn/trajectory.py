@@ -89,6 +89,7 @@ from typing import Literal, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mirrorsim._warnings import ConvergenceWarning
 from mirrorsim.gaussian import (
     Canonical,
     Moment,
@@ -117,10 +118,6 @@ __all__ = [
 
 Array = NDArray[np.float64]
 Update = Literal["scoring", "em", "bp"]
-
-
-class ConvergenceWarning(UserWarning):
-    """The iteration stopped at ``max_iter`` before the tolerance was met."""
 
 
 class Trial(NamedTuple):

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from mirrorsim._warnings import ConvergenceWarning
 from mirrorsim.gaussian import (
     Canonical,
     Moment,
@@ -516,10 +517,6 @@ def warm_up() -> float:
         MosaicConfig(1e-6 * np.eye(2), 1e-4 * np.eye(2), stay=0.9, max_sweeps=1),
     )
     return time.perf_counter() - start
-
-
-class ConvergenceWarning(UserWarning):
-    """EP stopped at ``max_sweeps`` before the tolerance was met."""
 
 
 @dataclass
