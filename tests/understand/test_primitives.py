@@ -328,3 +328,42 @@ def test_the_api_and_the_cli_learn_the_same_version_2_repertoire(tmp_path):
     assert cli["version"] == api["version"] == 2
     assert cli["models"] == api["models"]
     assert L.LearnConfig().kinds == L.PHASE_KINDS
+
+
+def test_temperature_tempers_the_evidence_and_keeps_the_argmax(learned):
+    """``p_tau(i | z) ∝ p(i) p(z | i)^(1/tau)``: same particles, same leader, less sure."""
+    from mirrorsim.understand.calibration import tempered_posterior
+
+    t, z = _reach(np.random.default_rng(21), (0.3, 0.4))
+    z[:8] += 0.02  # an off-path start: the labels disagree for a while
+    rep = L.to_repertoire(learned)._replace(temperature=1.0)
+    hot = rep._replace(temperature=4.0)
+    cfg = PR.PrimitiveConfig(n_particles=150)
+    ev = PR.label_log_evidence(rep, z, t, cfg, rng=np.random.default_rng(2))
+    ev_hot = PR.label_log_evidence(hot, z, t, cfg, rng=np.random.default_rng(2))
+    assert_allclose(ev_hot, ev, rtol=1e-9)  # the particles never see the temperature
+    post, _, _, ll = PR.run_primitive_filter(rep, z, t, cfg, rng=np.random.default_rng(2))
+    post_hot, _, _, _ = PR.run_primitive_filter(hot, z, t, cfg, rng=np.random.default_rng(2))
+    assert_allclose(post, tempered_posterior(ev, 1.0), atol=1e-9)
+    assert_allclose(post_hot, tempered_posterior(ev, 4.0), atol=1e-9)
+    assert_allclose(ll.sum(), _logsumexp_rows(ev[-1] + np.log(rep.prior)), rtol=1e-9)
+    assert np.array_equal(post.argmax(axis=1), post_hot.argmax(axis=1))
+    assert np.all(post_hot.max(axis=1) <= post.max(axis=1) + 1e-12)
+
+
+def _logsumexp_rows(a):
+    mx = np.max(a)
+    return mx + np.log(np.sum(np.exp(a - mx)))
+
+
+def test_temperature_is_stored_and_old_files_default_to_one(tmp_path, learned):
+    d = json.loads(json.dumps(learned.to_dict()))
+    assert d["temperature"] == pytest.approx(learned.temperature) and learned.temperature > 0
+    d["temperature"] = 3.5
+    assert L.to_repertoire(L.learned_from_dict(d, "R.json")).temperature == 3.5
+    d.pop("temperature")  # a version-2 file written before the field
+    assert L.learned_from_dict(d, "R.json").temperature == 1.0
+    d["temperature"] = 0
+    with pytest.raises(InputError) as err:
+        L.learned_from_dict(d, "R.json")
+    assert err.value.field.endswith("temperature")

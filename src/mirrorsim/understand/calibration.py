@@ -9,17 +9,36 @@ predictions, binned by confidence into ``B`` equal-width bins,
     ECE = sum_b (|b| / N) |mean_{n in b} a_n - mean_{n in b} c_n|
 
 (Guo et al. 2017, "On calibration of modern neural networks", Eq. 3).
+
+A posterior that is too sure of itself (the models' own misfit counted as evidence) is
+tempered: ``p_tau(i | z_1:t) ∝ p(i) p(z_1:t | i)^(1 / tau)`` (a power likelihood, the
+"temperature scaling" of Guo et al. applied to the log evidence). :func:`fit_temperature`
+chooses ``tau`` on held-out recordings by the mean Brier score of the tempered posterior (a
+proper score, bounded, so a few confident errors do not decide it alone as they do the log
+score) at fixed fractions of each recording; the learner calls it on cross-validation folds
+of the training demonstrations only.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Sequence
 from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-__all__ = ["Reliability", "reliability", "expected_calibration_error", "plot_reliability"]
+__all__ = [
+    "Reliability",
+    "reliability",
+    "expected_calibration_error",
+    "plot_reliability",
+    "TEMPERATURES",
+    "CALIBRATION_FRACTIONS",
+    "tempered_posterior",
+    "fit_temperature",
+]
 
 Array = NDArray[np.float64]
 
@@ -106,6 +125,109 @@ def expected_calibration_error(
 ) -> float:
     """ECE of the predictions (see the module docstring)."""
     return reliability(probabilities, true_index, n_bins).ece
+
+
+#: Candidate temperatures of :func:`fit_temperature` (1 = plain Bayes).
+TEMPERATURES = tuple(float(v) for v in np.geomspace(0.5, 128.0, 33))
+#: Fractions of each recording at which :func:`fit_temperature` scores the posterior.
+CALIBRATION_FRACTIONS = tuple(k / 10 for k in range(1, 11))
+
+
+def tempered_posterior(
+    log_evidence: ArrayLike, temperature: float, log_prior: ArrayLike | None = None
+) -> Array:
+    """``p(i | z_1:t) ∝ p(i) exp(log p(z_1:t | i) / tau)`` at every frame.
+
+    Parameters
+    ----------
+    log_evidence : array_like, shape (T, M)
+        ``log p(z_1:t | i)`` per frame and model (``-inf`` allowed: probability 0).
+    temperature : float
+        ``tau > 0``.
+    log_prior : array_like, shape (M,), optional
+        ``log p(i)``; uniform if omitted.
+
+    Returns
+    -------
+    ndarray, shape (T, M)
+        Rows sum to 1.
+    """
+    ev = np.asarray(log_evidence, dtype=float)
+    if ev.ndim != 2 or not temperature > 0:
+        raise ValueError(f"expected log_evidence (T, M) and temperature > 0, found {ev.shape}")
+    a = ev / float(temperature)
+    if log_prior is not None:
+        a = a + np.asarray(log_prior, dtype=float)[None, :]
+    mx = np.max(a, axis=1, keepdims=True)
+    mx = np.where(np.isfinite(mx), mx, 0.0)
+    p = np.exp(a - mx)
+    tot = p.sum(axis=1, keepdims=True)
+    return np.where(tot > 0, p / np.where(tot > 0, tot, 1.0), 1.0 / ev.shape[1])
+
+
+def fit_temperature(
+    log_evidences: Sequence[ArrayLike],
+    true_index: ArrayLike,
+    log_prior: ArrayLike | None = None,
+    *,
+    temperatures: Sequence[float] = TEMPERATURES,
+    fractions: Sequence[float] = CALIBRATION_FRACTIONS,
+    score: str = "brier",
+) -> tuple[float, dict[float, float]]:
+    """The temperature whose tempered posterior scores held-out recordings best.
+
+    Parameters
+    ----------
+    log_evidences : sequence of array_like, each shape (T_n, M)
+        ``log p(z_1:t | i)`` of held-out recording ``n`` at every frame (untempered).
+    true_index : array_like of int, shape (n,)
+    log_prior : array_like, shape (M,), optional
+    temperatures : sequence of float
+        Candidates; the smallest of those with the best score wins (ties: the least
+        tempering).
+    fractions : sequence of float in (0, 1]
+        The frames ``ceil(f T_n) - 1`` scored.
+    score : {"brier", "log"}
+        ``sum_i (p_tau(i | z_1:t) - [i = true])^2``, or ``-log p_tau(true | z_1:t)`` (the
+        probability floored at 1e-12).
+
+    Returns
+    -------
+    temperature : float
+    scores : dict
+        ``tau -> mean score`` over the recordings and fractions.
+
+    Notes
+    -----
+    On kinect-card (source split; the temperature from 3-fold cross-validation on trials
+    1-544) the log score chose 4.8 and raised the held-out ECE at 25 % from 0.017 to 0.069;
+    the Brier score chose 1.7 and kept 0.017.
+    """
+    if score not in ("brier", "log"):
+        raise ValueError(f"score must be 'brier' or 'log', found {score!r}")
+    y = np.asarray(true_index, dtype=np.int64)
+    evs = [np.asarray(e, dtype=float) for e in log_evidences]
+    if not evs or y.shape != (len(evs),):
+        raise ValueError(f"expected one true index per recording, found {y.shape} for {len(evs)}")
+    frames, truth = [], []
+    for e, k in zip(evs, y, strict=True):
+        T = e.shape[0]
+        idx = sorted({max(int(math.ceil(f * T)) - 1, 0) for f in fractions})
+        frames.append(e[idx])
+        truth.append(np.full(len(idx), int(k)))
+    ev, yy = np.concatenate(frames), np.concatenate(truth)
+    rows = np.arange(len(yy))
+    scores: dict[float, float] = {}
+    for tau in temperatures:
+        p = tempered_posterior(ev, tau, log_prior)
+        if score == "log":
+            s = -np.log(np.maximum(p[rows, yy], 1e-12))
+        else:
+            s = np.sum(p * p, axis=1) - 2.0 * p[rows, yy] + 1.0
+        scores[float(tau)] = float(np.mean(s))
+    best = min(scores.values())
+    tau = min(t for t, v in scores.items() if v <= best + 1e-12)
+    return tau, scores
 
 
 def plot_reliability(curves: dict[str, Reliability], path: str | Path, title: str = "") -> Path:

@@ -45,6 +45,13 @@ def learn_command(
         ),
     ] = "primitive,in-place",
     seed: Annotated[int, typer.Option(help="Seed of k-means and the held-out halves.")] = 0,
+    calibrate: Annotated[
+        bool,
+        typer.Option(
+            help="Version 2: the label posterior's temperature by 3-fold cross-validation "
+            "over the demonstrations (off: 1, plain Bayes)."
+        ),
+    ] = True,
 ) -> None:
     """Fit each label's internal model; write REPERTOIRE.json atomically."""
     from mirrorsim.understand.learned import (
@@ -70,7 +77,8 @@ def learn_command(
         )
     data = read_demos(demos)
     rep = learn_repertoire(
-        data, LearnConfig(refine=refine, prior=prior, kinds=kind_list, seed=seed)
+        data,
+        LearnConfig(refine=refine, prior=prior, kinds=kind_list, seed=seed, calibrate=calibrate),
     )
     save_repertoire(out, rep)
     if rep.version == 2:
@@ -80,7 +88,10 @@ def learn_command(
                 f"log-lik {m.heldout_loglik:6.2f}/frame  deviation g {m.dev_gain:.2f}/s "
                 f"q {m.dev_q * 1000:.1f} mm/sqrt(s)  [{m.n_trials} recordings]"
             )
-        typer.echo(f"sigma_o {rep.sigma_o * 1000:.1f} mm, dt {rep.dt * 1000:.0f} ms; wrote {out}")
+        typer.echo(
+            f"sigma_o {rep.sigma_o * 1000:.1f} mm, dt {rep.dt * 1000:.0f} ms, posterior "
+            f"temperature {rep.temperature:.3g}; wrote {out}"
+        )
         return
     for m in rep.models:
         goal = ", ".join(f"{v:+.3f}" for v in m.goal)

@@ -162,6 +162,10 @@ class LearnConfig:
         ``min_obstacle_gain``, ``stop_gain``, ``stop_travel`` and ``sigma_f`` apply to it only).
     seed : int
         Seed of the k-means starts and the held-out halves (version 2).
+    calibrate : bool
+        Version 2: choose the label posterior's temperature by 3-fold cross-validation
+        over the demonstrations (:func:`~mirrorsim.understand.primitives.
+        cross_validated_temperature`); off: temperature 1 (plain Bayes).
     """
 
     refine: bool = True
@@ -173,6 +177,7 @@ class LearnConfig:
     prior: str = "uniform"
     kinds: tuple[str, ...] = PHASE_KINDS
     seed: int = 0
+    calibrate: bool = True
 
 
 @dataclass(frozen=True)
@@ -248,6 +253,9 @@ class LearnedRepertoire:
     start : ndarray, shape (d,)
     start_std, sigma_o, dt : float
     source : dict
+    temperature : float
+        Version 2: the label posterior's temperature (1 = plain Bayes; REPERTOIRE.json's
+        optional ``"temperature"``, 1 when absent).
     """
 
     models: tuple[Any, ...]
@@ -257,6 +265,7 @@ class LearnedRepertoire:
     sigma_o: float
     dt: float
     source: Mapping[str, Any] = field(default_factory=dict)
+    temperature: float = 1.0
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -268,9 +277,11 @@ class LearnedRepertoire:
         return 1 if all(isinstance(m, LearnedModel) for m in self.models) else 2
 
     def to_dict(self) -> dict[str, Any]:
+        extra = {"temperature": float(self.temperature)} if self.version == 2 else {}
         return {
             "format": FORMAT,
             "version": self.version,
+            **extra,
             "dim": int(self.start.shape[0]),
             "dt": float(self.dt),
             "start": [float(v) for v in self.start],
@@ -745,13 +756,27 @@ def _learn_phase_indexed(demos: Demonstrations, config: LearnConfig) -> LearnedR
         if config.prior == "counts"
         else np.full(len(models), 1.0 / len(models))
     )
+    temperature = 1.0
+    if config.calibrate:
+        from mirrorsim.understand.primitives import cross_validated_temperature
+
+        temperature, _ = cross_validated_temperature(
+            by_label, models, sigma_o=sigma_o, prior=prior, rng=rng
+        )
     firsts = [z[np.all(np.isfinite(z), axis=1)][0] for lab in order for _, z in by_label[lab]]
     starts = np.stack(firsts)
     start_std = max(float(np.sqrt(np.mean(np.var(starts, axis=0)))), 0.005)
     dts = np.concatenate([np.diff(t) for lab in order for t, _ in by_label[lab]])
     source = {"demos": demos.path, "trials": int(len(np.unique(demos.trial)))}
     return LearnedRepertoire(
-        models, prior, starts.mean(axis=0), start_std, sigma_o, float(np.median(dts)), source
+        models,
+        prior,
+        starts.mean(axis=0),
+        start_std,
+        sigma_o,
+        float(np.median(dts)),
+        source,
+        temperature,
     )
 
 
@@ -877,6 +902,7 @@ def learned_from_dict(d: Any, path: Any = None) -> LearnedRepertoire:
         _num(d, "sigma_o", path, "", positive=True),
         _num(d, "dt", path, "", positive=True),
         dict(d.get("source") or {}),
+        _num(d, "temperature", path, "", positive=True) if "temperature" in d else 1.0,
     )
 
 
@@ -899,7 +925,11 @@ def to_repertoire(learned: LearnedRepertoire):
         from mirrorsim.understand.primitives import primitive_repertoire
 
         return primitive_repertoire(
-            learned.models, learned.prior, sigma_o=learned.sigma_o, start=learned.start
+            learned.models,
+            learned.prior,
+            sigma_o=learned.sigma_o,
+            start=learned.start,
+            temperature=learned.temperature,
         )
     ms = learned.models
     rep = goal_directed_repertoire(

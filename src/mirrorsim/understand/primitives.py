@@ -66,6 +66,8 @@ __all__ = [
     "init_primitive_state",
     "primitive_step",
     "run_primitive_filter",
+    "label_log_evidence",
+    "cross_validated_temperature",
     "model_from_dict",
 ]
 
@@ -178,6 +180,11 @@ class PrimitiveRepertoire(NamedTuple):
     log_rate_mean, log_rate_std, dev_gain, dev_q, dev_init, goal_std : ndarray, shape (C,)
     progress : ndarray, shape (C, P)
         ``b_c(s)``: fraction of the mean path's length covered (zeros for "in-place").
+    temperature : float
+        ``tau``: the label posterior is ``p(i | z_1:t) ∝ p(i) p(z_1:t | i)^(1 / tau)``, a
+        tempered (power) likelihood that accounts for the models' own misfit; chosen by
+        :func:`cross_validated_temperature` on the training demonstrations (1: plain Bayes).
+        It changes how sure the posterior is, never which label leads under a uniform prior.
     """
 
     models: tuple[PrimitiveModel, ...]
@@ -194,6 +201,7 @@ class PrimitiveRepertoire(NamedTuple):
     dev_init: Array
     goal_std: Array
     progress: Array
+    temperature: float = 1.0
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -229,8 +237,12 @@ def primitive_repertoire(
     *,
     sigma_o: float,
     start: ArrayLike | None = None,
+    temperature: float = 1.0,
 ) -> PrimitiveRepertoire:
-    """Pack phase-indexed models for the filter (prior normalised; uniform if omitted)."""
+    """Pack phase-indexed models for the filter (prior normalised; uniform if omitted).
+
+    ``temperature`` (> 0) tempers the label posterior (see :class:`PrimitiveRepertoire`).
+    """
     models = tuple(models)
     if not models:
         raise ValueError("a repertoire needs at least one model")
@@ -247,6 +259,8 @@ def primitive_repertoire(
     p = p / p.sum()
     if not sigma_o > 0:
         raise ValueError("sigma_o must be > 0")
+    if not (math.isfinite(temperature) and temperature > 0):
+        raise ValueError(f"temperature must be a finite number > 0, found {temperature!r}")
     P = max(m.means.shape[1] for m in models)
     means, cm, cp, lm, ls, g, q, e0, gs, prog = [], [], [], [], [], [], [], [], [], []
     for i, m in enumerate(models):
@@ -283,6 +297,7 @@ def primitive_repertoire(
         np.asarray(e0, dtype=float),
         np.asarray(gs, dtype=float),
         np.stack(prog),
+        float(temperature),
     )
 
 
@@ -359,7 +374,8 @@ class PrimitiveState(NamedTuple):
     logw : ndarray, shape (N,)
         Log weights, normalised within each model's particles.
     log_evidence : ndarray, shape (M,)
-        ``log p(i) + log p(z_1:t | i)``: the unnormalised log posterior over the models.
+        ``log p(i) + log p(z_1:t | i) / tau``: the unnormalised log posterior over the
+        models (``tau`` the repertoire's temperature, 1 by default).
     """
 
     comp: IntArray
@@ -456,7 +472,8 @@ def primitive_step(
     ess : float
         Effective sample size of all particles' weights ``p(i | z) w_k``.
     loglik : float
-        ``log p(z_t | z_1:t-1)`` (0 for a missing frame).
+        ``log p(z_t | z_1:t-1)`` (0 for a missing frame): the models' one-step predictive
+        densities, untempered, mixed by the posterior before ``z_t``.
 
     The particles form a bank of filters, one per model (see :func:`init_primitive_state`):
     weights are normalised and resampled within each model, and the posterior over the
@@ -524,8 +541,8 @@ def primitive_step(
         with np.errstate(divide="ignore"):
             lse = np.where(ok, shift + np.log(np.maximum(sums, 1e-300)), -np.inf)
         old = _logsumexp(log_ev)
-        log_ev = log_ev + lse
-        loglik = _logsumexp(log_ev) - old
+        loglik = _logsumexp(log_ev + lse) - old
+        log_ev = log_ev + lse / rep.temperature
         # a model whose particles all underflowed keeps them, evenly weighted (its
         # evidence is -inf, its posterior 0)
         logw = np.where(ok[lab], lw - np.where(ok, lse, 0.0)[lab], -np.log(counts[lab]))
@@ -585,17 +602,118 @@ def run_primitive_filter(
         ``log p(z_t | z_1:t-1)``; the sum is the log evidence.
     """
     z = np.asarray(z, dtype=float)
-    t = np.asarray(t, dtype=float)
     T = z.shape[0]
-    state = init_primitive_state(rep, config, rng)
     post = np.empty((T, rep.n_models))
     mean = np.empty((T, rep.dim))
     ess = np.empty(T)
     ll = np.empty(T)
-    for f in range(T):
-        dt = 0.0 if f == 0 else float(t[f] - t[f - 1])
-        state, post[f], mean[f], ess[f], ll[f] = primitive_step(rep, config, state, z[f], dt, rng)
+    for f, step in enumerate(_steps(rep, z, t, config, rng)):
+        _, post[f], mean[f], ess[f], ll[f] = step
     return post, mean, ess, ll
+
+
+def _steps(rep: PrimitiveRepertoire, z: Array, t: ArrayLike, config: PrimitiveConfig, rng):
+    """:func:`primitive_step` over a recording, frame by frame (state, posterior, ...)."""
+    t = np.asarray(t, dtype=float)
+    state = init_primitive_state(rep, config, rng)
+    for f in range(z.shape[0]):
+        dt = 0.0 if f == 0 else float(t[f] - t[f - 1])
+        out = primitive_step(rep, config, state, z[f], dt, rng)
+        state = out[0]
+        yield out
+
+
+def label_log_evidence(
+    rep: PrimitiveRepertoire,
+    z: ArrayLike,
+    t: ArrayLike,
+    config: PrimitiveConfig = DEFAULT_PRIMITIVE_CONFIG,
+    *,
+    rng: np.random.Generator,
+) -> Array:
+    """``log p(z_1:t | i)`` of every model at every frame, untempered, shape (T, M).
+
+    The bank of filters' evidence estimates (see :func:`primitive_step`); with the
+    repertoire's temperature ``tau`` and prior the posterior is
+    :func:`mirrorsim.understand.calibration.tempered_posterior` of it.
+    """
+    z = np.asarray(z, dtype=float)
+    with np.errstate(divide="ignore"):
+        log_prior = np.log(rep.prior)
+    out = np.empty((z.shape[0], rep.n_models))
+    for f, (state, *_) in enumerate(_steps(rep, z, t, config, rng)):
+        out[f] = (state.log_evidence - log_prior) * rep.temperature
+    out[:, ~np.isfinite(log_prior)] = -np.inf  # models of prior 0 (never weighed)
+    return out
+
+
+def cross_validated_temperature(
+    recordings: Mapping[str, Sequence[tuple[Array, Array]]],
+    models: Sequence[PrimitiveModel],
+    *,
+    sigma_o: float,
+    prior: ArrayLike | None,
+    rng: np.random.Generator,
+    n_folds: int = 3,
+    max_scored: int = 6,
+    n_particles: int = 500,
+) -> tuple[float, dict[float, float]]:
+    """The label posterior's temperature, by cross-validation over the demonstrations.
+
+    The recordings of every label are dealt into ``n_folds`` folds (seeded shuffle); for
+    each fold every label's model is refitted on the other folds (of the kind and number
+    of components already chosen, :func:`fit_component_model`) and the bank of filters
+    (``n_particles``, untempered) run on at most ``max_scored`` held-out recordings per
+    label. :func:`mirrorsim.understand.calibration.fit_temperature` then picks the
+    temperature whose tempered posterior has the best mean Brier score at 10 %, 20 %, ...,
+    100 % of each recording. Only training demonstrations are used.
+
+    Parameters
+    ----------
+    recordings : mapping label -> sequence of (t (T,), z (T, d))
+    models : sequence of PrimitiveModel
+        The models fitted on all recordings (their kinds and ``K`` are kept).
+    sigma_o : float
+    prior : array_like, shape (M,), or None (uniform)
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    temperature : float
+        1.0 when a label has fewer than ``n_folds`` recordings (nothing to hold out).
+    scores : dict
+        ``tau -> mean Brier score of the tempered posterior`` (empty when not fitted).
+    """
+    from mirrorsim.understand.calibration import fit_temperature
+
+    models = list(models)
+    labels = [m.label for m in models]
+    recs = {lab: list(recordings[lab]) for lab in labels}
+    if n_folds < 2 or any(len(r) < n_folds for r in recs.values()):
+        return 1.0, {}
+    fold_of = {lab: rng.permutation(len(r)) % n_folds for lab, r in recs.items()}
+    cfg = PrimitiveConfig(n_particles=max(int(n_particles), len(models)))
+    evs, truth = [], []
+    for j in range(n_folds):
+        fold_models = [
+            fit_component_model(
+                m.label,
+                [r for r, f in zip(recs[m.label], fold_of[m.label], strict=True) if f != j],
+                m.kind,
+                len(m.weights),
+                rng,
+            )
+            for m in models
+        ]
+        rep = primitive_repertoire(fold_models, prior, sigma_o=sigma_o)
+        for i, lab in enumerate(labels):
+            held = [r for r, f in zip(recs[lab], fold_of[lab], strict=True) if f == j]
+            for t, z in held[:max_scored]:
+                evs.append(label_log_evidence(rep, z, t, cfg, rng=rng))
+                truth.append(i)
+    with np.errstate(divide="ignore"):
+        log_prior = np.log(primitive_repertoire(models, prior, sigma_o=sigma_o).prior)
+    return fit_temperature(evs, np.asarray(truth), log_prior)
 
 
 # ------------------------------------------------------------------------ learning
