@@ -8,7 +8,11 @@ carries out scripted spoken commands ("push the small red box", "touch the cylin
 yes/no questions when they are ambiguous (an oracle answers), its own inverse kinematics by
 message passing on the learned network, and the outcome checked in the physics. Commands
 with unknown words, absent objects and objects out of reach must be refused in words.
-(:mod:`mirrorsim.robot`.)
+Then the mirror (chapter 3): the partner's hand (the MuJoCo mocap body) reaches for objects
+and the robot recognises the goal with a repertoire built from its own learned forward
+kinematics and reach, mapped into the partner's frame, side by side with the hand-written
+potential fields and models learned from the partner's demonstrations
+(:mod:`mirrorsim.robot`, :mod:`mirrorsim.robot.mirror`.)
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from mirrorsim.experiments.base import Comparison, ExperimentResult
 
 NAME = "robot"
 TITLE = "The robot: from motor babbling to spoken commands at a MuJoCo table"
-THESIS = "Ch. 2 and 4 (issue 12)"
+THESIS = "Ch. 2, 3 and 4 (issue 12)"
 CHAPTER = 4
 QUICK_SECONDS = 60.0
 
@@ -81,6 +85,7 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
             met=bool(r["handled"] == r["n"]),
         ),
     ]
+    comparisons += _mirror_comparisons(report.get("mirror"))
     secs = report["seconds"]
     summary = (
         f"{n} scripted episodes at the MuJoCo table (seed {seed}). After babbling {b['babbled']} poses the "
@@ -92,6 +97,23 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         f"commands about unknown words, absent or unreachable objects were refused in words. CPU seconds: "
         f"babbling {secs['babbling']}, words {secs['words']}, episodes {secs['episodes_cpu']}."
     )
+    m = report.get("mirror")
+    if m:
+        parts = []
+        for partner, g in m["summary"].items():
+            d = g["own_minus_hand_written_s"]
+            parts.append(
+                f"{partner}: own {g['own']['right']}/{g['own']['n']}, hand-written "
+                f"{g['hand-written']['right']}/{g['hand-written']['n']}, learned "
+                f"{g['learned']['right']}/{g['learned']['n']}, own minus hand-written "
+                f"{'n/a' if d['mean'] is None else round(1000 * d['mean'])} ms"
+            )
+        summary += (
+            " The mirror: the partner's reaches recognised with the robot's own learned models "
+            "in the partner's frame (goals right; decision-time difference) - "
+            + "; ".join(parts)
+            + "."
+        )
     return ExperimentResult(
         name=NAME,
         title=TITLE,
@@ -106,3 +128,32 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         comparisons=comparisons,
         plots=[],
     )
+
+
+def _mirror_comparisons(m) -> list[Comparison]:
+    """The mirror's rows: own models against the hand-written and learned repertoires."""
+    if not m:
+        return []
+    out = []
+    for partner, g in m["summary"].items():
+        own, hand, learned = g["own"], g["hand-written"], g["learned"]
+        d = g["own_minus_hand_written_s"]
+        out.append(
+            Comparison(
+                f"partner's goal ({partner}): own models' decision time minus the hand-written repertoire's",
+                "n/a" if d["mean"] is None else round(1000 * d["mean"], 1),
+                None,
+                "ms",
+                goal="<= 40",
+                met=bool(d["met"]),
+                note=f"mean over {d['n']} reaches both got right (sd "
+                f"{'n/a' if d['sd'] is None else round(1000 * d['sd'], 1)} ms); goal right: own "
+                f"{own['right']}/{own['n']}, hand-written {hand['right']}/{hand['n']}, learned from "
+                f"demonstrations {learned['right']}/{learned['n']}; mean decision time (right ones) "
+                f"{own['decision_s']} / {hand['decision_s']} / {learned['decision_s']} s; CPU ms per "
+                f"frame {own['ms_per_frame']} / {hand['ms_per_frame']} / {learned['ms_per_frame']}",
+            )
+        )
+    for p, why in m.get("skipped", {}).items():
+        out.append(Comparison(f"partner {p}", "skipped", None, "", note=why))
+    return out

@@ -31,6 +31,13 @@ def run_command(
     quick: Annotated[
         bool, typer.Option(help="Less babbling and a shorter lesson (about a minute).")
     ] = False,
+    mirror: Annotated[
+        bool,
+        typer.Option(
+            help="Also recognise the partner's reaches with the robot's own models, "
+            "beside the hand-written and the demonstration-learned repertoires."
+        ),
+    ] = True,
 ) -> None:
     """Babble, learn the words, carry out N scripted commands; report success rates."""
     if episodes < 1:
@@ -42,7 +49,7 @@ def run_command(
 
     try:
         report = run_episodes(
-            episodes, seed, quick=quick, video=out / "robot.gif" if video else None
+            episodes, seed, quick=quick, video=out / "robot.gif" if video else None, mirror=mirror
         )
     except RenderUnavailable as exc:
         typer.echo(f"the robot needs the MuJoCo renderer to see the table: {exc}", err=True)
@@ -54,6 +61,16 @@ def run_command(
         f"refusals said: {r['handled']}/{r['n']}; "
         f"FK RMS after babbling {report['body']['fk_rms_heldout_cm']:.4f} cm"
     )
+    if report.get("mirror"):
+        for partner, g in report["mirror"]["summary"].items():
+            d = g["own_minus_hand_written_s"]
+            typer.echo(
+                f"mirror, {partner}: goal right own {g['own']['right']}/{g['own']['n']}, "
+                f"hand-written {g['hand-written']['right']}/{g['hand-written']['n']}, "
+                f"learned {g['learned']['right']}/{g['learned']['n']}; own minus hand-written "
+                f"decision time {d['mean']} s; ms per frame {g['own']['ms_per_frame']} / "
+                f"{g['hand-written']['ms_per_frame']} / {g['learned']['ms_per_frame']}"
+            )
     typer.echo(
         f"report: {jp} and {mp}" + (f"; video: {report['video']}" if report["video"] else "")
     )

@@ -45,6 +45,7 @@ __all__ = [
     "run_episode",
     "run_episodes",
     "summarise",
+    "mirror_lines",
     "write_report",
 ]
 
@@ -291,11 +292,21 @@ def _success(rec: dict[str, Any]) -> bool:
 
 
 def run_episodes(
-    n: int, seed: int, *, quick: bool = False, video: Path | None = None, video_episode: int = 0
+    n: int,
+    seed: int,
+    *,
+    quick: bool = False,
+    video: Path | None = None,
+    video_episode: int = 0,
+    mirror: bool = True,
 ) -> dict[str, Any]:
     """Build the robot and run ``n`` episodes; the report as a JSON-ready dict.
 
     ``video``: where to write a GIF of episode ``video_episode`` (MuJoCo renderer, imageio).
+    ``mirror``: then watch the partner's reaches with the robot's own models beside the
+    hand-written and the demonstration-learned repertoires
+    (:func:`mirrorsim.robot.mirror.compare_observers`: 2 tables x 3 reaches a partner
+    quick, 5 x 6 full); the report's ``mirror``.
     """
     if n < 1:
         raise ValueError(f"need at least one episode, found {n}")
@@ -314,12 +325,19 @@ def run_episodes(
             Path(video).parent.mkdir(parents=True, exist_ok=True)
             imageio.mimsave(video, frames, duration=0.08, loop=0)
             video_note = str(video)
+    episodes_cpu = time.process_time() - c0
     report = summarise(robot, episodes)
+    if mirror:
+        from mirrorsim.robot.mirror import compare_observers
+
+        report["mirror"] = compare_observers(
+            robot.body, seed, n_tables=2 if quick else 5, reaches=3 if quick else 6
+        )
     report["seed"] = seed
     report["quick"] = quick
     report["seconds"] = {
         **{k: round(v, 2) for k, v in robot.seconds.items()},
-        "episodes_cpu": round(time.process_time() - c0, 2),
+        "episodes_cpu": round(episodes_cpu, 2),
         "wall_total": round(time.perf_counter() - t0, 2),
     }
     report["video"] = video_note
@@ -373,6 +391,37 @@ def summarise(robot: Robot, episodes: Sequence[dict[str, Any]]) -> dict[str, Any
     }
 
 
+def mirror_lines(m: dict[str, Any]) -> list[str]:
+    """The mirror's comparison as Markdown lines (robot.md)."""
+    lines = [
+        "## The mirror: the partner's goal read with the robot's own models",
+        "",
+        f"{m['tables']} tables of {m['objects_per_table']} objects, {m['particles']} particles; "
+        f"the learned repertoire from {m['demonstrations_learned_from']} demonstrations; "
+        f"observations: {m['observations']}.",
+        "",
+        "| partner | observer | right | accuracy | undecided | decision time (s, right ones) | ms per frame |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for partner, g in m["summary"].items():
+        for obs in ("own", "hand-written", "learned"):
+            o = g[obs]
+            lines.append(
+                f"| {partner} | {obs} | {o['right']} / {o['n']} | {o['accuracy']} | {o['undecided']} | "
+                f"{o['decision_s']} | {o['ms_per_frame']} |"
+            )
+    lines.append("")
+    for partner, g in m["summary"].items():
+        d = g["own_minus_hand_written_s"]
+        lines.append(
+            f"- {partner}: own minus hand-written decision time {d['mean']} s (sd {d['sd']}, "
+            f"{d['n']} reaches both right; goal {d['goal']}: {'met' if d['met'] else 'NOT met'})"
+        )
+    for p, why in m.get("skipped", {}).items():
+        lines.append(f"- {p} skipped: {why}")
+    return lines
+
+
 def write_report(report: dict[str, Any], out: Path) -> tuple[Path, Path]:
     """Write ``out/robot.json`` and ``out/robot.md``; returns their paths."""
     from mirrorsim.io import atomic_write_json, atomic_write_text
@@ -408,6 +457,8 @@ def write_report(report: dict[str, Any], out: Path) -> tuple[Path, Path]:
             f"| {e['episode']} | {e['kind']} | {e['command']} | {d.get('settled_on')} | {e['intended']} | "
             f"{d.get('questions', 0)} | {e['outcome']['said']} | {'yes' if e['success'] else 'NO'} |"
         )
+    if report.get("mirror"):
+        lines += ["", *mirror_lines(report["mirror"])]
     if report.get("seconds"):
         lines += ["", "CPU seconds: " + ", ".join(f"{k} {v}" for k, v in report["seconds"].items())]
     atomic_write_text(mp, "\n".join(lines) + "\n")
