@@ -761,7 +761,9 @@ def _simple(rng: np.random.Generator, objects: list[dict], t: int) -> _Descripti
         if sum(_fits(o, _wanted(objects[t], said)) for o in objects) != 1:
             continue
         for _ in range(4):
-            text = _pick(rng, SIMPLE_FRAMES).format(np=_noun_phrase(rng, objects[t], said))
+            frame = _pick(rng, SIMPLE_FRAMES)
+            det = "a" if frame.endswith(("is {np}", "that's {np}")) and rng.random() < 0.3 else None
+            text = frame.format(np=_noun_phrase(rng, objects[t], said, det=det))
             text = _decorate(rng, text)
             if listen(objects, text) == t:
                 return _Description("simple", t, None, None, text)
