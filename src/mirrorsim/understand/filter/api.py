@@ -1,41 +1,6 @@
-"""The action-understanding particle filter (thesis 3.3.2, 3.5, 3.6.1): its API.
+"""The particle filter's API: settings, state, one step, the streaming filter, ``recognize``.
 
-Each particle ``k`` is a hypothesis ``(x^k, i^k, w^k)``: a position, the index of the
-internal model that drives it and a log weight. One step of the filter is
-
-1. (switching="transition" only) each particle keeps its model with probability
-   ``stay_probability``, else draws a new one from ``p(i | c)``: the explicit transition
-   model ``p(i_t | i_{t-1})`` of 3.5;
-2. importance sampling, Eq. 3.9: ``u ~ p(u | x_{t-1}, i)`` through the inverse model and
-   ``x_t ~ p(x_t | x_{t-1}, u, i)`` through the forward model, drawn as their sum
-   ``x_t = x_{t-1} + dt psi_i(x_{t-1}) + e``, ``e ~ N(0, (dt^2 sigma_i^2 + sigma_f^2 dt/0.04) I)``,
-   which has exactly the distribution of the two draws (user pairs added with
-   :func:`mirrorsim.understand.repertoire.add_pair`, :mod:`mirrorsim.models.pairs`, draw
-   ``u`` then ``x`` through one vectorised call per pair);
-3. weights, Eq. 3.10, in log space: ``log w_t = log w_{t-1} + log N(z_t | x_t, sigma_o^2 I)``;
-4. the posterior over actions ``p(i_t | z_1:t) = sum_k w^k [i^k = i]`` (Monte Carlo
-   marginalisation, 3.3.1), the belief moments (Eq. 3.11) and the impoverishment measure
-   (Eq. 3.12-3.13, normalisation fixed: see :func:`kl_impoverishment`);
-5. resampling (systematic, stratified, residual or multinomial) when the effective
-   sample size falls below ``ess_fraction * N``;
-6. injection (3.5): with switching="kl", when the KL exceeds ``kl_threshold``, a fraction
-   ``inject_fraction`` of the particles is replaced by draws ``i ~ p(i | c)``,
-   ``x ~ N_x`` (the current belief); with switching="fixed", ``inject_rate`` of them every
-   step.
-
-The filter state is per particle (model index and position), so the cost of a step is
-O(particles), whatever the number of models: the prior decides which models get
-particles (3.6.1). Steps 2-4 run fused in one numba kernel over chunks of
-:data:`STEP_CHUNK` particles: each chunk draws its own noise (a xoshiro256++ stream
-seeded from ``rng``), moves, weighs and sums its particles while they are in cache, and
-systematic resampling is a branch-free O(N) merge per chunk. The chunks are parallel above
-:data:`PARALLEL_MIN_PARTICLES` (serial below, where waking threads costs more than it
-saves) and depend on N only, so a seed gives the same numbers on any number of threads.
-The first frame (``dt = 0``), user pairs and the underflow recovery take the reference
-kernels (``_predict_*``, ``weigh``, numpy noise), which the tests hold the fused kernel
-equal to. When every particle's likelihood underflows (all log-likelihoods below
-``underflow_loglik``) the filter recovers by re-drawing all particles from ``p(i | c)``
-around the observation, so the posterior is never NaN.
+The algorithm is described in :mod:`mirrorsim.understand.filter` (the package).
 """
 
 from __future__ import annotations
@@ -52,7 +17,6 @@ from mirrorsim.gaussian import Moment
 from mirrorsim.models.pairs import DT_REF, propagate_pairs
 from mirrorsim.progress import track
 from mirrorsim.understand.decision import HOLD, THRESHOLD, Decision, Segment, decide, segment
-from mirrorsim.understand.filter.impoverishment import COV_FLOOR
 from mirrorsim.understand.filter.kernels import (
     PARALLEL_MIN_PARTICLES,
     chunk_bounds,
@@ -71,8 +35,9 @@ from mirrorsim.understand.filter.kernels import (
 )
 from mirrorsim.understand.filter.resampling import (
     RESAMPLING,
+    draw_gaussian,
+    draw_models,
     resample_indices,
-    sorted_inverse_cdf,
     systematic_parallel,
     systematic_plan,
     systematic_serial,
@@ -247,22 +212,6 @@ class FilterStep(NamedTuple):
     underflow: bool
 
 
-def _draw_models(prior: Array, n: int, rng: np.random.Generator, *, systematic: bool) -> IntArray:
-    """``n`` model indices from ``p(i | c)``; systematic draws give counts within 1 of n p_i."""
-    if systematic:
-        idx = sorted_inverse_cdf(prior, (rng.random() + np.arange(n)) / n)
-        return rng.permutation(idx)
-    return sorted_inverse_cdf(prior, np.sort(rng.random(n)))[rng.permutation(n)]
-
-
-def _draw_gaussian(mean: Array, cov: Array, n: int, rng: np.random.Generator) -> Array:
-    d = mean.shape[0]
-    c = 0.5 * (cov + cov.T) + COV_FLOOR * np.eye(d)
-    w, V = np.linalg.eigh(c)
-    root = V * np.sqrt(np.clip(w, 0.0, None))
-    return mean + rng.standard_normal((n, d)) @ root.T
-
-
 def init_state(rep: Repertoire, config: FilterConfig, rng: np.random.Generator) -> FilterState:
     """Initialisation, Eq. 3.8: ``x_0 ~ N(start, start_std^2 I)``, ``i ~ p(i | c)``.
 
@@ -272,7 +221,7 @@ def init_state(rep: Repertoire, config: FilterConfig, rng: np.random.Generator) 
     """
     config.validate()
     N, d = int(config.n_particles), rep.dim
-    model = _draw_models(rep.prior, N, rng, systematic=True)
+    model = draw_models(rep.prior, N, rng, systematic=True)
     x = rep.start + rep.start_std * rng.standard_normal((N, d))
     return FilterState(x, model, uniform_logw(N))
 
@@ -324,7 +273,7 @@ def filter_step(
         jump = np.flatnonzero(rng.random(N) >= config.stay_probability)
         if jump.size:
             model = model.copy()
-            model[jump] = _draw_models(rep.prior, jump.size, rng, systematic=False)
+            model[jump] = draw_models(rep.prior, jump.size, rng, systematic=False)
     inv_var = 1.0 / (rep.sigma_o * rep.sigma_o) if seen else 0.0
     parallel = N >= PARALLEL_MIN_PARTICLES and numba.get_num_threads() > 1
     fused = dt > 0 and not rep.pairs
@@ -367,7 +316,7 @@ def filter_step(
         # Every likelihood is 0 in float64: the particles have lost the hand. Recover by
         # injecting all of them, models from p(i | c), positions around the observation
         # (the belief itself is what failed).
-        model = _draw_models(rep.prior, N, rng, systematic=True)
+        model = draw_models(rep.prior, N, rng, systematic=True)
         x = z + rep.sigma_o * rng.standard_normal((N, d))
         flat = uniform_logw(N)
         lw, w, posterior, mu, cov, ess, max_ll, kl = weigh_at(flat, x, model, z, inv_var, M)
@@ -407,8 +356,8 @@ def filter_step(
         slots = rng.choice(N, size=n_inject, replace=False)
         x = x.copy() if x is state.x else x
         model = model.copy() if model is state.model else model
-        model[slots] = _draw_models(rep.prior, n_inject, rng, systematic=True)
-        x[slots] = _draw_gaussian(bel.mean, bel.cov, n_inject, rng)
+        model[slots] = draw_models(rep.prior, n_inject, rng, systematic=True)
+        x[slots] = draw_gaussian(bel.mean, bel.cov, n_inject, rng)
     report = FilterStep(
         posterior=posterior,
         mean=bel.mean,
@@ -457,15 +406,9 @@ class ActionFilter:
             self._phase = None
             self._state = init_state(repertoire, config, rng)
         else:  # a phase-indexed repertoire (REPERTOIRE.json version 2)
-            from mirrorsim.understand.primitives import PrimitiveConfig, init_primitive_state
+            from mirrorsim.understand.primitives import init_primitive_state
 
-            self._phase = PrimitiveConfig(
-                n_particles=config.n_particles,
-                ess_fraction=config.ess_fraction,
-                start=config.start,
-                observation=config.observation,
-                dof=config.dof,
-            )
+            self._phase = _phase_config(config)
             self._state = init_primitive_state(repertoire, self._phase, rng)
 
     @property
@@ -536,26 +479,35 @@ class Recognition(NamedTuple):
         }
 
 
-def _recognize_phase_indexed(rep, z, tt, config, rng, threshold, hold, segment_threshold):
-    """``recognize`` for a :class:`~mirrorsim.understand.primitives.PrimitiveRepertoire`."""
-    from mirrorsim.understand.primitives import PrimitiveConfig, run_primitive_filter
+def _phase_config(config: FilterConfig):  # -> PrimitiveConfig
+    """The settings of the phase-indexed filter that ``config`` gives (3 of them apply)."""
+    from mirrorsim.understand.primitives import PrimitiveConfig
 
-    if z.ndim != 2 or z.shape[1] != rep.dim or tt.shape != (z.shape[0],):
-        raise ValueError(
-            f"observations must be (T, {rep.dim}) and t (T,), found {z.shape}, {tt.shape}"
-        )
-    if z.shape[0] == 0:
-        raise ValueError("empty recording")
-    if np.any(np.diff(tt) <= 0) or not np.isfinite(tt).all():
-        raise ValueError("t must be finite and strictly increasing")
-    config = config.validate()
-    pc = PrimitiveConfig(
+    return PrimitiveConfig(
         n_particles=config.n_particles,
         ess_fraction=config.ess_fraction,
         start=config.start,
         observation=config.observation,
         dof=config.dof,
     )
+
+
+def _check_recording(z: Array, tt: Array, dim: int) -> None:
+    """ValueError unless ``z`` is (T, dim), ``t`` (T,), T > 0, ``t`` finite and increasing."""
+    if z.ndim != 2 or z.shape[1] != dim or tt.shape != (z.shape[0],):
+        raise ValueError(f"observations must be (T, {dim}) and t (T,), found {z.shape}, {tt.shape}")
+    if z.shape[0] == 0:
+        raise ValueError("empty recording")
+    if np.any(np.diff(tt) <= 0) or not np.isfinite(tt).all():
+        raise ValueError("t must be finite and strictly increasing")
+
+
+def _recognize_phase_indexed(rep, z, tt, config, rng, threshold, hold, segment_threshold):
+    """``recognize`` for a :class:`~mirrorsim.understand.primitives.PrimitiveRepertoire`."""
+    from mirrorsim.understand.primitives import run_primitive_filter
+
+    _check_recording(z, tt, rep.dim)
+    pc = _phase_config(config.validate())
     post, mean, ess, _ = run_primitive_filter(rep, z, tt, pc, rng=rng)
     T = z.shape[0]
     dec = decide(post, tt, rep.labels, threshold=threshold, hold=hold)
@@ -611,14 +563,7 @@ def recognize(
         return _recognize_phase_indexed(
             repertoire, z, tt, config, rng, threshold, hold, segment_threshold
         )
-    if z.ndim != 2 or z.shape[1] != repertoire.dim or tt.shape != (z.shape[0],):
-        raise ValueError(
-            f"observations must be (T, {repertoire.dim}) and t (T,), found {z.shape}, {tt.shape}"
-        )
-    if z.shape[0] == 0:
-        raise ValueError("empty recording")
-    if np.any(np.diff(tt) <= 0):
-        raise ValueError("t must be strictly increasing")
+    _check_recording(z, tt, repertoire.dim)
     config = config.validate()
     if config.observation != "gaussian" or config.start != "beginning":
         raise ValueError(

@@ -15,16 +15,21 @@ import numpy as np
 from numba import njit, prange
 from numpy.typing import ArrayLike, NDArray
 
+from mirrorsim.understand.filter.impoverishment import COV_FLOOR
+
 __all__ = [
     "RESAMPLING",
     "resample_indices",
     "effective_sample_size",
     "sorted_inverse_cdf",
+    "draw_models",
+    "draw_gaussian",
     "systematic_plan",
     "systematic_serial",
     "systematic_parallel",
 ]
 
+Array = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
 RESAMPLING = ("systematic", "stratified", "residual", "multinomial")
@@ -168,3 +173,20 @@ def effective_sample_size(weights: ArrayLike) -> float:
     w = np.asarray(weights, dtype=float)
     w = w / w.sum()
     return float(1.0 / np.sum(w * w))
+
+
+def draw_models(prior: Array, n: int, rng: np.random.Generator, *, systematic: bool) -> IntArray:
+    """``n`` model indices from ``p(i | c)``; systematic draws give counts within 1 of n p_i."""
+    if systematic:
+        idx = sorted_inverse_cdf(prior, (rng.random() + np.arange(n)) / n)
+        return rng.permutation(idx)
+    return sorted_inverse_cdf(prior, np.sort(rng.random(n)))[rng.permutation(n)]
+
+
+def draw_gaussian(mean: Array, cov: Array, n: int, rng: np.random.Generator) -> Array:
+    """``n`` draws of ``N(mean, cov + COV_FLOOR I)`` (the injected particles of 3.5), shape (n, d)."""
+    d = mean.shape[0]
+    c = 0.5 * (cov + cov.T) + COV_FLOOR * np.eye(d)
+    w, V = np.linalg.eigh(c)
+    root = V * np.sqrt(np.clip(w, 0.0, None))
+    return mean + rng.standard_normal((n, d)) @ root.T
