@@ -134,7 +134,7 @@ def _as_style(s: Style | ModuleType | str) -> Style:
         return PROJECT
     from mirrorsim.language import teachers
 
-    return Style.from_module(teachers.load(s), development=s in teachers.DEVELOPMENT)
+    return Style.from_module(teachers.load(s), development=s != teachers.HELD_OUT)
 
 
 class StyleData(NamedTuple):

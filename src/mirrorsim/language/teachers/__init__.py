@@ -2,7 +2,9 @@
 
 Each module is self-contained (it imports nothing from mirrorsim) and provides ``NAME``,
 ``DESCRIPTION``, ``write_corpus``, ``write_tests`` and ``listen``; ``docs/teacher-styles.md``
-gives the interface. :data:`HELD_OUT` was kept out of all development of the learner.
+gives the interface. :data:`HELD_OUT` is kept out of all development of the learner and run
+once, at the end of a round of work; :data:`RETIRED` are former held-out styles, run once as
+such and open to development since (they run when named, not by default).
 """
 
 from __future__ import annotations
@@ -10,11 +12,15 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 
-__all__ = ["DEVELOPMENT", "HELD_OUT", "STYLES", "load"]
+__all__ = ["DEVELOPMENT", "HELD_OUT", "RETIRED", "STYLES", "load"]
 
+#: Styles the learner is developed on; they run by default.
 DEVELOPMENT: tuple[str, ...] = ("formal_edge", "casual_hand")
-HELD_OUT: str = "heldout"
-STYLES: tuple[str, ...] = (*DEVELOPMENT, HELD_OUT)
+#: Held out until its round of work ended, measured once then, open to development since.
+RETIRED: tuple[str, ...] = ("heldout",)
+#: The style nobody developing the learner has opened or run.
+HELD_OUT: str = "heldout_2"
+STYLES: tuple[str, ...] = (*DEVELOPMENT, *RETIRED, HELD_OUT)
 
 
 def load(name: str) -> ModuleType:
