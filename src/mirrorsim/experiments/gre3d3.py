@@ -59,7 +59,15 @@ from mirrorsim.language.content_selection import (
 from mirrorsim.language.evaluation import DESCRIBE_AMBIGUITY
 from mirrorsim.plotting import new_figure, save_figure
 
-__all__ = ["attribute_set", "designs", "dice", "main", "read_attributes", "scores"]
+__all__ = [
+    "attribute_set",
+    "designs",
+    "dice",
+    "fold_result",
+    "main",
+    "read_attributes",
+    "scores",
+]
 
 NAME = "gre3d3"
 TITLE = "Understanding and describing people's referring expressions (GRE3D3)"
@@ -136,12 +144,111 @@ def scores(ours: list[frozenset[str]], people: list[frozenset[str]]) -> dict:
     }
 
 
-def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> ExperimentResult:
+_DESCRIBERS = ("describer", "content selection")
+_SETS = (
+    *_DESCRIBERS,
+    *(f"{d} (read)" for d in _DESCRIBERS),
+    "selected",
+    "new scenes",
+    "selected (new scenes)",
+)
+
+
+def fold_result(samples, trials, design, train, test, lp, grid) -> dict:
+    """One fold of the cross-validation: learn on ``train``, understand and describe ``test``.
+
+    A module-level function of plain inputs, so that the folds can run as tasks on the
+    executor of :mod:`mirrorsim.studies` (``--workers`` / ``--scheduler``).
+
+    Returns
+    -------
+    dict
+        ``hits`` and ``rel_hits`` (per held-out description, whether its referent was found),
+        ``sets`` (per describer, our attribute set for the description's scene), ``people``
+        (the participant's attribute set), ``texts`` (scene -> our descriptions) and
+        ``lexicon`` (channel -> words).
+    """
     from mirrorsim.language.content_selection import ContentSelector, select_description
     from mirrorsim.language.describe import describe
-    from mirrorsim.language.gre3d3 import gre3d3_corpus, participant_folds
-    from mirrorsim.language.lexicon import LearnParams, learn_lexicon
+    from mirrorsim.language.lexicon import learn_lexicon
     from mirrorsim.language.understanding import UnderstandParams, calibrate_temperature, understand
+
+    blind = [
+        s.__class__(s.utterance, s.words, s.objects, s.salience, s.pointing, speaker=s.speaker)
+        for s in (samples[i] for i in train)
+    ]
+    lex = learn_lexicon(blind, lp)
+    labelled = [samples[i] for i in train]
+    params = UnderstandParams(temperature=calibrate_temperature(lex, labelled, grid))
+    # the describer wants the margin of the describing experiment
+    strict = params._replace(ambiguity_ratio=DESCRIBE_AMBIGUITY)
+
+    def selector_without(dz: int | None) -> ContentSelector:
+        rows = [i for i in train if dz is None or design[trials[i].scene] != dz]
+        return ContentSelector().fit(
+            [(samples[i].objects, samples[i].target) for i in rows],
+            [trials[i].pattern for i in rows],
+        )
+
+    selector = selector_without(None)
+    unseen = {dz: selector_without(dz) for dz in {design[trials[i].scene] for i in test}}
+    hits, rel_hits = [], []
+    sets: dict[str, list[frozenset[str]]] = {k: [] for k in _SETS}
+    people: list[frozenset[str]] = []
+    texts: dict[str, dict[int, list[str]]] = {k: {} for k in _DESCRIBERS}
+    ours: dict[int, dict[str, frozenset[str]]] = {}
+    for i in test:
+        s, tr = samples[i], trials[i]
+        it = understand(lex, s.objects, s.words, None, params)
+        ok = it.referent == s.target
+        hits.append(ok)
+        if tr.uses_relation:
+            rel_hits.append(ok)
+        if tr.scene not in ours:
+            d0 = describe(lex, s.objects, s.target, strict)
+            sel = select_description(
+                lex, selector, s.objects, s.target, params, fallback_params=strict
+            )
+            scene_kind = unseen[design[tr.scene]]
+            new = select_description(
+                lex, scene_kind, s.objects, s.target, params, fallback_params=strict
+            )
+            ours[tr.scene] = {
+                "describer": attribute_set(d0),
+                "content selection": sel.attributes,
+                "selected": selector.rank(s.objects, s.target)[0][0],
+                "new scenes": new.attributes,
+                "selected (new scenes)": scene_kind.rank(s.objects, s.target)[0][0],
+                "describer (read)": read_attributes(d0.words),
+                "content selection (read)": read_attributes(sel.description.words),
+            }
+            for k, d in (("describer", d0), ("content selection", sel.description)):
+                texts[k].setdefault(tr.scene, []).append(d.text)
+        for k in sets:
+            sets[k].append(ours[tr.scene][k])
+        people.append(frozenset(tr.pattern))
+    return {
+        "hits": hits,
+        "rel_hits": rel_hits,
+        "sets": sets,
+        "people": people,
+        "texts": texts,
+        "lexicon": dict(lex.categories().items()),
+    }
+
+
+def main(
+    seed: int = 0,
+    out: Path = Path("out"),
+    quick: bool = False,
+    workers: int = 0,
+    scheduler: str = "",
+) -> ExperimentResult:
+    """Run the experiment; ``workers`` > 0 or a ``scheduler`` address runs the folds on Dask
+    (:func:`mirrorsim.studies.executor.map_tasks`), with the same results as here."""
+    from mirrorsim.language.gre3d3 import gre3d3_corpus, participant_folds
+    from mirrorsim.language.lexicon import LearnParams
+    from mirrorsim.studies.executor import map_tasks
 
     root = shared_data("gre3d3", "descriptions.xml")
     rng = np.random.default_rng(seed)
@@ -156,94 +263,39 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
     learners = {"one round": LearnParams(two_rounds=False)}
     if not quick:
         learners = {"two rounds (default)": LearnParams(), **learners}
-    describers = ("describer", "content selection")
+    describers = _DESCRIBERS
     grid = np.geomspace(0.1, 10.0, 9 if quick else 21)
+    jobs = [(train, test, lp, grid) for lp in learners.values() for train, test in folds]
+    done = map_tasks(
+        fold_result,
+        jobs,
+        "gre3d3 folds",
+        shared=(samples, trials, design),
+        scheduler=scheduler or None,
+        workers=workers or None,
+    )
     results: dict[str, dict] = {}
-    for name, lp in learners.items():
-        hits, rel_hits, rel_n, lex_words = [], [], 0, []
-        sets: dict[str, list[frozenset[str]]] = {
-            k: []
-            for k in (
-                *describers,
-                *(f"{d} (read)" for d in describers),
-                "selected",
-                "new scenes",
-                "selected (new scenes)",
-            )
-        }
-        people: list[frozenset[str]] = []
+    for j, name in enumerate(learners):
+        parts = done[j * len(folds) : (j + 1) * len(folds)]
+        hits = [h for p in parts for h in p["hits"]]
+        rel_hits = [h for p in parts for h in p["rel_hits"]]
+        sets = {k: [a for p in parts for a in p["sets"][k]] for k in _SETS}
+        people = [a for p in parts for a in p["people"]]
         texts: dict[str, dict[int, list[str]]] = {k: {} for k in describers}
-        for train, test in folds:
-            blind = [
-                s.__class__(
-                    s.utterance, s.words, s.objects, s.salience, s.pointing, speaker=s.speaker
-                )
-                for s in (samples[i] for i in train)
-            ]
-            lex = learn_lexicon(blind, lp)
-            labelled = [samples[i] for i in train]
-            params = UnderstandParams(temperature=calibrate_temperature(lex, labelled, grid))
-            # the describer wants the margin of the describing experiment
-            strict = params._replace(ambiguity_ratio=DESCRIBE_AMBIGUITY)
-
-            def selector_without(dz: int | None, train=train) -> ContentSelector:
-                rows = [i for i in train if dz is None or design[trials[i].scene] != dz]
-                return ContentSelector().fit(
-                    [(samples[i].objects, samples[i].target) for i in rows],
-                    [trials[i].pattern for i in rows],
-                )
-
-            selector = selector_without(None)
-            unseen = {dz: selector_without(dz) for dz in {design[trials[i].scene] for i in test}}
-            lex_words.append({c: w for c, w in lex.categories().items()})
-            ours: dict[int, dict[str, frozenset[str]]] = {}
-            for i in test:
-                s, tr = samples[i], trials[i]
-                it = understand(lex, s.objects, s.words, None, params)
-                ok = it.referent == s.target
-                hits.append(ok)
-                if tr.uses_relation:
-                    rel_hits.append(ok)
-                    rel_n += 1
-                if tr.scene not in ours:
-                    d0 = describe(lex, s.objects, s.target, strict)
-                    sel = select_description(
-                        lex, selector, s.objects, s.target, params, fallback_params=strict
-                    )
-                    new = select_description(
-                        lex,
-                        unseen[design[tr.scene]],
-                        s.objects,
-                        s.target,
-                        params,
-                        fallback_params=strict,
-                    )
-                    ours[tr.scene] = {
-                        "describer": attribute_set(d0),
-                        "content selection": sel.attributes,
-                        "selected": selector.rank(s.objects, s.target)[0][0],
-                        "new scenes": new.attributes,
-                        "selected (new scenes)": unseen[design[tr.scene]].rank(s.objects, s.target)[
-                            0
-                        ][0],
-                        "describer (read)": read_attributes(d0.words),
-                        "content selection (read)": read_attributes(sel.description.words),
-                    }
-                    for k, d in (("describer", d0), ("content selection", sel.description)):
-                        texts[k].setdefault(tr.scene, []).append(d.text)
-                for k in sets:
-                    sets[k].append(ours[tr.scene][k])
-                people.append(frozenset(tr.pattern))
+        for p in parts:
+            for k in describers:
+                for sc, t in p["texts"][k].items():
+                    texts[k].setdefault(sc, []).extend(t)
         results[name] = {
             "understanding": 100 * float(np.mean(hits)),
             "understanding_relational": 100 * float(np.mean(rel_hits))
             if rel_hits
             else float("nan"),
-            "n_relational": rel_n,
+            "n_relational": len(rel_hits),
             "n": len(hits),
             **{k: scores(v, people) for k, v in sets.items()},
             "texts": {k: {str(sc): t for sc, t in sorted(v.items())} for k, v in texts.items()},
-            "lexicons": lex_words,
+            "lexicons": [p["lexicon"] for p in parts],
         }
     best = max(results, key=lambda k: results[k]["content selection"]["dice"])
     plots = []
