@@ -405,8 +405,10 @@ def kinect_reach(
 ) -> tuple[Array, Array]:
     """A kinect-card reach placed on the table: its start on ``start``, its end on ``goal``.
 
-    A similarity map (rotation, uniform scale, shift) of the table-plane path, resampled at
-    ``dt`` by linear interpolation (the source is at 20 Hz).
+    A similarity map (rotation, uniform scale, shift) of the table-plane path that takes the
+    recording's first point to ``start`` and its last to ``goal``, resampled at ``dt`` by
+    linear interpolation (the source is at 20 Hz; the last frame may fall up to ``dt``
+    before the recording's end).
 
     Returns
     -------
@@ -418,8 +420,8 @@ def kinect_reach(
     c = np.interp(t, t_src, rec[:, 1]) + 1j * np.interp(t, t_src, rec[:, 2])
     s0 = complex(*np.asarray(start, dtype=float))
     g = complex(*np.asarray(goal, dtype=float))
-    a = (g - s0) / (c[-1] - c[0])
-    w = s0 + a * (c - c[0])
+    c0, c1 = complex(rec[0, 1], rec[0, 2]), complex(rec[-1, 1], rec[-1, 2])
+    w = s0 + (g - s0) / (c1 - c0) * (c - c0)
     return t, np.stack([w.real, w.imag], axis=1)
 
 
