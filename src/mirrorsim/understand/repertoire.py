@@ -26,6 +26,9 @@ keeps any other :class:`~mirrorsim.models.pairs.CoupledPair` (a forward model le
 chapter 2 with its inverse model, for one) as a pair that the filter calls once per step;
 :func:`build_repertoire`, :func:`goal_directed_repertoire` and :func:`add_pair` all go
 through it.
+
+(Above 600 lines, 270 of them docstrings: the container, its constructors and the table-top
+fields share one array layout and one validation, :func:`_check`, so they stay together.)
 """
 
 from __future__ import annotations
