@@ -279,7 +279,13 @@ def weigh(logw_prev, ll, x, model, z, n_models):
 
 
 def field_arrays(rep: Repertoire) -> tuple[Array, ...]:
-    """The potential fields' arrays in the kernels' order: goal, gain, vmax, obstacle, its gain, rho."""
+    """The potential fields' arrays in the kernels' order: goal, gain, vmax, obstacle, its gain, rho.
+
+    They are the stacked :meth:`mirrorsim.models.pairs.FieldPair.kernel_params` of the
+    repertoire's field pairs (:func:`mirrorsim.understand.repertoire.repertoire_from_pairs`);
+    a Python pair's row is a placeholder, and what the kernel computes for its particles
+    :func:`mirrorsim.models.pairs.propagate_pairs` overwrites.
+    """
     return (
         rep.goal,
         rep.gain,
