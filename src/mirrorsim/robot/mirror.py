@@ -471,6 +471,7 @@ def compare_observers(
     n_particles: int = 500,
     demos_per_label: int = 4,
     kinect_folder: Path | None = None,
+    own_sigma_i: float = 0.03,
 ) -> dict[str, Any]:
     """The partner's reaches recognised by the three observers, side by side.
 
@@ -486,6 +487,8 @@ def compare_observers(
     n_tables, reaches, n_objects, n_particles, demos_per_label : int
     kinect_folder : Path, optional
         Where ``kinect-card`` is (default: the shared data folder).
+    own_sigma_i : float
+        Command noise of the own models, rad (:func:`own_repertoire`).
 
     Returns
     -------
@@ -515,7 +518,7 @@ def compare_observers(
         scene = _scene(objs, world, start)
         goals = [(tg.id, tg.position) for tg in scene.targets]
         reps = {
-            "own": own_repertoire(body, goals, start, spec.chain),
+            "own": own_repertoire(body, goals, start, spec.chain, sigma_i=own_sigma_i),
             "hand-written": build_repertoire(scene.to_dict()),
         }
         reps["learned"], nd, cpu = _learned_repertoire(scene, world, rng, demos_per_label)
@@ -559,6 +562,7 @@ def compare_observers(
         "tables": n_tables,
         "objects_per_table": n_objects,
         "particles": n_particles,
+        "own_sigma_i_rad": own_sigma_i,
         "demonstrations_learned_from": n_demos,
         "skipped": {} if takes else {"kinect": kinect_skip},
         "summary": summarise_mirror(records),
