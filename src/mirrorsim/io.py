@@ -34,6 +34,7 @@ __all__ = [
     "read_json",
     "read_text",
     "CsvTable",
+    "check_out_folder",
     "read_csv_table",
     "to_jsonable",
 ]
@@ -75,6 +76,34 @@ class InputError(ValueError):
             where.append(f"field '{field}'")
         prefix = ", ".join(where)
         super().__init__(f"{prefix}: {message}" if prefix else message)
+
+
+def check_out_folder(path: str | os.PathLike[str], *, field: str = "--out") -> Path:
+    """Check, before any work, that ``path`` can be (or is) a folder to write into.
+
+    Nothing is created. Returns ``path`` as a Path.
+
+    Raises
+    ------
+    InputError
+        If ``path`` is an existing file, or a file stands where one of its parent folders
+        would go, or the nearest existing parent is not writable (field ``field``).
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise InputError(f"expected a folder, found a file: {path}", field=field)
+    parent = path
+    while not parent.exists():
+        if parent.parent == parent:
+            break
+        parent = parent.parent
+    if parent.exists() and not parent.is_dir():
+        raise InputError(
+            f"cannot make the folder {path}: {parent} is a file, not a folder", field=field
+        )
+    if parent.exists() and not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"cannot write into {parent} (permission denied)", field=field)
+    return path
 
 
 @contextmanager

@@ -42,6 +42,7 @@ def sweep_command(
     ] = False,
 ) -> None:
     """Run EXPERIMENT for every seed and setting; resume what an earlier run stored."""
+    from mirrorsim.io import check_out_folder
     from mirrorsim.studies.aggregate import write_report
     from mirrorsim.studies.executor import connect
     from mirrorsim.studies.sweep import parse_seeds, parse_setting, plan, sweep
@@ -53,6 +54,7 @@ def sweep_command(
     if quick:
         settings["quick"] = [True]
     tasks = plan(experiment, parse_seeds(seeds), settings)
+    check_out_folder(out)
     if serial:
         res, n_workers = sweep(tasks, out), None
     else:
