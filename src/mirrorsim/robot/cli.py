@@ -23,7 +23,9 @@ robot_app = typer.Typer(
 @robot_app.command("run")
 def run_command(
     episodes: Annotated[int, typer.Option(help="Scripted episodes (one command each).")] = 7,
-    seed: Annotated[int, typer.Option(help="Random seed (babbling, teacher, scenes).")] = 0,
+    seed: Annotated[
+        int, typer.Option(min=0, help="Random seed (babbling, teacher, scenes), >= 0.")
+    ] = 0,
     out: Annotated[Path, typer.Option(help="Folder for robot.json, robot.md, robot.gif.")] = Path(
         "out/robot"
     ),
