@@ -10,7 +10,7 @@ from typing import Annotated
 
 import typer
 
-from mirrorsim.io import InputError
+from mirrorsim.io import InputError, check_out_folder
 
 __all__ = ["register", "run_command", "robot_app"]
 
@@ -44,8 +44,7 @@ def run_command(
     """Babble, learn the words, carry out N scripted commands; report success rates."""
     if episodes < 1:
         raise InputError(f"expected at least 1 episode, found {episodes}", field="--episodes")
-    if out.exists() and not out.is_dir():
-        raise InputError(f"expected a folder, found a file: {out}", field="--out")
+    check_out_folder(out)  # a file, or a file where a parent folder would go
     from mirrorsim.robot.episode import run_episodes, write_report
     from mirrorsim.sim.arm import RenderUnavailable
 
