@@ -93,6 +93,8 @@ from mirrorsim._warnings import ConvergenceWarning
 from mirrorsim.gaussian import (
     Canonical,
     Moment,
+    batch_logpdf,
+    batch_predict_linear,
     product,
     to_canonical,
     to_moment,
@@ -468,7 +470,6 @@ def state_sweeps(
     n = trials[0].x0.mean.shape[0]
     Q = noise.output
     p = Q.shape[0]
-    Qinv = np.linalg.inv(Q)
     y = np.stack([tr.outputs for tr in trials])  # (K, T+1, p)
     observed = ~np.isnan(y).any(axis=2)  # (K, T+1)
     y = np.where(observed[:, :, None], y, 0.0)
@@ -477,11 +478,12 @@ def state_sweeps(
     Cn = np.stack([ln.noise for ln in lins])
     Jg = np.stack([ln.Jg for ln in lins])  # (K, T+1, p, n)
     y_off = np.stack([ln.y_off for ln in lins])
-    eye = np.eye(n)
+    eye, eye_p = np.eye(n), np.eye(p)
     obs_f = observed.astype(float)
 
-    # Output messages, all t at once (Eq. 2.32, erratum confirmed: J_g^T Q^-1 (y - y~)).
-    JgtQ = np.swapaxes(Jg, -1, -2) @ Qinv
+    # Output messages, all t at once (Eq. 2.32, erratum confirmed: J_g^T Q^-1 (y - y~)),
+    # Q^-1 J_g by a solve with Q (numpy's: scipy's threaded solve costs milliseconds a call).
+    JgtQ = np.swapaxes(np.linalg.solve(Q, Jg), -1, -2)
     out_eta = np.einsum("ktij,ktj->kti", JgtQ, y - y_off) * obs_f[:, :, None]
     out_prec = _sym(JgtQ @ Jg) * obs_f[:, :, None, None]
 
@@ -490,45 +492,41 @@ def state_sweeps(
     g_m = np.empty((K, T + 1, n))
     g_P = np.empty((K, T + 1, n, n))
     gains = np.zeros((K, T + 1, n, p))
-    innov_covs = np.broadcast_to(np.eye(p), (K, T + 1, p, p)).copy()
+    innov_covs = np.broadcast_to(eye_p, (K, T + 1, p, p)).copy()
     innovs = np.zeros((K, T + 1, p))
     m = np.stack([tr.x0.mean for tr in trials])
     P = np.stack([tr.x0.cov for tr in trials])
     for t in range(T + 1):
         if t > 0:
-            # mu_{f_{t-1} -> x_t} = N(f_t, F_t): gaussian.predict_linear.
-            A = Jx[:, t - 1]
-            m = np.einsum("kij,kj->ki", A, g_m[:, t - 1]) + c[:, t - 1]
-            P = A @ g_P[:, t - 1] @ np.swapaxes(A, 1, 2) + Cn[:, t - 1]
-            P = 0.5 * (P + np.swapaxes(P, 1, 2))
+            # mu_{f_{t-1} -> x_t} = N(f_t, F_t), every trial at once.
+            m, P = batch_predict_linear(
+                g_m[:, t - 1], g_P[:, t - 1], Jx[:, t - 1], c[:, t - 1], Cn[:, t - 1]
+            )
         f_m[:, t], f_P[:, t] = m, P
         ob = observed[:, t]
         if ob.any():
-            # Eq. 2.33-2.36 (gaussian.condition_linear): g_t = f_t + J_g# (y_t - y^_t) with
-            # J_g# = F_t J_g^T (J_g F_t J_g^T + Q)^-1 (Eq. 2.35, erratum confirmed) and
-            # y^_t = y~_t + J_g f_t (Eq. 2.36); G_t = F_t - J_g# S J_g#^T (Eq. 2.34).
-            # A trial without y_t gets a zero gain.
+            # Eq. 2.33-2.36: g_t = f_t + J_g# (y_t - y^_t) with J_g# = F_t J_g^T S^-1,
+            # S = J_g F_t J_g^T + Q (Eq. 2.35, erratum confirmed) and y^_t = y~_t + J_g f_t
+            # (Eq. 2.36); G_t = F_t - J_g# S J_g#^T (Eq. 2.34). Solved with S, no inverse.
+            # A trial without y_t keeps its prediction (a zero gain).
             H = Jg[:, t]
             PHt = P @ np.swapaxes(H, 1, 2)
             S = H @ PHt + Q
             innov = (y[:, t] - np.einsum("kij,kj->ki", H, m) - y_off[:, t]) * obs_f[:, t, None]
-            gain = (PHt @ np.linalg.inv(S)) * obs_f[:, t, None, None]  # one small inverse
+            gain = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, 1, 2)), 1, 2)
+            gain = gain * obs_f[:, t, None, None]
             m = m + np.einsum("kij,kj->ki", gain, innov)
-            P = P - gain @ S @ np.swapaxes(gain, 1, 2)
-            P = 0.5 * (P + np.swapaxes(P, 1, 2))
+            P = _sym(P - gain @ S @ np.swapaxes(gain, 1, 2))
             gains[:, t] = gain
-            innov_covs[:, t] = np.where(ob[:, None, None], S, np.eye(p))
+            innov_covs[:, t] = np.where(ob[:, None, None], S, eye_p)
             innovs[:, t] = innov
         g_m[:, t], g_P[:, t] = m, P
 
     # log p(y | w^) of the linearised model: sum of log N(innovation | 0, S_t), all t at
-    # once (unobserved steps have innovation 0 and S = I and add nothing but the constant).
-    Lc = np.linalg.cholesky(innov_covs)
-    z = np.linalg.solve(Lc, innovs[..., None])[..., 0]
+    # once (an unseen step has innovation 0 and S = I: its constant is taken back out).
+    unseen = (~observed).sum(axis=1)
     logliks = (
-        -0.5 * np.sum(z * z, axis=(1, 2))
-        - 0.5 * p * np.log(2.0 * np.pi) * observed.sum(axis=1)
-        - np.sum(np.log(np.diagonal(Lc, axis1=2, axis2=3)), axis=(1, 2))
+        batch_logpdf(innovs, 0.0, innov_covs).sum(axis=1) + 0.5 * p * np.log(2 * np.pi) * unseen
     )
 
     # Backward messages mu_{f_{t+1} -> x_t} (the backward half of the extended Kalman
@@ -540,10 +538,9 @@ def state_sweeps(
     for t in range(T - 1, -1, -1):
         lam = b_prec[:, t + 1] + out_prec[:, t + 1]  # gaussian.product
         eta = b_eta[:, t + 1] + out_eta[:, t + 1]
-        Minv = np.linalg.inv(eye + lam @ Cn[:, t])
-        Kg = Minv @ lam
-        Kg = 0.5 * (Kg + np.swapaxes(Kg, 1, 2))
-        v = np.einsum("kij,kj->ki", Minv, eta)
+        sol = np.linalg.solve(eye + lam @ Cn[:, t], np.concatenate([lam, eta[..., None]], 2))
+        Kg = _sym(sol[..., :n])
+        v = sol[..., n]
         J = Jx[:, t]
         JT = np.swapaxes(J, 1, 2)
         b_eta[:, t] = np.einsum("kij,kj->ki", JT, v - np.einsum("kij,kj->ki", Kg, c[:, t]))
