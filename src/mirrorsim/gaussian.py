@@ -19,6 +19,12 @@ is symmetrised.
 The one small step that the Kalman filter, the single-slice MAP learner (Eq. 2.10), the
 trajectory learner and control by inference all call is :func:`condition_linear`: the
 posterior of ``x ~ N(m, P)`` after observing ``y = H x + b + v``, ``v ~ N(0, R)``.
+
+Why this module is long (issue 11): appendix A is kept in one module on purpose, so that each
+Gaussian operation the package uses (moment and canonical forms, products, conditioning, KL,
+the batched steps of the hot paths) is written once and every wing calls the same function
+(STYLE.md, "one small step function, many callers"); it is a flat list of small functions, not
+one long one.
 """
 
 from __future__ import annotations

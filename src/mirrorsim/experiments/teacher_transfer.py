@@ -27,6 +27,11 @@ The held-out style (``teachers.HELD_OUT``) runs only when the environment variab
 ``MIRRORSIM_HELDOUT=1`` is set; by default the project's teacher and the development styles
 (``teachers.DEVELOPMENT``) run, and every comparison says whether its style is one the
 learner was developed on.
+
+Why this module is long (issue 11): it is one experiment (one thesis table, one ``main``), and
+its helpers are the steps of the learn x test matrix (write, read, learn, evaluate, dialogue
+trials, plots) that no other module uses; what other experiments share lives in
+:mod:`mirrorsim.language.evaluation`.
 """
 
 from __future__ import annotations

@@ -48,6 +48,11 @@ word on the spot through the language's optional ``learn(word, index, channel)``
     robot -> person   {"say": "Now I know 'crimson' (a colour word).",
                        "learned": {"word": "crimson", "channel": "colour", "inferred": false,
                                    "object": [x, y]}}
+
+Why this module is long (issue 11): the dialogue manager is one state machine (:func:`respond`
+over :class:`DialogueState`); the parsers, the question trees, the teaching of words and the
+JSON Lines protocol (:func:`run_jsonl`) are its private steps and its one driver, and none of
+them is used elsewhere.
 """
 
 from __future__ import annotations

@@ -24,6 +24,10 @@ Pipeline (:func:`perceive`):
    brought into [0, 1] by :func:`soft_clip` (unchanged up to 0.75, compressed above, so
    that on a dark table bright colours stay apart); the raw camera RGB would drift with
    the light by 20 % and more.
+
+Why this module is long (issue 11): segmentation, the superellipse fit and the colour soft-clip
+are the stages of one pipeline (:func:`perceive`); about 150 lines are the fit's compiled
+Levenberg-Marquardt kernels (numba), used by nothing else.
 """
 
 from __future__ import annotations

@@ -45,6 +45,11 @@ conditionals of the joint Gaussian (also tested).
 :func:`plan` applies this to any :class:`~mirrorsim.models.base.ForwardModel` by
 linearising about the current nominal trajectory and iterating (one pass is exact for a
 linear model).
+
+Why this module is long (issue 11): the control posterior of one slice (Eq. 2.19-2.22) and
+control by inference over a horizon are one derivation, and the horizon planners (``plan_lq``,
+``plan_lq_random_walk``, ``plan``), most of the module, are tested against that slice and
+against the Riccati (LQR) solution; the input checks they share are private here.
 """
 
 from __future__ import annotations

@@ -46,6 +46,11 @@ before each re-linearisation, so the network is never evaluated outside the box 
 trained on.
 All Gaussian steps call :func:`mirrorsim.gaussian.condition_linear` and
 :func:`mirrorsim.gaussian.predict_linear`.
+
+Why this module is long (issue 11): the forward-kinematics network learner (batched MAP /
+Levenberg with the exact output layer) and inverse kinematics by message passing on the same
+network are the two halves of the arm of 2.3; both run on the network's batched Jacobians and
+share the data checks and the BLAS thread limit kept private here.
 """
 
 from __future__ import annotations

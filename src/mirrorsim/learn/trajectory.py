@@ -77,6 +77,12 @@ A derivation used in the code: with ``B_t`` possibly infinite (a backward messag
 singular precision ``Lambda_t``, e.g. at ``t = T`` or with partial outputs), ``A_t^-1`` of
 Eq. 2.40 is computed as ``(I + Lambda_t P_t)^-1 Lambda_t`` with
 ``P_t = C + J_x G_{t-1} J_x^T``, which equals ``(B_t + P_t)^-1`` when ``B_t`` exists.
+
+Why this module is long (issue 11): it is one algorithm (2.4): the containers, the
+linearisation, the batched state sweeps and the three parameter updates (scoring, EM, back-
+propagation) share private helpers (``_transition_terms``, ``_one_pass``, the Linearisation and
+Messages containers), and the tests check them together against Kalman/RTS and exact EM; some
+80 lines of this docstring are the equations' errata notes.
 """
 
 from __future__ import annotations

@@ -25,6 +25,11 @@ meanings. A relational description singles out its target by :func:`listen` as s
 made afterwards can hide a word (its own null word), so a few corpus lines no longer resolve
 (5 of the 76 relational lines of ``write_corpus(out, 270, 0)``); test items are checked after
 their typos.
+
+Why this module is long (issue 11): a teacher style is self-contained on purpose: it was
+written independently, from ``docs/teacher-styles.md`` alone, without reading the learner or
+the other styles, and imports nothing from mirrorsim, so it repeats helpers (rendering,
+grammar, listener) rather than share them; splitting it would tie it to the package.
 """
 
 from __future__ import annotations

@@ -20,6 +20,11 @@ single their object out; about one in six names only one true attribute that may
 
 This module imports nothing from mirrorsim; it is an independent teacher style (issue 8) with its
 own world, renderer, grammar and listener.
+
+Why this module is long (issue 11): a teacher style is self-contained on purpose: it was
+written independently, from ``docs/teacher-styles.md`` alone, without reading the learner or
+the other styles, and imports nothing from mirrorsim, so it repeats helpers (rendering,
+grammar, listener) rather than share them; splitting it would tie it to the package.
 """
 
 from __future__ import annotations

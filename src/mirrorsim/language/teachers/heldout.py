@@ -29,6 +29,11 @@ photograph (the hand may hide a little of an object, never more than 40 %); the 
 checked on those centroids; a line without a gesture has no ``pointing`` and
 ``pointed_at_target`` false. The test photographs (``write_tests``) show the scenes without
 the hand. Both writers take ``image_size=(width, height)`` (default 640 x 480).
+
+Why this module is long (issue 11): a teacher style is self-contained on purpose: it was
+written independently, from ``docs/teacher-styles.md`` alone, without reading the learner or
+the other styles, and imports nothing from mirrorsim, so it repeats helpers (rendering,
+grammar, listener) rather than share them; splitting it would tie it to the package.
 """
 
 from __future__ import annotations

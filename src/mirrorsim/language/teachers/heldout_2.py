@@ -13,6 +13,11 @@ across the bench (the top edge of the picture, or its right edge) and reaches in
 hand and index finger are drawn inside the picture (with their shadow) and may cover part of
 other pieces; the finger stops short of the piece, aimed at it with a few degrees of error, and
 now and then at a wrong piece. Image coordinates are pixels, x to the right, y down.
+
+Why this module is long (issue 11): a teacher style is self-contained on purpose: it was
+written independently, from ``docs/teacher-styles.md`` alone, without reading the learner or
+the other styles, and imports nothing from mirrorsim, so it repeats helpers (rendering,
+grammar, listener) rather than share them; splitting it would tie it to the package.
 """
 
 from __future__ import annotations
