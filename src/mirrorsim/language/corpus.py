@@ -40,13 +40,16 @@ from __future__ import annotations
 import json
 from collections.abc import Iterable, Mapping
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mirrorsim.io import InputError, atomic_write_json, atomic_write_text, read_json, to_jsonable
 from mirrorsim.language.attention import AttentionParams, attend, estimate_pointing_sigma
 from mirrorsim.language.features import Corpus, ObjectFeatures, Pointing, Sample, tokenize
+
+if TYPE_CHECKING:
+    from mirrorsim.language.perception import PerceptionParams
 
 __all__ = [
     "read_corpus",
@@ -188,7 +191,7 @@ def _stamp(p: Path) -> list[int]:
 def perceive_images(
     corpus: Path,
     images: list[str],
-    perception=None,
+    perception: PerceptionParams | None = None,
     *,
     cache: bool | None = None,
     jobs: int = 1,
@@ -218,7 +221,7 @@ def perceive_images(
 
     params = PerceptionParams() if perception is None else perception
     folder = corpus.parent
-    wanted = {}
+    wanted: dict[Path, str] = {}
     for rel in images:
         wanted.setdefault((folder / rel).resolve(), rel)
     cfile = cache_path(corpus)
@@ -255,12 +258,12 @@ def perceive_images(
                     it = track(it, description=f"perceiving {len(todo)} images")
                 results = list(it)
         else:
-            it = args
+            serial: Iterable[tuple[str, PerceptionParams]] = args
             if progress:
                 from mirrorsim.progress import track
 
-                it = track(args, description=f"perceiving {len(todo)} images")
-            results = [_perceive_file(a) for a in it]
+                serial = track(args, description=f"perceiving {len(todo)} images")
+            results = [_perceive_file(a) for a in serial]
     for fpath, objs, size in results:
         full = Path(fpath)
         out[full] = (
@@ -285,7 +288,7 @@ def read_corpus(
     *,
     attention: AttentionParams | None = None,
     discard_spread: bool = False,
-    perception=None,
+    perception: PerceptionParams | None = None,
     truth: str | Path | Mapping[str, Any] | None = None,
     progress: bool = False,
     cache: bool | None = None,
@@ -397,7 +400,15 @@ def read_corpus(
     return Corpus(tuple(samples), tuple(skipped), str(path), tuple(spread), sigma)
 
 
-def _read_line(raw, lineno, path, att, discard_spread, truth_lines, seen) -> tuple[Sample, bool]:
+def _read_line(
+    raw: str,
+    lineno: int,
+    path: Path,
+    att: AttentionParams,
+    discard_spread: bool,
+    truth_lines: Mapping[str, Any],
+    seen: Mapping[Path, tuple[tuple[ObjectFeatures, ...] | None, tuple[int, int] | None]],
+) -> tuple[Sample, bool]:
     """One line's sample, and False when it was kept with a spread salience (a bag)."""
     try:
         rec = json.loads(raw)

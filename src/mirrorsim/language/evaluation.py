@@ -26,7 +26,7 @@ fit one object. ``read_by_meanings`` and ``LISTENER_DEG`` are re-exported from t
 from __future__ import annotations
 
 import json
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from types import ModuleType
@@ -59,7 +59,7 @@ CLASSES = ("colour", "shape", "size", "spatial", "ungrounded")
 GROUNDED = ("colour", "shape", "size", "spatial")
 
 
-def isolation_rate(corpus, report) -> tuple[float, int]:
+def isolation_rate(corpus: Any, report: Any) -> tuple[float, int]:
     """Share of positive bags whose most responsible instance is the true target.
 
     Over every grounded word, in its grounded channel (round-2 multiple-instance fits).
@@ -89,7 +89,9 @@ def isolation_rate(corpus, report) -> tuple[float, int]:
     return (hits / total if total else float("nan")), total
 
 
-def class_scores(lexicon, meanings: Mapping, words) -> dict[str, dict[str, float]]:
+def class_scores(
+    lexicon: Any, meanings: Mapping[str, Any], words: Iterable[str]
+) -> dict[str, dict[str, float]]:
     """Precision and recall of the learned word class against the teacher's meanings.
 
     Parameters
@@ -121,7 +123,7 @@ def class_scores(lexicon, meanings: Mapping, words) -> dict[str, dict[str, float
 
 
 def content_words(
-    lexicon, meanings: Mapping, vocabulary
+    lexicon: Any, meanings: Mapping[str, Any], vocabulary: Iterable[str]
 ) -> tuple[tuple[str, ...], tuple[str, ...], dict[str, str]]:
     """The content words of a vocabulary and which of them are in their true channel.
 
@@ -145,7 +147,9 @@ def content_words(
     return content, right, wrong
 
 
-def function_words_grounded(lexicon, meanings: Mapping, vocabulary) -> dict[str, str]:
+def function_words_grounded(
+    lexicon: Any, meanings: Mapping[str, Any], vocabulary: Iterable[str]
+) -> dict[str, str]:
     """The words without a true channel (function words, fillers, typos) that were grounded.
 
     Words missing from ``meanings`` count as function words.
@@ -340,7 +344,7 @@ class Style:
     description: str
     write_corpus: Callable[..., Mapping[str, Path]]
     write_tests: Callable[..., Path]
-    listen: Callable[[list, str], int | None]
+    listen: Callable[[list[dict[str, Any]], str], int | None]
     development: bool = False
 
     @classmethod
@@ -379,13 +383,13 @@ class Style:
 DESCRIBE_AMBIGUITY = 0.1
 
 
-def _project_listen(objects: list, utterance: str) -> int | None:
+def _project_listen(objects: list[dict[str, Any]], utterance: str) -> int | None:
     """The project listener: the one object the words fit (teacher's meanings), or None."""
     cand = matching(objects, utterance)
     return cand[0] if len(cand) == 1 else None
 
 
-def _scene_objects(scene) -> list[dict[str, Any]]:
+def _scene_objects(scene: Any) -> list[dict[str, Any]]:
     from mirrorsim.language.scene import outline
 
     out = []
@@ -403,7 +407,7 @@ def _scene_objects(scene) -> list[dict[str, Any]]:
     return out
 
 
-def _project_corpus(out, n: int = 270, seed: int = 0) -> dict[str, Path]:
+def _project_corpus(out: str | Path, n: int = 270, seed: int = 0) -> dict[str, Path]:
     from mirrorsim.language.teacher import TeacherParams, write_lesson
 
     return write_lesson(out, np.random.default_rng(seed), TeacherParams(n_samples=int(n)))
@@ -412,7 +416,7 @@ def _project_corpus(out, n: int = 270, seed: int = 0) -> dict[str, Path]:
 _VERBS = ("grasp", "point at", "pick up", "show me")
 
 
-def _project_tests(out, n: int = 200, seed: int = 1) -> Path:
+def _project_tests(out: str | Path, n: int = 200, seed: int = 1) -> Path:
     """Test items of the project's teacher on new scenes: 4/5 described, 1/5 commands."""
     from mirrorsim.io import atomic_write_text
     from mirrorsim.language.scene import SHAPE_KINDS, random_scene, render_scene

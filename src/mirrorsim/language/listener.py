@@ -56,12 +56,12 @@ def read_by_meanings(
         i for i, w in enumerate(words) if (meanings.get(w) or {}).get("channel") == "spatial"
     ]
 
-    def cats(ws):
-        out = {}
+    def cats(ws: Sequence[str]) -> dict[str, str]:
+        out: dict[str, str] = {}
         for w in ws:
             m = meanings.get(w) or {}
             if m.get("channel") in _CHANNEL_ATTR:
-                out[m["channel"]] = m["category"]
+                out[str(m["channel"])] = str(m["category"])
         return out
 
     if not rel_pos:
@@ -115,14 +115,14 @@ def matching(
     ]
 
 
-def _true_objects(scene) -> list[dict[str, Any]]:
+def _true_objects(scene: Any) -> list[dict[str, Any]]:
     """The scene's objects by their true categories and centres."""
     return [
         {"colour": o.colour, "shape": o.kind, "size": o.size, "xy": o.center} for o in scene.objects
     ]
 
 
-def singles_out(utterance: str, scene) -> bool:
+def singles_out(utterance: str, scene: Any) -> bool:
     """Whether the description fits exactly one object of the scene, by the true meanings.
 
     Parameters
@@ -136,7 +136,7 @@ def singles_out(utterance: str, scene) -> bool:
 
 def listener(
     utterance: str,
-    scene,
+    scene: Any,
     rng: np.random.Generator,
     *,
     miss: float = 0.03,

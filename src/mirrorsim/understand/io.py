@@ -30,7 +30,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.io import InputError, read_csv_table, read_json
 from mirrorsim.sim.tabletop import ACTIONS, APPROACHES, HANDLES
@@ -53,6 +53,8 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
+#: Where an input came from, for the messages of :class:`~mirrorsim.io.InputError`.
+_Path = str | os.PathLike[str] | None
 
 # ACTIONS (all actions a scene may list; ``stop`` and ``down`` are not tied to a target),
 # APPROACHES (those instantiated for every target, 3.4, Fig. 3.3) and HANDLES are the table
@@ -120,7 +122,7 @@ class Observations(NamedTuple):
     path: str | None = None
 
 
-def _position(value: Any, *, path, field: str, dim: int | None) -> Array:
+def _position(value: Any, *, path: _Path, field: str, dim: int | None) -> Array:
     if not isinstance(value, list | tuple) or not all(
         isinstance(v, int | float) and not isinstance(v, bool) for v in value
     ):
@@ -139,7 +141,9 @@ def _position(value: Any, *, path, field: str, dim: int | None) -> Array:
     return arr
 
 
-def _prior_table(value: Any, known: tuple[str, ...], *, path, field: str) -> dict[str, float]:
+def _prior_table(
+    value: Any, known: tuple[str, ...], *, path: _Path, field: str
+) -> dict[str, float]:
     if value is None:
         return {}
     if not isinstance(value, dict):
@@ -284,7 +288,7 @@ def tabletop_scene(scene: Scene) -> tabletop.Scene:
     )
 
 
-def observations_from_arrays(t, z, *, path=None) -> Observations:
+def observations_from_arrays(t: ArrayLike, z: ArrayLike, *, path: _Path = None) -> Observations:
     """Validate arrays as a recording: ``t`` (T,) strictly increasing, ``z`` (T, 2 or 3).
 
     Raises
