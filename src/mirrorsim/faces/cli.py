@@ -46,7 +46,7 @@ def serve_command(
         Path | None, typer.Option(help="OBS.csv, the recording the page plays (with --scene).")
     ] = None,
     particles: Annotated[int, typer.Option(help="Particles of each session's filter.")] = 300,
-    seed: Annotated[int, typer.Option(help="Random seed (demo scene, filters).")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Random seed (demo scene, filters), >= 0.")] = 0,
     workers: Annotated[
         int, typer.Option(help="Worker processes (each with its own sessions); 1: this one.")
     ] = 1,
