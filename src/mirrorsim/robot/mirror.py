@@ -195,6 +195,10 @@ def own_repertoire(
     start_std: float = 0.02,
     gain: float = 3.0,
     max_speed: float = 0.6,
+    kinds: Sequence[str] = ("reach",),
+    x0: ArrayLike | None = None,
+    push_beyond: float = 0.12,
+    point_fraction: float = 0.4,
 ):
     """The repertoire of the robot's own learned models in the partner's frame.
 
@@ -203,11 +207,17 @@ def own_repertoire(
     body : BodyModel
         The learned forward kinematics and the remembered babbling poses.
     goals : sequence of (str, array_like of shape (2,))
-        Object ids and positions in the partner's frame (m): one reach each
-        (``"<id>/reach"``).
+        Object ids and positions in the partner's frame (m): one model of each of
+        ``kinds`` each (``"<id>/<kind>"``).
     start : array_like, shape (2,)
         The partner's hand at rest (partner frame, m): ``down`` returns there; ``stop``
         holds still (gain 0).
+    kinds : sequence of {"reach", "push", "point"}
+        The object-directed models: ``reach`` ends at the object, ``push`` goes
+        ``push_beyond`` m past it (away from ``start``), ``point`` stops at
+        ``point_fraction`` of the way from ``start`` to it.
+    x0 : array_like, shape (2,), optional
+        Where the filter's state starts (``p(x_0)``); ``start`` by default.
     chain : PlanarChain
         The joint limits of the robot's arm (the only thing not learned: its servo's range).
     sigma_i : float
@@ -220,7 +230,7 @@ def own_repertoire(
     Returns
     -------
     Repertoire
-        With ``len(goals) + 2`` Python pairs (:func:`repertoire_from_pairs`).
+        With ``len(goals) * len(kinds) + 2`` Python pairs (:func:`repertoire_from_pairs`).
     """
     from mirrorsim.models.inverse import KinematicReach
     from mirrorsim.models.network import NetworkModel, NetworkOutput
@@ -248,12 +258,22 @@ def own_repertoire(
         inner = pair_from_forward_model(net, body.weights, OwnReach(kr, body.memory, memory_x))
         return BodyFramePair(inner, sigma_i, sigma_f)
 
+    def kind_goal(kind: str, g: Array) -> Array:
+        if kind == "reach":
+            return g
+        if kind == "push":
+            return g + push_beyond * (g - s) / max(float(np.linalg.norm(g - s)), 1e-9)
+        if kind == "point":
+            return s + point_fraction * (g - s)
+        raise ValueError(f"own_repertoire kinds must be reach, push or point, found {kind!r}")
+
     labels, pairs, target, action = [], [], [], []
     for tid, pos in goals:
-        labels.append(f"{tid}/reach")
-        pairs.append(pair(np.asarray(pos, dtype=float), gain))
-        target.append(tid)
-        action.append("reach")
+        for kind in kinds:
+            labels.append(f"{tid}/{kind}")
+            pairs.append(pair(kind_goal(kind, np.asarray(pos, dtype=float)), gain))
+            target.append(tid)
+            action.append(kind)
     for act, g in (("stop", 0.0), ("down", gain)):
         labels.append(act)
         pairs.append(pair(s, g))
@@ -262,7 +282,7 @@ def own_repertoire(
     return repertoire_from_pairs(
         labels,
         pairs,
-        start=s,
+        start=s if x0 is None else np.asarray(x0, dtype=float).reshape(2),
         sigma_o=sigma_o,
         start_std=start_std,
         target=target,

@@ -1,0 +1,81 @@
+"""Verbs grounded in the robot's internal models (issue 12 item 4)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from mirrorsim.robot.verbs import KINDS, VERBS, act_path, ground_verbs, verb_channel
+
+START = np.array([0.0, 0.15])
+GOAL = np.array([0.2, 0.45])
+
+
+def test_the_partners_verbs_move_the_hand_as_they_say():
+    rng = np.random.default_rng(0)
+    d = np.linalg.norm(GOAL - START)
+    ends = {v: act_path(v, START, GOAL, rng) for v in VERBS}
+    assert np.linalg.norm(ends["reach"][-1] - GOAL) < 0.04
+    assert np.linalg.norm(ends["push"][-1] - START) > d + 0.08  # past the object
+    assert np.linalg.norm(ends["point"][-1] - START) == pytest.approx(0.4 * d, abs=0.03)
+    for v in ("take", "come"):
+        assert np.linalg.norm(ends[v][-1] - START) < 1e-9
+    take = ends["take"]
+    assert np.min(np.linalg.norm(take - GOAL, axis=1)) < 0.04  # it went there first
+    stop = ends["stop"]
+    assert np.ptp(stop, axis=0).max() < 0.01  # held still
+    assert np.linalg.norm(stop[0] - START) > 0.05  # away from the rest: not "come back"
+    assert all(np.isfinite(p).all() and p.shape[1] == 2 for p in ends.values())
+    with pytest.raises(ValueError, match="unknown verb"):
+        act_path("juggle", START, GOAL, rng)
+
+
+def test_verb_channel_sums_the_models_of_a_kind_over_the_second_half():
+    rep = SimpleNamespace(action=("reach", "push", "reach", "stop", "down", "point"))
+    post = np.zeros((4, 6))
+    post[:2] = [0, 0, 0, 1, 0, 0]  # first half: stop (left out)
+    post[2:] = [0.3, 0.1, 0.4, 0.0, 0.0, 0.2]
+    ch = verb_channel(rep, post)
+    assert ch.shape == (len(KINDS),)
+    assert np.allclose(ch, [0.7, 0.1, 0.2, 0.0, 0.0])
+
+
+def test_ground_verbs_finds_single_models_and_families():
+    rng = np.random.default_rng(1)
+    onehot = np.eye(len(KINDS))
+    utt, ch = [], []
+    for _ in range(4):
+        for words, kinds in (
+            ("push the cup", ["push"]),
+            ("point at the box", ["point"]),
+            ("take the cup", ["reach", "down"]),
+            ("stop", ["stop"]),
+        ):
+            v = sum(onehot[KINDS.index(k)] for k in kinds) / len(kinds)
+            utt.append(words)
+            ch.append(0.9 * v + 0.1 * rng.dirichlet(np.ones(len(KINDS))))
+    m = ground_verbs(utt, ch)
+    assert m["push"]["kinds"] == ["push"]
+    assert m["point"]["kinds"] == ["point"] and m["at"]["kinds"] == ["point"]
+    assert m["take"]["kinds"] == ["down", "reach"]
+    assert m["stop"]["kinds"] == ["stop"]
+    # "cup" is said with push and take: it lifts push, reach and down by 0.2-0.4 only
+    assert set(m["cup"]["kinds"]) <= {"push", "reach", "down"}
+    assert "the" in m and "stop" not in m["the"]["kinds"]
+
+
+@pytest.mark.slow
+def test_learn_verbs_reports_six_verbs():
+    from mirrorsim.robot.body import learn_body
+    from mirrorsim.robot.verbs import learn_verbs
+    from mirrorsim.sim.table_world import TableWorld
+
+    body = learn_body(TableWorld(()), np.random.default_rng(0), n_babble=500, max_iter=20)
+    r = learn_verbs(body, 0, per_verb=2, n_particles=300)
+    assert r["demonstrations"] == 12 and r["of"] == 6
+    assert set(r["verbs"]) == set(VERBS)
+    assert r["grounded_right"] == sum(v["right"] for v in r["verbs"].values())
+    # push and point are the verbs whose paths end unlike every other's
+    assert r["verbs"]["push"]["right"] and r["verbs"]["point"]["right"]
