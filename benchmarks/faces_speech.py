@@ -1,19 +1,31 @@
 """The voice's closed loop (issue 13): espeak-ng speaks, PocketSphinx hears.
 
-    python benchmarks/faces_speech.py [--quick] [--commands 4] [--seed 0]
+    python benchmarks/faces_speech.py [--set issue|dev|heldout] [--quick] [--commands 4]
+                                      [--no-peer] [--no-floor] [--no-reject]
 
-espeak-ng says "yes", "no" and commands over the demo lexicon's words (seeded, as
-:func:`mirrorsim.faces.speech.commands_of` draws them) in each voice, rate (words per
-minute) and pitch of the grid; the WAVs (16 kHz mono) are heard by
+espeak-ng says "yes", "no", commands over the demo lexicon's words (seeded, as
+:func:`mirrorsim.faces.speech.commands_of` draws them) and sentences outside the grammar
+(distractors, which should be refused) in each voice, rate (words per minute) and pitch of a
+set; the WAVs (16 kHz mono) are heard by
 
 * mirrorsim: :class:`mirrorsim.faces.speech.Hearing`, PocketSphinx's shipped US English
-  acoustic model restricted to the lexicon's JSGF grammar;
+  acoustic model restricted to the lexicon's JSGF grammar, with the noise floor and the
+  confidence against the phone loop (``--no-floor`` / ``--no-reject`` turn them off);
 * peer "open vocabulary": the same decoder with the package's general English language
   model (``en-us.lm.bin``), no grammar.
 
-Rates: yes/no answers heard exactly; command words heard right (1 - (S + D + I) / N); whole
-commands heard exactly. Goals (issue 13): >= 95 % of answers and >= 90 % of command words.
-The goal is judged over every voice of the grid; each voice is also reported alone.
+The sets. ``dev`` is the one the noise floor and the rejection threshold were chosen on
+(voices en-us, en-us+m3, en-us+klatt, en-gb, en-us+f1, en-us+m1; 150 and 200 words/min;
+pitch 40 and 60; commands seed 11; its own distractors). ``heldout`` was run once, at the
+end: voices no development run used (en-us+f2, en-us+klatt2, en-us+f4, en-us+m5, en-029,
+en-gb-x-rp), rates and pitches of the issue's grid, other distractors. ``issue`` is the grid
+of the issue's earlier measurements (6 voices x 130/175/220 words/min x pitch 30/50/70,
+commands seed 0): its rates, pitches and command draws were not in the development set, two
+of its voices (en-us+f2, en-us+klatt2) were not either.
+
+Rates: answers heard right / wrong / as nothing; command words right / wrong / in commands
+heard as nothing (1 - (S + D + I) / N counts those deleted); whole commands; distractors
+refused. Goals (issue 13): >= 95 % of answers and >= 90 % of command words heard right.
 """
 
 from __future__ import annotations
@@ -22,9 +34,44 @@ import argparse
 import sys
 import time
 
-VOICES = ("en-us", "en-us+m3", "en-us+f2", "en-us+klatt", "en-us+klatt2", "en-gb")
-RATES = (130, 175, 220)
-PITCHES = (30, 50, 70)
+ISSUE = {
+    "voices": ("en-us", "en-us+m3", "en-us+f2", "en-us+klatt", "en-us+klatt2", "en-gb"),
+    "rates": (130, 175, 220),
+    "pitches": (30, 50, 70),
+    "seed": 0,
+    "distractors": ("open the window", "thank you very much", "can you hear me"),
+}
+SETS = {
+    "issue": ISSUE,
+    "dev": {
+        "voices": ("en-us", "en-us+m3", "en-us+klatt", "en-gb", "en-us+f1", "en-us+m1"),
+        "rates": (150, 200),
+        "pitches": (40, 60),
+        "seed": 11,
+        "distractors": (
+            "what time is it",
+            "open the door please",
+            "hello there",
+            "turn on the light",
+            "maybe",
+            "I don't know",
+            "the weather is nice today",
+            "stop",
+        ),
+    },
+    "heldout": {
+        "voices": ("en-us+f2", "en-us+klatt2", "en-us+f4", "en-us+m5", "en-029", "en-gb-x-rp"),
+        "rates": ISSUE["rates"],
+        "pitches": ISSUE["pitches"],
+        "seed": 5,
+        "distractors": (
+            "where is my phone",
+            "please close the door",
+            "good morning",
+            "never mind",
+        ),
+    },
+}
 
 
 class _OpenVocabulary:
@@ -47,73 +94,94 @@ class _OpenVocabulary:
         return "" if hyp is None else " ".join(hyp.hypstr.split())
 
 
-def _rates(utts):
-    from mirrorsim.faces.speech import word_errors
-
-    ans = [u for u in utts if u.kind == "answer"]
-    cmd = [u for u in utts if u.kind == "command"]
-    n = sum(len(u.said.split()) for u in cmd)
-    e = sum(word_errors(u.said.split(), u.heard.split()) for u in cmd)
-    return (
-        sum(u.heard == u.said for u in ans) / max(len(ans), 1),
-        1 - e / max(n, 1),
-        sum(u.heard == u.said for u in cmd) / max(len(cmd), 1),
-        len(ans),
-        len(cmd),
-    )
+def _pct(x: float) -> str:
+    return "   -  " if x != x else f"{100 * x:5.1f}%"
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="rates 140, 210; pitches 35, 65")
+    ap.add_argument("--set", choices=sorted(SETS), default="issue", dest="set_")
+    ap.add_argument("--quick", action="store_true", help="the first and last rate and pitch")
     ap.add_argument("--commands", type=int, default=4, help="commands per voice, rate, pitch")
-    ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--no-peer", action="store_true", help="skip the (slow) open-vocabulary peer")
+    ap.add_argument("--no-floor", action="store_true", help="hear without the noise floor")
+    ap.add_argument("--no-reject", action="store_true", help="take every hypothesis")
+    ap.add_argument("--wrong", action="store_true", help="list what was not heard right")
     args = ap.parse_args(argv)
-    from mirrorsim.faces.speech import Hearing, closed_loop, espeak_path
+    from mirrorsim.faces.speech import Hearing, closed_loop, espeak_path, loop_rates
     from mirrorsim.faces.world import demo_world
 
     if espeak_path() is None:
         print("espeak-ng is not installed (apt-get install espeak-ng): nothing measured")
         return 1
-    rates, pitches = ((140, 210), (35, 65)) if args.quick else (RATES, PITCHES)
-    lex = demo_world(args.seed).language.lexicon
+    spec = SETS[args.set_]
+    rates, pitches = spec["rates"], spec["pitches"]
+    if args.quick:
+        rates, pitches = (rates[0], rates[-1]), (pitches[0], pitches[-1])
+    lex = demo_world(0).language.lexicon
     print(
-        f"voices {', '.join(VOICES)}; rates {rates} wpm; pitches {pitches}; {args.commands} commands each"
+        f"set {args.set_}: voices {', '.join(spec['voices'])}; rates {rates} wpm; pitches "
+        f"{pitches}; {args.commands} commands (seed {spec['seed']}) and "
+        f"{len(spec['distractors'])} distractors each"
     )
     print(
-        f"{'hearer':16s} {'voice':13s} {'answers':>8s} {'cmd words':>10s} {'commands':>9s} {'n':>8s}"
+        f"{'hearer':16s} {'voice':13s} {'answers right/wrong/none':>25s} "
+        f"{'cmd words right/wrong/none':>27s} {'commands':>8s} {'refused':>7s}"
     )
+    options = {"noise_floor": 0.0} if args.no_floor else {}
+    if args.no_reject:
+        options["reject_below"] = float("-inf")
     rows = []
-    hearers = [("mirrorsim", lambda: Hearing(lex)), ("open vocabulary", _OpenVocabulary)]
+    hearers = [("mirrorsim", lambda: Hearing(lex, **options)), ("open vocabulary", _OpenVocabulary)]
     for name, make in hearers[:1] if args.no_peer else hearers:
         t0 = time.perf_counter()
         res = closed_loop(
             lex,
-            voices=VOICES,
+            voices=spec["voices"],
             rates=rates,
             pitches=pitches,
             commands=args.commands,
-            seed=args.seed,
+            seed=spec["seed"],
             hearing=make(),
+            distractors=spec["distractors"],
         )
         rows.append((name, res))
-        for voice in (*VOICES, "all"):
-            utts = [u for u in res.utterances if voice in ("all", u.voice)]
-            a, w, c, na, nc = _rates(utts)
+        for voice in (*spec["voices"], "all"):
+            r = loop_rates([u for u in res.utterances if voice in ("all", u.voice)])
             print(
-                f"{name:16s} {voice:13s} {100 * a:7.1f}% {100 * w:9.1f}% {100 * c:8.1f}% {na:>3d}+{nc:<4d}"
+                f"{name:16s} {voice:13s} {_pct(r.answers_right)} {_pct(r.answers_wrong)} "
+                f"{_pct(r.answers_unheard)}    {_pct(r.command_words_right)} "
+                f"{_pct(r.command_words_wrong)} {_pct(r.command_words_unheard)}   "
+                f"{_pct(r.commands_right)} {_pct(r.distractors_refused)}"
             )
+        n = {
+            k: sum(u.kind == k for u in res.utterances) for k in ("answer", "command", "distractor")
+        }
         print(
-            f"{name:16s} {len(res.utterances)} utterances in {time.perf_counter() - t0:.1f} s",
+            f"{name:16s} {n['answer']} answers, {n['command']} commands, {n['distractor']} "
+            f"distractors in {time.perf_counter() - t0:.1f} s",
             flush=True,
         )
+        if args.wrong:
+            for u in res.utterances:
+                if (
+                    u.heard != u.said
+                    and u.kind != "distractor"
+                    or u.kind == "distractor"
+                    and u.heard
+                ):
+                    tag = "rejected" if u.rejected else ""
+                    print(
+                        f"  {u.voice} {u.rate} {u.pitch} {u.said!r} -> {u.heard!r} {tag} "
+                        f"{u.confidence:.2f}"
+                    )
     ours = rows[0][1]
     if not args.no_peer:
         peer = rows[1][1]
         print(
             f"command words: {100 * ours.command_words_right:.1f}% = "
-            f"{ours.command_words_right / max(peer.command_words_right, 1e-9):.2f} x the open vocabulary's"
+            f"{ours.command_words_right / max(peer.command_words_right, 1e-9):.2f} x the open "
+            "vocabulary's"
         )
     print(
         f"goal answers >= 95 %: {100 * ours.answers_right:.1f}% "

@@ -85,6 +85,28 @@ def test_silence_is_heard_as_nothing_in_the_grammar(hearing):
     )
 
 
+def test_only_whole_sentences_of_the_grammar_are_taken(hearing):
+    whole = speech._sentences(hearing.grammar)
+    for sentence in (
+        "yes",
+        "no",
+        "point at the red circle",
+        "take one",
+        "get the square left of the blue one",
+    ):
+        assert whole.fullmatch(sentence + " "), sentence
+    # the decoder's best partial paths when no path reaches the grammar's end
+    for partial in ("point at", "show", "grasp the red circle to", "the red circle", "yes no"):
+        assert not whole.fullmatch(partial + " "), partial
+    answers = speech._sentences(hearing.grammar.replace("<answer> | <command>;", "<answer>;"))
+    assert answers.fullmatch("no ") and not answers.fullmatch("take one ")
+
+
+def test_the_noise_floor_is_checked(world):
+    with pytest.raises(ValueError, match="noise_floor"):
+        speech.Hearing(world.language.lexicon, noise_floor=-1.0)
+
+
 def test_word_errors_is_the_edit_distance():
     assert speech.word_errors("a b c".split(), "a b c".split()) == 0
     assert speech.word_errors("a b c".split(), "a c".split()) == 1
@@ -113,14 +135,33 @@ def test_closed_loop_hears_answers_and_commands(world, hearing):
         commands=2,
         seed=3,
         hearing=hearing,
+        distractors=("what time is it",),
     )
-    assert len(res.utterances) == 2 * 2 * 2 * 4
+    assert len(res.utterances) == 2 * 2 * 2 * 5
     assert {u.rate for u in res.utterances} == {140, 200}
     # a guard below the goals (95 % answers, 90 % command words), which
     # benchmarks/faces_speech.py measures over its whole grid of voices, rates and pitches
-    wrong = [u for u in res.utterances if u.heard != u.said]
-    assert res.answers_right >= 0.85, wrong
-    assert res.command_words_right >= 0.85, wrong
+    wrong = [u for u in res.utterances if u.heard != u.said and u.kind != "distractor"]
+    assert res.answers_right >= 0.9, wrong
+    assert res.command_words_right >= 0.9, wrong
+    # right, wrong and unheard add up; a sentence outside the grammar is mostly refused
+    total = res.command_words_right + res.command_words_wrong + res.command_words_unheard
+    assert total == pytest.approx(1.0)
+    assert res.answers_right + res.answers_wrong + res.answers_unheard == pytest.approx(1.0)
+    assert res.distractors_refused >= 0.5, [u for u in res.utterances if u.kind == "distractor"]
+
+
+@needs_espeak
+def test_a_low_confidence_is_rejected_not_taken(world, hearing):
+    wav = speech.speak("point at the red circle", voice="en-us", rate=160)
+    heard = speech.Hearing(world.language.lexicon).listen(wav, expect="command")
+    assert heard.text == "point at the red circle" and not heard.rejected
+    assert heard.confidence > speech.REJECT_BELOW
+    strict = speech.Hearing(world.language.lexicon, reject_below=0.0)
+    refused = strict.listen(wav, expect="command")
+    assert refused.confidence == heard.confidence  # the noise floor is seeded
+    assert refused.rejected and refused.text == "" and refused.hypothesis == heard.text
+    assert strict.hear(wav, expect="command") == ""
 
 
 @needs_espeak

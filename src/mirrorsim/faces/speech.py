@@ -8,6 +8,15 @@ a command "VERB [the] [SIZE] [COLOUR] [SHAPE | one | object] [RELATION [the] NOU
 with the verbs of :data:`mirrorsim.language.dialogue.VERBS`. Words that the pronouncing
 dictionary does not hold cannot be heard and are listed (:attr:`Hearing.unheard`).
 
+Before decoding, a noise floor (:data:`NOISE_FLOOR`, Gaussian, seeded) is added to the
+samples: a synthesiser's pauses (and a browser's noise gate) are exact digital zeros, which
+no microphone the acoustic model was trained on produces; on them the decoder lost words and
+whole utterances. Each hypothesis gets a confidence (:attr:`Heard.confidence`): the mean log
+likelihood ratio per frame (10 ms) of the grammar's path against an unconstrained phone loop
+(the ``en-us-phone.lm.bin`` the package ships), the "garbage model" of keyword spotting; an
+utterance below :data:`REJECT_BELOW` is rejected (heard as nothing: the dialogue then asks
+to say it again) rather than taken as the grammar's nearest sentence.
+
 :func:`closed_loop` is the test of the pair: espeak-ng says answers and commands at several
 rates, pitches and voices, PocketSphinx hears them, and the rates of words heard right are
 counted (``benchmarks/faces_speech.py``; ``tests/faces/test_speech.py``).
@@ -20,9 +29,10 @@ from __future__ import annotations
 
 import io
 import json
+import math
+import re
 import shutil
 import subprocess
-import tempfile
 import wave
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
@@ -39,8 +49,12 @@ __all__ = [
     "read_wav",
     "grammar",
     "Hearing",
+    "Heard",
+    "NOISE_FLOOR",
+    "REJECT_BELOW",
     "Utterance",
     "LoopResult",
+    "loop_rates",
     "closed_loop",
     "word_errors",
     "speech_lines",
@@ -50,6 +64,14 @@ __all__ = [
 
 #: The sample rate of the acoustic model (Hz).
 RATE = 16_000
+#: The noise floor added before decoding (standard deviation, in 16-bit steps: -72 dBFS).
+#: Chosen on the development voices (``benchmarks/faces_speech.py --set dev``), where every
+#: floor from 2 to 32 steps heard 98.3-99.5 % of the command words (none: 82.3 %).
+NOISE_FLOOR = 8.0
+#: Utterances whose confidence (mean log likelihood ratio per frame of the grammar's path
+#: against the phone loop, nats) is below this are rejected. Chosen on the development set:
+#: it rejected 2 of 144 utterances in the grammar and 14 of 21 scored out-of-grammar ones.
+REJECT_BELOW = -4.6
 _YES_NO = ("yes", "no")
 _SPOKEN_VERBS = ("point at", "show me", "grasp", "take", "pick up", "give me", "get")
 _RELATIONS = {
@@ -210,17 +232,92 @@ def grammar(lexicon: Any, known: Iterable[str] | None = None) -> tuple[str, tupl
     return "\n".join(lines) + "\n", tuple(left_out)
 
 
+def _sentences(jsgf: str) -> re.Pattern[str]:
+    """A regular expression matching exactly the sentences of a grammar :func:`grammar` wrote.
+
+    The decoder returns its best partial path when no path reaches the grammar's end (a
+    "point at" for a cut-off command): a hypothesis is taken only when it is a whole sentence.
+    """
+    rules = dict(re.findall(r"^(?:public )?<(\w+)> = (.*);$", jsgf, flags=re.M))
+
+    def expand(name: str) -> str:
+        out = []
+        for tok in re.findall(r"<\w+>|[\[\]()|]|[^\s\[\]()|<>;]+", rules[name]):
+            if tok.startswith("<"):
+                out.append(f"(?:{expand(tok[1:-1])})")
+            else:
+                out.append(
+                    {"[": "(?:", "]": ")?", "(": "(?:"}.get(
+                        tok, tok if tok in ")|" else re.escape(tok) + " "
+                    )
+                )
+        return "".join(out)
+
+    return re.compile(expand("utterance"))
+
+
+class Heard(NamedTuple):
+    """What :meth:`Hearing.listen` heard in one WAV.
+
+    Attributes
+    ----------
+    text : str
+        The words taken ("" when nothing in the grammar was heard or the hypothesis was
+        rejected).
+    confidence : float
+        Mean log likelihood ratio per frame (nats) of the grammar's path against the phone
+        loop (<= 0 but for search error; ``-inf`` when the grammar found no path).
+    hypothesis : str
+        The grammar's best path, rejected or not ("" when it found none). One that is not a
+        whole sentence of the grammar (the path did not reach its end) is rejected, unless
+        it is one before its last word (then that sentence is taken).
+    """
+
+    text: str
+    confidence: float
+    hypothesis: str
+
+    @property
+    def rejected(self) -> bool:
+        """A hypothesis was found but its confidence was too low to take it."""
+        return bool(self.hypothesis) and not self.text
+
+
 class Hearing:
-    """PocketSphinx restricted to the lexicon's grammar.
+    """PocketSphinx restricted to the lexicon's grammar, with a confidence and rejection.
 
     Parameters
     ----------
     lexicon : Lexicon
+    noise_floor : float
+        Standard deviation of the Gaussian noise added to the samples before decoding
+        (16-bit steps; 0 adds none). See :data:`NOISE_FLOOR`.
+    reject_below : float
+        Confidence under which a hypothesis is rejected (``-inf`` takes every one).
+    seed : int
+        Seeds the noise floor: each utterance draws from ``default_rng(seed)``, so two new
+        Hearings hear a WAV alike. The decoder's cepstral mean adapts over the utterances it
+        hears (resetting it with ``set_cmn`` did not make a rehearing identical), so a WAV
+        heard after others can score slightly differently (confidence -3.07 against -3.08).
     """
 
-    def __init__(self, lexicon: Any) -> None:
+    def __init__(
+        self,
+        lexicon: Any,
+        *,
+        noise_floor: float = NOISE_FLOOR,
+        reject_below: float = REJECT_BELOW,
+        seed: int = 0,
+    ) -> None:
+        import os
+
         import pocketsphinx as ps
 
+        if not (noise_floor >= 0 and math.isfinite(noise_floor)):
+            raise ValueError(f"noise_floor must be a finite number >= 0, not {noise_floor!r}")
+        self.noise_floor = float(noise_floor)
+        self.reject_below = float(reject_below)
+        self.seed = int(seed)
         ps.set_loglevel("FATAL")
         self._decoder = ps.Decoder(samprate=RATE, lm=None, loglevel="FATAL")
         words = (
@@ -244,23 +341,82 @@ class Hearing:
             "public <utterance> = <answer> | <command>;", "public <utterance> = <command>;"
         )
         self._decoder.add_jsgf_string("command", commands)
+        self._whole = {
+            "any": _sentences(text),
+            "answer": _sentences(answers),
+            "command": _sentences(commands),
+        }
+        # the garbage model: any sequence of phones, against which a grammar path is scored
+        phones = os.path.join(ps.get_model_path(), "en-us-phone.lm.bin")
+        self._decoder.add_allphone_file("phones", phones)
 
-    def hear(self, source: Path | bytes, name: str | None = None, expect: str = "any") -> str:
-        """The words heard in a 16 kHz mono WAV ("" when nothing in the grammar was heard).
-
-        ``expect`` is ``"answer"`` (yes / no: a question is pending), ``"command"`` or
-        ``"any"``.
-        """
-        if expect not in ("any", "answer", "command"):
-            raise ValueError(f"expect must be 'any', 'answer' or 'command', not {expect!r}")
+    def _samples(self, source: Path | bytes, name: str | None) -> bytes:
         pcm = read_wav(source, name)
+        if self.noise_floor == 0 or not pcm:
+            return pcm
+        x = np.frombuffer(pcm, dtype="<i2").astype(float)
+        x += np.random.default_rng(self.seed).normal(0.0, self.noise_floor, x.shape)
+        return np.clip(np.round(x), -32768, 32767).astype("<i2").tobytes()
+
+    def _decode(self, search: str, pcm: bytes) -> tuple[str, float | None]:
+        """The best sentence of a search and its acoustic log likelihood (nats), or ("", None)."""
         d = self._decoder
-        d.activate_search(expect)
+        d.activate_search(search)
         d.start_utt()
         d.process_raw(pcm, full_utt=True)
         d.end_utt()
         hyp = d.hyp()
-        return "" if hyp is None else " ".join(hyp.hypstr.split())
+        if hyp is None:
+            return "", None
+        # the segments' acoustic scores come as probabilities (scaled per frame alike in
+        # both searches, so their ratio is the likelihood ratio); a floor keeps log finite
+        ascr = sum(math.log(max(seg.ascore, 1e-300)) for seg in d.seg())
+        return " ".join(hyp.hypstr.split()), ascr
+
+    def listen(self, source: Path | bytes, name: str | None = None, expect: str = "any") -> Heard:
+        """Hear a 16 kHz mono WAV: the words taken, the confidence and the hypothesis.
+
+        Parameters
+        ----------
+        source : Path or bytes
+            The WAV file or its bytes.
+        name : str, optional
+            The WAV's name in error messages.
+        expect : {"any", "answer", "command"}
+            ``"answer"``: yes / no only (a question is pending).
+
+        Raises
+        ------
+        InputError
+            Not a 16 kHz mono 16-bit PCM WAV.
+        """
+        if expect not in ("any", "answer", "command"):
+            raise ValueError(f"expect must be 'any', 'answer' or 'command', not {expect!r}")
+        pcm = self._samples(source, name)
+        text, ascr = self._decode(expect, pcm)
+        whole = self._whole[expect]
+        if ascr is not None and not whole.fullmatch(text + " "):
+            # a path that went one word on into the trailing noise ("grasp the red one
+            # right"): the whole sentence before that word (on the development set this
+            # took 97.8 % of the command words against 96.4 %, no more wrong ones)
+            head = text.rsplit(" ", 1)[0]
+            if " " in text and whole.fullmatch(head + " "):
+                text = head
+        if ascr is None or not whole.fullmatch(text + " "):
+            return Heard("", -math.inf, text)
+        frames = max(self._decoder.n_frames(), 1)
+        _, free = self._decode("phones", pcm)
+        confidence = (ascr - (ascr if free is None else free)) / frames
+        return Heard("" if confidence < self.reject_below else text, confidence, text)
+
+    def hear(self, source: Path | bytes, name: str | None = None, expect: str = "any") -> str:
+        """The words heard in a 16 kHz mono WAV ("" when nothing in the grammar was heard, or
+        the hypothesis was rejected: see :meth:`listen`).
+
+        ``expect`` is ``"answer"`` (yes / no: a question is pending), ``"command"`` or
+        ``"any"``.
+        """
+        return self.listen(source, name, expect).text
 
 
 def word_errors(said: Sequence[str], heard: Sequence[str]) -> int:
@@ -275,18 +431,25 @@ def word_errors(said: Sequence[str], heard: Sequence[str]) -> int:
 
 
 class Utterance(NamedTuple):
-    """One utterance of the closed loop: what was said, how, and what was heard."""
+    """One utterance of the closed loop: what was said, how, and what was heard.
 
-    kind: str  # "answer" or "command"
+    ``kind`` is ``"answer"``, ``"command"`` or ``"distractor"`` (a sentence outside the
+    grammar, which should be rejected); ``heard`` is "" when nothing was taken, and
+    ``rejected`` tells whether a hypothesis was found and refused for its confidence.
+    """
+
+    kind: str
     said: str
     heard: str
     voice: str
     rate: int
     pitch: int
+    confidence: float = math.nan
+    rejected: bool = False
 
 
 class LoopResult(NamedTuple):
-    """Rates of :func:`closed_loop`.
+    """Rates of :func:`closed_loop` (shares of utterances, or of words for the commands).
 
     Attributes
     ----------
@@ -294,15 +457,51 @@ class LoopResult(NamedTuple):
     answers_right : float
         Share of yes/no answers heard exactly.
     command_words_right : float
-        ``1 - (S + D + I) / N`` over the words of all commands (word accuracy).
+        ``1 - (S + D + I) / N`` over the words of all commands (word accuracy; a command
+        heard as nothing counts all of its words deleted).
     commands_right : float
         Share of commands heard exactly.
+    answers_wrong, answers_unheard : float
+        Shares of answers heard as something else, and heard as nothing (rejected or no
+        path): a request to say it again, not a wrong answer.
+    command_words_wrong, command_words_unheard : float
+        ``(S + D + I) / N`` over the commands heard as something, and the words of the
+        commands heard as nothing over ``N``; the three command-word shares add up to 1.
+    distractors_refused : float
+        Share of out-of-grammar sentences heard as nothing (nan without any).
     """
 
     utterances: tuple[Utterance, ...]
     answers_right: float
     command_words_right: float
     commands_right: float
+    answers_wrong: float = math.nan
+    answers_unheard: float = math.nan
+    command_words_wrong: float = math.nan
+    command_words_unheard: float = math.nan
+    distractors_refused: float = math.nan
+
+
+def loop_rates(utterances: Sequence[Utterance]) -> LoopResult:
+    """The rates of :class:`LoopResult` over some utterances (e.g. one voice's)."""
+    answers = [u for u in utterances if u.kind == "answer"]
+    cmds = [u for u in utterances if u.kind == "command"]
+    others = [u for u in utterances if u.kind == "distractor"]
+    n_words = max(sum(len(u.said.split()) for u in cmds), 1)
+    n_ans = max(len(answers), 1)
+    wrong = sum(word_errors(u.said.split(), u.heard.split()) for u in cmds if u.heard)
+    unheard = sum(len(u.said.split()) for u in cmds if not u.heard)
+    return LoopResult(
+        tuple(utterances),
+        sum(u.heard == u.said for u in answers) / n_ans,
+        1.0 - (wrong + unheard) / n_words,
+        sum(u.heard == u.said for u in cmds) / max(len(cmds), 1),
+        sum(bool(u.heard) and u.heard != u.said for u in answers) / n_ans,
+        sum(not u.heard for u in answers) / n_ans,
+        wrong / n_words,
+        unheard / n_words,
+        sum(not u.heard for u in others) / len(others) if others else math.nan,
+    )
 
 
 def commands_of(lexicon: Any, n: int, rng: np.random.Generator) -> list[str]:
@@ -331,9 +530,14 @@ def closed_loop(
     commands: int = 4,
     seed: int = 0,
     hearing: Hearing | None = None,
+    distractors: Sequence[str] = (),
 ) -> LoopResult:
-    """espeak-ng says yes, no and ``commands`` commands in every voice, rate and pitch;
-    PocketSphinx hears them. Returns the rates (see :class:`LoopResult`).
+    """espeak-ng says yes, no, ``commands`` commands and the ``distractors`` (sentences
+    outside the grammar) in every voice, rate and pitch; PocketSphinx hears them. Returns
+    the rates (see :class:`LoopResult`).
+
+    The answers are heard as while a question is pending (yes / no only), the commands and
+    distractors as while none is.
 
     Raises
     ------
@@ -343,27 +547,27 @@ def closed_loop(
     hearing = Hearing(lexicon) if hearing is None else hearing
     rng = np.random.default_rng(seed)
     utts = []
-    with tempfile.TemporaryDirectory():
-        for voice in voices:
-            for rate in rates:
-                for pitch in pitches:
-                    said = [("answer", a) for a in _YES_NO]
-                    said += [("command", c) for c in commands_of(lexicon, commands, rng)]
-                    for kind, text in said:
-                        wav = speak(text, rate=rate, pitch=pitch, voice=voice)
-                        # as in the dialogue: an answer is heard while a question is pending
-                        heard = hearing.hear(wav, name=f"<{voice} {rate} {pitch}>", expect=kind)
-                        utts.append(Utterance(kind, text, heard, voice, rate, pitch))
-    answers = [u for u in utts if u.kind == "answer"]
-    cmds = [u for u in utts if u.kind == "command"]
-    n_words = sum(len(u.said.split()) for u in cmds)
-    errors = sum(word_errors(u.said.split(), u.heard.split()) for u in cmds)
-    return LoopResult(
-        tuple(utts),
-        sum(u.heard == u.said for u in answers) / max(len(answers), 1),
-        1.0 - errors / max(n_words, 1),
-        sum(u.heard == u.said for u in cmds) / max(len(cmds), 1),
-    )
+    for voice in voices:
+        for rate in rates:
+            for pitch in pitches:
+                said = [("answer", a) for a in _YES_NO]
+                said += [("command", c) for c in commands_of(lexicon, commands, rng)]
+                said += [("distractor", d) for d in distractors]
+                for kind, text in said:
+                    wav = speak(text, rate=rate, pitch=pitch, voice=voice)
+                    expect = "answer" if kind == "answer" else "command"
+                    name = f"<{voice} {rate} {pitch}>"
+                    if isinstance(hearing, Hearing):
+                        h = hearing.listen(wav, name=name, expect=expect)
+                        utt = Utterance(
+                            kind, text, h.text, voice, rate, pitch, h.confidence, h.rejected
+                        )
+                    else:  # any object with hear(wav, name, expect) -> str (a peer)
+                        utt = Utterance(
+                            kind, text, hearing.hear(wav, name, expect), voice, rate, pitch
+                        )
+                    utts.append(utt)
+    return loop_rates(utts)
 
 
 def speech_lines(
