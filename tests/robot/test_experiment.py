@@ -14,4 +14,10 @@ def test_robot_quick(tmp_path):
     assert any("intended object" in n for n in names)
     fk = next(c for c in res.comparisons if "forward-kinematics" in c.quantity)
     assert fk.met
-    assert (tmp_path / "episodes" / "robot.md").exists()
+    md = (tmp_path / "episodes" / "robot.md").read_text()
+    assert "## The mirror" in md and "## Verbs" in md
+    mirror = [c for c in res.comparisons if c.quantity.startswith("partner's goal")]
+    assert {c.quantity.split("(")[1].split(")")[0] for c in mirror} >= {"demonstrator", "lognormal"}
+    assert all(isinstance(c.met, bool) for c in mirror)
+    assert any(c.quantity.startswith("verbs grounded") for c in res.comparisons)
+    assert res.figures["mirror"]["summary"]["demonstrator"]["own"]["n"] == 6

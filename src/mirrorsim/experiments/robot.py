@@ -86,6 +86,22 @@ def main(seed: int = 0, out: Path = Path("out"), quick: bool = False) -> Experim
         ),
     ]
     comparisons += _mirror_comparisons(report.get("mirror"))
+    v = report.get("verbs")
+    if v:
+        comparisons.append(
+            Comparison(
+                "verbs grounded in the right internal model (filter posterior as the verb channel)",
+                f"{v['grounded_right']} of {v['of']}",
+                None,
+                "",
+                goal=">= 5 of 6",
+                met=bool(v["grounded_right"] >= 5),
+                note=f"{v['demonstrations']} demonstrations; "
+                + ", ".join(
+                    f"{k} -> {'+'.join(r['learned']) or '-'}" for k, r in v["verbs"].items()
+                ),
+            )
+        )
     secs = report["seconds"]
     summary = (
         f"{n} scripted episodes at the MuJoCo table (seed {seed}). After babbling {b['babbled']} poses the "

@@ -40,6 +40,10 @@ def run_command(
             "beside the hand-written and the demonstration-learned repertoires."
         ),
     ] = True,
+    verbs: Annotated[
+        bool,
+        typer.Option(help="Also ground six verbs in the robot's own internal models."),
+    ] = True,
 ) -> None:
     """Babble, learn the words, carry out N scripted commands; report success rates."""
     if episodes < 1:
@@ -50,7 +54,12 @@ def run_command(
 
     try:
         report = run_episodes(
-            episodes, seed, quick=quick, video=out / "robot.gif" if video else None, mirror=mirror
+            episodes,
+            seed,
+            quick=quick,
+            video=out / "robot.gif" if video else None,
+            mirror=mirror,
+            verbs=verbs,
         )
     except RenderUnavailable as exc:
         typer.echo(f"the robot needs the MuJoCo renderer to see the table: {exc}", err=True)
@@ -72,6 +81,13 @@ def run_command(
                 f"decision time {d['mean']} s; ms per frame {g['own']['ms_per_frame']} / "
                 f"{g['hand-written']['ms_per_frame']} / {g['learned']['ms_per_frame']}"
             )
+    if report.get("verbs"):
+        v = report["verbs"]
+        typer.echo(
+            f"verbs grounded right: {v['grounded_right']}/{v['of']} ("
+            + ", ".join(f"{k} -> {'+'.join(r['learned']) or '-'}" for k, r in v["verbs"].items())
+            + ")"
+        )
     typer.echo(
         f"report: {jp} and {mp}" + (f"; video: {report['video']}" if report["video"] else "")
     )

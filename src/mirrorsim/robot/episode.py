@@ -46,6 +46,7 @@ __all__ = [
     "run_episodes",
     "summarise",
     "mirror_lines",
+    "verb_lines",
     "write_report",
 ]
 
@@ -299,6 +300,7 @@ def run_episodes(
     video: Path | None = None,
     video_episode: int = 0,
     mirror: bool = True,
+    verbs: bool = True,
 ) -> dict[str, Any]:
     """Build the robot and run ``n`` episodes; the report as a JSON-ready dict.
 
@@ -306,7 +308,9 @@ def run_episodes(
     ``mirror``: then watch the partner's reaches with the robot's own models beside the
     hand-written and the demonstration-learned repertoires
     (:func:`mirrorsim.robot.mirror.compare_observers`: 2 tables x 3 reaches a partner
-    quick, 5 x 6 full); the report's ``mirror``.
+    quick, 5 x 6 full); the report's ``mirror``. ``verbs``: the partner shows each of six
+    verbs (2 times quick, 6 full) and the robot grounds them in its own internal models
+    (:func:`mirrorsim.robot.verbs.learn_verbs`); the report's ``verbs``.
     """
     if n < 1:
         raise ValueError(f"need at least one episode, found {n}")
@@ -333,6 +337,10 @@ def run_episodes(
         report["mirror"] = compare_observers(
             robot.body, seed, n_tables=2 if quick else 5, reaches=3 if quick else 6
         )
+    if verbs:
+        from mirrorsim.robot.verbs import learn_verbs
+
+        report["verbs"] = learn_verbs(robot.body, seed, per_verb=2 if quick else 6)
     report["seed"] = seed
     report["quick"] = quick
     report["seconds"] = {
@@ -422,6 +430,27 @@ def mirror_lines(m: dict[str, Any]) -> list[str]:
     return lines
 
 
+def verb_lines(v: dict[str, Any]) -> list[str]:
+    """The verbs' grounding as Markdown lines (robot.md)."""
+    lines = [
+        "## Verbs grounded in the robot's own internal models",
+        "",
+        f"{v['demonstrations']} demonstrations; the verb channel: {v['channel']}; "
+        f"{v['grounded_right']} of {v['of']} verbs grounded right.",
+        "",
+        "| verb | names | learned | right |",
+        "|---|---|---|---|",
+    ]
+    for verb, r in v["verbs"].items():
+        lines.append(
+            f"| {verb} | {', '.join(r['names'])} | {', '.join(r['learned']) or '-'} | "
+            f"{'yes' if r['right'] else 'NO'} |"
+        )
+    other = {w: m["kinds"] for w, m in v["words"].items() if m["kinds"] and w not in v["verbs"]}
+    lines += ["", f"- other words with a meaning on the verb channel: {other or 'none'}"]
+    return lines
+
+
 def write_report(report: dict[str, Any], out: Path) -> tuple[Path, Path]:
     """Write ``out/robot.json`` and ``out/robot.md``; returns their paths."""
     from mirrorsim.io import atomic_write_json, atomic_write_text
@@ -459,6 +488,8 @@ def write_report(report: dict[str, Any], out: Path) -> tuple[Path, Path]:
         )
     if report.get("mirror"):
         lines += ["", *mirror_lines(report["mirror"])]
+    if report.get("verbs"):
+        lines += ["", *verb_lines(report["verbs"])]
     if report.get("seconds"):
         lines += ["", "CPU seconds: " + ", ".join(f"{k} {v}" for k, v in report["seconds"].items())]
     atomic_write_text(mp, "\n".join(lines) + "\n")
