@@ -20,7 +20,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from mirrorsim.io import InputError, atomic_write_json, atomic_write_text
+from mirrorsim.io import InputError, atomic_write_json, atomic_write_text, check_out_folder
 from mirrorsim.understand.decision import HOLD, THRESHOLD
 
 __all__ = ["BatchSummary", "recognize_batch", "recognize_one"]
@@ -113,6 +113,7 @@ def recognize_batch(
         raise InputError("the folder holds no *.csv recording", path=obs_dir, field="--batch")
     if len({f.stem for f in files}) != len(files):
         raise InputError("two recordings share a name", path=obs_dir, field="--batch")
+    check_out_folder(out_dir)
     if scene is not None:  # a bad scene or repertoire is one error, before any work
         from mirrorsim.understand.io import read_scene
 
