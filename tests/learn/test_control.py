@@ -104,6 +104,59 @@ def test_stationary_gain_equals_discrete_riccati(rng):
     assert_allclose(res.backward_prec[1], P, rtol=1e-8, atol=1e-10)
 
 
+def _riccati_gains(A, B, Qx, K, T):
+    """Finite-horizon LQR by the Riccati recursion: gains L_0..L_{T-1} of u_t = L_t x_t.
+
+    Cost sum_{t=1..T} x_t' Qx x_t + sum_{t=0..T-1} u_t' K u_t (terminal weight Qx).
+    """
+    P = Qx
+    gains = [None] * T
+    for t in range(T - 1, -1, -1):
+        L = -np.linalg.solve(K + B.T @ P @ B, B.T @ P @ A)
+        gains[t] = L
+        P = Qx + A.T @ P @ (A + B @ L)
+    return np.array(gains)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_the_lqr_policy_as_a_linear_feedback_is_the_riccati_solution(seed):
+    from mirrorsim.models.inverse import InverseModel, LinearFeedback
+
+    rng = np.random.default_rng(seed)
+    n, m, p, T = 3, 2, 2, 12
+    pr = _problem(rng, n, m, p, T)
+    Cout, Qs, K = pr["Cout"], pr["Qs"], pr["K"]
+    res = plan_lq(pr["A"], pr["B"], pr["x0"], np.zeros((T, p)), Qs, K, Cout=Cout)
+    gains = _riccati_gains(pr["A"], pr["B"], Cout.T @ np.linalg.inv(Qs) @ Cout, K, T)
+    policies = res.policies()
+    assert len(policies) == T
+    x = rng.normal(size=(5, n))
+    for t, law in enumerate(policies):
+        assert isinstance(law, LinearFeedback) and isinstance(law, InverseModel)
+        assert_allclose(law.feedback, gains[t], rtol=1e-8, atol=1e-10)
+        assert_allclose(law.offset, 0.0, atol=1e-10)
+        assert_allclose(law.command(x), x @ gains[t].T, rtol=1e-8, atol=1e-10)
+        # the plan's own controls are its policy applied along its states
+        assert_allclose(law.command(res.states[t][None])[0], res.controls[t], rtol=1e-9, atol=1e-12)
+    with pytest.raises(IndexError, match="horizon"):
+        res.policy(T)
+
+
+def test_the_random_walk_policy_returns_the_control_itself(rng):
+    from mirrorsim.learn.control import plan_lq_random_walk
+
+    pr = _problem(rng, 2, 1, 2, 6)
+    u_prev = np.array([0.4])
+    res = plan_lq_random_walk(
+        pr["A"], pr["B"], pr["x0"], pr["y_star"], pr["Qs"], pr["K"], u_prev=u_prev
+    )
+    prev = u_prev
+    for t, law in enumerate(res.policies()):
+        z = np.concatenate([res.states[t], prev])[None]
+        assert_allclose(law.command(z)[0], res.controls[t], rtol=1e-9, atol=1e-12)
+        prev = res.controls[t]
+
+
 def _joint_oracle(pr, C):
     """Posterior marginals of (u_t, x_t) from the explicit joint Gaussian (x0 known)."""
     A, B, a, Cout, c, x0 = pr["A"], pr["B"], pr["a"], pr["Cout"], pr["c"], pr["x0"]

@@ -35,6 +35,11 @@ independent control priors ``N(u_t | ubar_t, K^-1)``, :func:`plan_lq` computes
   ``q(x_t) ∝ alpha_t beta_t`` and ``q(u_t)``;
 * the open-loop controls: the control law rolled out along the model's mean dynamics.
 
+The control law is handed back as the hub's inverse model: ``LQPlan.policy(t)`` is the
+:class:`mirrorsim.models.inverse.LinearFeedback` of step ``t`` (``LQPlan.policies()`` all of
+them), so a plan's controller couples with a forward model in :mod:`mirrorsim.models.pairs`
+with no conversion code; the arrays ``feedback`` and ``offset`` stay as they were.
+
 With ``C = 0`` the posterior mode is the minimiser of
 ``sum_t |y*_t - Cout x_t - c|^2_{Qs^-1} + sum_t |u_t - ubar_t|^2_K``, so the controls equal
 the finite-horizon LQR (tracking) solution: ``tests/learn/test_control.py`` checks them to
@@ -62,6 +67,7 @@ from scipy import linalg
 
 from mirrorsim.gaussian import Moment, cholesky, condition_linear, symmetrize
 from mirrorsim.models.base import ForwardModel
+from mirrorsim.models.inverse import LinearFeedback
 from mirrorsim.models.linear import LinearModel
 
 __all__ = [
@@ -265,6 +271,39 @@ class LQPlan(NamedTuple):
     backward_eta: Array
     backward_prec: Array
     cost: float
+
+    def policy(self, t: int = 0) -> LinearFeedback:
+        """The control law of step ``t`` as the hub's inverse model (:mod:`mirrorsim.models`).
+
+        For :func:`plan_lq` (and :func:`plan` with independent control priors) it is
+        ``u_t = l_t + L_t x_t``, ``command(x_t)`` of shape (n, m) for states (n, state_dim).
+        For :func:`plan_lq_random_walk` the law acts on ``z_t = [x_t, u_{t-1}]``: ``u_t =
+        u_{t-1} + du_t = l_t + (L_t + [0, I]) z_t``, so ``command`` takes (n, state_dim +
+        m) rows and returns the control itself, not its change.
+
+        Parameters
+        ----------
+        t : int
+            The step, ``0 <= t < T``.
+
+        Returns
+        -------
+        mirrorsim.models.inverse.LinearFeedback
+        """
+        T = self.feedback.shape[0]
+        if not 0 <= t < T:
+            raise IndexError(f"LQPlan.policy: step {t} outside the horizon 0..{T - 1}")
+        L = np.asarray(self.feedback[t], dtype=float)
+        m, n_law = L.shape
+        n = self.states.shape[1]
+        if n_law == n + m:  # the random-walk plan's augmented law (du_t on [x_t, u_{t-1}])
+            L = L.copy()
+            L[:, n:] += np.eye(m)
+        return LinearFeedback(L, np.asarray(self.offset[t], dtype=float))
+
+    def policies(self) -> tuple[LinearFeedback, ...]:
+        """:meth:`policy` of every step ``0..T-1`` (the time-varying law)."""
+        return tuple(self.policy(t) for t in range(self.feedback.shape[0]))
 
 
 def _per_step(a: ArrayLike, T: int, shape: tuple[int, ...], name: str) -> Array:
