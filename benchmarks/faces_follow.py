@@ -10,6 +10,19 @@
 * peer "whole recording": :func:`mirrorsim.understand.filter.recognize` over the same
   recording in this process on one core, the offline filter without parsing or JSON: the
   floor of the time per frame.
+* where the lag goes (``--parts``, on by default): a third paced run of the same loop
+  (:func:`mirrorsim.faces.stream.follow` with the command's emit) in a child that stamps
+  each line with ``time.perf_counter`` (CLOCK_MONOTONIC, one clock for both processes) when
+  it is read, when its step begins and ends and when its answer is flushed. The lag splits
+  into: pipe in (written -> read by the child), parse, filter step (the particle filter and
+  the decision rule), JSON, write + flush, and pipe out (flushed -> read here, which holds
+  this harness's own wake-up).
+
+The harness reads the answers with ``os.read`` on the raw descriptor and counts every whole
+line in what arrives: a buffered ``readline`` after ``select`` (what it did before) leaves a
+second answer that came in the same read in Python's buffer, invisible to ``select``, so
+that answer was timed when the next one arrived, 10 ms later, and once behind the count
+stayed behind (an artefact of the harness, not of the command).
 
 Goal (issue 13): keeps up with 100 frames/s on one core: flood >= 100 frames/s and, paced,
 the p95 lag under one frame (10 ms) with no answer left behind.
@@ -55,19 +68,14 @@ def _recording(frames: int, seed: int):
     return rep, t, z
 
 
-def _proc(scene: Path, particles: int, core: int):
+def _proc(scene: Path, particles: int, core: int, stamps: Path | None = None):
+    if stamps is None:  # the command itself
+        cmd = [sys.executable, "-m", "mirrorsim.cli", "recognize", "--follow"]
+        cmd += ["--scene", str(scene), "--particles", str(particles)]
+    else:  # the same loop, stamped (see _child)
+        cmd = [sys.executable, __file__, "--child", str(scene), str(particles), str(stamps)]
     return subprocess.Popen(
-        [
-            sys.executable,
-            "-m",
-            "mirrorsim.cli",
-            "recognize",
-            "--follow",
-            "--scene",
-            str(scene),
-            "--particles",
-            str(particles),
-        ],
+        cmd,
         stdin=subprocess.PIPE,
         stdout=subprocess.PIPE,
         stderr=subprocess.DEVNULL,
@@ -76,6 +84,40 @@ def _proc(scene: Path, particles: int, core: int):
         env={**os.environ, **ONE_THREAD},
         preexec_fn=lambda: os.sched_setaffinity(0, {core}),
     )
+
+
+def _child(scene: str, particles: str, stamps: str) -> int:
+    """``recognize --follow``'s loop with a time stamp at each stage of each line."""
+    from mirrorsim.faces.stream import Follower, follow
+    from mirrorsim.understand.repertoire import build_repertoire
+
+    rep = build_repertoire(json.loads(Path(scene).read_text()))
+    follower = Follower(rep, particles=int(particles), rng=np.random.default_rng(0))
+    clock = time.perf_counter
+    rows: list[list[float]] = []
+    step = follower.step
+
+    def lines():
+        for line in iter(sys.stdin.readline, ""):
+            rows.append([clock()])
+            yield line
+
+    def timed_step(t, z):
+        rows[-1].append(clock())
+        report = step(t, z)
+        rows[-1].append(clock())
+        return report
+
+    def emit(report):
+        sys.stdout.write(json.dumps(report) + "\n")
+        rows[-1].append(clock())
+        sys.stdout.flush()
+        rows[-1].append(clock())
+
+    follower.step = timed_step
+    follow(follower, lines(), emit)
+    Path(stamps).write_text(json.dumps([r for r in rows if len(r) == 5]))
+    return 0
 
 
 def _flood(scene, lines, particles, core):
@@ -97,37 +139,74 @@ def _flood(scene, lines, particles, core):
     return n, (n - 1) / seconds
 
 
-def _paced(scene, lines, particles, core, period=0.01, timeout=60.0):
-    proc = _proc(scene, particles, core)
+class _Answers:
+    """Answers read from the raw descriptor: each whole line stamped when it arrives."""
+
+    def __init__(self, stream) -> None:
+        self.fd = stream.fileno()
+        os.set_blocking(self.fd, False)
+        self.sel = selectors.DefaultSelector()
+        self.sel.register(self.fd, selectors.EVENT_READ)
+        self.rest = b""
+        self.times: list[float] = []
+
+    def wait(self, seconds: float) -> None:
+        """Wait up to ``seconds`` for data; stamp every line that has come."""
+        if not self.sel.select(max(seconds, 0.0)):
+            return
+        now = time.perf_counter()
+        while True:
+            try:
+                chunk = os.read(self.fd, 1 << 16)
+            except BlockingIOError:
+                break
+            if not chunk:
+                break
+            self.rest += chunk
+        n = self.rest.count(b"\n")
+        self.rest = self.rest[self.rest.rfind(b"\n") + 1 :] if n else self.rest
+        self.times.extend([now] * n)
+
+
+def _paced(scene, lines, particles, core, period=0.01, timeout=60.0, stamps=None):
+    proc = _proc(scene, particles, core, stamps)
     proc.stdin.write("t,x,y\n" + lines[0] + "\n")
     proc.stdin.flush()
-    proc.stdout.readline()  # started (imports, compiled kernels loaded)
-    sel = selectors.DefaultSelector()
-    sel.register(proc.stdout, selectors.EVENT_READ)
+    proc.stdout.readline()  # started (imports, compiled kernels loaded); nothing buffered yet
+    answers = _Answers(proc.stdout)
     sent: list[float] = []
-    lags: list[float] = []
     start = time.perf_counter()
     for k, line in enumerate(lines[1:]):
         due = start + k * period
-        while True:  # read what has come while waiting for the next line's time
-            wait = due - time.perf_counter()
-            if wait <= 0:
-                break
-            if sel.select(wait):
-                proc.stdout.readline()
-                lags.append(time.perf_counter() - sent[len(lags)])
+        while (wait := due - time.perf_counter()) > 0:  # read what comes until the line's time
+            answers.wait(wait)
         sent.append(time.perf_counter())
         proc.stdin.write(line + "\n")
         proc.stdin.flush()
-    behind = len(sent) - len(lags)
+    behind = len(sent) - len(answers.times)
     deadline = time.perf_counter() + timeout
-    while len(lags) < len(sent) and time.perf_counter() < deadline:
-        if sel.select(1.0):
-            proc.stdout.readline()
-            lags.append(time.perf_counter() - sent[len(lags)])
+    while len(answers.times) < len(sent) and time.perf_counter() < deadline:
+        answers.wait(1.0)
     proc.stdin.close()
     proc.wait(60)
-    return np.array(lags), behind
+    got = answers.times[: len(sent)]
+    return np.array(got) - np.array(sent[: len(got)]), behind, np.array(sent), np.array(got)
+
+
+def _parts(sent, got, stamps: Path):
+    """The lag of each line split at the child's stamps (ms): see the module docstring."""
+    rows = np.array(json.loads(stamps.read_text()))[1:]  # line 0 answered before the pacing
+    n = min(len(rows), len(sent), len(got))
+    read, begin, end, written, flushed = rows[:n].T
+    return {
+        "pipe in": read - sent[:n],
+        "parse": begin - read,
+        "filter step": end - begin,
+        "JSON": written - end,
+        "write + flush": flushed - written,
+        "pipe out + harness": got[:n] - flushed,
+        "lag": got[:n] - sent[:n],
+    }
 
 
 def _offline(rep, t, z, particles, core):
@@ -152,7 +231,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--particles", type=int, default=500)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--core", type=int, default=0, help="the core to pin to")
+    ap.add_argument("--no-parts", action="store_true", help="skip the stamped run")
+    ap.add_argument("--child", nargs=3, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.child:
+        return _child(*args.child)
     frames = 300 if args.quick else args.frames
     rep, t, z = _recording(frames, args.seed)
     lines = [f"{a:.4f},{b:.6f},{c:.6f}" for a, (b, c) in zip(t, z, strict=True)]
@@ -160,7 +243,12 @@ def main(argv: list[str] | None = None) -> int:
         scene = Path(tmp) / "SCENE.json"
         scene.write_text(json.dumps(SCENE))
         n, fps = _flood(scene, lines, args.particles, args.core)
-        lags, behind = _paced(scene, lines, args.particles, args.core)
+        lags, behind, _, _ = _paced(scene, lines, args.particles, args.core)
+        parts = None
+        if not args.no_parts:
+            stamps = Path(tmp) / "stamps.json"
+            _, _, sent, got = _paced(scene, lines, args.particles, args.core, stamps=stamps)
+            parts = _parts(sent, got, stamps)
     offline = _offline(rep, t, z, args.particles, args.core)
     p50, p95, worst = (1000 * float(np.percentile(lags, q)) for q in (50, 95, 100))
     load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
@@ -177,6 +265,11 @@ def main(argv: list[str] | None = None) -> int:
         f"{behind} answers outstanding when the last line was written, "
         f"{len(lags)}/{frames - 1} answered"
     )
+    if parts is not None:
+        print("stamped run, where the lag goes (ms):    p50      p95      max")
+        for name, v in parts.items():
+            q = [1000 * float(np.percentile(v, p)) for p in (50, 95, 100)]
+            print(f"  {name:20s} {q[0]:8.2f} {q[1]:8.2f} {q[2]:8.2f}")
     met = fps >= 100 and p95 < 10.0 and len(lags) == frames - 1
     print(f"goal: keeps up with 100 frames/s on one core: {'met' if met else 'NOT met'}")
     return 0

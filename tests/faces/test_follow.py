@@ -188,3 +188,14 @@ def test_follow_reads_lazily():
     follow(f, lines(), lambda r: seen.append(("emit", r["frame"])))
     kinds = [k for k, _ in seen]
     assert kinds == ["read", "read", "emit", "read", "emit", "read", "emit"]
+
+
+def test_warm_up_changes_nothing_that_follows():
+    """The throwaway filter of ``warm_up`` leaves a follower's frames as they were."""
+    from mirrorsim.faces.stream import warm_up
+
+    cold = run_follow(csv_lines())
+    assert warm_up(REP, frames=30, particles=16) > 0
+    assert run_follow(csv_lines()) == cold
+    with pytest.raises(ValueError):
+        warm_up(REP, frames=0)

@@ -31,7 +31,15 @@ import numpy as np
 from mirrorsim.io import InputError
 from mirrorsim.understand.decision import HOLD, THRESHOLD
 
-__all__ = ["Follower", "follow", "follow_command", "model_dim", "parse_header", "ROUND"]
+__all__ = [
+    "Follower",
+    "follow",
+    "follow_command",
+    "model_dim",
+    "parse_header",
+    "warm_up",
+    "ROUND",
+]
 
 #: Decimals of the probabilities written per frame.
 ROUND = 6
@@ -132,6 +140,43 @@ class Follower:
                 None if self.goal_decision is None else self.goal_decision.to_json()
             )
         return report
+
+
+def warm_up(repertoire: Any, *, frames: int = 60, particles: int = 64) -> float:
+    """Load the filter's compiled kernels before the first real frame; returns the seconds.
+
+    The particle filter's numba kernels come from numba's on-disk cache, each loaded at its
+    first call: 20-180 ms for the first two frames and for the first resampling, which put
+    a stream's first answers several frames behind. A throwaway :class:`Follower` (its own
+    filter, random stream ``default_rng(0)`` and ``particles``; nothing of it is kept) runs
+    over a reach that :func:`~mirrorsim.understand.repertoire.simulate` draws for the
+    repertoire's first model, at 100 frames/s.
+
+    Parameters
+    ----------
+    repertoire : Repertoire
+    frames : int
+        Frames of the throwaway reach (>= 2; enough for the filter to resample).
+    particles : int
+
+    Raises
+    ------
+    ValueError
+        ``frames`` < 2.
+    """
+    import time
+
+    if frames < 2:
+        raise ValueError(f"warm_up needs at least 2 frames, not {frames}")
+    from mirrorsim.understand.repertoire import simulate
+
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(0)
+    t, _, z = simulate(repertoire, 0, frames - 1, rng=rng, dt=0.01)
+    throwaway = Follower(repertoire, particles=particles, rng=rng)
+    for k in range(t.shape[0]):
+        throwaway.step(float(t[k]), z[k])
+    return time.perf_counter() - t0
 
 
 def parse_header(line: str) -> tuple[str, ...] | None:
@@ -306,6 +351,7 @@ def follow_command(
         threshold=threshold,
         hold=hold,
     )
+    warm_up(rep)  # the kernels loaded before the first line, not while the tracker waits
     stdout = sys.stdout
 
     def emit(report: dict[str, Any]) -> None:
