@@ -201,7 +201,7 @@ def recognize_command(
     particles: Annotated[int, typer.Option(help="Number of particles.")] = 500,
     threshold: Annotated[float, typer.Option(help="Decision threshold (3.4.1).")] = THRESHOLD,
     hold: Annotated[int, typer.Option(help="Frames the posterior must stay above it.")] = HOLD,
-    seed: Annotated[int, typer.Option(help="Random seed.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Random seed, >= 0.")] = 0,
     out: Annotated[
         Path | None, typer.Option(help="RESULT.json to write (with --batch: a folder).")
     ] = None,
