@@ -183,6 +183,13 @@ def test_read_tests_names_line_and_field(tmp_path):
         with pytest.raises(InputError) as exc:
             read_tests(path)
         assert exc.value.line == 2 and exc.value.field == field and str(path) in str(exc.value)
+    # the file itself is read by io.read_text: missing, or not UTF-8 (the line of the bad byte)
+    with pytest.raises(InputError, match="file not found"):
+        read_tests(tmp_path / "absent.jsonl")
+    path.write_bytes(json.dumps(good).encode() + b"\n\xff\n")
+    with pytest.raises(InputError) as exc:
+        read_tests(path)
+    assert exc.value.line == 2 and "UTF-8" in str(exc.value)
 
 
 def test_heldout_only_when_asked(monkeypatch, fake_style):

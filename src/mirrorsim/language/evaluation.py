@@ -34,7 +34,7 @@ from typing import Any
 
 import numpy as np
 
-from mirrorsim.io import InputError
+from mirrorsim.io import InputError, read_text
 from mirrorsim.language.listener import LISTENER_DEG, matching, read_by_meanings
 
 __all__ = [
@@ -250,12 +250,7 @@ def read_tests(path: str | Path) -> tuple[TestItem, ...]:
         Naming the file, the line and the field, and what was expected.
     """
     path = Path(path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise InputError("test items file not found", path=path) from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise InputError(f"cannot read the test items: {exc}", path=path) from None
+    text = read_text(path)  # missing, unreadable or not UTF-8: an InputError naming the file
     items = []
     for lineno, raw in enumerate(text.splitlines(), start=1):
         if not raw.strip():
