@@ -54,6 +54,8 @@ def test_ground_verbs_finds_single_models_and_families():
             ("stop", ["stop"]),
         ):
             v = sum(onehot[KINDS.index(k)] for k in kinds) / len(kinds)
+            if rng.random() < 0.4:
+                words = words + " red"  # said at random: a colour, no verb
             utt.append(words)
             ch.append(0.9 * v + 0.1 * rng.dirichlet(np.ones(len(KINDS))))
     m = ground_verbs(utt, ch)
@@ -64,6 +66,8 @@ def test_ground_verbs_finds_single_models_and_families():
     # "cup" is said with push and take: it lifts push, reach and down by 0.2-0.4 only
     assert set(m["cup"]["kinds"]) <= {"push", "reach", "down"}
     assert "the" in m and "stop" not in m["the"]["kinds"]
+    assert m["red"]["kinds"] == []
+    assert m["push"]["z_bound"] > 2.5  # Bonferroni over the (word, kind) tests
 
 
 @pytest.mark.slow

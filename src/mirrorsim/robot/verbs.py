@@ -11,7 +11,10 @@ multiple-instance learner of chapter 4 (:func:`mirrorsim.language.mil.fit_backgr
 the demonstrations without the word, :func:`mirrorsim.language.mil.fit_positive` on those
 with it; one instance a bag, as the robot watches one hand): a word means the kinds whose
 mean mass under the word's positive Gaussian exceeds the background's by at least
-:data:`LIFT` (a family of models where several do: "take" is a reach and a return).
+:data:`LIFT` (a family of models where several do: "take" is a reach and a return), and
+by more than chance: Welch's z of the two means above the one-sided Bonferroni bound at
+:data:`ALPHA` over all (word, kind) tests (colour and object words said with a few
+demonstrations otherwise pick up a kind by chance).
 
 The partner's actions (:func:`act_path`) are minimum-jerk movements
 (:func:`mirrorsim.sim.demonstrator.minimum_jerk_quintic`, the project's demonstrator's
@@ -33,7 +36,16 @@ from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.robot.body import BodyModel
 
-__all__ = ["KINDS", "VERBS", "LIFT", "act_path", "verb_channel", "ground_verbs", "learn_verbs"]
+__all__ = [
+    "KINDS",
+    "VERBS",
+    "LIFT",
+    "ALPHA",
+    "act_path",
+    "verb_channel",
+    "ground_verbs",
+    "learn_verbs",
+]
 
 Array = NDArray[np.float64]
 
@@ -50,6 +62,8 @@ VERBS: Mapping[str, tuple[str, frozenset[str]]] = {
 }
 #: The lift of a kind's mean mass over the background that puts it in a word's meaning.
 LIFT = 0.2
+#: Family-wise level of the test that a word's lift is more than chance.
+ALPHA = 0.05
 
 _DT = 0.04
 
@@ -128,7 +142,7 @@ def verb_channel(rep, posterior: Array, from_fraction: float = 0.5) -> Array:
 
 
 def ground_verbs(
-    utterances: Sequence[str], channels: ArrayLike, *, lift: float = LIFT
+    utterances: Sequence[str], channels: ArrayLike, *, lift: float = LIFT, alpha: float = ALPHA
 ) -> dict[str, dict[str, Any]]:
     """What each word means on the verb channel (multiple-instance learner, one instance a bag).
 
@@ -140,31 +154,41 @@ def ground_verbs(
     lift : float
         The positive mean must exceed the background mean by this much for a kind to be in
         the word's meaning.
+    alpha : float
+        Family-wise level of the one-sided Welch z test of that lift (Bonferroni).
 
     Returns
     -------
     dict
         For each word said at least twice and not in every utterance: ``kinds`` (its
-        meaning, possibly empty: no verb), ``positive`` and ``background`` (the means per kind).
+        meaning, possibly empty: no verb), ``positive`` and ``background`` (the means per
+        kind), ``z`` (the tests' statistics) and ``z_bound``.
     """
+    from scipy.stats import norm
+
     from mirrorsim.language.mil import fit_background, fit_positive, pad_bags
 
     X = np.asarray(channels, dtype=float)
     words = [u.split() for u in utterances]
     vocab = sorted({w for ws in words for w in ws})
+    tested = [w for w in vocab if 2 <= sum(w in ws for ws in words) < len(words)]
+    bound = float(norm.isf(alpha / max(1, len(tested) * len(KINDS))))
     out: dict[str, dict[str, Any]] = {}
-    for w in vocab:
+    for w in tested:
         pos = [X[i][None] for i, ws in enumerate(words) if w in ws]
         neg = [X[i][None] for i, ws in enumerate(words) if w not in ws]
-        if len(pos) < 2 or not neg:
-            continue
         background = fit_background(neg, covariance_type="diag", reg_covar=1e-4)
         fit = fit_positive(pad_bags(pos), background, covariance_type="diag", reg_covar=1e-4)
         mp, mn = np.asarray(fit.positive.mean), np.asarray(background.mean)
+        vp, vn = np.diag(fit.positive.cov), np.diag(background.cov)
+        z = (mp - mn) / np.sqrt(vp / len(pos) + vn / len(neg))
+        keep = np.flatnonzero((mp - mn >= lift) & (z >= bound))
         out[w] = {
-            "kinds": sorted(KINDS[k] for k in np.flatnonzero(mp - mn >= lift)),
+            "kinds": sorted(KINDS[k] for k in keep),
             "positive": [round(float(v), 3) for v in mp],
             "background": [round(float(v), 3) for v in mn],
+            "z": [round(float(v), 2) for v in z],
+            "z_bound": round(bound, 2),
         }
     return out
 
