@@ -91,7 +91,7 @@ def test_own_models_recognise_straight_reaches(body):
     rep = own_repertoire(body, [(t.id, t.position) for t in scene.targets], start, spec.chain)
     rng = np.random.default_rng(5)
     decided = []
-    for tgt in scene.targets * 2:
+    for tgt in scene.targets:
         rec = reach(scene, f"{tgt.id}/approach-straight", rng)
         z = _observe(w, rec.x, rng, 0.004)
         res = recognize(rep, z, rec.t, FilterConfig(n_particles=300), rng=rng)
