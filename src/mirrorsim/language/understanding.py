@@ -44,6 +44,7 @@ and a function word grounded by chance near a colour never names it.
 
 from __future__ import annotations
 
+import functools
 import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -427,20 +428,27 @@ def _scores(
     return _softmax(logit), (best + 1e-9) / np.maximum(prior, 1e-6), best_b
 
 
+@functools.lru_cache(maxsize=64)
+def _chi_gate(tail: float, dof: int) -> float:
+    """``sqrt`` of the chi-square quantile ``1 - tail`` at ``dof`` degrees of freedom (cached:
+    scipy's ``ppf`` took 0.6 ms a call, a quarter of a command's understanding)."""
+    from scipy.stats import chi2
+
+    return float(np.sqrt(chi2.ppf(1.0 - tail, dof)))
+
+
 def _word_fitting_nothing(
     lexicon: Any, words: Sequence[str], objects: Sequence[ObjectFeatures], p: UnderstandParams
 ) -> str | None:
     """The first word whose category no object of the scene falls in, or None."""
     if p.nothing_fits_tail <= 0 or not objects:
         return None
-    from scipy.stats import chi2
-
     for w in dict.fromkeys(words):
         it = lexicon.items.get(w)
         if it is None:
             continue
         f = np.stack([np.asarray(o.channels[it.channel], dtype=float) for o in objects])
-        gate = float(np.sqrt(chi2.ppf(1.0 - p.nothing_fits_tail, f.shape[1])))
+        gate = _chi_gate(float(p.nothing_fits_tail), int(f.shape[1]))
         if float(np.min(distances(lexicon, w, f))) > gate:
             return w
     return None
