@@ -13,7 +13,7 @@ from typing import Annotated
 
 import typer
 
-from mirrorsim.io import InputError
+from mirrorsim.io import InputError, check_out_folder
 
 __all__ = ["data_app", "register"]
 
@@ -55,9 +55,10 @@ def fetch_command(
     ] = None,
 ) -> None:
     """Download NAME into the cache and verify every file's SHA-256."""
-    from mirrorsim.datasets import DataUnavailable, fetch
+    from mirrorsim.datasets import DataUnavailable, data_home, fetch
 
     _known(name)
+    check_out_folder(data_home() / name, field="MIRRORSIM_DATA (the cache folder)")
     try:
         folder = fetch(name, mirror=mirror)
     except DataUnavailable as exc:
