@@ -2,10 +2,15 @@
 
     python benchmarks/faces_latency.py [--quick] [--sessions 20] [--messages 50] [--think 0.5]
 
-* mirrorsim: ``mirrorsim serve``'s app (:func:`mirrorsim.faces.server.create_app`) on the
-  demo world, served by uvicorn in this process on a free port of 127.0.0.1. Each session
-  sends commands from :data:`mirrorsim.faces.load.COMMANDS` one after the other (and the
-  answer when the robot asks); the latency is the time from sending a message to its answer.
+* mirrorsim serve: the command as a person runs it (``mirrorsim serve --seed S`` on the demo
+  world, in its own process on a free port of 127.0.0.1). Each session sends commands from
+  :data:`mirrorsim.faces.load.COMMANDS` one after the other (and the answer when the robot
+  asks); the latency is the time from sending a message to its answer.
+* in-process: the same app (:func:`mirrorsim.faces.server.create_app`) served by uvicorn in
+  a thread of this process, as the tests do: the 20 clients and the server then share one
+  interpreter lock, and every hand-over of the lock between the server's thread and the
+  clients' loop can wait for the 5 ms switch interval. (The earlier measurements were of
+  this row only.)
 * mirrorsim xN: ``mirrorsim serve --workers N`` in a subprocess (N uvicorn worker processes,
   each with its own sessions), so the sessions' commands use both cores.
 * peer "bare echo": the same stack (FastAPI, uvicorn, websockets, the same client) with a
@@ -25,6 +30,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -51,6 +57,26 @@ def _echo_app():
     return app
 
 
+def _cpu_seconds(pid: int) -> float:
+    """CPU seconds (user + system) of a process and all its descendants, from /proc."""
+    tick = os.sysconf("SC_CLK_TCK")
+    stats = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as fh:
+                    fields = fh.read().rsplit(")", 1)[1].split()
+            except OSError:
+                continue
+            stats[int(entry)] = (int(fields[1]), (int(fields[11]) + int(fields[12])) / tick)
+    family, total = {pid}, 0.0
+    for _ in range(4):  # uvicorn's workers are children of the supervisor: two levels deep
+        family |= {p for p, (ppid, _) in stats.items() if ppid in family}
+    for p in family:
+        total += stats.get(p, (0, 0.0))[1]
+    return total
+
+
 @contextmanager
 def _served_by_workers(workers: int, seed: int, timeout: float = 120.0):
     """``mirrorsim serve --workers N`` in a subprocess on a free port of 127.0.0.1."""
@@ -70,7 +96,7 @@ def _served_by_workers(workers: int, seed: int, timeout: float = 120.0):
                 if time.monotonic() > deadline or proc.poll() is not None:
                     raise RuntimeError("mirrorsim serve --workers did not start") from None
                 time.sleep(0.2)
-        yield f"127.0.0.1:{port}"
+        yield f"127.0.0.1:{port}", proc.pid
     finally:
         proc.terminate()
         try:
@@ -79,20 +105,23 @@ def _served_by_workers(workers: int, seed: int, timeout: float = 120.0):
             proc.kill()
 
 
-def _respond_ms(world, repeats: int) -> float:
+def _respond_ms(world, repeats: int) -> tuple[float, float]:
+    """The dialogue's wall and CPU milliseconds per command (``respond``, no network)."""
     from mirrorsim.faces.load import COMMANDS
     from mirrorsim.language.dialogue import DialogueState, respond
 
     state = DialogueState(world.language)
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     for _ in range(repeats):
         for c in COMMANDS:
             respond(state, {"say": c})
-    return 1000 * (time.perf_counter() - t0) / (repeats * len(COMMANDS))
+    n = repeats * len(COMMANDS)
+    return 1000 * (time.perf_counter() - t0) / n, 1000 * (time.process_time() - c0) / n
 
 
-def _row(name, res):
+def _row(name, res, cpu=None):
     return {
+        "cpu_ms_per_message": None if cpu is None else round(1000 * cpu / max(res.answered, 1), 2),
         "name": name,
         "sent": res.sent,
         "answered": res.answered,
@@ -113,6 +142,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--workers", type=int, default=2, help="worker processes of the extra row")
     ap.add_argument("--json", action="store_true", help="print the table as JSON")
+    ap.add_argument("--only", help="servers to run, comma-separated (the bare echo always)")
     args = ap.parse_args(argv)
     if args.quick:
         args.messages = 10
@@ -125,27 +155,41 @@ def main(argv: list[str] | None = None) -> int:
     per_command = _respond_ms(world, 3 if args.quick else 10)
     rows = []
     servers = [
-        ("mirrorsim", lambda: serve_in_thread(create_app(world))),
+        ("mirrorsim serve", lambda: _served_by_workers(1, args.seed)),
+        ("in-process", lambda: serve_in_thread(create_app(world))),
         (f"mirrorsim x{args.workers}", lambda: _served_by_workers(args.workers, args.seed)),
         ("bare echo", lambda: serve_in_thread(_echo_app())),
     ]
+    if args.only:
+        servers = [s for s in servers if s[0] in args.only.split(",") or s[0] == "bare echo"]
     for name, served in servers:
-        with served() as address:
+        with served() as where:
+            address, pid = where if isinstance(where, tuple) else (where, None)
             run_load(address, sessions=2, messages=3)  # warm up (numba, imports)
             for load, think in (("back to back", 0.0), (f"paced {args.think:g} s", args.think)):
+                cpu0 = None if pid is None else _cpu_seconds(pid)
                 res = run_load(address, sessions=args.sessions, messages=args.messages, think=think)
-                rows.append({"load": load, **_row(name, res)})
+                cpu = None if pid is None else _cpu_seconds(pid) - cpu0
+                rows.append({"load": load, **_row(name, res, cpu)})
     if args.json:
         print(json.dumps({"respond_ms": per_command, "rows": rows}))
-    print(f"dialogue alone: {per_command:.1f} ms per command (respond, no network)")
+    load = ", ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"load average {load} on {os.cpu_count()} cores")
+    print(
+        f"dialogue alone: {per_command[0]:.1f} ms per command, {per_command[1]:.2f} ms of CPU "
+        "(respond, no network)"
+    )
     print(f"{args.sessions} sessions x {args.messages} messages on 127.0.0.1")
     print(
-        f"{'server':13s} {'load':14s} {'answered':>9s} {'p50 ms':>8s} {'p95 ms':>8s} {'max ms':>8s}"
+        f"{'server':16s} {'load':14s} {'answered':>9s} {'p50 ms':>8s} {'p95 ms':>8s} "
+        f"{'max ms':>8s} {'server CPU ms/msg':>18s}"
     )
     for r in rows:
+        cpu = r["cpu_ms_per_message"]
         print(
-            f"{r['name']:13s} {r['load']:14s} {r['answered']:>4d}/{r['sent']:<4d} "
-            f"{r['p50_ms']:8.1f} {r['p95_ms']:8.1f} {r['max_ms']:8.1f}"
+            f"{r['name']:16s} {r['load']:14s} {r['answered']:>4d}/{r['sent']:<4d} "
+            f"{r['p50_ms']:8.1f} {r['p95_ms']:8.1f} {r['max_ms']:8.1f} "
+            f"{'-' if cpu is None else f'{cpu:.2f}':>18s}"
         )
     peer = {r["load"]: r for r in rows if r["name"] == "bare echo"}
     for r in rows:

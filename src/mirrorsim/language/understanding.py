@@ -431,7 +431,7 @@ def _scores(
 @functools.lru_cache(maxsize=64)
 def _chi_gate(tail: float, dof: int) -> float:
     """``sqrt`` of the chi-square quantile ``1 - tail`` at ``dof`` degrees of freedom (cached:
-    scipy's ``ppf`` took 0.6 ms a call, a quarter of a command's understanding)."""
+    scipy's ``ppf`` on every command was 15-20 % of the dialogue's CPU time)."""
     from scipy.stats import chi2
 
     return float(np.sqrt(chi2.ppf(1.0 - tail, dof)))
