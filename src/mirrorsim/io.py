@@ -30,6 +30,7 @@ __all__ = [
     "atomic_write_text",
     "atomic_write_json",
     "stamp_version",
+    "stamp_json_file",
     "VERSION_KEY",
     "read_json",
     "read_text",
@@ -177,6 +178,19 @@ def atomic_write_json(path: str | os.PathLike[str], obj: Any, *, indent: int | N
     key, see :func:`stamp_version`.
     """
     atomic_write_text(path, json.dumps(to_jsonable(stamp_version(obj)), indent=indent) + "\n")
+
+
+def stamp_json_file(path: str | os.PathLike[str]) -> None:
+    """Stamp the version into a JSON file that code outside the shared writer wrote.
+
+    For the files of self-contained modules that import nothing from mirrorsim (the teacher
+    styles' ``truth.json``): the file is read and written again, atomically, through
+    :func:`atomic_write_json`, with ``"mirrorsim_version"`` first; a file whose top level is
+    not an object is left as it is.
+    """
+    doc = read_json(path)
+    if isinstance(doc, Mapping):
+        atomic_write_json(path, doc)
 
 
 def read_json(path: str | os.PathLike[str]) -> Any:

@@ -25,6 +25,7 @@ fit one object. ``read_by_meanings`` and ``LISTENER_DEG`` are re-exported from t
 
 from __future__ import annotations
 
+import functools
 import json
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
@@ -365,11 +366,29 @@ class Style:
         return cls(
             str(module.NAME),
             str(module.DESCRIPTION),
-            module.write_corpus,
+            _stamping_truth(module.write_corpus),
             module.write_tests,
             module.listen,
             development,
         )
+
+
+def _stamping_truth(
+    write_corpus: Callable[..., Mapping[str, Path]],
+) -> Callable[..., Mapping[str, Path]]:
+    """``write_corpus`` of a style, then its ``truth.json`` stamped with the version
+    (:func:`mirrorsim.io.stamp_json_file`: the styles import nothing from mirrorsim)."""
+
+    @functools.wraps(write_corpus)
+    def write(*args: Any, **kwargs: Any) -> Mapping[str, Path]:
+        from mirrorsim.io import stamp_json_file
+
+        paths = write_corpus(*args, **kwargs)
+        if "truth" in paths:
+            stamp_json_file(paths["truth"])
+        return paths
+
+    return write
 
 
 #: The describer's margin in the experiments that measure descriptions (describing, gre3d3,
