@@ -27,6 +27,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from types import MappingProxyType
+from typing import Any
 from urllib.parse import unquote, urlparse
 
 __all__ = [
@@ -196,7 +197,9 @@ def is_complete(name: str, folder: Path) -> bool:
     )
 
 
-def _file_downloader(url: str, output_file, pooch_obj, check_only: bool = False):
+def _file_downloader(
+    url: str, output_file: Any, pooch_obj: Any, check_only: bool = False
+) -> bool | None:
     """pooch downloader for ``file://`` URLs (a local mirror)."""
     src = Path(unquote(urlparse(url).path))
     if check_only:

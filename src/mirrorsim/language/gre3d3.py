@@ -102,7 +102,7 @@ class Gre3d3Scene(NamedTuple):
     target: str
     landmark: str | None
 
-    def index(self, obj_id: str) -> int:
+    def index(self, obj_id: str) -> int:  # type: ignore[override]  # an object's place, by id
         return [o.id for o in self.objects].index(obj_id)
 
 
@@ -205,7 +205,7 @@ def _read_trials(path: Path) -> tuple[Gre3d3Trial, ...]:
                 f"trial {k + 1} ({tid!r}): expected numeric p and s attributes", path=path
             ) from None
 
-        def text(tag: str, _t=trial) -> str:
+        def text(tag: str, _t: ET.Element = trial) -> str:
             el = _t.find(f".//{tag}")
             return " ".join((el.text or "").split()) if el is not None else ""
 
@@ -495,7 +495,10 @@ def comparison_sizes(
             rel = float(ratios[np.argmax(np.abs(ratios))]) if near.any() else 0.0
             new.append(
                 ObjectFeatures(
-                    o.centroid, o.bbox, {**o.channels, "size": [rel]}, superellipse=o.superellipse
+                    o.centroid,
+                    o.bbox,
+                    {**o.channels, "size": np.array([rel])},
+                    superellipse=o.superellipse,
                 )
             )
         out.append(tuple(new))
