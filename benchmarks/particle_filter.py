@@ -1,6 +1,6 @@
 """Particle-filter throughput and decisions: mirrorsim against `particles` and `pfilter`.
 
-    python benchmarks/particle_filter.py [--quick] [--peer-python PATH]
+    python benchmarks/particle_filter.py [--quick] [--peer-python PATH] [--pairs-only]
 
 Runs, side by side in one run:
 
@@ -28,7 +28,11 @@ Runs, side by side in one run:
    8x slower by wall clock in one measurement (2.6e6 against 2.2e7 updates/s).
 2. **1,000 internal models x 100 particles each** (the table-top repertoire of 333 objects,
    1,001 models, 100,000 particles): CPU time per frame on one core.
-3. **Decisions of 500 particles against the 100,000-particle ideal observer** on simple and
+3. **Learned pairs against field pairs** (issue 11): CPU time per 40-frame reach at 500
+   particles of the 3-link arm's learned network with its inverse kinematics as six
+   ``models.pairs.ModelPair``s (the compiled kernel of ``KinematicReach`` and, for
+   comparison, its numpy path), as a ratio to six ``FieldPair``s with the same goals.
+4. **Decisions of 500 particles against the 100,000-particle ideal observer** on simple and
    complex recordings (target decided at 0.7 held 5 frames), and the **time to follow a
    switch of goal** with KL-triggered injection.
 
@@ -244,6 +248,99 @@ def _peers(rep, rec, Ns, repeats: int, python: str) -> dict:
         }
 
 
+def _learned_pairs(
+    seed: int, repeats: int, n_particles: int = 500, T: int = 40
+) -> dict[str, float]:
+    """CPU seconds per reach of a learned-pair repertoire and of a field-pair one.
+
+    The six reaches of the 3-link arm (``tests/models/test_hub.py``): its forward-kinematics
+    network (3-50-2, 1,000 poses of the true kinematics, 20 Levenberg iterations; no MuJoCo)
+    coupled with its inverse kinematics (``models.inverse.KinematicReach``) as
+    ``models.pairs.ModelPair``s, the compiled kernel path and the numpy path; beside them
+    six ``FieldPair``s with the same goals (the compiled fused filter step). One reach of
+    ``T`` frames at ``n_particles``, best CPU time of ``repeats`` after a warm-up.
+    """
+    import dataclasses
+
+    import numba
+
+    from mirrorsim.learn.kinematics import LearnerConfig, fit_forward_kinematics
+    from mirrorsim.models.inverse import KinematicReach, PotentialField
+    from mirrorsim.models.kinematics import THESIS_ARM, forward_kinematics, sample_configurations
+    from mirrorsim.models.network import NetworkModel, NetworkOutput, NetworkSpec, init_weights
+    from mirrorsim.models.pairs import FieldPair, pair_from_forward_model
+    from mirrorsim.understand.filter import FilterConfig, recognize
+    from mirrorsim.understand.repertoire import repertoire_from_pairs
+
+    rng = np.random.default_rng(seed)
+    spec = NetworkSpec(3, (50,), 2)
+    q = sample_configurations(THESIS_ARM, 1000, rng)
+    fit = fit_forward_kinematics(
+        spec,
+        q,
+        forward_kinematics(THESIS_ARM, q),
+        init_weights(spec, rng),
+        LearnerConfig(max_iter=20),
+    )
+    w = fit.belief.mean
+    g = NetworkOutput(spec, w)
+    q0 = np.array([0.3, 1.2, 0.8])
+    x0 = forward_kinematics(THESIS_ARM, q0)
+    angles = np.deg2rad([30, 90, 150, 210, 270, 330])
+    goals = x0 + 20.0 * np.stack([np.cos(angles), np.sin(angles)], axis=1)  # cm
+    lo, hi = THESIS_ARM.lower_array, THESIS_ARM.upper_array
+    reaches = [KinematicReach(g, gl, q0, lo, hi, gain=3.0, max_speed=30.0) for gl in goals]
+    labels = [f"reach-{k}" for k in range(len(goals))]
+
+    def learned(compiled: bool) -> list:
+        return [
+            pair_from_forward_model(
+                NetworkModel(spec, "u"),
+                w,
+                dataclasses.replace(r, compiled=compiled),
+                sigma_i=0.02,
+                sigma_f=0.2,
+            )
+            for r in reaches
+        ]
+
+    fields = [FieldPair(PotentialField(gl, 3.0, 30.0), 0.5, 0.2) for gl in goals]
+    s = np.linspace(0.0, 1.0, T)
+    path = x0 + (goals[0] - x0) * (10 * s**3 - 15 * s**4 + 6 * s**5)[:, None]
+    z = path + 0.3 * rng.standard_normal(path.shape)
+    t = 0.04 * np.arange(T)
+    cfg = FilterConfig(n_particles=n_particles)
+    out = {}
+    old = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        for name, pairs in (
+            ("field pairs (compiled fused step)", fields),
+            ("learned pairs, compiled kernel", learned(True)),
+            ("learned pairs, numpy path", learned(False)),
+        ):
+            rep = repertoire_from_pairs(labels, pairs, start=x0, sigma_o=0.5, start_std=0.5)
+            recognize(rep, z, t, cfg, rng=np.random.default_rng(0))
+            best = np.inf
+            for r in range(repeats):
+                c0 = time.process_time()
+                recognize(rep, z, t, cfg, rng=np.random.default_rng(r))
+                best = min(best, time.process_time() - c0)
+            out[name] = best
+    finally:
+        numba.set_num_threads(old)
+    return out
+
+
+def _print_pairs(pair_times: dict[str, float], repeats: int) -> None:
+    base = pair_times["field pairs (compiled fused step)"]
+    print(
+        f"\n6 coupled pairs, 500 particles, one 40-frame reach, one core (CPU time, best of {repeats}):"
+    )
+    for name, sec in pair_times.items():
+        print(f"  {name:36s} {1000 * sec:8.1f} ms per reach  {sec / base:6.1f}x the field pairs")
+
+
 def _line(goal: str, ok: bool | None, measured: str) -> str:
     verdict = "n/a" if ok is None else ("met" if ok else "NOT met")
     return f"  [{verdict:7s}] {goal}: {measured}"
@@ -260,7 +357,15 @@ def main(argv: list[str] | None = None) -> int:
         help="interpreter with particles, pfilter",
     )
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument(
+        "--pairs-only",
+        action="store_true",
+        help="only the learned-pair rows against the field pairs (section 3)",
+    )
     args = ap.parse_args(argv)
+    if args.pairs_only:
+        _print_pairs(_learned_pairs(args.seed, 1 if args.quick else 3), 1 if args.quick else 3)
+        return 0
 
     Ns = [1_000, 10_000, 100_000] if args.quick else [1_000, 10_000, 100_000, 300_000]
     repeats = 1 if args.quick else 3
@@ -397,6 +502,8 @@ def main(argv: list[str] | None = None) -> int:
         f"switches ({n_rec} recordings, KL injection): followed {np.mean(np.isfinite(follows)):.2f}, "
         f"mean {np.nanmean(follows):.2f} s, median {np.nanmedian(follows):.2f} s"
     )
+
+    _print_pairs(_learned_pairs(args.seed, repeats), repeats)
 
     print("\ngoals (issue #3):")
     if ratios_particles:

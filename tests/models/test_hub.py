@@ -135,6 +135,45 @@ def test_kinematic_reach_is_the_single_slice_control_posterior(rng):
     assert_allclose(net.output(posture.posture(x)), x, atol=1e-3)
 
 
+@pytest.mark.parametrize("hidden", [(8,), (6, 5)])
+def test_the_compiled_kinematic_reach_equals_its_numpy_path(hidden, rng):
+    import dataclasses
+
+    from mirrorsim.models.inverse import reach_commands_compiled
+
+    spec = NetworkSpec(3, hidden, 2)
+    w = init_weights(spec, rng, scale=1.0)
+    net = NetworkOutput(spec, w)
+    x = net.output(rng.uniform(0.0, 1.5, (40, 3))) + rng.normal(0, 0.1, (40, 2))
+    for kw in (
+        dict(lower=[-1.5, 0.0, 0.0], upper=[1.5, 3.0, 3.0], max_speed=0.5),  # limits, saturated
+        dict(gain=1.0, posture_steps=2, task_var=0.05),
+    ):
+        reach = KinematicReach(net, [0.3, 0.2], [0.3, 1.2, 0.8], **kw)
+        numpy_path = dataclasses.replace(reach, compiled=False).command(x)
+        assert_allclose(reach.command(x), numpy_path, rtol=1e-10, atol=1e-12)
+        assert_allclose(reach_commands_compiled(reach, x), numpy_path, rtol=1e-10, atol=1e-12)
+    # a model that is not a network takes the numpy path; the kernel refuses it
+    other = KinematicReach(_NotANetwork(net), [0.3, 0.2], [0.3, 1.2, 0.8])
+    plain = KinematicReach(net, [0.3, 0.2], [0.3, 1.2, 0.8], compiled=False)
+    assert_allclose(other.command(x), plain.command(x), rtol=0, atol=0)
+    with pytest.raises(TypeError, match="NetworkOutput"):
+        reach_commands_compiled(other, x)
+
+
+class _NotANetwork:
+    """An output model that is not a NetworkOutput (the numpy path)."""
+
+    def __init__(self, net):
+        self.net = net
+
+    def output(self, q):
+        return self.net.output(q)
+
+    def jac_g(self, q):
+        return self.net.jac_g(q)
+
+
 def test_propagate_pairs_draws_commands_of_the_pairs_own_width():
     spec = NetworkSpec(3, (4,), 2)
     w = init_weights(spec, np.random.default_rng(0))

@@ -18,6 +18,7 @@ from mirrorsim.models.network import (
     init_weights,
     jac_input,
     jac_weights,
+    output_and_jac_compiled,
     pack,
     unpack,
 )
@@ -134,3 +135,15 @@ def test_output_adaptor(rng):
     g = NetworkOutput(spec, init_weights(spec, rng))
     q = rng.normal(size=3)
     assert_allclose(g.jac_g(q), numerical_jacobian(g.output, q), rtol=RTOL, atol=ATOL)
+
+
+@pytest.mark.parametrize("spec", [*SPECS, NetworkSpec(2, (), 3)], ids=str)
+def test_the_compiled_pass_equals_forward_and_jac_input(spec, rng):
+    w = init_weights(spec, rng, scale=2.0)  # large weights: saturated sigmoids too
+    q = rng.normal(0.0, 2.0, (11, spec.in_dim))
+    y, J = output_and_jac_compiled(spec, w, q)
+    assert y.shape == (11, spec.out_dim) and J.shape == (11, spec.out_dim, spec.in_dim)
+    assert_allclose(y, forward(spec, w, q), rtol=1e-12, atol=1e-12)
+    assert_allclose(J, jac_input(spec, w, q), rtol=1e-12, atol=1e-12)
+    with pytest.raises(ValueError, match="weights must have shape"):
+        output_and_jac_compiled(spec, w[:-1], q)

@@ -23,9 +23,12 @@ from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.gaussian import batch_condition_linear
+from mirrorsim.models.network import NetworkOutput, mlp_row
+from mirrorsim.small_linalg import solve_spd_small
 
 __all__ = [
     "InverseModel",
@@ -34,6 +37,7 @@ __all__ = [
     "PotentialField",
     "LinearFeedback",
     "KinematicReach",
+    "reach_commands_compiled",
 ]
 
 Array = NDArray[np.float64]
@@ -251,6 +255,12 @@ class KinematicReach:
         ``K^-1`` [rad^2] and ``R`` [unit^2] of the control posterior.
     posture_steps : int
         Steps of the posture estimate.
+    compiled : bool
+        Where ``model`` is a :class:`~mirrorsim.models.network.NetworkOutput` (the learned
+        sigmoid network), :meth:`command` runs as one compiled kernel over the states
+        (:func:`reach_commands_compiled`; equal to the numpy path to round-off, tested):
+        a filter calls it on a few hundred particles per frame, where numpy's per-call
+        cost dominated. False: always the numpy path.
     """
 
     model: OutputModel
@@ -264,6 +274,7 @@ class KinematicReach:
     joint_var: float = 0.01
     task_var: float = 0.01
     posture_steps: int = 4
+    compiled: bool = True
     _eye: Array = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -319,6 +330,119 @@ class KinematicReach:
     def command(self, x: Array) -> Array:
         """The next joint configuration, shape (n, c), for hand positions ``x`` (n, d)."""
         xa = np.atleast_2d(np.asarray(x, dtype=float))
+        if self.compiled and isinstance(self.model, NetworkOutput):
+            return reach_commands_compiled(self, xa)
         q = self.posture(xa)
         v = field_command(xa, self.goal, self.gain, self.max_speed, self.goal, 0.0, 1.0)
         return self.control_step(q, xa + self.dt * v)
+
+
+def _reach_rows_py(
+    x: Array,
+    w: Array,
+    widths: NDArray[np.int64],
+    goal: Array,
+    rest: Array,
+    lower: Array,
+    upper: Array,
+    settings: Array,
+    posture_steps: int,
+    out: Array,
+) -> None:  # pragma: no cover - compiled
+    """:meth:`KinematicReach.command` row by row; ``settings`` = (gain, max_speed, dt,
+    joint_var, task_var)."""
+    gain, vmax, dt, jv, tv = settings[0], settings[1], settings[2], settings[3], settings[4]
+    d = widths[widths.shape[0] - 1]
+    c = widths[0]
+    h, hn = np.empty(widths.max()), np.empty(widths.max())
+    M, Mn = np.empty((widths.max(), c)), np.empty((widths.max(), c))
+    g = np.empty(d)
+    J = np.empty((d, c))
+    S = np.empty((d, d))
+    r = np.empty(d)
+    target = np.empty(d)
+    q = np.empty(c)
+    for n in range(x.shape[0]):
+        for k in range(c):
+            q[k] = rest[k]
+        # the velocity field's next hand position (used by the last step)
+        speed2 = 0.0
+        for i in range(d):
+            target[i] = gain * (goal[i] - x[n, i])
+            speed2 += target[i] * target[i]
+        speed = np.sqrt(speed2)
+        scale = vmax / max(speed, 1e-300) if speed > vmax else 1.0
+        for i in range(d):
+            target[i] = x[n, i] + dt * target[i] * scale
+        for step in range(posture_steps + 1):
+            mlp_row(w, widths, q, g, J, h, hn, M, Mn)
+            # S = jv J J^T + tv I; q' = q + jv J^T S^-1 (x* - g(q)), clipped
+            for i in range(d):
+                for j in range(d):
+                    t = 0.0
+                    for k in range(c):
+                        t += J[i, k] * J[j, k]
+                    S[i, j] = jv * t + (tv if i == j else 0.0)
+                r[i] = (x[n, i] if step < posture_steps else target[i]) - g[i]
+            y = solve_spd_small(S, r, -np.inf)
+            for k in range(c):
+                t = 0.0
+                for i in range(d):
+                    t += J[i, k] * y[i]
+                q[k] = min(max(q[k] + jv * t, lower[k]), upper[k])
+        for k in range(c):
+            out[n, k] = q[k]
+
+
+_reach_rows = njit(cache=True)(_reach_rows_py)
+
+
+def reach_commands_compiled(reach: KinematicReach, x: ArrayLike) -> Array:
+    """:meth:`KinematicReach.command` of a network model as one compiled kernel (numba).
+
+    Parameters
+    ----------
+    reach : KinematicReach
+        Its ``model`` a :class:`~mirrorsim.models.network.NetworkOutput`.
+    x : array_like, shape (n, d)
+        Hand positions.
+
+    Returns
+    -------
+    ndarray, shape (n, c)
+        The next joint configurations.
+    """
+    net = reach.model
+    if not isinstance(net, NetworkOutput):
+        raise TypeError(
+            f"reach_commands_compiled needs a NetworkOutput model, found {type(net).__name__}"
+        )
+    spec = net.spec
+    w = np.ascontiguousarray(np.asarray(net.weights, dtype=float))
+    if w.shape != (spec.n_params,):
+        raise ValueError(
+            f"NetworkOutput.weights must have shape ({spec.n_params},), found {w.shape}"
+        )
+    xa = np.ascontiguousarray(np.atleast_2d(np.asarray(x, dtype=float)))
+    if xa.shape[1] != spec.out_dim:
+        raise ValueError(f"x must have shape (n, {spec.out_dim}), found {xa.shape}")
+    c = spec.in_dim
+    lower = np.full(c, -np.inf) if reach.lower is None else reach.lower
+    upper = np.full(c, np.inf) if reach.upper is None else reach.upper
+    settings = np.array(
+        [reach.gain, reach.max_speed, reach.dt, reach.joint_var, reach.task_var], dtype=float
+    )
+    out = np.empty((xa.shape[0], c))
+    _reach_rows(
+        xa,
+        w,
+        np.array(spec.widths, dtype=np.int64),
+        np.ascontiguousarray(reach.goal),
+        np.ascontiguousarray(reach.rest),
+        np.ascontiguousarray(lower, dtype=float),
+        np.ascontiguousarray(upper, dtype=float),
+        settings,
+        int(reach.posture_steps),
+        out,
+    )
+    return out

@@ -20,6 +20,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.models.base import ForwardModelBase
@@ -35,6 +36,7 @@ __all__ = [
     "forward_and_jac_weights",
     "NetworkModel",
     "NetworkOutput",
+    "output_and_jac_compiled",
 ]
 
 Array = NDArray[np.float64]
@@ -248,6 +250,117 @@ def jac_weights(spec: NetworkSpec, w: ArrayLike, x: ArrayLike) -> Array:
     ndarray, shape (N, out_dim, P) or (out_dim, P)
     """
     return forward_and_jac_weights(spec, w, x)[1]
+
+
+def _check_weights(spec: NetworkSpec, w: ArrayLike) -> Array:
+    """The flat weights as a contiguous float array (ValueError naming the shape)."""
+    wa = np.ascontiguousarray(np.asarray(w, dtype=float))
+    if wa.shape != (spec.n_params,):
+        raise ValueError(f"weights must have shape ({spec.n_params},) for {spec}, found {wa.shape}")
+    return wa
+
+
+def _mlp_row_py(
+    w: Array,
+    widths: NDArray[np.int64],
+    q: Array,
+    y: Array,
+    J: Array,
+    h: Array,
+    hn: Array,
+    M: Array,
+    Mn: Array,
+) -> None:  # pragma: no cover - compiled
+    """One row of the network: ``y = net(q)`` and ``J = dy/dq`` by forward-mode derivatives.
+
+    ``h``, ``hn`` (max width,) and ``M``, ``Mn`` (max width, in_dim) are scratch: the
+    activations and their derivatives of the current and the next layer. The same
+    arithmetic as :func:`forward` and :func:`jac_input` (sums in another order: equal to
+    round-off).
+    """
+    c = widths[0]
+    n_layers = widths.shape[0] - 1
+    for i in range(c):
+        h[i] = q[i]
+    ofs = 0
+    n_in = c
+    for layer in range(n_layers):
+        n_out = widths[layer + 1]
+        bofs = ofs + n_out * n_in
+        last = layer == n_layers - 1
+        for j in range(n_out):
+            a = 0.0
+            for i in range(n_in):
+                a += w[ofs + j * n_in + i] * h[i]
+            a += w[bofs + j]
+            if layer == 0:  # dh_0/dq = I
+                for k in range(c):
+                    Mn[j, k] = w[ofs + j * n_in + k]
+            else:
+                for k in range(c):
+                    t = 0.0
+                    for i in range(n_in):
+                        t += w[ofs + j * n_in + i] * M[i, k]
+                    Mn[j, k] = t
+            if last:
+                y[j] = a
+                for k in range(c):
+                    J[j, k] = Mn[j, k]
+            else:
+                a = min(max(a, -500.0), 500.0)
+                sg = 1.0 / (1.0 + np.exp(-a))
+                hn[j] = sg
+                slope = sg * (1.0 - sg)
+                for k in range(c):
+                    Mn[j, k] *= slope
+        if not last:
+            for j in range(n_out):
+                h[j] = hn[j]
+                for k in range(c):
+                    M[j, k] = Mn[j, k]
+        ofs = bofs + n_out
+        n_in = n_out
+
+
+#: :func:`_mlp_row_py` compiled (numba), for use inside other kernels.
+mlp_row = njit(cache=True)(_mlp_row_py)
+
+
+def _mlp_rows_py(
+    w: Array, widths: NDArray[np.int64], q: Array, y: Array, J: Array
+) -> None:  # pragma: no cover - compiled
+    h, hn = np.empty(widths.max()), np.empty(widths.max())
+    M, Mn = np.empty((widths.max(), widths[0])), np.empty((widths.max(), widths[0]))
+    for r in range(q.shape[0]):
+        mlp_row(w, widths, q[r], y[r], J[r], h, hn, M, Mn)
+
+
+_mlp_rows = njit(cache=True)(_mlp_rows_py)
+
+
+def output_and_jac_compiled(spec: NetworkSpec, w: ArrayLike, q: ArrayLike) -> tuple[Array, Array]:
+    """:func:`forward` and :func:`jac_input` of a batch in one compiled pass (numba).
+
+    For the many small batches of a filter's step, where numpy's per-call cost dominates;
+    equal to the two numpy functions to round-off (tested).
+
+    Parameters
+    ----------
+    spec : NetworkSpec
+    w : array_like, shape (P,)
+    q : array_like, shape (N, in_dim)
+
+    Returns
+    -------
+    y : ndarray, shape (N, out_dim)
+    J : ndarray, shape (N, out_dim, in_dim)
+    """
+    Q, _ = _as_batch(spec, q)
+    wa = _check_weights(spec, w)
+    y = np.empty((Q.shape[0], spec.out_dim))
+    J = np.empty((Q.shape[0], spec.out_dim, spec.in_dim))
+    _mlp_rows(wa, np.array(spec.widths, dtype=np.int64), np.ascontiguousarray(Q), y, J)
+    return y, J
 
 
 class NetworkModel(ForwardModelBase):
