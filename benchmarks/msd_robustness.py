@@ -1,6 +1,6 @@
 """`mirrorsim learn object` over the range a user brings: right, or refused (issue 10, part 3).
 
-    python benchmarks/msd_robustness.py [--quick] [--seeds N] [--out DIR]
+    python benchmarks/msd_robustness.py [--quick] [--seeds N] [--ref-seeds R] [--cells "A;B"]
 
 Cells: the base cell (object M, B, K = 1, 2, 8; multisine forces of 3-5 sinusoids in
 0.2-3 Hz, 5 N std; 3 trials of 500 steps at 100 Hz; noise variance 0.1 on y and on ydot),
@@ -8,30 +8,38 @@ and from it one factor at a time over the range of issue 10: noise variances 0.0
 and ydot independently, 1-30 trials of 100-5,000 steps, objects with M 0.1-10 kg,
 B 0.05-10 N s/m, K 0.5-100 N/m, forces that are multisines, steps, chirps, white noise, the
 closed loop of control by inference, and forces written in the wrong unit (mN: the truth
-is then M, B, K x 1000). Each cell is run over ``--seeds`` data sets.
+is then M, B, K x 1000). Each cell is run over ``--seeds`` data sets (default 8).
 
 Per cell and each of M, B, K:
 
 * ``bound``: the Cramer-Rao bound, relative std, from the Fisher information of the outputs
   at the true parameters with the initial state of every trial unknown (a nuisance, as for
-  the learner: Schur complement), averaged over the seeds' data;
+  the learner: Schur complement), RMS over the seeds' data;
 * mirrorsim (:func:`mirrorsim.learn.identification.identify_object` and the exit code of
   the command line, :func:`~mirrorsim.learn.identification.verdict`): outcome of each
-  seed (accepted, refused with exit 2 or 3), std of the accepted estimates / bound, bias /
-  std;
+  seed (accepted, refused with exit 2 or 3; ``unc``: refused for a relative posterior std
+  above 20 %), the std of the accepted estimates in units of each seed's own bound, its
+  95 % confidence bounds, and |bias| / std;
 * OLS of the velocity row on the noisy outputs (errors in variables) and the output-error
   maximum-likelihood fit (``scipy.optimize.least_squares`` on the simulated output error,
-  weighted by the true noise, initial states free, started at the truth: an upper bound on
-  what a peer can do), their std / bound and bias / std.
+  weighted by the true noise, initial states solved for at each weight, started at the
+  truth: an upper bound on what a peer can do), their std / bound. The output-error fit and
+  the bound cost milliseconds, so in the cells whose bound is below 20 % they are run on
+  ``--ref-seeds`` data sets (default 100) for the confidence bounds (:func:`judge`).
 
 Goal (issue 10): where the bound of each of M, B, K is below 20 %, std <= 1.5x the bound and
-|bias| <= 2 std for each of M, B, K (over the accepted seeds); elsewhere a refusal, never a
+|bias| <= 2 std for each of M, B, K (over the accepted seeds), judged on 95 % confidence
+bounds (``met``, ``NOT met`` or ``undecided``, :func:`judge`); elsewhere a refusal, never a
 wrong number with exit 0. A number is **wrong** when it is accepted (exit 0), not flagged in
 the output (neither undetermined nor poorly determined) and off by more than 3x the bound
-or more than 50 %. The heat map ``msd_robustness.png`` shows per cell the worst over M, B,
-K of std / bound (determined cells) or the refusals and wrong numbers (the others). The
-wrong numbers are counted in every cell; in the determined cells (where a 3x-bound error is
-a tail event of an estimator at the bound) they are reported but not part of the goal.
+or more than 50 %. The report also sets the refusal rule of ``learn object`` (relative
+posterior std above 20 %, which a user can apply without knowing the bound) against the
+goal's split by the bound: fits refused for their std where the bound is below 20 %, fits
+accepted where it is not. The heat map ``msd_robustness.png`` shows per cell the worst over
+M, B, K of std / bound (determined cells) or the refusals and wrong numbers (the others).
+The wrong numbers are counted in every cell; in the determined cells (where a 3x-bound
+error is a tail event of an estimator at the bound) they are reported but not part of the
+goal.
 """
 
 from __future__ import annotations
@@ -44,9 +52,9 @@ from pathlib import Path
 from typing import NamedTuple
 
 import numpy as np
-from scipy import optimize
+from scipy import optimize, stats
 
-from mirrorsim.learn.identification import NotExcited, identify_object, verdict
+from mirrorsim.learn.identification import UNCERTAIN_KINDS, NotExcited, identify_object, verdict
 from mirrorsim.models.linear import mbk_jacobian, mbk_to_params, params_to_mbk
 from mirrorsim.sim.msd import (
     MassSpringDamper,
@@ -191,6 +199,7 @@ class Outcome(NamedTuple):
     flagged: np.ndarray  # (3,) bool: undetermined or poorly determined in the output
     reason: str
     seconds: float
+    uncertain: bool = False  # refused (exit 3) for its relative std (alone or with others)
 
 
 def fit_ours(us, ys) -> Outcome:
@@ -214,8 +223,9 @@ def fit_ours(us, ys) -> Outcome:
         code,
         np.array([fit.M, fit.B, fit.K]),
         flagged,
-        "; ".join(p.kind for p in reasons),
+        "; ".join(f"{p.kind}: {p.message}" for p in reasons),
         time.perf_counter() - t0,
+        any(p.kind in UNCERTAIN_KINDS for p in reasons),
     )
 
 
@@ -231,19 +241,98 @@ def stats_of(est: np.ndarray, true: np.ndarray, bound: np.ndarray) -> dict:
     return {"n": e.shape[0], "std_ratio": std / bound, "bias_std": np.abs(bias) / std}
 
 
-def run_cell(cell: Cell, seeds: int, seed0: int) -> dict:
+#: Each of the two parts of the paired bound is a one-sided 97.5 % bound, so their sum is
+#: a 95 % bound (Bonferroni).
+LEVEL = 0.975
+
+
+def _std_upper(z: np.ndarray) -> np.ndarray:
+    """One-sided upper :data:`LEVEL` bound (3,) of the population std of rows z (n, 3)."""
+    n = z.shape[0]
+    return z.std(axis=0, ddof=1) * np.sqrt((n - 1) / stats.chi2.ppf(1 - LEVEL, n - 1))
+
+
+def _std_lower(z: np.ndarray) -> np.ndarray:
+    n = z.shape[0]
+    return z.std(axis=0, ddof=1) * np.sqrt((n - 1) / stats.chi2.ppf(LEVEL, n - 1))
+
+
+def _mean_halfwidth(z: np.ndarray) -> np.ndarray:
+    n = z.shape[0]
+    return stats.t.ppf(LEVEL, n - 1) * z.std(axis=0, ddof=1) / np.sqrt(n)
+
+
+def judge(z_ours: np.ndarray, z_oe_paired: np.ndarray, z_oe_ref: np.ndarray) -> dict:
+    """The goal judged on 95 % confidence bounds, per M, B, K.
+
+    ``z = (estimate / truth - 1) / bound`` of each seed (the error in units of that seed's
+    own Cramer-Rao bound), so ``std(z)`` is the std / bound ratio. Our learner's std is
+    bounded through the output-error ML fit on the same data, which is cheap and so run on
+    many more seeds (``z_oe_ref``): ``std(ours) <= std(OE) + std(ours - OE)`` (the std is a
+    norm), each part by its chi-square upper bound, and the mean likewise. A cell is
+    ``met`` when the upper bound of std / bound is at most 1.5 and the upper bound of
+    |bias| at most 2 std (point estimate); ``NOT met`` when the lower bound of std / bound
+    (the larger of ours alone by chi-square and ``std(OE) - std(ours - OE)``) exceeds 1.5
+    or the lower bound of |bias| exceeds 2x the upper bound of the std; otherwise
+    ``undecided`` (more seeds are needed). The bounds are for the population's std, so the
+    std of the few seeds our learner runs on may lie outside them.
+    """
+    n = z_ours.shape[0]
+    if n < 3 or z_oe_ref.shape[0] < 3:
+        nan = np.full(3, np.nan)
+        return {"ratio": nan, "upper": nan, "lower": nan, "bias": nan, "verdict": "undecided"}
+    d = z_ours - z_oe_paired
+    ratio = z_ours.std(axis=0, ddof=1)
+    upper = _std_upper(z_oe_ref) + _std_upper(d)
+    # ours alone, or std(OE) - std(ours - OE): the larger of two 97.5 % bounds
+    lower = np.maximum(_std_lower(z_ours), _std_lower(z_oe_ref) - _std_upper(d))
+    mean = z_oe_ref.mean(axis=0) + d.mean(axis=0)
+    half = _mean_halfwidth(z_oe_ref) + _mean_halfwidth(d)
+    bias_hi = np.abs(mean) + half
+    bias_lo = np.clip(np.abs(mean) - half, 0, None)
+    if np.all(upper <= 1.5) and np.all(bias_hi <= 2.0 * ratio):
+        verdict = "met"
+    elif np.any(lower > 1.5) or np.any(bias_lo > 2.0 * upper):
+        verdict = "NOT met"
+    else:
+        verdict = "undecided"
+    return {
+        "ratio": ratio,
+        "upper": upper,
+        "lower": lower,
+        "bias": np.abs(z_ours.mean(axis=0)) / ratio,
+        "bias_hi": bias_hi / ratio,
+        "verdict": verdict,
+    }
+
+
+def run_cell(cell: Cell, seeds: int, seed0: int, ref_seeds: int = 0) -> dict:
+    """Run the four methods on ``seeds`` data sets of a cell, and, where the bound is below
+    20 % (a determined cell), the output-error fit and the bound alone on ``ref_seeds`` in
+    all (the first ``seeds`` shared) for the confidence bounds of :func:`judge`."""
     true = truth(cell)
     outs, ols, oe, bounds = [], [], [], []
     t_oe = 0.0
-    for s in range(seeds):
+    s = 0
+    while True:
+        if s >= seeds:
+            rms = np.sqrt(np.mean(np.square(bounds), axis=0))
+            if s >= ref_seeds or not np.all(rms < 0.2):
+                break
         rng = np.random.default_rng([seed0, s, zlib.crc32(cell.name.encode())])
         us, ys = make_data(cell, rng)
         bounds.append(crb(cell, us, ys))
-        outs.append(fit_ours(us, ys))
-        ols.append(fit_ols(us, ys))
+        if s < seeds:
+            outs.append(fit_ours(us, ys))
+            ols.append(fit_ols(us, ys))
         t0 = time.perf_counter()
         oe.append(fit_oe(cell, us, ys))
         t_oe += time.perf_counter() - t0
+        s += 1
+    bounds_all = np.array(bounds)
+    oe_all = np.array(oe)
+    n_ref = bounds_all.shape[0]
+    bounds, oe = bounds_all[:seeds], oe_all[:seeds]
     bound = np.sqrt(np.mean(np.square(bounds), axis=0))
     est = np.array([o.est for o in outs])
     codes = np.array([o.code for o in outs])
@@ -253,25 +342,31 @@ def run_cell(cell: Cell, seeds: int, seed0: int) -> dict:
     wrong = accepted[:, None] & ~flagged & ((rel_err > 3 * bound) | (rel_err > 0.5))
     determined = bool(np.all(bound < 0.2))
     ours = stats_of(est[accepted], true, bound)
+    z_oe = (oe_all / true - 1.0) / bounds_all
+    z_ours = (est[accepted] / true - 1.0) / bounds[accepted]
+    ci = judge(z_ours, z_oe[:seeds][accepted], z_oe)
+    uncertain = np.array([o.uncertain for o in outs])
     if determined:
-        met = bool(
-            ours["n"] >= 2 and np.all(ours["std_ratio"] <= 1.5) and np.all(ours["bias_std"] <= 2.0)
-        )
+        met = ci["verdict"]
     else:
-        met = not wrong.any()
+        met = "met" if not wrong.any() else "NOT met"
     return {
         "cell": cell,
         "bound": bound,
         "determined": determined,
         "codes": codes,
         "reasons": [o.reason for o in outs if o.code],
+        "uncertain": int(uncertain.sum()),
         "ours": ours,
+        "ci": ci,
+        "n_ref": n_ref,
         "ols": stats_of(np.array(ols), true, bound),
-        "oe": stats_of(np.array(oe), true, bound),
+        "oe": stats_of(oe, true, bound),
+        "oe_ref": _std_upper(z_oe) if n_ref >= 3 else np.full(3, np.nan),
         "wrong": int(wrong.any(axis=1).sum()),
         "met": met,
         "sec_ours": float(np.mean([o.seconds for o in outs])),
-        "sec_oe": t_oe / seeds,
+        "sec_oe": t_oe / n_ref,
     }
 
 
@@ -288,7 +383,7 @@ def heat_map(rows: list[dict], path: Path) -> None:
     vals = np.full((len(rows), 3), np.nan)
     for i, r in enumerate(rows):
         if r["determined"]:
-            vals[i] = r["ours"]["std_ratio"]
+            vals[i] = r["ci"]["ratio"]
     fig, ax = plt.subplots(figsize=(7, 0.35 * len(rows) + 1.5))
     im = ax.imshow(vals, cmap="viridis", vmin=0.5, vmax=2.0, aspect="auto")
     for i, r in enumerate(rows):
@@ -303,7 +398,7 @@ def heat_map(rows: list[dict], path: Path) -> None:
             color = "w" if np.isfinite(vals[i, j]) else "k"
             ax.text(j, i, txt, ha="center", va="center", fontsize=7, color=color)
     ax.set_xticks(range(3), ["M", "B", "K"])
-    ax.set_yticks(range(len(rows)), [r["cell"].name + ("" if r["met"] else " (NOT met)")
+    ax.set_yticks(range(len(rows)), [r["cell"].name + ("" if r["met"] == "met" else f" ({r['met']})")
                                       for r in rows], fontsize=7)  # fmt: skip
     ax.set_title("std / Cramer-Rao bound (bound < 20 %); elsewhere refusals, wrong numbers")
     fig.colorbar(im, ax=ax, label="std / bound")
@@ -316,6 +411,13 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--quick", action="store_true", help="5 cells x 3 seeds (about a minute of CPU)")
     p.add_argument("--seeds", type=int, default=None, help="seeds per cell (default 8, quick 3)")
+    p.add_argument(
+        "--ref-seeds",
+        type=int,
+        default=None,
+        help="seeds of the output-error fit and the bound in a determined cell, for the "
+        "confidence bounds of the verdict (default 100, quick 30)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--out", type=Path, default=Path("out/benchmarks"), help="where the heat map goes"
@@ -323,6 +425,7 @@ def main(argv=None) -> int:
     p.add_argument("--cells", default=None, help="cell names separated by ';' (default: all)")
     a = p.parse_args(argv)
     seeds = a.seeds or (3 if a.quick else 8)
+    ref_seeds = a.ref_seeds if a.ref_seeds is not None else (30 if a.quick else 100)
     cells = [c for c in CELLS if c.name in QUICK] if a.quick else CELLS
     if a.cells:
         wanted = [n.strip() for n in a.cells.split(";")]
@@ -333,24 +436,36 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     cpu0 = time.process_time()
     rows = []
-    print(f"{len(cells)} cells x {seeds} seeds; std / bound and |bias| / std for M/B/K\n")
+    print(
+        f"{len(cells)} cells x {seeds} seeds (output-error fit and bound on {ref_seeds} seeds "
+        "where the bound is below 20 %); std / bound and |bias| / std for M/B/K; 'ours std/bnd "
+        "95 %' is the std of the errors in units of each seed's bound, with its 95 % "
+        "confidence interval\n"
+    )
     head = (
-        f"{'cell':28s} {'bound %':>17s} {'acc/2/3':>8s} {'ours std/bnd':>17s} "
-        f"{'ours |bias|/std':>17s} {'OE-ML std/bnd':>17s} {'OLS std/bnd':>17s} "
-        f"{'OLS |bias|/std':>17s} {'wrong':>5s} {'goal':>7s} {'s ours/OE':>10s}"
+        f"{'cell':28s} {'bound %':>17s} {'acc/2/3':>8s} {'unc':>3s} {'ours std/bnd':>17s} "
+        f"{'ours 95 % upper':>17s} {'ours 95 % lower':>17s} {'ours |bias|/std':>17s} "
+        f"{'OE-ML std/bnd':>17s} {'OE-ML upper':>17s} {'OLS std/bnd':>17s} "
+        f"{'wrong':>5s} {'goal':>9s} {'s ours/OE':>10s}"
     )
     print(head)
     for cell in cells:
-        r = run_cell(cell, seeds, a.seed)
+        r = run_cell(cell, seeds, a.seed, ref_seeds)
         rows.append(r)
         c = r["codes"]
+        ci = r["ci"]
+        det = r["determined"]
         print(
             f"{cell.name:28s} {_fmt(100 * r['bound']):>17s} "
             f"{int(np.sum(c == 0))}/{int(np.sum(c == 2))}/{int(np.sum(c == 3)):<4d} "
-            f"{_fmt(r['ours']['std_ratio']):>17s} {_fmt(r['ours']['bias_std']):>17s} "
-            f"{_fmt(r['oe']['std_ratio']):>17s} {_fmt(r['ols']['std_ratio']):>17s} "
-            f"{_fmt(r['ols']['bias_std']):>17s} {r['wrong']:5d} "
-            f"{'met' if r['met'] else 'NOT met':>7s} "
+            f"{r['uncertain']:3d} "
+            f"{_fmt(ci['ratio'] if det else r['ours']['std_ratio']):>17s} "
+            f"{_fmt(ci['upper'] if det else np.full(3, np.nan)):>17s} "
+            f"{_fmt(ci['lower'] if det else np.full(3, np.nan)):>17s} "
+            f"{_fmt(ci['bias'] if det else r['ours']['bias_std']):>17s} "
+            f"{_fmt(r['oe']['std_ratio']):>17s} {_fmt(r['oe_ref']):>17s} "
+            f"{_fmt(r['ols']['std_ratio']):>17s} {r['wrong']:5d} "
+            f"{r['met']:>9s} "
             f"{r['sec_ours']:5.2f}/{r['sec_oe']:4.2f}",
             flush=True,
         )
@@ -360,22 +475,33 @@ def main(argv=None) -> int:
     print("\nrefusal reasons (first per cell):")
     for r in rows:
         if r["reasons"]:
-            print(f"  {r['cell'].name}: {r['reasons'][0][:150]}")
+            print(f"  {r['cell'].name}: {r['reasons'][0][:200]}")
     det = [r for r in rows if r["determined"]]
     other = [r for r in rows if not r["determined"]]
+
+    def names(rs, v):
+        return ", ".join(r["cell"].name for r in rs if r["met"] == v)
+
     print("\ngoal")
+    n_met = sum(r["met"] == "met" for r in det)
     print(
-        f"  bound < 20 % for M, B, K: std <= 1.5x bound and |bias| <= 2 std: "
-        f"{sum(r['met'] for r in det)}/{len(det)} cells met"
-        + ("" if all(r["met"] for r in det) else
-           " (NOT met: " + ", ".join(r["cell"].name for r in det if not r["met"]) + ")")
-    )  # fmt: skip
+        f"  bound < 20 % for M, B, K: std <= 1.5x bound and |bias| <= 2 std, on 95 % bounds: "
+        f"{n_met}/{len(det)} cells met"
+        + "".join(f"; {v}: {names(det, v)}" for v in ("NOT met", "undecided") if names(det, v))
+    )
     print(
         f"  elsewhere: refused or right, no wrong number with exit 0: "
-        f"{sum(r['met'] for r in other)}/{len(other)} cells met"
-        + ("" if all(r["met"] for r in other) else
-           " (NOT met: " + ", ".join(r["cell"].name for r in other if not r["met"]) + ")")
-    )  # fmt: skip
+        f"{sum(r['met'] == 'met' for r in other)}/{len(other)} cells met"
+        + (f" (NOT met: {names(other, 'NOT met')})" if names(other, "NOT met") else "")
+    )
+    unc_det = sum(r["uncertain"] for r in det)
+    acc_other = sum(int(np.sum(r["codes"] == 0)) for r in other)
+    print(
+        "  the refusal rule (relative posterior std above 20 %) against the goal: "
+        f"{unc_det} of {sum(len(r['codes']) for r in det)} fits refused for their std in the "
+        f"cells whose bound is below 20 %; {acc_other} of {sum(len(r['codes']) for r in other)} "
+        "fits accepted (exit 0) in the others"
+    )
     total_wrong = sum(r["wrong"] for r in rows)
     print(f"  wrong numbers with exit 0 over all {len(rows) * seeds} fits: {total_wrong}")
     print(
