@@ -14,7 +14,9 @@ Methods (each gives a distribution over the labels at every frame of a held-out 
 from the frames seen so far):
 
 * ``mirrorsim`` : ``learn_repertoire`` then the particle filter (``recognize``, 500
-  particles), what ``mirrorsim repertoire learn`` + ``mirrorsim recognize --repertoire`` do;
+  particles), what ``mirrorsim repertoire learn`` + ``mirrorsim recognize --repertoire`` do
+  (the label posterior's temperature chosen by cross-validation on the training recordings
+  only; printed as ``tau``);
 * ``mirrorsim-anywhere`` : the same repertoire with ``FilterConfig(start="anywhere")``
   (initial phase uniform: the option for recordings that start mid-action);
 * ``mirrorsim-v1`` : the same with the version-1 learner (one linear attractor or
@@ -218,7 +220,7 @@ def _one_hot(idx: np.ndarray, L: int) -> np.ndarray:
     return out
 
 
-_FITTED: dict[tuple[int, int], Any] = {}
+_FITTED: dict[tuple[int, int], tuple[Any, float]] = {}
 
 
 class Mirrorsim:
@@ -239,8 +241,8 @@ class Mirrorsim:
             kinds = ("attractor",) if version == 1 else learned.PHASE_KINDS
             lr = learned.learn_repertoire(demos_of(train), learned.LearnConfig(kinds=kinds))
             _FITTED.clear()
-            _FITTED[key] = learned.to_repertoire(lr)
-        self.rep = _FITTED[key]
+            _FITTED[key] = (learned.to_repertoire(lr), lr.temperature)
+        self.rep, self.temperature = _FITTED[key]
         self.cols = [list(self.rep.labels).index(lab) for lab in labels]
 
     def run(self, rec: Recording) -> np.ndarray:
@@ -310,8 +312,9 @@ def _pool(results: list[dict[str, Any]]) -> dict[str, Any]:
         ece = float(np.sum(count[ok] / n * np.abs(acc[ok] - conf[ok])))
         tot = sum(r.accuracy_total * r.count.sum() for r in rs) / n
         out["at"][f] = type(rs[0])(rs[0].edges, conf, acc, count, ece, float(tot))
-    for key in ("decided", "decided_right", "decision_fraction", "fps"):
-        out[key] = float(np.nanmean([r[key] for r in results]))
+    for key in ("decided", "decided_right", "decision_fraction", "fps", "temperature"):
+        vals = [r.get(key, math.nan) for r in results]
+        out[key] = float(np.nanmean(vals)) if np.isfinite(vals).any() else math.nan
     return out
 
 
@@ -336,10 +339,12 @@ def run_split(name: str, train, test, methods) -> dict[str, dict[str, Any]]:
         t0 = time.perf_counter()
         method = make(m, train, labels)
         out[m] = evaluate(method, test, labels)
+        out[m]["temperature"] = float(getattr(method, "temperature", math.nan))
         print(
             f"  {name:<14} {m:<13} "
             + " ".join(f"{out[m]['at'][f].accuracy_total:5.2f}" for f in FRACTIONS)
-            + f"  ({time.perf_counter() - t0:.1f} s)",
+            + f"  ({time.perf_counter() - t0:.1f} s)"
+            + (f"  tau {out[m]['temperature']:.2f}" if m.startswith("mirrorsim") else ""),
             flush=True,
         )
     return out
@@ -416,7 +421,7 @@ def report(table, methods, out: Path) -> None:
         lines.append(f"\n{setname}  ({res[methods[0]]['n']} recordings)")
         lines.append(
             f"  {'method':<13} {head:<27} {'ECE at 25/50/75/100 %':<27} "
-            "decided (right)  decision at   frames/s"
+            "decided (right)  decision at   frames/s   tau"
         )
         doc["sets"][setname] = {}
         for m in methods:
@@ -426,6 +431,7 @@ def report(table, methods, out: Path) -> None:
             lines.append(
                 f"  {m:<13} {acc:<27} {ece:<27} {r['decided']:5.2f} ({r['decided_right']:4.2f})"
                 f"     {r['decision_fraction']:5.2f}      {r['fps']:9.0f}"
+                + (f"   {r['temperature']:.2f}" if math.isfinite(r["temperature"]) else "")
             )
             doc["sets"][setname][m] = {
                 "n": r["n"],
@@ -436,6 +442,7 @@ def report(table, methods, out: Path) -> None:
                 "decided_right": r["decided_right"],
                 "decision_fraction_median": r["decision_fraction"],
                 "frames_per_second_one_core": r["fps"],
+                "temperature": None if not math.isfinite(r["temperature"]) else r["temperature"],
             }
         if "mirrorsim" in methods:
             plot_reliability(

@@ -367,3 +367,17 @@ def test_temperature_is_stored_and_old_files_default_to_one(tmp_path, learned):
     with pytest.raises(InputError) as err:
         L.learned_from_dict(d, "R.json")
     assert err.value.field.endswith("temperature")
+
+
+def test_initial_speeds_are_stratified_within_a_component():
+    """One draw of the log speed per 1/n quantile of the component's log-normal prior."""
+    from scipy.special import ndtr
+
+    m = _one_component(rate=2.0)._replace(log_rate_std=np.array([0.4]))
+    rep = PR.primitive_repertoire([m], sigma_o=0.005)
+    for seed in range(5):
+        st = PR.init_primitive_state(
+            rep, PR.PrimitiveConfig(n_particles=40), np.random.default_rng(seed)
+        )
+        u = np.sort(ndtr((st.log_rate - math.log(2.0)) / 0.4))
+        assert np.array_equal(np.floor(u * 40).astype(int), np.arange(40))

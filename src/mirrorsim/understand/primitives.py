@@ -39,6 +39,11 @@ positions, and the deviation's drift around it: drawing, cutting, gluing, writin
 noises are learned from the residuals of the demonstrations about their component (the AR(1)
 fit of the deviation), the speeds from their durations (log-normal per component).
 
+The label posterior is tempered, ``p(i | z_1:t) ∝ p(i) p(z_1:t | i)^(1 / tau)``, with the
+temperature ``tau`` chosen by cross-validation on the training demonstrations
+(:func:`cross_validated_temperature`; 1 is plain Bayes): the models' own misfit to a new
+recording is evidence the plain posterior counts in full.
+
 A frame with a NaN observation ("not seen") is a prediction-only step; time steps may be
 uneven; ``start="anywhere"`` draws the initial phase uniformly (recordings that start in
 the middle of an action).
@@ -52,6 +57,7 @@ from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.special import ndtri
 
 __all__ = [
     "N_PHASE",
@@ -411,6 +417,20 @@ def _systematic(w: Array, n: int, rng: np.random.Generator) -> IntArray:
     return resample_indices(w, n, "systematic", rng)
 
 
+def _stratified(groups: IntArray, rng: np.random.Generator) -> Array:
+    """Uniform draws on (0, 1), stratified within each group: shape (N,).
+
+    The ``n`` members of a group get one draw from each of ``[k/n, (k+1)/n)``, in random
+    order, so each draw alone is uniform.
+    """
+    u = np.empty(len(groups))
+    for g in np.unique(groups):
+        idx = np.flatnonzero(groups == g)
+        n = idx.size
+        u[idx] = (rng.permutation(n) + rng.random(n)) / n
+    return np.clip(u, 1e-12, 1.0 - 1e-12)
+
+
 def init_primitive_state(
     rep: PrimitiveRepertoire, config: PrimitiveConfig, rng: np.random.Generator
 ) -> PrimitiveState:
@@ -418,7 +438,8 @@ def init_primitive_state(
 
     Every model gets ``N / M`` particles (to within one), its components by their weights
     (systematic), so that no model is ever lost to resampling; the prior ``p(i)`` enters the
-    log evidence. Phase 0 (or uniform), speed from the component's log-normal, start offset
+    log evidence. Phase 0 (or uniform), speed from the component's log-normal (both
+    stratified within each component), start offset
     ``N(0, dev_init^2 I)``, goal offset ``N(0, goal_std^2 I)`` and deviation 0 (their Kalman
     prior).
     """
@@ -434,8 +455,11 @@ def init_primitive_state(
         w = rep.comp_prior[idx]
         comps.append(idx[_systematic(w / w.sum(), int(counts[i]), rng)])
     comp = np.concatenate(comps)
-    phase = np.zeros(N) if config.start == "beginning" else rng.random(N)
-    lr = rep.log_rate_mean[comp] + rep.log_rate_std[comp] * rng.standard_normal(N)
+    # stratified draws within each component (each particle's marginal is the prior, the
+    # set covers it evenly): less Monte Carlo noise in the models' evidence
+    u_rate, u_phase = _stratified(comp, rng), _stratified(comp, rng)
+    phase = np.zeros(N) if config.start == "beginning" else u_phase
+    lr = rep.log_rate_mean[comp] + rep.log_rate_std[comp] * ndtri(u_rate)
     cov = np.zeros((N, 3, 3))
     cov[:, 0, 0] = rep.dev_init[comp] ** 2
     cov[:, 1, 1] = rep.goal_std[comp] ** 2
