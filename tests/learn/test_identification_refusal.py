@@ -15,31 +15,19 @@ from typer.testing import CliRunner
 
 from mirrorsim.cli import app
 from mirrorsim.learn.identification import POOR_REL_STD, Problem, problems_of, verdict
-from mirrorsim.sim.msd import MassSpringDamper, make_force, simulate
 
 runner = CliRunner()
-DT = 0.01
 
 
-def _csv(path, us, ys):
-    lines = ["trial,t,u,y,ydot"]
-    for k, (u, y) in enumerate(zip(us, ys, strict=True)):
-        uu = np.append(u, 0.0)
-        for i in range(y.shape[0]):
-            lines.append(f"{k},{i * DT:.4f},{uu[i]:.9g},{y[i, 0]:.9g},{y[i, 1]:.9g}")
-    path.write_text("\n".join(lines) + "\n")
+def _recording(path, trials, seconds, noise, seed=0):
+    """TRIALS.csv of the command line's own simulated object (M, B, K = 1, 2, 8)."""
+    res = runner.invoke(
+        app,
+        ["learn", "simulate-object", "--out", str(path), "--trials", str(trials)]
+        + ["--seconds", str(seconds), "--noise-var", str(noise), "--seed", str(seed)],
+    )
+    assert res.exit_code == 0, res.output
     return path
-
-
-def _recording(path, trials, steps, noise, seed=0):
-    rng = np.random.default_rng(seed)
-    plant = MassSpringDamper(1.0, 2.0, 8.0, output_noise_var=noise)
-    us, ys = [], []
-    for _ in range(trials):
-        u = make_force("multisine", steps, DT, rng, 5.0)
-        us.append(u)
-        ys.append(simulate(plant, u, np.zeros(2), rng).outputs)
-    return _csv(path, us, ys)
 
 
 def test_verdict_refuses_uncertain_estimates_unless_allowed():
@@ -62,9 +50,9 @@ def test_the_threshold_separates_poorly_determined_from_accepted():
 
 
 def test_a_short_noisy_recording_is_refused_with_the_numbers(tmp_path):
-    """One trial of 100 steps at noise variance 0.5: B and K are known to no better than
-    ~30 %."""
-    path = _recording(tmp_path / "short.csv", 1, 100, 0.5)
+    """One trial of 1 s (100 steps) at noise variance 0.5: M, B or K is known to no better
+    than 20 %."""
+    path = _recording(tmp_path / "short.csv", 1, 1.0, 0.5)
     out = tmp_path / "params.json"
     args = ["learn", "object", "--data", str(path), "--dt", "0.01", "--out", str(out)]
     res = runner.invoke(app, args)
@@ -83,7 +71,7 @@ def test_a_short_noisy_recording_is_refused_with_the_numbers(tmp_path):
 
 
 def test_a_well_determined_recording_is_still_accepted(tmp_path):
-    path = _recording(tmp_path / "long.csv", 3, 500, 0.1)
+    path = _recording(tmp_path / "long.csv", 3, 5.0, 0.1)
     out = tmp_path / "params.json"
     res = runner.invoke(
         app, ["learn", "object", "--data", str(path), "--dt", "0.01", "--out", str(out)]
