@@ -33,7 +33,7 @@ robot's memory of babbled poses gives a start from which two steps are within 0.
   ``stop``, ``down``);
 * ``learned``: models learned from the partner's own demonstrations
   (:func:`mirrorsim.understand.learned.learn_repertoire`, the phase-indexed default),
-  demonstrated on the same table before the test.
+  demonstrated by the same partner on the same table before the test.
 
 The partners: ``demonstrator`` (:func:`mirrorsim.sim.demonstrator.reach`, the project's
 minimum-jerk reaches with via points, in the partner's frame), ``lognormal`` (written
@@ -51,7 +51,7 @@ from __future__ import annotations
 import csv
 import time
 from collections.abc import Sequence
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -465,17 +465,36 @@ def _recognise(rep, z: Array, t: Array, true_target: str, n_particles: int, seed
     }
 
 
-def _learned_repertoire(scene, world: TableWorld, rng: np.random.Generator, per_label: int):
+def _partner_reach(partner: str, scene, start: Array, tgt, rng: np.random.Generator, takes):
+    """One reach of ``partner`` for ``tgt``: times, true path, sensor noise, how, its label."""
     from mirrorsim.sim.demonstrator import reach
     from mirrorsim.sim.tabletop import APPROACHES
+
+    if partner == "demonstrator":
+        act = APPROACHES[int(rng.integers(len(APPROACHES)))]
+        r = reach(scene, f"{tgt.id}/{act}", rng)
+        return r.t, r.x, _SENSOR, act, f"{tgt.id}/{act}"
+    if partner == "lognormal":
+        t, x = lognormal_reach(start, tgt.position, rng)
+        return t, x, _SENSOR, "lognormal", f"{tgt.id}/reach"
+    i = int(rng.integers(len(takes)))
+    t, x = kinect_reach(takes[i][1], start, tgt.position)
+    return t, x, 0.0, f"kinect take {takes[i][0]}", f"{tgt.id}/reach"
+
+
+def _learned_repertoire(
+    partner: str, scene, world: TableWorld, start: Array, rng: np.random.Generator, n: int, takes
+):
+    """The phase-indexed repertoire learned from ``n`` demonstrations of ``partner`` per object."""
+    from mirrorsim.sim.demonstrator import Recording
     from mirrorsim.understand.learned import demos_from_recordings, learn_repertoire, to_repertoire
 
     recs = []
     for tgt in scene.targets:
-        for act in APPROACHES:
-            for _ in range(per_label):
-                r = reach(scene, f"{tgt.id}/{act}", rng)
-                recs.append(replace(r, z=_observe(world, r.x, rng, _SENSOR)))
+        for _ in range(n):
+            t, x, noise, _how, label = _partner_reach(partner, scene, start, tgt, rng, takes)
+            z = _observe(world, x, rng, noise)
+            recs.append(Recording(t, z, x, (label,) * len(t), scene, partner))
     c0 = time.process_time()
     rep = to_repertoire(learn_repertoire(demos_from_recordings(recs)))
     return rep, len(recs), time.process_time() - c0
@@ -495,9 +514,11 @@ def compare_observers(
 ) -> dict[str, Any]:
     """The partner's reaches recognised by the three observers, side by side.
 
-    For each of ``n_tables`` tables (seeds ``seed * 1000 + k``): ``n_objects`` objects, a
-    learned repertoire from ``demos_per_label`` demonstrations per object and approach, then
-    ``reaches`` test reaches of each partner (objects in turn) seen by all three observers.
+    For each of ``n_tables`` tables (seeds ``seed * 1000 + k``): ``n_objects`` objects; for
+    each partner a repertoire learned from ``3 * demos_per_label`` of that partner's own
+    demonstrations per object (the kinect-card ones from every other recording, the tests
+    from the others), then ``reaches`` test reaches of the partner (objects in turn) seen by
+    all three observers.
 
     Parameters
     ----------
@@ -517,9 +538,7 @@ def compare_observers(
         observer: accuracy, decision time, time per frame; the own-minus-hand-written
         decision-time difference), ``skipped`` (a partner left out and why), ``seconds``.
     """
-    from mirrorsim.sim.demonstrator import reach
     from mirrorsim.sim.table_world import WorldSpec
-    from mirrorsim.sim.tabletop import APPROACHES
     from mirrorsim.understand.repertoire import build_repertoire
 
     if min(n_tables, reaches, n_objects, n_particles, demos_per_label) < 1:
@@ -527,6 +546,9 @@ def compare_observers(
     spec = WorldSpec()
     takes, kinect_skip = kinect_takes(kinect_folder)
     partners = [p for p in PARTNERS if p != "kinect" or takes]
+    # kinect-card: demonstrations from every other recording, tests from the rest
+    numbered = list(enumerate(takes))
+    train, test = numbered[0::2], numbered[1::2]
     records: list[dict[str, Any]] = []
     learn_cpu = 0.0
     n_demos = 0
@@ -541,23 +563,16 @@ def compare_observers(
             "own": own_repertoire(body, goals, start, spec.chain, sigma_i=own_sigma_i),
             "hand-written": build_repertoire(scene.to_dict()),
         }
-        reps["learned"], nd, cpu = _learned_repertoire(scene, world, rng, demos_per_label)
-        learn_cpu += cpu
-        n_demos += nd
         for partner in partners:
+            # the learned observer watched this partner's own demonstrations on this table
+            reps["learned"], nd, cpu = _learned_repertoire(
+                partner, scene, world, start, rng, 3 * demos_per_label, train
+            )
+            learn_cpu += cpu
+            n_demos += nd
             for j in range(reaches):
                 tgt = scene.targets[j % len(scene.targets)]
-                if partner == "demonstrator":
-                    act = APPROACHES[int(rng.integers(len(APPROACHES)))]
-                    r = reach(scene, f"{tgt.id}/{act}", rng)
-                    t, x, noise, how = r.t, r.x, _SENSOR, act
-                elif partner == "lognormal":
-                    t, x = lognormal_reach(start, tgt.position, rng)
-                    noise, how = _SENSOR, "lognormal"
-                else:
-                    i = int(rng.integers(len(takes)))
-                    t, x = kinect_reach(takes[i], start, tgt.position)
-                    noise, how = 0.0, f"kinect path {i}"
+                t, x, noise, how, _ = _partner_reach(partner, scene, start, tgt, rng, test)
                 z = _observe(world, x, rng, noise)
                 fseed = int(rng.integers(2**31))
                 for obs in OBSERVERS:
