@@ -315,14 +315,19 @@ def test_online_filter_equals_tilted_components():
     assert_allclose(got.innovations_cov, ref.innovations_cov, **EXACT)
 
 
-def test_command_components_equal_condition_linear():
-    rng = np.random.default_rng(10)
+def _command_problem(rng):
+    """The three objects' models, a state belief, a desired state, a control prior, C."""
     model = msd_model(DT)
     ws = [o.weights() for o in mosaic_objects()]
     x = Moment(rng.standard_normal(2), _random_spd(rng, 2, 1e-3))
     target = Moment(rng.standard_normal(2), _random_spd(rng, 2, 1e-2))
     u_prior = Moment(rng.standard_normal(1), np.array([[4.0]]))
     C = 1e-4 * np.eye(2)
+    return model, ws, x, target, u_prior, C
+
+
+def test_command_components_equal_condition_linear():
+    model, ws, x, target, u_prior, C = _command_problem(np.random.default_rng(10))
     cmd = mosaic_command(model, ws, np.log([0.2, 0.5, 0.3]), x, u_prior, target, C)
     for i, w in enumerate(ws):
         Jx, Ju = model.jac_x(x.mean, u_prior.mean, w), model.jac_u(x.mean, u_prior.mean, w)
@@ -331,6 +336,40 @@ def test_command_components_equal_condition_linear():
             u_prior, Ju, f0 - Ju @ u_prior.mean, C + Jx @ x.cov @ Jx.T + target.cov, target.mean
         )
         assert_allclose(cmd.commands[i], ref.posterior.mean, **EXACT)
+
+
+def test_mosaic_modules_are_hub_pairs_and_their_inverses_give_the_gated_commands():
+    from mirrorsim.learn.mosaic import mosaic_pairs, pairs_command
+    from mirrorsim.models.inverse import ForwardInversion, InverseModel
+    from mirrorsim.models.pairs import CoupledPair, ModelPair
+
+    rng = np.random.default_rng(11)
+    model, ws, x, target, u_prior, C = _command_problem(rng)
+    pairs = mosaic_pairs(model, ws, C)
+    log_p = np.log([0.2, 0.5, 0.3])
+    cmd = pairs_command(pairs, log_p, x, u_prior, target)
+    old = mosaic_command(model, ws, log_p, x, u_prior, target, C)
+    assert_allclose(cmd.commands, old.commands, rtol=0, atol=0)
+    assert_allclose(cmd.u.mean, old.u.mean, rtol=0, atol=0)
+    states = rng.standard_normal((4, 2))
+    for i, (pair, w) in enumerate(zip(pairs, ws, strict=True)):
+        assert isinstance(pair, ModelPair) and isinstance(pair, CoupledPair)
+        inv = pair.controller.given(target, u_prior, x.cov)
+        assert isinstance(inv, ForwardInversion) and isinstance(inv, InverseModel)
+        # the pair's own inverse model, at the state belief, is module i's command
+        assert_allclose(inv.command(x.mean[None])[0], cmd.commands[i], **EXACT)
+        # its forward model is the learned one
+        u = rng.standard_normal((4, 1))
+        rows = np.stack([model.step(s, uk, w) for s, uk in zip(states, u, strict=True)])
+        assert_allclose(pair.forward(states, u, DT), rows, **EXACT)
+        # batched over states: one conditioning per state
+        for s, c in zip(states, inv.command(states), strict=True):
+            one = mosaic_command(model, [w], [0.0], Moment(s, x.cov), u_prior, target, C)
+            assert_allclose(c, one.commands[0], **EXACT)
+    with pytest.raises(ValueError, match="given"):
+        pairs[0].controller.command(x.mean[None])
+    with pytest.raises(TypeError, match="ForwardInversion"):
+        pairs_command([ModelPair(model, ws[0], lambda s: s[:, :1])], [0.0], x, u_prior, target)
 
 
 def test_mosaic_experiment_quick(tmp_path):

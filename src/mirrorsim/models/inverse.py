@@ -14,7 +14,11 @@ samples) that it drives:
 * :class:`KinematicReach`: a reach of a redundant arm with a learned kinematics model,
   by the single-slice control posterior of Eq. 2.19-2.20 (control by inference with the
   model linearised, as :func:`mirrorsim.learn.control.single_slice_control` computes it
-  for one state; tested equal), batched: the command is the next joint configuration.
+  for one state; tested equal), batched: the command is the next joint configuration;
+* :class:`ForwardInversion`: a forward model inverted by conditioning the control prior on
+  the desired next state through the model linearised in the command (Eq. 2.71-2.73): the
+  paired inverse model of each MOSAIC module (:mod:`mirrorsim.learn.mosaic`), whose gated
+  command batches :func:`invert_linearised` over the modules.
 """
 
 from __future__ import annotations
@@ -26,7 +30,8 @@ import numpy as np
 from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
-from mirrorsim.gaussian import batch_condition_linear
+from mirrorsim.gaussian import BatchConditioned, Moment, batch_condition_linear
+from mirrorsim.models.base import ForwardModel, step_batch
 from mirrorsim.models.network import NetworkOutput, mlp_row
 from mirrorsim.small_linalg import solve_spd_small
 
@@ -38,6 +43,8 @@ __all__ = [
     "LinearFeedback",
     "KinematicReach",
     "reach_commands_compiled",
+    "ForwardInversion",
+    "invert_linearised",
 ]
 
 Array = NDArray[np.float64]
@@ -446,3 +453,135 @@ def reach_commands_compiled(reach: KinematicReach, x: ArrayLike) -> Array:
         out,
     )
     return out
+
+
+def invert_linearised(
+    f0: ArrayLike,
+    jac_x: ArrayLike,
+    jac_u: ArrayLike,
+    x_cov: ArrayLike,
+    u_prior: Moment,
+    target: Moment,
+    C: ArrayLike,
+) -> BatchConditioned:
+    """The control posterior of a forward model linearised in the command (Eq. 2.71-2.73), batched.
+
+    For each row the next state is ``f0 + J_u (u - ubar)`` with covariance ``Lambda = C +
+    J_x Lambda_x J_x^T + Lambda_{x*}``; conditioning ``u ~ N(ubar, Lambda_u)`` on the desired
+    next state ``x*`` gives ``u = ubar + Lambda_u J_u^T Lambda^-1 (x* - f0)`` (the Kalman step of
+    :func:`mirrorsim.gaussian.batch_condition_linear`) and the evidence ``log N(x* | f0,
+    J_u Lambda_u J_u^T + Lambda)`` that gates it in MOSAIC. A row is a module (MOSAIC's
+    command) or a state (:meth:`ForwardInversion.command`).
+
+    Parameters
+    ----------
+    f0 : array_like, shape (n, d)
+        ``f(x, ubar, w)``.
+    jac_x : array_like, shape (n, d, d)
+    jac_u : array_like, shape (n, d, m)
+    x_cov : array_like, shape (d, d) or (n, d, d)
+        ``Lambda_x``, the uncertainty of the current state.
+    u_prior : Moment, dimension m
+        ``N(ubar, Lambda_u)``.
+    target : Moment, dimension d
+        ``x*`` and its tolerance ``Lambda_{x*}``.
+    C : array_like, shape (d, d) or (n, d, d)
+        The forward model's state noise.
+
+    Returns
+    -------
+    BatchConditioned
+        ``mean`` (n, m) the commands, ``cov`` (n, m, m), ``log_likelihood`` (n,).
+    """
+    f0a = np.asarray(f0, dtype=float)
+    jx = np.asarray(jac_x, dtype=float)
+    ju = np.asarray(jac_u, dtype=float)
+    ub = u_prior.mean
+    noise = np.asarray(C, dtype=float) + jx @ np.asarray(x_cov, dtype=float) @ np.swapaxes(
+        jx, -1, -2
+    )
+    noise = noise + target.cov
+    ub_n = np.broadcast_to(ub, (f0a.shape[0], ub.shape[0]))
+    return batch_condition_linear(
+        ub_n, u_prior.cov, ju, f0a - np.einsum("idm,m->id", ju, ub), noise, target.mean
+    )
+
+
+@dataclass(frozen=True)
+class ForwardInversion:
+    """A forward model inverted by control by inference: MOSAIC's paired inverse model (Eq. 2.71-2.73).
+
+    ``command(x)`` is the mean of ``p(u | x, x*)``: the control prior ``N(ubar, Lambda_u)``
+    conditioned on the desired next state ``x* ~ N(target, Lambda_{x*})`` through
+    ``f(x, u, w)`` linearised in ``u`` about ``ubar`` (:func:`invert_linearised`). The
+    desired state and the prior change every step of a closed loop: :meth:`given` returns
+    the same inverse model for new ones.
+
+    Parameters
+    ----------
+    model : ForwardModel
+    weights : ndarray, shape (param_dim,)
+    C : ndarray, shape (state_dim, state_dim)
+        The forward model's state noise.
+    target : Moment, optional
+        The desired next state; needed by :meth:`command`.
+    u_prior : Moment, optional
+        The control prior; needed by :meth:`command`.
+    x_cov : ndarray, shape (state_dim, state_dim), optional
+        The uncertainty of the current state (zeros by default).
+    """
+
+    model: ForwardModel
+    weights: Array
+    C: Array
+    target: Moment | None = None
+    u_prior: Moment | None = None
+    x_cov: Array | None = None
+
+    def __post_init__(self) -> None:
+        d = self.model.state_dim
+        w = np.asarray(self.weights, dtype=float).reshape(-1)
+        if w.shape != (self.model.param_dim,):
+            raise ValueError(
+                f"ForwardInversion.weights must have shape ({self.model.param_dim},), found {w.shape}"
+            )
+        object.__setattr__(self, "weights", w)
+        for name in ("C", "x_cov"):
+            v = getattr(self, name)
+            if v is None:
+                continue
+            v = np.asarray(v, dtype=float)
+            if v.shape != (d, d):
+                raise ValueError(
+                    f"ForwardInversion.{name} must have shape ({d}, {d}), found {v.shape}"
+                )
+            object.__setattr__(self, name, v)
+
+    def given(
+        self, target: Moment, u_prior: Moment, x_cov: ArrayLike | None = None
+    ) -> ForwardInversion:
+        """This inverse model for the desired next state ``target`` and the prior ``u_prior``."""
+        cov = self.x_cov if x_cov is None else np.asarray(x_cov, dtype=float)
+        return ForwardInversion(self.model, self.weights, self.C, target, u_prior, cov)
+
+    def condition(self, x: ArrayLike) -> BatchConditioned:
+        """The control posterior for each state ``x`` (n, state_dim): ``mean`` (n, m), ``cov``, ``log_likelihood``."""
+        if self.target is None or self.u_prior is None:
+            raise ValueError(
+                "ForwardInversion needs its target and u_prior: use ForwardInversion.given(target, u_prior)"
+            )
+        xa = np.atleast_2d(np.asarray(x, dtype=float))
+        n = xa.shape[0]
+        ub = self.u_prior.mean
+        us = np.broadcast_to(ub, (n, ub.shape[0]))
+        f0 = step_batch(self.model, xa, us, self.weights)
+        jx = np.stack([np.asarray(self.model.jac_x(xk, ub, self.weights), float) for xk in xa])
+        ju = np.stack([np.asarray(self.model.jac_u(xk, ub, self.weights), float) for xk in xa])
+        d = self.model.state_dim
+        x_cov = np.zeros((d, d)) if self.x_cov is None else self.x_cov
+        return invert_linearised(f0, jx, ju, x_cov, self.u_prior, self.target, self.C)
+
+    def command(self, x: Array) -> Array:
+        """The commands, shape (n, control_dim), for states ``x`` (n, state_dim)."""
+        out: Array = self.condition(x).mean
+        return out

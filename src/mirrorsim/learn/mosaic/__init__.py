@@ -35,7 +35,11 @@ chain of ``c`` is a tree of discrete variables, so its EP messages are exactly t
 forward-backward (belief propagation) messages, updated incrementally during the sweeps.
 
 Control with all the models (2.5.3, Eq. 2.71-2.74) is :func:`mosaic_command`: the
-responsibility-weighted sum of the commands each paired inverse model would give.
+responsibility-weighted sum of the commands each paired inverse model would give. The
+modules are the hub's coupled pairs (:func:`mosaic_pairs`: a
+:class:`mirrorsim.models.pairs.ModelPair` of the learned forward model and its inverse by
+control by inference, :class:`mirrorsim.models.inverse.ForwardInversion`), and the closed
+loop acts through them (:func:`pairs_command`).
 
 Errata checked here (see ``tests/learn/test_mosaic.py``):
 
@@ -67,6 +71,8 @@ from mirrorsim.learn.mosaic.control import (
     Responsibilities,
     filter_responsibilities,
     mosaic_command,
+    mosaic_pairs,
+    pairs_command,
 )
 from mirrorsim.learn.mosaic.ep import (
     ConvergenceWarning,
@@ -101,6 +107,8 @@ __all__ = [
     "filter_responsibilities",
     "fit_mosaic",
     "mosaic_command",
+    "mosaic_pairs",
+    "pairs_command",
     "run_closed_loop",
     "tilted_components",
     "tilted_moments_exact",

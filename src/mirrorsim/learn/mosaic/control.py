@@ -1,4 +1,13 @@
-"""Acting with all the models (2.5.3): online responsibilities and the gated command (Eq. 2.71-2.74)."""
+"""Acting with all the models (2.5.3): online responsibilities and the gated command (Eq. 2.71-2.74).
+
+MOSAIC's modules are the hub's coupled pairs (:func:`mosaic_pairs`): each a
+:class:`mirrorsim.models.pairs.ModelPair` of the shared forward-model family with the
+module's weights and, as its inverse model, that forward model inverted by control by
+inference (:class:`mirrorsim.models.inverse.ForwardInversion`). The gated command
+(:func:`pairs_command`, :func:`mosaic_command`) conditions every pair's inverse model in one
+batched :func:`mirrorsim.models.inverse.invert_linearised` and weights them by their
+responsibilities.
+"""
 
 from __future__ import annotations
 
@@ -8,15 +17,11 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from mirrorsim.gaussian import (
-    Moment,
-    batch_condition_linear,
-    batch_logpdf,
-    moment_match,
-    symmetrize,
-)
+from mirrorsim.gaussian import Moment, batch_logpdf, moment_match, symmetrize
 from mirrorsim.learn.mosaic.factor import _logsumexp
 from mirrorsim.models.base import ForwardModel
+from mirrorsim.models.inverse import ForwardInversion, invert_linearised
+from mirrorsim.models.pairs import ModelPair
 
 Array = NDArray[np.float64]
 
@@ -99,6 +104,85 @@ class Command(NamedTuple):
     commands: Array
 
 
+def mosaic_pairs(
+    model: ForwardModel, weights: Sequence[ArrayLike], C: ArrayLike
+) -> tuple[ModelPair, ...]:
+    """MOSAIC's modules as the hub's coupled pairs (2.5, Table 3.1).
+
+    Pair ``i`` is ``ModelPair(model, w_i, ForwardInversion(model, w_i, C))``: the learned
+    forward model with its weights and, as the paired inverse model, that forward model
+    inverted by control by inference (Eq. 2.71-2.73; its desired state and control prior
+    are given per step, :meth:`~mirrorsim.models.inverse.ForwardInversion.given`).
+
+    Parameters
+    ----------
+    model : ForwardModel
+        The forward-model family the modules share (e.g. ``msd_model(dt)``).
+    weights : sequence of N arrays, shape (p,)
+        The modules' parameter means (e.g. ``[b.mean for b in MosaicResult.beliefs]``).
+    C : array_like, shape (d, d)
+        The forward models' state noise.
+
+    Returns
+    -------
+    tuple of N ModelPair
+    """
+    Ca = np.asarray(C, dtype=float)
+    pairs = []
+    for w in weights:
+        wa = np.asarray(w, dtype=float)
+        pairs.append(ModelPair(model, wa, ForwardInversion(model, wa, Ca)))
+    return tuple(pairs)
+
+
+def pairs_command(
+    pairs: Sequence[ModelPair],
+    log_prior: ArrayLike,
+    x: Moment,
+    u_prior: Moment,
+    target: Moment,
+) -> Command:
+    """The gated command of MOSAIC's pairs (Eq. 2.71-2.74), see :func:`mosaic_command`.
+
+    Each pair's inverse model (a :class:`~mirrorsim.models.inverse.ForwardInversion`) is
+    conditioned on ``target`` at the state belief ``x``, all in one batched
+    :func:`~mirrorsim.models.inverse.invert_linearised`; each command equals
+    ``pair.controller.given(target, u_prior, x.cov).command(x.mean[None])`` (tested).
+
+    Parameters
+    ----------
+    pairs : sequence of N ModelPair
+        From :func:`mosaic_pairs`.
+    log_prior : array_like, shape (N,)
+    x, u_prior, target : Moment
+        As in :func:`mosaic_command`.
+
+    Returns
+    -------
+    Command
+    """
+    invs: list[ForwardInversion] = []
+    for k, p in enumerate(pairs):
+        if not isinstance(p.controller, ForwardInversion):
+            raise TypeError(
+                f"pairs_command: pair {k}'s inverse model must be a ForwardInversion "
+                f"(mosaic_pairs), found {type(p.controller).__name__}"
+            )
+        invs.append(p.controller)
+    log_prior = np.asarray(log_prior, dtype=float)
+    ub = u_prior.mean
+    f0 = np.stack([np.asarray(p.model.step(x.mean, ub, p.weights), float) for p in pairs])
+    jx = np.stack([np.asarray(p.model.jac_x(x.mean, ub, p.weights), float) for p in pairs])
+    ju = np.stack([np.asarray(p.model.jac_u(x.mean, ub, p.weights), float) for p in pairs])
+    Cs = np.stack([inv.C for inv in invs])
+    step = invert_linearised(f0, jx, ju, x.cov, u_prior, target, Cs)
+    cmds, covs, log_z = step.mean, step.cov, step.log_likelihood
+    log_w = log_prior + log_z
+    lam = np.exp(log_w - _logsumexp(log_w))
+    posts = [Moment(cmds[i], covs[i]) for i in range(len(pairs))]
+    return Command(moment_match(lam, posts), lam, cmds)
+
+
 def mosaic_command(
     model: ForwardModel,
     weights: Sequence[ArrayLike],
@@ -140,24 +224,6 @@ def mosaic_command(
     Returns
     -------
     Command
+        Computed by :func:`pairs_command` on :func:`mosaic_pairs` of ``model`` and ``weights``.
     """
-    C = np.asarray(C, dtype=float)
-    log_prior = np.asarray(log_prior, dtype=float)
-    ws = [np.asarray(w, dtype=float) for w in weights]
-    ub = u_prior.mean
-    f0 = np.stack([np.asarray(model.step(x.mean, ub, w), float) for w in ws])  # (N, d)
-    jx = np.stack([np.asarray(model.jac_x(x.mean, ub, w), float) for w in ws])
-    ju = np.stack([np.asarray(model.jac_u(x.mean, ub, w), float) for w in ws])  # (N, d, m)
-    # Lambda^i (Eq. 2.73) and the gain Lambda_u J_u^T (Lambda^i)^-1 of each inverse model:
-    # u ~ N(ubar, Lambda_u) conditioned on x*_t = f0 + J_u (u - ubar) + noise, batched over
-    # the models (the Kalman step of mirrorsim.gaussian.condition_linear).
-    noise = C + jx @ x.cov @ np.swapaxes(jx, -1, -2) + target.cov
-    ub_n = np.broadcast_to(ub, (len(ws), ub.shape[0]))
-    step = batch_condition_linear(
-        ub_n, u_prior.cov, ju, f0 - np.einsum("idm,m->id", ju, ub), noise, target.mean
-    )
-    cmds, covs, log_z = step.mean, step.cov, step.log_likelihood
-    log_w = log_prior + log_z
-    lam = np.exp(log_w - _logsumexp(log_w))
-    posts = [Moment(cmds[i], covs[i]) for i in range(len(ws))]
-    return Command(moment_match(lam, posts), lam, cmds)
+    return pairs_command(mosaic_pairs(model, weights, C), log_prior, x, u_prior, target)

@@ -1,7 +1,9 @@
 """The closed loop of 2.5.3: act on a plant whose dynamics switch, with all the paired models.
 
-At every step the responsibility-gated command of the paired inverse models
-(:func:`~mirrorsim.learn.mosaic.control.mosaic_command`, Eq. 2.71-2.74) drives the plant
+The modules are the hub's coupled pairs (:func:`~mirrorsim.learn.mosaic.control.mosaic_pairs`:
+the learned forward models with their inverses by control by inference). At every step the
+responsibility-gated command of the paired inverse models
+(:func:`~mirrorsim.learn.mosaic.control.pairs_command`, Eq. 2.71-2.74) drives the plant
 towards the next point of a desired trajectory; the plant then moves with the dynamics of the
 object actually held, the output is observed with noise, and the online responsibilities of the
 step (:func:`~mirrorsim.learn.mosaic.control.filter_responsibilities`) give the context prior of
@@ -17,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from mirrorsim.gaussian import Moment
-from mirrorsim.learn.mosaic.control import filter_responsibilities, mosaic_command
+from mirrorsim.learn.mosaic.control import filter_responsibilities, mosaic_pairs, pairs_command
 from mirrorsim.learn.mosaic.ep import context_transition
 
 __all__ = ["ClosedLoop", "LoopTrace", "run_closed_loop"]
@@ -105,13 +107,13 @@ def run_closed_loop(
     ys[0] = x + sd * rng.standard_normal(2)
     log_p = np.log(np.full(n, 1.0 / n))
     u_prev = np.zeros(1)
-    means = [b.mean for b in beliefs]
+    pairs = mosaic_pairs(model, [b.mean for b in beliefs], C)
     for t in range(T):
         xt = Moment(ys[t], Qm)
         pos_next = ys[t, 0] + loop.dt * ys[t, 1]
         v_star = desired[t + 1, 1] + (desired[t + 1, 0] - pos_next) / loop.tau
         target = Moment(np.array([desired[t + 1, 0], v_star]), np.diag([1.0, 1e-4]))
-        cmd = mosaic_command(model, means, log_p, xt, Moment(u_prev, np.eye(1) * 100.0), target, C)
+        cmd = pairs_command(pairs, log_p, xt, Moment(u_prev, np.eye(1) * 100.0), target)
         u = np.clip(cmd.u.mean, -loop.u_max, loop.u_max)
         Aobj, Bobj = plants[context[t]].matrices()
         x = Aobj @ x + Bobj @ u
