@@ -17,7 +17,10 @@ particles (or samples) it drives: ``inverse(x)`` (n, d) -> (n, c) and
 
 Every wing reaches the internal models through this module and its neighbours:
 ``understand.repertoire`` compiles its arrays from field pairs and keeps other pairs as
-they are.
+they are; ``learn.mosaic.mosaic_pairs`` makes MOSAIC's modules model pairs (the learned
+forward model with :class:`~mirrorsim.models.inverse.ForwardInversion`), and
+``learn.control.LQPlan.policy`` hands back an LQ plan's law as a
+:class:`~mirrorsim.models.inverse.LinearFeedback`.
 """
 
 from __future__ import annotations
