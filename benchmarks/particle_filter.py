@@ -339,6 +339,9 @@ def _print_pairs(pair_times: dict[str, float], repeats: int) -> None:
     )
     for name, sec in pair_times.items():
         print(f"  {name:36s} {1000 * sec:8.1f} ms per reach  {sec / base:6.1f}x the field pairs")
+    fast = pair_times["learned pairs, compiled kernel"]
+    slow = pair_times["learned pairs, numpy path"]
+    print(f"  the compiled kernel takes {slow / fast:.1f}x less CPU than the numpy path")
 
 
 def _line(goal: str, ok: bool | None, measured: str) -> str:

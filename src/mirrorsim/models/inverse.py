@@ -369,6 +369,10 @@ def _reach_rows_py(
     r = np.empty(d)
     target = np.empty(d)
     q = np.empty(c)
+    # every row's posture starts at rest: the model there once for all rows
+    g0 = np.empty(d)
+    J0 = np.empty((d, c))
+    mlp_row(w, widths, rest, g0, J0, h, hn, M, Mn)
     for n in range(x.shape[0]):
         for k in range(c):
             q[k] = rest[k]
@@ -382,7 +386,11 @@ def _reach_rows_py(
         for i in range(d):
             target[i] = x[n, i] + dt * target[i] * scale
         for step in range(posture_steps + 1):
-            mlp_row(w, widths, q, g, J, h, hn, M, Mn)
+            if step == 0:
+                g[:] = g0
+                J[:, :] = J0
+            else:
+                mlp_row(w, widths, q, g, J, h, hn, M, Mn)
             # S = jv J J^T + tv I; q' = q + jv J^T S^-1 (x* - g(q)), clipped
             for i in range(d):
                 for j in range(d):

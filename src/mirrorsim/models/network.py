@@ -290,18 +290,20 @@ def _mlp_row_py(
         last = layer == n_layers - 1
         for j in range(n_out):
             a = 0.0
-            for i in range(n_in):
-                a += w[ofs + j * n_in + i] * h[i]
-            a += w[bofs + j]
+            row = ofs + j * n_in
             if layer == 0:  # dh_0/dq = I
+                for i in range(n_in):
+                    a += w[row + i] * h[i]
+                    Mn[j, i] = w[row + i]
+            else:  # one pass over the row of W: the activation and its derivatives
                 for k in range(c):
-                    Mn[j, k] = w[ofs + j * n_in + k]
-            else:
-                for k in range(c):
-                    t = 0.0
-                    for i in range(n_in):
-                        t += w[ofs + j * n_in + i] * M[i, k]
-                    Mn[j, k] = t
+                    Mn[j, k] = 0.0
+                for i in range(n_in):
+                    wji = w[row + i]
+                    a += wji * h[i]
+                    for k in range(c):
+                        Mn[j, k] += wji * M[i, k]
+            a += w[bofs + j]
             if last:
                 y[j] = a
                 for k in range(c):
