@@ -8,9 +8,8 @@
   asks); the latency is the time from sending a message to its answer.
 * in-process: the same app (:func:`mirrorsim.faces.server.create_app`) served by uvicorn in
   a thread of this process, as the tests do: the 20 clients and the server then share one
-  interpreter lock, and every hand-over of the lock between the server's thread and the
-  clients' loop can wait for the 5 ms switch interval. (The earlier measurements were of
-  this row only.)
+  interpreter lock (the earlier measurements were of this row only; it was not the slower
+  row in every run, so sharing the lock is not what set their p95).
 * mirrorsim xN: ``mirrorsim serve --workers N`` in a subprocess (N uvicorn worker processes,
   each with its own sessions), so the sessions' commands use both cores.
 * peer "bare echo": the same stack (FastAPI, uvicorn, websockets, the same client) with a
