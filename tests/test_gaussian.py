@@ -273,3 +273,48 @@ def test_batched_steps_equal_the_single_forms():
         np.testing.assert_allclose(pm[i], pred.mean, rtol=1e-12)
         np.testing.assert_allclose(pc[i], pred.cov, rtol=1e-12)
         np.testing.assert_allclose(lp[i], G.logpdf(x[i], means[i], covs[i]), rtol=1e-10)
+
+
+def test_batch_update_linear_equals_single_form_and_batch_condition_linear():
+    """The lean batched update: the single condition_linear per element, the fields of
+    batch_condition_linear, and an unobserved element keeps its prior."""
+    rng = np.random.default_rng(11)
+    for n, d, k in ((6, 3, 2), (4, 2, 3), (3, 5, 1)):
+        means = rng.normal(size=(n, d))
+        A = rng.normal(size=(n, d, d))
+        covs = A @ np.swapaxes(A, -1, -2) + 0.1 * np.eye(d)
+        H = rng.normal(size=(n, k, d))
+        b = rng.normal(size=(n, k))
+        Rm = rng.normal(size=(n, k, k))
+        R = Rm @ np.swapaxes(Rm, -1, -2) + 0.2 * np.eye(k)
+        y = rng.normal(size=(n, k))
+        up = G.batch_update_linear(means, covs, H, b, R, y)
+        full = G.batch_condition_linear(means, covs, H, b, R, y)
+        for got, want in (
+            (up.mean, full.mean),
+            (up.cov, full.cov),
+            (up.gain, full.gain),
+            (up.innovation, full.innovation),
+            (up.S, full.S),
+        ):
+            assert_allclose(got, want, rtol=1e-12, atol=1e-14)
+        for i in range(n):
+            one = G.condition_linear(G.Moment(means[i], covs[i]), H[i], b[i], R[i], y[i])
+            assert_allclose(up.mean[i], one.posterior.mean, rtol=1e-10, atol=1e-12)
+            assert_allclose(up.cov[i], one.posterior.cov, rtol=1e-10, atol=1e-12)
+            assert_allclose(up.gain[i], one.gain, rtol=1e-10, atol=1e-12)
+            assert_allclose(up.innovation[i], one.innovation, rtol=1e-12, atol=1e-14)
+        assert_allclose(up.cov, np.swapaxes(up.cov, -1, -2), rtol=0, atol=0)
+        # no batch axes at all: the single form's shapes
+        one = G.batch_update_linear(means[0], covs[0], H[0], None, R[0], y[0])
+        ref = G.condition_linear(G.Moment(means[0], covs[0]), H[0], None, R[0], y[0])
+        assert_allclose(one.mean, ref.posterior.mean, rtol=1e-10, atol=1e-12)
+        assert_allclose(one.cov, ref.posterior.cov, rtol=1e-10, atol=1e-12)
+        # a mask: unobserved elements keep their prior, with zero gain and innovation
+        seen = np.arange(n) % 2 == 0
+        masked = G.batch_update_linear(means, covs, H, b, R, y, observed=seen)
+        assert_allclose(masked.mean[seen], up.mean[seen], rtol=1e-12, atol=1e-14)
+        assert_allclose(masked.cov[seen], up.cov[seen], rtol=1e-12, atol=1e-14)
+        assert_allclose(masked.mean[~seen], means[~seen], rtol=0, atol=0)
+        assert_allclose(masked.cov[~seen], covs[~seen], rtol=1e-15, atol=1e-15)
+        assert not masked.gain[~seen].any() and not masked.innovation[~seen].any()

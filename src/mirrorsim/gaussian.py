@@ -64,9 +64,11 @@ __all__ = [
     "mahalanobis",
     "moment_match",
     "BatchConditioned",
+    "BatchUpdate",
     "batch_logpdf",
     "batch_condition_linear",
     "batch_predict_linear",
+    "batch_update_linear",
 ]
 
 Array = NDArray[np.float64]
@@ -584,6 +586,84 @@ def batch_predict_linear(
     return m, P
 
 
+class BatchUpdate(NamedTuple):
+    """Result of :func:`batch_update_linear`: :class:`BatchConditioned` without the likelihood.
+
+    Attributes
+    ----------
+    mean : ndarray, shape (..., d)
+    cov : ndarray, shape (..., d, d)
+    gain : ndarray, shape (..., d, k)
+        Zero where ``observed`` is False.
+    innovation : ndarray, shape (..., k)
+        Zero where ``observed`` is False.
+    S : ndarray, shape (..., k, k)
+        The innovation covariance ``H P H^T + R`` (computed for every element, seen or not).
+    """
+
+    mean: Array
+    cov: Array
+    gain: Array
+    innovation: Array
+    S: Array
+
+
+def batch_update_linear(
+    mean: ArrayLike,
+    cov: ArrayLike,
+    H: ArrayLike,
+    b: ArrayLike | None,
+    R: ArrayLike,
+    y: ArrayLike,
+    observed: ArrayLike | None = None,
+) -> BatchUpdate:
+    """The lean batched Kalman measurement update: :func:`batch_condition_linear` without
+    the per-step likelihood (no Cholesky factor, one solve with ``S`` for the gain).
+
+    ``x ~ N(mean, cov)`` observed as ``y = H x + b + v``, ``v ~ N(0, R)``:
+    ``S = H P H^T + R``, ``K = P H^T S^-1`` (a solve, no inverse), ``m' = m + K (y - H m - b)``,
+    ``P' = P - K S K^T``, symmetrised. This is the step of the trajectory learner's sweep and of
+    its first-pass extended Kalman filter, where the likelihood is either not needed or summed
+    once over all steps afterwards (:func:`batch_logpdf` of the innovations).
+
+    Parameters
+    ----------
+    mean : array_like, shape (..., d)
+    cov : array_like, shape (..., d, d)
+    H : array_like, shape (..., k, d)
+    b : array_like, shape (..., k), optional
+    R : array_like, shape (..., k, k)
+    y : array_like, shape (..., k)
+        An unobserved element's entries must still be finite (zero, say): they are multiplied
+        by zero, and a NaN would propagate.
+    observed : array_like of bool, shape (...), optional
+        Where False the element keeps its prior (a zero gain and innovation), as a step with
+        a missing output. ``None``: every element is observed.
+
+    Returns
+    -------
+    BatchUpdate
+    """
+    m = np.asarray(mean, dtype=np.float64)
+    P = np.asarray(cov, dtype=np.float64)
+    Ha = np.asarray(H, dtype=np.float64)
+    HP = Ha @ P  # (P H^T)^T, P symmetric
+    S = HP @ np.swapaxes(Ha, -1, -2) + np.asarray(R, dtype=np.float64)
+    innov = np.asarray(y, dtype=np.float64) - np.einsum("...kd,...d->...k", Ha, m)
+    if b is not None:
+        innov = innov - np.asarray(b, dtype=np.float64)
+    # K = P H^T S^-1 by a solve with S (no explicit inverse)
+    gain = np.swapaxes(np.linalg.solve(S, HP), -1, -2)
+    if observed is not None:
+        seen = np.asarray(observed, dtype=np.float64)
+        innov = innov * seen[..., None]
+        gain = gain * seen[..., None, None]
+    post_mean = m + np.einsum("...dk,...k->...d", gain, innov)
+    # K S K^T = K H P (as K S = P H^T): one product fewer
+    post_cov = symmetrize(P - gain @ HP)
+    return BatchUpdate(post_mean, post_cov, gain, innov, S)
+
+
 def batch_condition_linear(
     mean: ArrayLike,
     cov: ArrayLike,
@@ -594,6 +674,9 @@ def batch_condition_linear(
 ) -> BatchConditioned:
     """:func:`condition_linear` over a batch: ``x ~ N(mean, cov)`` observed as ``y = H x + b + v``.
 
+    :func:`batch_update_linear` plus each element's marginal likelihood
+    ``log N(y | H m + b, S)`` from a Cholesky factor of ``S``.
+
     Parameters
     ----------
     mean : array_like, shape (..., d)
@@ -603,19 +686,7 @@ def batch_condition_linear(
     R : array_like, shape (..., k, k)
     y : array_like, shape (..., k)
     """
-    m = np.asarray(mean, dtype=np.float64)
-    P = np.asarray(cov, dtype=np.float64)
-    Ha = np.asarray(H, dtype=np.float64)
-    pred = np.einsum("...kd,...d->...k", Ha, m)
-    if b is not None:
-        pred = pred + np.asarray(b, dtype=np.float64)
-    PHt = P @ np.swapaxes(Ha, -1, -2)
-    S = symmetrize(Ha @ PHt + np.asarray(R, dtype=np.float64))
-    L = np.asarray(np.linalg.cholesky(S), dtype=np.float64)
-    # K = P H^T S^-1 by a solve with S (no explicit inverse)
-    gain = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, -1, -2)), -1, -2)
-    innov = np.asarray(y, dtype=np.float64) - pred
-    post_mean = m + np.einsum("...dk,...k->...d", gain, innov)
-    post_cov = symmetrize(P - gain @ S @ np.swapaxes(gain, -1, -2))
-    ll = _batch_chol_logpdf(innov, L)
-    return BatchConditioned(post_mean, post_cov, ll, gain, innov, S)
+    up = batch_update_linear(mean, cov, H, b, R, y)
+    L = np.asarray(np.linalg.cholesky(up.S), dtype=np.float64)
+    ll = _batch_chol_logpdf(up.innovation, L)
+    return BatchConditioned(up.mean, up.cov, ll, up.gain, up.innovation, up.S)

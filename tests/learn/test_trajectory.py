@@ -24,6 +24,7 @@ from mirrorsim.learn.trajectory import (
     ConvergenceWarning,
     Noise,
     TrajectoryLearner,
+    _ekf_points,
     learn_trajectory,
     linearise,
     make_trial,
@@ -42,9 +43,10 @@ GRAD_RTOL = 1e-5  # Fisher-identity score vs finite differences of the exact lik
 # --------------------------------------------------------------------------- independent oracles
 
 
-def kalman_rts(A, B, Cout, C, Q, m0, P0, u, y):
+def kalman_rts(A, B, Cout, C, Q, m0, P0, u, y, filtered=False):
     """Plain Kalman filter and RTS smoother; y rows of NaN are missing. Returns
-    smoothed means, covs, lag-one cross-covs Cov(x_t, x_{t-1}) and the log-likelihood."""
+    smoothed means, covs, lag-one cross-covs Cov(x_t, x_{t-1}) and the log-likelihood
+    (``filtered=True``: the filtered means and covs instead)."""
     T = u.shape[0]
     n = A.shape[0]
     mf = np.zeros((T + 1, n))
@@ -66,6 +68,8 @@ def kalman_rts(A, B, Cout, C, Q, m0, P0, u, y):
             m = m + K @ r
             P = (np.eye(n) - K @ Cout) @ P
         mf[t], Pf[t] = m, P
+    if filtered:
+        return mf, Pf
     ms = mf.copy()
     Ps = Pf.copy()
     cross = np.zeros((T + 1, n, n))
@@ -192,6 +196,16 @@ def test_known_parameters_state_beliefs_equal_rts(seed):
         assert_allclose(beliefs.means, ms, rtol=RTS_TOL, atol=RTS_TOL)
         assert_allclose(beliefs.covs, Ps, rtol=RTS_TOL, atol=RTS_TOL)
         assert_allclose(beliefs.log_likelihood, ll, rtol=RTS_TOL)
+
+
+def test_first_pass_points_are_the_kalman_filter_means(rng):
+    """The extended Kalman filter of the first pass, on a linear model, is the Kalman filter."""
+    model, w, noise, trial = random_linear_problem(rng, T=30, missing=(4, 11))
+    mf, _ = kalman_rts(
+        model.A(w), model.B(w), model.C_out, noise.state, noise.output, trial.x0.mean, trial.x0.cov,
+        trial.controls, trial.outputs, filtered=True,
+    )  # fmt: skip
+    assert_allclose(_ekf_points(model, w, trial, noise), mf, rtol=RTS_TOL, atol=RTS_TOL)
 
 
 def test_generic_model_path_equals_linear_fast_path(rng):

@@ -101,7 +101,9 @@ from mirrorsim.gaussian import (
     Moment,
     batch_logpdf,
     batch_predict_linear,
+    batch_update_linear,
     product,
+    symmetrize,
     to_canonical,
     to_moment,
 )
@@ -343,10 +345,6 @@ class Messages(NamedTuple):
     innov_covs: Array
 
 
-def _sym(a: Array) -> Array:
-    return 0.5 * (a + np.swapaxes(a, -1, -2))
-
-
 def _is_linear(model: ForwardModel) -> bool:
     from mirrorsim.models.linear import LinearModel
 
@@ -395,15 +393,15 @@ def _ekf_points(model: ForwardModel, w: Array, trial: Trial, noise: Noise) -> Ar
     pts = np.empty((T + 1, n))
     for t in range(T + 1):
         if t > 0:
-            Jx = np.atleast_2d(model.jac_x(pts[t - 1], u[t - 1], w))
-            m = np.asarray(model.step(pts[t - 1], u[t - 1], w), dtype=float)
-            P = Jx @ P @ Jx.T + C
+            # x_t = f(x^) + J_x (x - x^) + noise at x^ = the filtered mean
+            Jx = np.atleast_2d(model.jac_x(m, u[t - 1], w))
+            f = np.asarray(model.step(m, u[t - 1], w), dtype=float)
+            m, P = batch_predict_linear(m, P, Jx, f - Jx @ m, C)
         if not np.isnan(y[t, 0]):
+            # y_t = g(f) + J_g (x - f) + noise at f = the predicted mean
             Jg = np.atleast_2d(model.jac_g(m))
-            S = Jg @ P @ Jg.T + Q
-            K = np.linalg.solve(S, Jg @ P).T
-            m = m + K @ (y[t] - np.atleast_1d(model.output(m)))
-            P = _sym(P - K @ S @ K.T)
+            g_off = np.atleast_1d(model.output(m)) - Jg @ m
+            m, P = batch_update_linear(m, P, Jg, g_off, Q, y[t])[:2]
         pts[t] = m
     return pts
 
@@ -436,7 +434,7 @@ def linearise(
     c = f - np.einsum("tij,tj->ti", Jx, x_lin[:-1])
     noise_t = np.broadcast_to(noise.state, Jx.shape).copy()
     if w_cov is not None:
-        noise_t = _sym(noise_t + Jw @ w_cov @ np.swapaxes(Jw, 1, 2))
+        noise_t = symmetrize(noise_t + Jw @ w_cov @ np.swapaxes(Jw, 1, 2))
     Jg, y_off = _output_terms(model, x_lin)
     return Linearisation(Jx, c, noise_t, Jg, y_off)
 
@@ -491,7 +489,7 @@ def state_sweeps(
     # Q^-1 J_g by a solve with Q (numpy's: scipy's threaded solve costs milliseconds a call).
     JgtQ = np.swapaxes(np.linalg.solve(Q, Jg), -1, -2)
     out_eta = np.einsum("ktij,ktj->kti", JgtQ, y - y_off) * obs_f[:, :, None]
-    out_prec = _sym(JgtQ @ Jg) * obs_f[:, :, None, None]
+    out_prec = symmetrize(JgtQ @ Jg) * obs_f[:, :, None, None]
 
     f_m = np.empty((K, T + 1, n))
     f_P = np.empty((K, T + 1, n, n))
@@ -513,20 +511,17 @@ def state_sweeps(
         if ob.any():
             # Eq. 2.33-2.36: g_t = f_t + J_g# (y_t - y^_t) with J_g# = F_t J_g^T S^-1,
             # S = J_g F_t J_g^T + Q (Eq. 2.35, erratum confirmed) and y^_t = y~_t + J_g f_t
-            # (Eq. 2.36); G_t = F_t - J_g# S J_g#^T (Eq. 2.34). Solved with S, no inverse.
-            # A trial without y_t keeps its prediction (a zero gain).
-            H = Jg[:, t]
-            PHt = P @ np.swapaxes(H, 1, 2)
-            S = H @ PHt + Q
-            innov = (y[:, t] - np.einsum("kij,kj->ki", H, m) - y_off[:, t]) * obs_f[:, t, None]
-            gain = np.swapaxes(np.linalg.solve(S, np.swapaxes(PHt, 1, 2)), 1, 2)
-            gain = gain * obs_f[:, t, None, None]
-            m = m + np.einsum("kij,kj->ki", gain, innov)
-            P = _sym(P - gain @ S @ np.swapaxes(gain, 1, 2))
-            gains[:, t] = gain
-            innov_covs[:, t] = np.where(ob[:, None, None], S, eye_p)
-            innovs[:, t] = innov
+            # (Eq. 2.36); G_t = F_t - J_g# S J_g#^T (Eq. 2.34): gaussian.batch_update_linear,
+            # solved with S, no inverse. A trial without y_t keeps its prediction (zero gain).
+            up = batch_update_linear(m, P, Jg[:, t], y_off[:, t], Q, y[:, t], obs_f[:, t])
+            m, P = up.mean, up.cov
+            gains[:, t] = up.gain
+            innov_covs[:, t] = up.S
+            innovs[:, t] = up.innovation
         g_m[:, t], g_P[:, t] = m, P
+
+    # An unseen step's innovation covariance is I (set once here, not in the loop).
+    innov_covs = np.where(observed[:, :, None, None], innov_covs, eye_p)
 
     # log p(y | w^) of the linearised model: sum of log N(innovation | 0, S_t), all t at
     # once (an unseen step has innovation 0 and S = I: its constant is taken back out).
@@ -545,7 +540,7 @@ def state_sweeps(
         lam = b_prec[:, t + 1] + out_prec[:, t + 1]  # gaussian.product
         eta = b_eta[:, t + 1] + out_eta[:, t + 1]
         sol = np.linalg.solve(eye + lam @ Cn[:, t], np.concatenate([lam, eta[..., None]], 2))
-        Kg = _sym(sol[..., :n])
+        Kg = symmetrize(sol[..., :n])
         v = sol[..., n]
         J = Jx[:, t]
         JT = np.swapaxes(J, 1, 2)
@@ -558,7 +553,7 @@ def state_sweeps(
     Mb = eye + g_P @ b_prec
     rhs = np.concatenate([g_P, (g_m + np.einsum("ktij,ktj->kti", g_P, b_eta))[..., None]], axis=3)
     sol = np.linalg.solve(Mb, rhs)
-    covs = _sym(sol[..., :n])
+    covs = symmetrize(sol[..., :n])
     means = sol[..., n]
     return [
         (
@@ -600,14 +595,14 @@ def _bp_messages(
     eta = msgs.back_eta[1:] + msgs.out_eta[1:]
     rhs = np.concatenate([lam, eta[:, :, None]], axis=2)
     sol = np.linalg.solve(np.eye(n)[None] + lam @ P, rhs)
-    Ainv = _sym(sol[:, :, :n])  # A_t^-1 = (I + Lambda_t P_t)^-1 Lambda_t = (B_t + P_t)^-1
+    Ainv = symmetrize(sol[:, :, :n])  # A_t^-1 = (I + Lambda_t P_t)^-1 Lambda_t = (B_t + P_t)^-1
     v = sol[:, :, n]  # A_t^-1 b_t
     JwT = np.swapaxes(Jw, 1, 2)
     S = JwT @ Ainv @ Jw  # Eq. 2.39
     s = np.einsum("tij,j->ti", S, w) + np.einsum(
         "tij,tj->ti", JwT, v - np.einsum("tij,tj->ti", Ainv, f)
     )  # Eq. 2.38
-    return s.sum(axis=0), _sym(S.sum(axis=0))
+    return s.sum(axis=0), symmetrize(S.sum(axis=0))
 
 
 def _em_statistics(
@@ -646,7 +641,7 @@ def _em_statistics(
     d = 2 * n
     kappa = 0.5
     Lc = np.linalg.cholesky(
-        _sym(cov) + 1e-14 * np.eye(d) * np.trace(cov, axis1=1, axis2=2)[:, None, None]
+        symmetrize(cov) + 1e-14 * np.eye(d) * np.trace(cov, axis1=1, axis2=2)[:, None, None]
     )
     offs = np.sqrt(d + kappa) * np.swapaxes(Lc, 1, 2)  # rows: the columns of the factor
     pts = np.concatenate([mean[:, None], mean[:, None] + offs, mean[:, None] - offs], axis=1)
@@ -661,7 +656,7 @@ def _em_statistics(
     wk = np.tile(wts, T)
     prec = np.einsum("k,kij->ij", wk, GN)
     eta = np.einsum("k,ki->i", wk, np.einsum("kij,kj->ki", JwT_C, r)) + prec @ w
-    return eta, _sym(prec)
+    return eta, symmetrize(prec)
 
 
 def _sensitivity_information(
@@ -694,7 +689,7 @@ def _sensitivity_information(
     HD = (lin.Jg @ Df)[1:][observed[1:]]
     Sinv_HD = np.linalg.solve(msgs.innov_covs[1:][observed[1:]], HD)
     info = np.einsum("tpi,tpj->ij", HD, Sinv_HD)
-    return _sym(info)
+    return symmetrize(info)
 
 
 def _combine(prior_c: Canonical, eta: Array, prec: Array) -> Moment:
@@ -768,7 +763,7 @@ def _one_pass(
         tuple(states),
         lins_out,
         score,
-        None if info is None else _sym(info + prior_c.prec),
+        None if info is None else symmetrize(info + prior_c.prec),
     )
 
 
@@ -796,7 +791,7 @@ def _observed_information(
         w[i] += h
         sc = _one_pass(model, prior, prior_c, trials, noise, Moment(w, at.cov), x_lins, "em").score
         hess[:, i] = (sc - score_at) / h
-    return -_sym(hess)
+    return -symmetrize(hess)
 
 
 def _std(cov: Array) -> Array:
@@ -934,7 +929,7 @@ def learn_trajectory(
             sy = float(step @ ydiff)
             if sy > 0:
                 Bs = curv @ step
-                curv = _sym(
+                curv = symmetrize(
                     curv - np.outer(Bs, Bs) / float(step @ Bs) + np.outer(ydiff, ydiff) / sy
                 )
             damping = 0.0 if damping < 1e-6 else damping / 10.0
