@@ -88,11 +88,12 @@ def _proc(scene: Path, particles: int, core: int, stamps: Path | None = None):
 
 def _child(scene: str, particles: str, stamps: str) -> int:
     """``recognize --follow``'s loop with a time stamp at each stage of each line."""
-    from mirrorsim.faces.stream import Follower, follow
+    from mirrorsim.faces.stream import Follower, follow, warm_up
     from mirrorsim.understand.repertoire import build_repertoire
 
     rep = build_repertoire(json.loads(Path(scene).read_text()))
     follower = Follower(rep, particles=int(particles), rng=np.random.default_rng(0))
+    warm_up(rep)  # as the command does
     clock = time.perf_counter
     rows: list[list[float]] = []
     step = follower.step
