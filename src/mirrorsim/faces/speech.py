@@ -65,12 +65,13 @@ __all__ = [
 #: The sample rate of the acoustic model (Hz).
 RATE = 16_000
 #: The noise floor added before decoding (standard deviation, in 16-bit steps: -72 dBFS).
-#: Chosen on the development voices (``benchmarks/faces_speech.py --set dev``), where every
-#: floor from 2 to 32 steps heard 98.3-99.5 % of the command words (none: 82.3 %).
+#: Chosen on the development voices (the WAVs of ``benchmarks/faces_speech.py --set dev``),
+#: where every floor from 2 to 32 steps heard 98.3-99.5 % of the command words (none: 82.3 %).
 NOISE_FLOOR = 8.0
 #: Utterances whose confidence (mean log likelihood ratio per frame of the grammar's path
 #: against the phone loop, nats) is below this are rejected. Chosen on the development set:
-#: it rejected 2 of 144 utterances in the grammar and 14 of 21 scored out-of-grammar ones.
+#: it rejected 2 of its 144 utterances in the grammar (both heard right) and 10 of the 32
+#: out-of-grammar ones that had a path (16 more had none).
 REJECT_BELOW = -4.6
 _YES_NO = ("yes", "no")
 _SPOKEN_VERBS = ("point at", "show me", "grasp", "take", "pick up", "give me", "get")
