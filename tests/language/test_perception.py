@@ -420,3 +420,36 @@ def test_grey_and_rgba_images_are_accepted(rng):
     assert sorted(classify(o["shape"]) for o in found) == ["circle", "square"]
     with pytest.raises(ValueError, match="expected an image of shape"):
         perceive(np.zeros((10, 10, 2), np.uint8))
+
+
+def test_objects_on_a_gingham_cloth_are_found(rng):
+    """A two-colour check finer than any smooth table model: against the mean colour every
+    white cell stands out (no object found with one table colour); with the table's colours
+    clustered, the objects are found and the cloth is no object."""
+    from mirrorsim.language.perception import PerceptionParams
+
+    yy, xx = np.mgrid[0:H, 0:W]
+    check = ((xx // 16) + (yy // 16)) % 2 == 0
+    img = np.where(check[..., None], [0.95, 0.95, 0.95], [0.55, 0.65, 0.85])
+    shapes = [
+        ("square", 160.0, 140.0, [0.85, 0.35, 0.1]),
+        ("circle", 460.0, 320.0, [0.1, 0.5, 0.2]),
+    ]
+    for kind, cx, cy, colour in shapes:
+        img[_inside(kind, xx + 0.5, yy + 0.5, cx, cy, 40.0, 0.3)] = colour
+    img = np.clip((img + rng.normal(0, 0.01, img.shape)) * 255, 0, 255).astype(np.uint8)
+    plain = perceive(img, PerceptionParams(table_colours=1))
+    objs = perceive(img)
+    assert len(objs) == len(shapes), (len(plain), len(objs))
+    for _kind, cx, cy, _ in shapes:
+        assert min(np.hypot(o.centroid[0] - cx, o.centroid[1] - cy) for o in objs) < 3.0
+    assert len(plain) != len(shapes)  # the smooth model alone does not find them
+
+
+def test_a_plain_table_has_one_colour(rng):
+    from mirrorsim.language.perception import PerceptionParams, _fit_table, table_colours
+
+    img = np.clip((np.full((H, W, 3), 0.6) + rng.normal(0, 0.02, (H, W, 3))) * 255, 0, 255)
+    img = img.astype(np.uint8)
+    cols = table_colours(img, _fit_table(img, PerceptionParams()))
+    assert_allclose(cols, np.ones((1, 3)))

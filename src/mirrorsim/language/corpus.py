@@ -150,7 +150,7 @@ def _index(rec: Mapping[str, Any], key: str, n: int) -> int | None:
     return v
 
 
-CACHE_VERSION = 2  # 2: perceived colours soft-clipped (perception.soft_clip)
+CACHE_VERSION = 3  # 2: perceived colours soft-clipped (perception.soft_clip); 3: patterned tables
 
 
 def cache_path(corpus: str | Path) -> Path:

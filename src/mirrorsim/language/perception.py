@@ -48,6 +48,7 @@ __all__ = [
     "PerceptionParams",
     "Segmentation",
     "estimate_table",
+    "table_colours",
     "segment",
     "as_rgb",
     "fit_superellipse",
@@ -83,6 +84,15 @@ class PerceptionParams(NamedTuple):
         A region whose mean ratio to the table has chroma below ``min_chroma`` and a level
         between ``shadow_level`` and ``max_grey_level`` (grey, at most 35 % brighter than
         the table) is texture or lighting the table model missed, and is dropped.
+    table_colours : int
+        Most colours of a patterned table (gingham, tiles, a printed cloth): the ratios to
+        the smooth table model are clustered (k-means) into this many colours; 1: a plain
+        table only.
+    table_share : float
+        A cluster is a colour of the table when it holds at least this share of the image's
+        pixels and differs from the smooth model by at least ``table_contrast`` (so a plain
+        table, wood grain or sensor noise adds none and the result is unchanged); a pixel
+        is then scored against the nearest of the table's colours (:func:`table_colours`).
     """
 
     min_contrast: float = 0.2
@@ -93,6 +103,9 @@ class PerceptionParams(NamedTuple):
     shadow_level: float = 0.6
     min_chroma: float = 0.1
     max_grey_level: float = 1.35
+    table_colours: int = 4
+    table_share: float = 0.2
+    table_contrast: float = 0.1
 
 
 class Segmentation(NamedTuple):
@@ -219,6 +232,72 @@ def _score(img: np.ndarray, bg: np.ndarray, shadow_level: float) -> np.ndarray:
     return cv2.GaussianBlur(diff, (3, 3), 0)
 
 
+def table_colours(
+    image: np.ndarray, coef: np.ndarray, params: PerceptionParams | None = None
+) -> np.ndarray:
+    """The colours of a patterned table, as ratios to the smooth table model.
+
+    A plain table is one colour under smooth light: the quadratic of :func:`estimate_table`
+    (ratio 1). A gingham or tiled cloth is two or three colours in a pattern finer than any
+    quadratic: against its mean every cell would stand out. The ratios ``I / B`` of a grid
+    of pixels are clustered by k-means (``params.table_colours`` clusters); a cluster that
+    holds at least ``params.table_share`` of the pixels and whose ratio scores at least
+    ``params.table_contrast`` against the smooth model (:func:`_score`'s measure) is one more
+    colour of the table. Objects cover a small part of the image, so they are no cluster of
+    that size.
+
+    Parameters
+    ----------
+    image : ndarray, shape (H, W, 3)
+    coef : ndarray, shape (6, 3)
+        The smooth table model (``Segmentation.table_coef``).
+    params : PerceptionParams, optional
+
+    Returns
+    -------
+    ndarray, shape (K, 3)
+        Row 0 is ``(1, 1, 1)`` (the smooth model itself); the others the extra colours.
+    """
+    import cv2
+
+    p = PerceptionParams() if params is None else params
+    ones = np.ones((1, 3))
+    if p.table_colours <= 1:
+        return ones
+    img = np.asarray(image)
+    h, w = img.shape[:2]
+    step = max(1, int(np.sqrt(h * w / 6000.0)))
+    grid = _as_float(np.ascontiguousarray(img[step // 2 :: step, step // 2 :: step]))
+    gh, gw = grid.shape[:2]
+    bg = _table_box(coef, h, w, 0, 0, gw * step, gh * step, step=step)[:gh, :gw]
+    rho = (grid / bg).reshape(-1, 3).astype(np.float32)
+    crit = (cv2.TERM_CRITERIA_EPS + cv2.TERM_CRITERIA_MAX_ITER, 20, 1e-3)
+    cv2.setRNGSeed(0)
+    _, labels, centres = cv2.kmeans(rho, p.table_colours, None, crit, 3, cv2.KMEANS_PP_CENTERS)
+    share = np.bincount(labels.ravel(), minlength=p.table_colours) / len(rho)
+    out = [ones[0]]
+    for c, sh in zip(centres, share, strict=True):
+        level = float(c.mean())
+        score = (
+            float(np.linalg.norm(c - level))
+            + max(level - 1.0, 0.0)
+            + max(p.shadow_level - level, 0.0)
+        )
+        if sh >= p.table_share and score >= p.table_contrast:
+            out.append(np.asarray(c, dtype=float))
+    return np.array(out)
+
+
+def _score_any(
+    img: np.ndarray, bg: np.ndarray, colours: np.ndarray, shadow_level: float
+) -> np.ndarray:
+    """:func:`_score` against the nearest of the table's colours (rows of ``colours``)."""
+    out = _score(img, bg, shadow_level)
+    for c in colours[1:]:
+        np.minimum(out, _score(img, bg * c.astype(np.float32), shadow_level), out=out)
+    return out
+
+
 def as_rgb(image: np.ndarray) -> np.ndarray:
     """An image as (H, W, 3): grey (H, W) is repeated, RGBA (H, W, 4) loses its alpha;
     uint8 or float in [0, 1] is kept. Raises ``ValueError`` naming the shape otherwise."""
@@ -278,12 +357,13 @@ def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmen
     p = PerceptionParams() if params is None else params
     img = as_rgb(image)
     coef = _fit_table(img, p)
+    colours = table_colours(img, coef, p)
     h, w = img.shape[:2]
     f = 2 if min(h, w) >= 240 else 1
     hh, hw = h // f, w // f
     half = _as_float(cv2.resize(img, (hw, hh), interpolation=cv2.INTER_AREA) if f > 1 else img)
     bg_half = _table_box(coef, hh * f, hw * f, 0, 0, hw * f, hh * f, step=f)
-    diff = _score(half, bg_half, p.shadow_level)
+    diff = _score_any(half, bg_half, colours, p.shadow_level)
     sub = diff[:: max(1, hh // 120), :: max(1, hw // 160)]
     med = float(np.median(sub))
     mad = float(np.median(np.abs(sub - med)))
@@ -301,9 +381,9 @@ def segment(image: np.ndarray, params: PerceptionParams | None = None) -> Segmen
         x0, y0 = max(bx * f - pad, 0), max(by * f - pad, 0)
         x1, y1 = min((bx + bw) * f + pad, w), min((by + bh) * f + pad, h)
         roi = _as_float(img[y0:y1, x0:x1])
-        m = (_score(roi, _table_box(coef, h, w, x0, y0, x1, y1), p.shadow_level) > thr).astype(
-            np.uint8
-        ) * 255
+        m = (
+            _score_any(roi, _table_box(coef, h, w, x0, y0, x1, y1), colours, p.shadow_level) > thr
+        ).astype(np.uint8) * 255
         m = cv2.morphologyEx(cv2.morphologyEx(m, cv2.MORPH_OPEN, k), cv2.MORPH_CLOSE, k)
         np.maximum(mask[y0:y1, x0:x1], m, out=mask[y0:y1, x0:x1])
     contours, _ = cv2.findContours(mask, cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
