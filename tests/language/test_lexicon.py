@@ -255,3 +255,35 @@ def test_teacher_corpora_every_content_word(tmp_path, seed):
     }
     assert not wrong
     assert isolation_rate(corpus, rep)[0] > 0.95
+
+
+def test_a_word_that_always_follows_a_stronger_word_of_its_class_yields():
+    """Mutual exclusion between neighbours: "one" of "the yellow one" gathers a colour concept
+    from the colour named before it; "yellow" keeps its class, "one" is ungrounded."""
+    from types import SimpleNamespace
+
+    from mirrorsim.language.lexicon_learning import LearnParams, WordModels, _exclusive_neighbours
+
+    words = ("one", "red", "square", "yellow")
+    texts = ["the yellow one", "the red one", "the yellow square", "the red square", "one red"]
+    samples = [SimpleNamespace(words=tuple(t.split())) for t in texts]
+    z = np.array([[4.0, 0.0], [6.0, 0.0], [0.0, 6.0], [6.5, 0.0]])  # colour, shape
+    models = WordModels(words, ("colour", "shape"), {}, {}, {}, {}, z, {}, z, z)
+    classes = np.array([0, 0, 1, 0])
+    out = _exclusive_neighbours(samples, np.arange(len(samples)), models, classes, LearnParams())
+    assert out.tolist() == [2, 0, 1, 0]
+    # below the share (one use of three next to a stronger colour word) it keeps its class
+    few = [SimpleNamespace(words=tuple(t.split())) for t in ["the yellow one", "one", "a one"]]
+    assert _exclusive_neighbours(few, np.arange(3), models, classes, LearnParams()).tolist() == [
+        0,
+        0,
+        1,
+        0,
+    ]
+    off = LearnParams(neighbour_share=None)
+    assert _exclusive_neighbours(samples, np.arange(5), models, classes, off).tolist() == [
+        0,
+        0,
+        1,
+        0,
+    ]

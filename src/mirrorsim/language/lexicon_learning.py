@@ -185,6 +185,11 @@ class LearnParams(NamedTuple):
     spatial_rayleigh : float
         Least Rayleigh statistic ``n R^2`` of a spatial term's directions
         (:func:`~mirrorsim.language.spatial.learn_spatial_terms`; 4: chance about 2 %).
+    neighbour_share : float or None
+        Mutual exclusion between neighbours (:func:`_exclusive_neighbours`): a word whose
+        class is also the class of the word next to it, with more evidence there, in at
+        least this share of its uses is not grounded in that class ("one" of "the yellow
+        one" against "yellow"). None: no such test.
     """
 
     min_count: int = 3
@@ -213,6 +218,7 @@ class LearnParams(NamedTuple):
     evidence: str = "between"
     evidence_alpha: float | None = 0.05
     spatial_rayleigh: float = 4.0
+    neighbour_share: float | None = 0.5
 
 
 class LearnReport(NamedTuple):
@@ -798,6 +804,7 @@ def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: b
         # an object class needs the evidence of this pass (a gated distance of 0 has none)
         held = models.distances[np.arange(len(words)), np.minimum(final, len(chan) - 1)] > 0
         final = np.where((final < len(chan)) & ~held, len(chan), final)
+    final = _exclusive_neighbours(samples, simple_rows, models, final, p)
     return models, scores, known, referents, bw, after, final, cache
 
 
@@ -859,9 +866,66 @@ def _channels_of(samples: Sequence[Any]) -> tuple[str, ...]:
     )
 
 
+def _exclusive_neighbours(
+    samples: Sequence[Any],
+    rows: np.ndarray,
+    models: WordModels,
+    classes: np.ndarray,
+    p: LearnParams,
+) -> np.ndarray:
+    """Mutual exclusion between neighbouring words: ``classes`` with the words that yield made
+    ungrounded (``len(models.channels)``).
+
+    Two words side by side in one object phrase name two channels ("big green", "red
+    circle"); a word whose class is the class of its neighbour is, in that phrase, no second
+    category of the channel but a word the neighbour's category happens to come with: "one"
+    of "the yellow one", said after whatever colour is named, gathers a colour concept from
+    its neighbours. For every grounded word, over its uses in the samples ``rows``, the share
+    in which the word before or after it has the same class and more evidence in it (the
+    held-out z, else the distance); a word at ``p.neighbour_share`` or more yields. This
+    holds whatever the words are; it needs no list of them.
+
+    Parameters
+    ----------
+    samples : sequence of Sample
+    rows : ndarray of int
+        The samples counted.
+    models : WordModels
+    classes : ndarray of int, shape (W,)
+        Class per word of ``models.words`` (``len(models.channels)``: ungrounded).
+
+    Returns
+    -------
+    ndarray of int, shape (W,)
+    """
+    if p.neighbour_share is None or not len(classes):
+        return classes
+    nch = len(models.channels)
+    widx = {w: i for i, w in enumerate(models.words)}
+    strength = models.evidence if models.evidence is not None else models.distances
+    uses = np.zeros(len(classes))
+    clash = np.zeros(len(classes))
+    for r in rows:
+        ws = samples[r].words
+        idx = [widx.get(w, -1) for w in ws]
+        for t, i in enumerate(idx):
+            if i < 0 or classes[i] >= nch:
+                continue
+            c = classes[i]
+            uses[i] += 1
+            for u in (t - 1, t + 1):
+                if 0 <= u < len(idx) and idx[u] >= 0 and idx[u] != i and classes[idx[u]] == c:
+                    if strength[idx[u], c] > strength[i, c]:
+                        clash[i] += 1
+                        break
+    yields = (uses > 0) & (clash >= p.neighbour_share * np.maximum(uses, 1))
+    return np.where(yields, nch, classes)
+
+
 def _decide_complex(samples, banks, models: WordModels, p: LearnParams) -> _Decision:
     """Stage 3: which samples name two objects, from the round-1 classes (module docstring)."""
     classes = _first_classes(models.distances, p)
+    classes = _exclusive_neighbours(samples, np.arange(len(samples)), models, classes, p)
     first_class = dict(zip(models.words, classes, strict=True))
     n = len(samples)
     if not p.two_rounds:
