@@ -77,8 +77,8 @@ def test_learn_verbs_reports_six_verbs():
     from mirrorsim.sim.table_world import TableWorld
 
     body = learn_body(TableWorld(()), np.random.default_rng(0), n_babble=500, max_iter=20)
-    r = learn_verbs(body, 0, per_verb=2, n_particles=300)
-    assert r["demonstrations"] == 12 and r["of"] == 6
+    r = learn_verbs(body, 0, per_verb=3)
+    assert r["demonstrations"] == 18 and r["of"] == 6
     assert set(r["verbs"]) == set(VERBS)
     assert r["grounded_right"] == sum(v["right"] for v in r["verbs"].values())
     # push and point are the verbs whose paths end unlike every other's

@@ -309,7 +309,7 @@ def run_episodes(
     hand-written and the demonstration-learned repertoires
     (:func:`mirrorsim.robot.mirror.compare_observers`: 2 tables x 3 reaches a partner
     quick, 5 x 6 full); the report's ``mirror``. ``verbs``: the partner shows each of six
-    verbs (2 times quick, 6 full) and the robot grounds them in its own internal models
+    verbs (3 times quick, 6 full) and the robot grounds them in its own internal models
     (:func:`mirrorsim.robot.verbs.learn_verbs`); the report's ``verbs``.
     """
     if n < 1:
@@ -340,7 +340,7 @@ def run_episodes(
     if verbs:
         from mirrorsim.robot.verbs import learn_verbs
 
-        report["verbs"] = learn_verbs(robot.body, seed, per_verb=2 if quick else 6)
+        report["verbs"] = learn_verbs(robot.body, seed, per_verb=3 if quick else 6)
     report["seed"] = seed
     report["quick"] = quick
     report["seconds"] = {
