@@ -102,7 +102,9 @@ from mirrorsim.gaussian import (
     batch_logpdf,
     batch_predict_linear,
     batch_update_linear,
+    cholesky,
     product,
+    psd_inv,
     symmetrize,
     to_canonical,
     to_moment,
@@ -627,7 +629,6 @@ def _em_statistics(
     u = trial.controls
     T = u.shape[0]
     n = model.state_dim
-    Cinv = np.linalg.inv(noise.state)
     G = beliefs.filtered_covs[:-1]
     F = msgs.pred_covs[1:]
     L = np.swapaxes(np.linalg.solve(F, lin.Jx @ G), 1, 2)  # G J_x^T F^-1 (F, G symmetric)
@@ -651,11 +652,17 @@ def _em_statistics(
     us = np.repeat(u, 2 * d + 1, axis=0)
     _, Jw, f = _transition_terms(model, w, flat[:, :n], us)
     r = flat[:, n:] - f
-    JwT_C = np.swapaxes(Jw, 1, 2) @ Cinv
-    GN = JwT_C @ Jw
+    # Whitened by C = L L^T (no inverse of C): with Z = L^-1 J_w and z = L^-1 r,
+    # J_w^T C^-1 J_w = Z^T Z and J_w^T C^-1 r = Z^T z; one solve with L for all points
+    # (numpy's: scipy's threaded triangular solve cost 8 ms against 0.3 here, on 2 cores shared).
+    N, _, s = Jw.shape
+    rhs = np.concatenate([Jw, r[:, :, None]], axis=2).transpose(1, 0, 2).reshape(n, -1)
+    Zz = np.linalg.solve(cholesky(noise.state), rhs)
+    Zz = Zz.reshape(n, N, s + 1).transpose(1, 0, 2)
+    Z, z = Zz[:, :, :s], Zz[:, :, s]
     wk = np.tile(wts, T)
-    prec = np.einsum("k,kij->ij", wk, GN)
-    eta = np.einsum("k,ki->i", wk, np.einsum("kij,kj->ki", JwT_C, r)) + prec @ w
+    prec = np.einsum("k,kpi,kpj->ij", wk, Z, Z)
+    eta = np.einsum("k,kpi,kp->i", wk, Z, z) + prec @ w
     return eta, symmetrize(prec)
 
 
@@ -906,8 +913,9 @@ def learn_trajectory(
         damping = 0.0
         while n_iter < max_iter:
             lhs = curv + damping * np.diag(np.diag(curv))
-            step = np.linalg.solve(lhs, last.score)
-            cov_std = _std(np.linalg.inv(lhs))
+            # the step and the diagonal of lhs^-1 from one solve (no explicit inverse call)
+            sol = np.linalg.solve(lhs, np.column_stack([last.score, np.eye(lhs.shape[0])]))
+            step, cov_std = sol[:, 0], _std(sol[:, 1:])
             new_pass, accepted = None, False
             for _ in range(6):  # halve a step that lowers the objective
                 new_pass = run(Moment(belief.mean + step, belief.cov))
@@ -949,7 +957,7 @@ def learn_trajectory(
                 noise,
                 belief,
                 x_lins,
-                _std(np.linalg.inv(info)),
+                _std(psd_inv(info)),
                 last.score,
             )
             if np.all(np.linalg.eigvalsh(obs) > 0):
