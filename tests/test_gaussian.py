@@ -318,3 +318,31 @@ def test_batch_update_linear_equals_single_form_and_batch_condition_linear():
         assert_allclose(masked.mean[~seen], means[~seen], rtol=0, atol=0)
         assert_allclose(masked.cov[~seen], covs[~seen], rtol=1e-15, atol=1e-15)
         assert not masked.gain[~seen].any() and not masked.innovation[~seen].any()
+
+
+def test_psd_solve_in_the_one_thread_range_is_exact_and_restores_blas_threads(monkeypatch):
+    """d = 128 and a wide right-hand side run on one BLAS thread, a small solve on the
+    caller's setting; the caller's setting is back afterwards."""
+    threadpoolctl = pytest.importorskip("threadpoolctl")
+
+    def threads():
+        return [lib["num_threads"] for lib in threadpoolctl.threadpool_info()]
+
+    before = threads()
+    seen = []
+    real = G.linalg.cho_solve
+
+    def spy(*args, **kwargs):
+        seen.append(threads())
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(G.linalg, "cho_solve", spy)
+    rng = np.random.default_rng(5)
+    for d, k in ((128, 3), (2, 6000), (8, 2)):
+        A = rng.normal(size=(d, d))
+        A = A @ A.T + d * np.eye(d)
+        b = rng.normal(size=(d, k))
+        assert_allclose(G.psd_solve(A, b), np.linalg.solve(A, b), rtol=1e-9, atol=1e-12)
+        assert_allclose(G.cholesky(A) @ G.cholesky(A).T, A, rtol=1e-12, atol=1e-10)
+    assert seen == [[1] * len(before), [1] * len(before), before]
+    assert threads() == before

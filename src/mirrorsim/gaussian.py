@@ -14,7 +14,9 @@ canonical form (A.5, A.11); conditioning and marginalising are done in moment fo
 Every function is pure: it returns new containers and changes nothing in place. Linear
 systems are solved with Cholesky factors (``cho_factor`` / ``cho_solve``); no explicit
 inverse is formed where a solve serves, and every covariance or precision that comes out
-is symmetrised.
+is symmetrised. Factorisations and solves of the middle sizes (d from about 100 to 1024, or
+a right-hand side that wide) run on one BLAS thread: OpenBLAS's spinning threads cost up to
+10x the CPU on a machine whose cores are busy (:func:`_one_blas_thread`).
 
 The one small step that the Kalman filter, the single-slice MAP learner (Eq. 2.10), the
 trajectory learner and control by inference all call is :func:`condition_linear`: the
@@ -30,7 +32,8 @@ one long one.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from contextlib import AbstractContextManager, nullcontext
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -123,6 +126,34 @@ class Canonical(NamedTuple):
 # --------------------------------------------------------------------------- linear algebra
 
 
+#: From this many elements in the factorised matrix (or the right-hand side) OpenBLAS runs its
+#: factorisations and triangular solves on several threads, up to ``_ONE_THREAD_MAX`` they run
+#: on one (see :func:`_one_blas_thread`).
+_ONE_THREAD_MIN = 96 * 96
+_ONE_THREAD_MAX = 1024 * 1024
+_blas_controller: Any = None
+
+
+def _one_blas_thread(size: int) -> AbstractContextManager[Any]:
+    """One BLAS thread for a factorisation or solve of ``size`` elements in the middle range.
+
+    OpenBLAS threads a Cholesky factorisation from about d = 100, and its threads spin while
+    they wait: on a machine whose cores are all busy (the 2 shared cores this package is
+    developed on, or any process pool) ``psd_solve`` of d = 128 cost 14-48 ms of CPU against
+    0.4 ms on one thread, d = 256 41-112 ms against 2.4 ms. Small problems never thread (no
+    limit is set: it costs ~20 us), and very large ones keep the caller's setting.
+    """
+    global _blas_controller
+    if not _ONE_THREAD_MIN <= size <= _ONE_THREAD_MAX:
+        return nullcontext()
+    if _blas_controller is None:
+        from threadpoolctl import ThreadpoolController
+
+        _blas_controller = ThreadpoolController()
+    limit: AbstractContextManager[Any] = _blas_controller.limit(limits=1, user_api="blas")
+    return limit
+
+
 def symmetrize(a: ArrayLike) -> Array:
     """Return ``(a + a^T) / 2`` over the last two axes."""
     a = np.asarray(a, dtype=np.float64)
@@ -142,6 +173,11 @@ def cholesky(a: ArrayLike) -> Array:
         If ``a`` is not positive definite even with the jitter.
     """
     a = symmetrize(a)
+    with _one_blas_thread(a.shape[-1] ** 2):
+        return _cholesky_jitter(a)
+
+
+def _cholesky_jitter(a: Array) -> Array:
     try:
         return np.asarray(np.linalg.cholesky(a), dtype=np.float64)
     except np.linalg.LinAlgError:
@@ -168,7 +204,9 @@ def psd_solve(a: ArrayLike, b: ArrayLike) -> Array:
     b : array_like, shape (d,) or (d, k)
     """
     L = cholesky(a)
-    x: Array = linalg.cho_solve((L, True), np.asarray(b, dtype=float))
+    rhs = np.asarray(b, dtype=float)
+    with _one_blas_thread(max(L.size, rhs.size)):
+        x: Array = linalg.cho_solve((L, True), rhs)
     return x
 
 
