@@ -13,11 +13,10 @@ interleaved, and the largest difference of their beliefs and messages is printed
 from __future__ import annotations
 
 import argparse
-import importlib.util
-import sys
 import time
 
 import numpy as np
+from _against import load_module
 
 from mirrorsim.gaussian import Moment
 from mirrorsim.learn import trajectory
@@ -45,13 +44,7 @@ def _data(rng: np.random.Generator):
 
 
 def _load(path: str):
-    spec = importlib.util.spec_from_file_location("trajectory_against", path)
-    if spec is None or spec.loader is None:
-        raise SystemExit(f"cannot load {path}")
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules["trajectory_against"] = mod  # dataclasses look their module up
-    spec.loader.exec_module(mod)
-    return mod
+    return load_module(path, "trajectory_against")
 
 
 def _cpu(mod, args) -> float:

@@ -173,7 +173,10 @@ def cholesky(a: ArrayLike) -> Array:
         If ``a`` is not positive definite even with the jitter.
     """
     a = symmetrize(a)
-    with _one_blas_thread(a.shape[-1] ** 2):
+    size = a.shape[-1] ** 2
+    if size < _ONE_THREAD_MIN:  # the common small case without a context
+        return _cholesky_jitter(a)
+    with _one_blas_thread(size):
         return _cholesky_jitter(a)
 
 
@@ -205,8 +208,12 @@ def psd_solve(a: ArrayLike, b: ArrayLike) -> Array:
     """
     L = cholesky(a)
     rhs = np.asarray(b, dtype=float)
-    with _one_blas_thread(max(L.size, rhs.size)):
+    size = max(L.size, rhs.size)
+    if size < _ONE_THREAD_MIN:
         x: Array = linalg.cho_solve((L, True), rhs)
+        return x
+    with _one_blas_thread(size):
+        x = linalg.cho_solve((L, True), rhs)
     return x
 
 
