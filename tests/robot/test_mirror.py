@@ -166,3 +166,22 @@ def test_summary_differences_and_goal():
     d = s["own_minus_hand_written_s"]
     assert d["n"] == 2 and d["mean"] == pytest.approx(0.02) and d["met"]
     assert "demonstrator" not in summarise_mirror(recs)
+
+
+def test_own_side_approaches_go_round_the_imaginary_obstacle(body):
+    spec = WorldSpec()
+    start = np.array([0.0, 0.15])
+    goal = np.array([0.0, 0.5])
+    rep = own_repertoire(
+        body, [("cup", goal)], start, spec.chain, kinds=("reach", "reach-left", "reach-right")
+    )
+    pairs = dict(rep.pairs)
+    x = np.array([[0.0, 0.25]])  # on the way, 25 cm before the cup (near the obstacle)
+    step = {
+        k: pairs[rep.index(f"cup/{k}")].forward(x, pairs[rep.index(f"cup/{k}")].inverse(x), 0.04)
+        for k in ("reach", "reach-left", "reach-right")
+    }
+    # the partner's left is -x in its frame
+    assert abs(step["reach"][0, 0]) < 0.002
+    assert step["reach-left"][0, 0] < -0.003
+    assert step["reach-right"][0, 0] > 0.003

@@ -26,8 +26,10 @@ robot's memory of babbled poses gives a start from which two steps are within 0.
 
 :func:`compare_observers` runs the partner's reaches past three observers side by side:
 
-* ``own``: the robot's own learned models (above): for each object a reach, and ``stop``
-  and ``down`` (back to the start: the same reach with the start as the goal);
+* ``own``: the robot's own learned models (above): for each object three reaches
+  (:data:`OWN_APPROACHES`: straight, and round an imaginary obstacle on either side, the
+  approaches of 3.4; the hand's desired velocity round it is the field's, the joints are the
+  learned model's), and ``stop`` and ``down`` (back to the start);
 * ``hand-written``: the potential fields of 3.4
   (:func:`mirrorsim.understand.repertoire.build_repertoire`, three approaches per object,
   ``stop``, ``down``);
@@ -64,6 +66,7 @@ from mirrorsim.sim.table_world import COLOURS, TableObject, TableWorld, reachabl
 __all__ = [
     "OBSERVERS",
     "PARTNERS",
+    "OWN_APPROACHES",
     "KINECT_TAKE",
     "OwnReach",
     "BodyFramePair",
@@ -81,6 +84,8 @@ Array = NDArray[np.float64]
 OBSERVERS = ("own", "hand-written", "learned")
 #: The partners whose reaches are recognised.
 PARTNERS = ("demonstrator", "lognormal", "kinect")
+#: The own models' approaches in the comparison (straight and round either side, as 3.4).
+OWN_APPROACHES = ("reach", "reach-left", "reach-right")
 #: kinect-card labels that are reaches to an item (the source's "take ..." actions).
 KINECT_TAKE = ("a00", "a01", "a03", "a04", "a06", "a09")
 
@@ -113,12 +118,21 @@ class OwnReach:
         Where the learned model puts the hand at each of them (cm).
     refine : int
         Control steps from the nearest remembered pose to the posture of a state.
+    obstacle : ndarray, shape (d,), optional
+        An imaginary obstacle the hand goes round (3.4.2, cm), with its repulsion
+        ``obstacle_gain`` (cm/s) and width ``obstacle_radius`` (cm): the side approaches. The
+        hand's desired velocity is then the field of
+        :func:`mirrorsim.models.inverse.field_command`; the joints still come from the
+        learned model.
     """
 
     reach: Any
     memory_q: Array
     memory_x: Array
     refine: int = 2
+    obstacle: Array | None = None
+    obstacle_gain: float = 0.0
+    obstacle_radius: float = 1.0
 
     def __post_init__(self) -> None:
         from scipy.spatial import cKDTree
@@ -146,7 +160,10 @@ class OwnReach:
 
         xa = np.atleast_2d(np.asarray(x, dtype=float))
         r = self.reach
-        v = field_command(xa, r.goal, r.gain, r.max_speed, r.goal, 0.0, 1.0)
+        o = r.goal if self.obstacle is None else self.obstacle
+        v = field_command(
+            xa, r.goal, r.gain, r.max_speed, o, self.obstacle_gain, self.obstacle_radius
+        )
         out: Array = r.control_step(self.posture(xa), xa + r.dt * v)
         return out
 
@@ -212,10 +229,12 @@ def own_repertoire(
     start : array_like, shape (2,)
         The partner's hand at rest (partner frame, m): ``down`` returns there; ``stop``
         holds still (gain 0).
-    kinds : sequence of {"reach", "push", "point"}
-        The object-directed models: ``reach`` ends at the object, ``push`` goes
-        ``push_beyond`` m past it (away from ``start``), ``point`` stops at
-        ``point_fraction`` of the way from ``start`` to it.
+    kinds : sequence of {"reach", "reach-left", "reach-right", "push", "point"}
+        The object-directed models: ``reach`` ends at the object (straight), ``reach-left``
+        and ``reach-right`` too, round an imaginary obstacle before it (the geometry of
+        :class:`~mirrorsim.understand.repertoire.FieldParams`, as the hand-written
+        approaches), ``push`` goes ``push_beyond`` m past it (away from ``start``), ``point``
+        stops at ``point_fraction`` of the way from ``start`` to it.
     x0 : array_like, shape (2,), optional
         Where the filter's state starts (``p(x_0)``); ``start`` by default.
     chain : PlanarChain
@@ -235,8 +254,9 @@ def own_repertoire(
     from mirrorsim.models.inverse import KinematicReach
     from mirrorsim.models.network import NetworkModel, NetworkOutput
     from mirrorsim.models.pairs import pair_from_forward_model
-    from mirrorsim.understand.repertoire import repertoire_from_pairs
+    from mirrorsim.understand.repertoire import FieldParams, repertoire_from_pairs
 
+    field = FieldParams()
     out = NetworkOutput(body.spec, body.weights)  # type: ignore[arg-type]
     net = NetworkModel(body.spec, inputs="u")  # type: ignore[arg-type]
     memory_x = body.output(body.memory)
@@ -244,7 +264,7 @@ def own_repertoire(
     s_cm = _body_cm(s)
     rest = body.memory[int(np.argmin(np.linalg.norm(memory_x - s_cm, axis=1)))]
 
-    def pair(goal_m: Array, g: float) -> BodyFramePair:
+    def pair(goal_m: Array, g: float, side: str | None = None) -> BodyFramePair:
         kr = KinematicReach(
             out,
             _body_cm(np.asarray(goal_m, dtype=float)),
@@ -255,23 +275,34 @@ def own_repertoire(
             max_speed=100.0 * max_speed,
             dt=_DT,
         )
-        inner = pair_from_forward_model(net, body.weights, OwnReach(kr, body.memory, memory_x))
+        extra: dict[str, Any] = {}
+        if side is not None:
+            extra = dict(
+                obstacle=_body_cm(_side_obstacle(s, np.asarray(goal_m, dtype=float), side)),
+                obstacle_gain=100.0 * field.obstacle_gain,
+                obstacle_radius=100.0 * field.obstacle_radius,
+            )
+        own = OwnReach(kr, body.memory, memory_x, **extra)
+        inner = pair_from_forward_model(net, body.weights, own)
         return BodyFramePair(inner, sigma_i, sigma_f)
 
     def kind_goal(kind: str, g: Array) -> Array:
-        if kind == "reach":
+        if kind in ("reach", "reach-left", "reach-right"):
             return g
         if kind == "push":
             return g + push_beyond * (g - s) / max(float(np.linalg.norm(g - s)), 1e-9)
         if kind == "point":
             return s + point_fraction * (g - s)
-        raise ValueError(f"own_repertoire kinds must be reach, push or point, found {kind!r}")
+        raise ValueError(
+            f"own_repertoire kinds must be reach, reach-left, reach-right, push or point, found {kind!r}"
+        )
 
     labels, pairs, target, action = [], [], [], []
     for tid, pos in goals:
         for kind in kinds:
             labels.append(f"{tid}/{kind}")
-            pairs.append(pair(kind_goal(kind, np.asarray(pos, dtype=float)), gain))
+            side = kind[6:] if kind.startswith("reach-") else None
+            pairs.append(pair(kind_goal(kind, np.asarray(pos, dtype=float)), gain, side))
             target.append(tid)
             action.append(kind)
     for act, g in (("stop", 0.0), ("down", gain)):
@@ -288,6 +319,27 @@ def own_repertoire(
         target=target,
         action=action,
     )
+
+
+def _side_obstacle(start: Array, goal: Array, side: str) -> Array:
+    """The imaginary obstacle of an approach from ``side`` (partner frame, m), as in 3.4.2.
+
+    On the start-goal line ``obstacle_front`` before the goal (at most 0.6 of the way),
+    shifted ``obstacle_offset`` to the other side (:class:`FieldParams`' defaults).
+    """
+    from mirrorsim.understand.repertoire import FieldParams
+
+    f = FieldParams()
+    d = goal - start
+    norm = max(float(np.linalg.norm(d)), 1e-9)
+    along = d / norm
+    left = np.array([-along[1], along[0]])
+    front = goal - min(f.obstacle_front, 0.6 * norm) * along
+    if side not in ("left", "right"):
+        raise ValueError(f"side must be 'left' or 'right', found {side!r}")
+    sign = -1.0 if side == "left" else 1.0  # the obstacle on the other side
+    out: Array = front + sign * f.obstacle_offset * left
+    return out
 
 
 # ------------------------------------------------------------------ the partner's table
@@ -560,7 +612,9 @@ def compare_observers(
         scene = _scene(objs, world, start)
         goals = [(tg.id, tg.position) for tg in scene.targets]
         reps = {
-            "own": own_repertoire(body, goals, start, spec.chain, sigma_i=own_sigma_i),
+            "own": own_repertoire(
+                body, goals, start, spec.chain, sigma_i=own_sigma_i, kinds=OWN_APPROACHES
+            ),
             "hand-written": build_repertoire(scene.to_dict()),
         }
         for partner in partners:
