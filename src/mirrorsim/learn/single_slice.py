@@ -47,6 +47,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import linalg
 
+from mirrorsim._checks import check_square, check_vector
 from mirrorsim.gaussian import (
     Moment,
     cholesky,
@@ -123,28 +124,10 @@ class SliceUpdate(NamedTuple):
     log_likelihood: float
 
 
-def _mat(a: ArrayLike, shape: tuple[int, int], name: str) -> Array:
-    m = np.asarray(a, dtype=float)
-    if m.ndim == 0:
-        m = m * np.eye(shape[0])
-    if m.shape != shape:
-        raise ValueError(f"{name} must have shape {shape} (or be a scalar), found {m.shape}")
-    return m
-
-
-def _check_vec(v: ArrayLike, d: int, name: str) -> Array:
-    a = np.atleast_1d(np.asarray(v, dtype=float))
-    if a.shape != (d,):
-        raise ValueError(f"{name} must have shape ({d},), found {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite")
-    return a
-
-
 def prior_from_learning_rate(w_hat: ArrayLike, H: ArrayLike) -> Moment:
     """The parameter prior ``N(w | w_hat, H^-1)`` of Eq. 2.9 (``H`` scalar or (s, s))."""
     w_hat = np.atleast_1d(np.asarray(w_hat, dtype=float))
-    Hm = _mat(H, (w_hat.shape[0], w_hat.shape[0]), "H")
+    Hm = check_square(H, w_hat.shape[0], "H")
     return Moment(w_hat, psd_inv(Hm))
 
 
@@ -176,11 +159,11 @@ def linearise_slice(
         Where ``g`` is linearised: at ``x_{t-1}`` (the thesis) or at ``x_hat_t``.
     """
     n, p = model.state_dim, model.output_dim
-    w_hat = _check_vec(w_hat, model.param_dim, "w_hat")
-    x_prev = _check_vec(x_prev, n, "x_prev")
-    u_prev = _check_vec(u_prev, model.control_dim, "u_prev")
-    Cm = _mat(C, (n, n), "C")
-    Qm = _mat(Q, (p, p), "Q")
+    w_hat = check_vector(w_hat, model.param_dim, "w_hat")
+    x_prev = check_vector(x_prev, n, "x_prev")
+    u_prev = check_vector(u_prev, model.control_dim, "u_prev")
+    Cm = check_square(C, n, "C")
+    Qm = check_square(Q, p, "Q")
     x_hat = np.asarray(model.step(x_prev, u_prev, w_hat), dtype=float)
     J_f = np.asarray(model.jac_w(x_prev, u_prev, w_hat), dtype=float)
     if output_at == "previous":
@@ -236,7 +219,7 @@ def single_slice_update(
     lin = linearise_slice(
         model, prior.mean, x_prev, u_prev, C, Q, linearisation=linearisation, output_at=output_at
     )
-    y = _check_vec(y, model.output_dim, "y")
+    y = check_vector(y, model.output_dim, "y")
     res = condition_linear(prior, lin.J, lin.b, lin.A, y)
     return SliceUpdate(res.posterior, res.gain, res.innovation, res.log_likelihood)
 
@@ -267,11 +250,11 @@ def single_slice_update_information(
     """
     w_hat = np.atleast_1d(np.asarray(w_hat, dtype=float))
     s = w_hat.shape[0]
-    Hm = _mat(H, (s, s), "H")
+    Hm = check_square(H, s, "H")
     lin = linearise_slice(
         model, w_hat, x_prev, u_prev, C, Q, linearisation=linearisation, output_at=output_at
     )
-    y = _check_vec(y, model.output_dim, "y")
+    y = check_vector(y, model.output_dim, "y")
     LA = cholesky(lin.A)
     AiJ = linalg.cho_solve((LA, True), lin.J)  # A^-1 J
     P = symmetrize(lin.J.T @ AiJ + Hm)
@@ -363,15 +346,15 @@ def learn_sequence(
         raise ValueError(
             f"controls and outputs must have the same length T, found {us.shape[0]} and {ys.shape[0]}"
         )
-    Cm = _mat(C, (n, n), "C")
-    Qm = _mat(Q, (p, p), "Q")
+    Cm = check_square(C, n, "C")
+    Qm = check_square(Q, p, "Q")
     if state not in ("joint", "filter", "output"):
         raise ValueError(f"state must be 'joint', 'filter' or 'output', found {state!r}")
     if linearisation not in ("delta", "absolute"):
         raise ValueError(f"linearisation must be 'delta' or 'absolute', found {linearisation!r}")
     T = us.shape[0]
     x = np.asarray(x0, dtype=float).reshape(n)
-    P = np.zeros((n, n)) if x0_cov is None else _mat(x0_cov, (n, n), "x0_cov")
+    P = np.zeros((n, n)) if x0_cov is None else check_square(x0_cov, n, "x0_cov")
     if state == "joint":
         if isinstance(model, LinearModel):
             return _joint_sequence_linear(model, prior, us, ys, x, P, Cm, Qm)
