@@ -47,6 +47,7 @@ from mirrorsim.sim.tabletop import (
     SCENARIO_STEPS,
     Scene,
     complex_scene,
+    make_from_registry,
     simple_scene,
     thesis_scene,
     via_point,
@@ -440,13 +441,7 @@ SCENARIOS: dict[str, Callable[[np.random.Generator], Recording]] = {
 
 def make_recording(name: str, rng: np.random.Generator) -> Recording:
     """A recording of scenario ``name`` of :data:`SCENARIOS` drawn with ``rng``."""
-    try:
-        factory = SCENARIOS[name]
-    except KeyError:
-        raise ValueError(
-            f"unknown scenario {name!r}; expected one of {', '.join(SCENARIOS)}"
-        ) from None
-    return factory(rng)
+    return make_from_registry(SCENARIOS, "scenario", name, rng)
 
 
 def demonstrations(

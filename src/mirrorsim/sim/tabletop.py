@@ -30,9 +30,9 @@ recordings of 3.4.1), :func:`complex_scene` (three to five targets, the 'complex
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,6 +48,7 @@ __all__ = [
     "Scene",
     "obstacle_center",
     "via_point",
+    "make_from_registry",
     "action_labels",
     "thesis_scene",
     "simple_scene",
@@ -297,6 +298,8 @@ def large_scene(rng: np.random.Generator, n_targets: int) -> Scene:
     )
 
 
+_Made = TypeVar("_Made")
+
 #: Seeded scene factories by name (contract-tested in ``tests/sim/test_tabletop.py``).
 SCENES = {
     "thesis": lambda rng: thesis_scene(),
@@ -305,10 +308,28 @@ SCENES = {
 }
 
 
+def make_from_registry(
+    registry: Mapping[str, Callable[[np.random.Generator], _Made]],
+    kind: str,
+    name: str,
+    rng: np.random.Generator,
+) -> _Made:
+    """Call the seeded factory ``name`` of ``registry`` with ``rng`` (scenes, scenarios).
+
+    Raises
+    ------
+    ValueError
+        ``unknown <kind> 'name'; expected one of ...`` for a name not in the registry.
+    """
+    try:
+        factory = registry[name]
+    except KeyError:
+        raise ValueError(
+            f"unknown {kind} {name!r}; expected one of {', '.join(registry)}"
+        ) from None
+    return factory(rng)
+
+
 def make_scene(name: str, rng: np.random.Generator) -> Scene:
     """Build the scene ``name`` of :data:`SCENES` with ``rng``."""
-    try:
-        factory = SCENES[name]
-    except KeyError:
-        raise ValueError(f"unknown scene {name!r}; expected one of {', '.join(SCENES)}") from None
-    return factory(rng)
+    return make_from_registry(SCENES, "scene", name, rng)
