@@ -724,12 +724,9 @@ def batch_condition_linear(
 
     Parameters
     ----------
-    mean : array_like, shape (..., d)
-    cov : array_like, shape (..., d, d)
-    H : array_like, shape (..., k, d)
-    b : array_like, shape (..., k), optional
-    R : array_like, shape (..., k, k)
-    y : array_like, shape (..., k)
+    mean, cov, H, b, R, y : array_like
+        As in :func:`batch_update_linear`, shapes (..., d), (..., d, d), (..., k, d),
+        (..., k) or None, (..., k, k) and (..., k); every element is observed.
     """
     up = batch_update_linear(mean, cov, H, b, R, y)
     L = np.asarray(np.linalg.cholesky(up.S), dtype=np.float64)
