@@ -460,7 +460,7 @@ def report(table, methods, out: Path) -> None:
                 best = max((res[b]["at"][f].accuracy_total for b in base), default=0.0)
                 if ours["at"][f].accuracy_total < best:
                     worse.append(
-                        f"{int(f * 100)} %: {ours['at'][f].accuracy_total:.2f} < {best:.2f}"
+                        f"{int(f * 100)} %: {ours['at'][f].accuracy_total:.3f} < {best:.3f}"
                     )
             a100 = ours["at"][1.0].accuracy_total
             ece = max(ours["at"][f].ece for f in FRACTIONS)

@@ -381,3 +381,24 @@ def test_initial_speeds_are_stratified_within_a_component():
         )
         u = np.sort(ndtr((st.log_rate - math.log(2.0)) / 0.4))
         assert np.array_equal(np.floor(u * 40).astype(int), np.arange(40))
+
+
+def test_cross_validated_temperature_scores_every_candidate_on_held_out_folds(learned):
+    from mirrorsim.understand.calibration import TEMPERATURES
+
+    recs = _demos(np.random.default_rng(6), n=6)
+    models = [
+        PR.fit_component_model(lab, rs, m.kind, len(m.weights), np.random.default_rng(0))
+        for lab, rs in recs.items()
+        for m in learned.models
+        if m.label == lab
+    ]
+    tau, scores = PR.cross_validated_temperature(
+        recs, models, sigma_o=learned.sigma_o, prior=None, rng=np.random.default_rng(1)
+    )
+    assert set(scores) == set(TEMPERATURES) and scores[tau] == min(scores.values())
+    assert all(0.0 <= v <= 2.0 for v in scores.values())  # Brier scores
+    few = {lab: rs[:2] for lab, rs in recs.items()}  # two recordings: nothing to hold out
+    assert PR.cross_validated_temperature(
+        few, models, sigma_o=learned.sigma_o, prior=None, rng=np.random.default_rng(1)
+    ) == (1.0, {})
