@@ -623,11 +623,13 @@ def batch_predict_linear(
 ) -> tuple[Array, Array]:
     """``x' = F x + b + w``, ``w ~ N(0, Q)`` over a batch: the mean (..., d') and cov (..., d', d')."""
     Fa = np.asarray(F, dtype=np.float64)
-    m = np.einsum("...ij,...j->...i", Fa, np.asarray(mean, dtype=np.float64))
+    # matmul with a trailing axis, not einsum (~3x cheaper on the small arrays of the hot paths)
+    m = (Fa @ np.asarray(mean, dtype=np.float64)[..., None])[..., 0]
     if b is not None:
         m = m + np.asarray(b, dtype=np.float64)
-    Qa = np.asarray(Q, dtype=np.float64)
-    P = symmetrize(Fa @ np.asarray(cov, dtype=np.float64) @ np.swapaxes(Fa, -1, -2) + Qa)
+    P = Fa @ np.asarray(cov, dtype=np.float64) @ np.swapaxes(Fa, -1, -2)
+    P = P + np.asarray(Q, dtype=np.float64)
+    P = 0.5 * (P + np.swapaxes(P, -1, -2))
     return m, P
 
 
@@ -694,7 +696,8 @@ def batch_update_linear(
     Ha = np.asarray(H, dtype=np.float64)
     HP = Ha @ P  # (P H^T)^T, P symmetric
     S = HP @ np.swapaxes(Ha, -1, -2) + np.asarray(R, dtype=np.float64)
-    innov = np.asarray(y, dtype=np.float64) - np.einsum("...kd,...d->...k", Ha, m)
+    # matrix-vector products as matmul with a trailing axis (einsum costs ~3x on small arrays)
+    innov = np.asarray(y, dtype=np.float64) - (Ha @ m[..., None])[..., 0]
     if b is not None:
         innov = innov - np.asarray(b, dtype=np.float64)
     # K = P H^T S^-1 by a solve with S (no explicit inverse)
@@ -703,9 +706,10 @@ def batch_update_linear(
         seen = np.asarray(observed, dtype=np.float64)
         innov = innov * seen[..., None]
         gain = gain * seen[..., None, None]
-    post_mean = m + np.einsum("...dk,...k->...d", gain, innov)
+    post_mean = m + (gain @ innov[..., None])[..., 0]
     # K S K^T = K H P (as K S = P H^T): one product fewer
-    post_cov = symmetrize(P - gain @ HP)
+    post_cov = P - gain @ HP
+    post_cov = 0.5 * (post_cov + np.swapaxes(post_cov, -1, -2))
     return BatchUpdate(post_mean, post_cov, gain, innov, S)
 
 
