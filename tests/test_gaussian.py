@@ -345,4 +345,8 @@ def test_psd_solve_in_the_one_thread_range_is_exact_and_restores_blas_threads(mo
         assert_allclose(G.psd_solve(A, b), np.linalg.solve(A, b), rtol=1e-9, atol=1e-12)
         assert_allclose(G.cholesky(A) @ G.cholesky(A).T, A, rtol=1e-12, atol=1e-10)
     assert seen == [[1] * len(before), [1] * len(before), before]
+    x = rng.normal(size=(6000, 2))  # a wide triangular solve in logpdf
+    cov = np.array([[1.0, 0.3], [0.3, 0.5]])
+    want = stats.multivariate_normal(np.zeros(2), cov).logpdf(x)
+    assert_allclose(G.logpdf(x, np.zeros(2), cov), want, rtol=1e-12)
     assert threads() == before

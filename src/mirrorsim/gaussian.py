@@ -15,8 +15,8 @@ Every function is pure: it returns new containers and changes nothing in place. 
 systems are solved with Cholesky factors (``cho_factor`` / ``cho_solve``); no explicit
 inverse is formed where a solve serves, and every covariance or precision that comes out
 is symmetrised. Factorisations and solves of the middle sizes (d from about 100 to 1024, or
-a right-hand side that wide) run on one BLAS thread: OpenBLAS's spinning threads cost up to
-10x the CPU on a machine whose cores are busy (:func:`_one_blas_thread`).
+as many elements in the right-hand side) run on one BLAS thread: OpenBLAS's spinning threads
+cost tens of times the CPU on a machine whose cores are busy (:func:`_on_one_blas_thread`).
 
 The one small step that the Kalman filter, the single-slice MAP learner (Eq. 2.10), the
 trajectory learner and control by inference all call is :func:`condition_linear`: the
@@ -31,9 +31,8 @@ one long one.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-from contextlib import AbstractContextManager, nullcontext
-from typing import Any, NamedTuple
+from collections.abc import Callable, Sequence
+from typing import Any, NamedTuple, TypeVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -127,31 +126,34 @@ class Canonical(NamedTuple):
 
 
 #: From this many elements in the factorised matrix (or the right-hand side) OpenBLAS runs its
-#: factorisations and triangular solves on several threads, up to ``_ONE_THREAD_MAX`` they run
-#: on one (see :func:`_one_blas_thread`).
+#: factorisations and triangular solves on several threads; up to ``_ONE_THREAD_MAX`` they run
+#: on one here (see :func:`_on_one_blas_thread`).
 _ONE_THREAD_MIN = 96 * 96
 _ONE_THREAD_MAX = 1024 * 1024
 _blas_controller: Any = None
+_T = TypeVar("_T")
 
 
-def _one_blas_thread(size: int) -> AbstractContextManager[Any]:
-    """One BLAS thread for a factorisation or solve of ``size`` elements in the middle range.
+def _on_one_blas_thread(size: int, f: Callable[..., _T], *args: Any, **kwargs: Any) -> _T:
+    """``f(*args, **kwargs)`` on one BLAS thread when its problem has ``size`` elements in
+    the middle range, else as it is.
 
-    OpenBLAS threads a Cholesky factorisation from about d = 100, and its threads spin while
-    they wait: on a machine whose cores are all busy (the 2 shared cores this package is
-    developed on, or any process pool) ``psd_solve`` of d = 128 cost 14-48 ms of CPU against
-    0.4 ms on one thread, d = 256 41-112 ms against 2.4 ms. Small problems never thread (no
-    limit is set: it costs ~20 us), and very large ones keep the caller's setting.
+    OpenBLAS threads a Cholesky factorisation from about d = 100 (and a triangular solve with a
+    wide right-hand side), and its threads spin while they wait: on a machine whose cores are
+    all busy (the 2 shared cores this package is developed on, or any process pool)
+    ``psd_solve`` of d = 128 cost 7-48 ms of CPU against 0.4-0.8 ms on one thread, d = 256
+    12-115 ms against 2.4-4.5 ms (``benchmarks/psd_solve.py``). Small problems never thread
+    (no limit is set: it costs ~20 us), and very large ones keep the caller's setting.
     """
     global _blas_controller
     if not _ONE_THREAD_MIN <= size <= _ONE_THREAD_MAX:
-        return nullcontext()
+        return f(*args, **kwargs)
     if _blas_controller is None:
         from threadpoolctl import ThreadpoolController
 
         _blas_controller = ThreadpoolController()
-    limit: AbstractContextManager[Any] = _blas_controller.limit(limits=1, user_api="blas")
-    return limit
+    with _blas_controller.limit(limits=1, user_api="blas"):
+        return f(*args, **kwargs)
 
 
 def symmetrize(a: ArrayLike) -> Array:
@@ -173,11 +175,7 @@ def cholesky(a: ArrayLike) -> Array:
         If ``a`` is not positive definite even with the jitter.
     """
     a = symmetrize(a)
-    size = a.shape[-1] ** 2
-    if size < _ONE_THREAD_MIN:  # the common small case without a context
-        return _cholesky_jitter(a)
-    with _one_blas_thread(size):
-        return _cholesky_jitter(a)
+    return _on_one_blas_thread(a.shape[-1] ** 2, _cholesky_jitter, a)
 
 
 def _cholesky_jitter(a: Array) -> Array:
@@ -208,12 +206,7 @@ def psd_solve(a: ArrayLike, b: ArrayLike) -> Array:
     """
     L = cholesky(a)
     rhs = np.asarray(b, dtype=float)
-    size = max(L.size, rhs.size)
-    if size < _ONE_THREAD_MIN:
-        x: Array = linalg.cho_solve((L, True), rhs)
-        return x
-    with _one_blas_thread(size):
-        x = linalg.cho_solve((L, True), rhs)
+    x: Array = _on_one_blas_thread(max(L.size, rhs.size), linalg.cho_solve, (L, True), rhs)
     return x
 
 
@@ -440,7 +433,7 @@ def condition_linear(
 def _logpdf_chol(x: Array, mean: Array, L: Array) -> Array:
     d = mean.shape[0]
     diff = (x - mean).T  # (d, n)
-    z = linalg.solve_triangular(L, diff, lower=True)
+    z = _on_one_blas_thread(diff.size, linalg.solve_triangular, L, diff, lower=True)
     maha = np.sum(z * z, axis=0)
     out: Array = -0.5 * (maha + d * np.log(2.0 * np.pi)) - np.sum(np.log(np.diagonal(L)))
     return out
