@@ -48,7 +48,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.linalg import solve_triangular
 from scipy.optimize import minimize
-from scipy.special import expit, log_expit, logsumexp
+from scipy.special import expit, log_expit
 
 from mirrorsim.gaussian import Moment, cholesky, symmetrize
 
@@ -301,12 +301,22 @@ def bag_log_likelihoods(
     return np.where(bags.mask, out, -np.inf)
 
 
+def _logsumexp_rows(a: Array) -> Array:
+    """``log sum exp`` over the last axis of a 2-D array, shape (n, 1) (``-inf`` entries
+    allowed); what ``scipy.special.logsumexp(a, axis=1, keepdims=True)`` computes, without
+    its per-call overhead (a third of the learner's time on small bags)."""
+    m = np.max(a, axis=1, keepdims=True)
+    m = np.where(np.isfinite(m), m, 0.0)
+    with np.errstate(divide="ignore"):
+        return np.log(np.sum(np.exp(a - m), axis=1, keepdims=True)) + m
+
+
 def _e_step(
     bags: PaddedBags, positive: Moment, background: Moment, background_prior: float
 ) -> tuple[Array, float]:
     ll = bag_log_likelihoods(bags, positive, background, background_prior)
     joint = bags.log_prior + ll
-    norm = logsumexp(joint, axis=1, keepdims=True)
+    norm = _logsumexp_rows(joint)
     gamma = np.where(bags.mask, np.exp(joint - norm), 0.0)
     return gamma, float(np.sum(norm))
 
