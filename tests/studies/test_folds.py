@@ -30,9 +30,7 @@ def corpus(tmp_path_factory):
     from mirrorsim.language.teacher import TeacherParams, write_lesson
 
     root = tmp_path_factory.mktemp("cv")
-    paths = write_lesson(
-        root, np.random.default_rng(4), TeacherParams(n_samples=72), images=False
-    )
+    paths = write_lesson(root, np.random.default_rng(4), TeacherParams(n_samples=72), images=False)
     return paths["corpus"], read_corpus(paths["corpus"])
 
 
