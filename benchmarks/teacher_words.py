@@ -11,8 +11,9 @@ and compare with the truth: samples kept / set aside (by reason, the reader's an
 learner's), positive instances isolated (the MIL EM's most responsible instance is the true
 target), content words in their true channel (words seen at least ``min_count`` times; the
 wrong ones listed), function words grounded, simple / complex decided right, learning time
-(CPU and wall). The ``heldout`` style is never run here (it is measured only at the end,
-by the lead): pass it explicitly with ``--styles`` to measure it.
+(CPU and wall). ``heldout`` is a development style since session 4 (pass it with
+``--styles``); the held-out style ``heldout_2`` (``teachers.HELD_OUT``) is never run here (it
+is measured only at the end, by the lead).
 
 Goals (issue 8): >= 95 % of positive instances isolated; every content word in its true
 channel and no function word grounded; a thesis-sized corpus (270) learns in < 5 s.

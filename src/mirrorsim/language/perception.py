@@ -9,7 +9,10 @@ Pipeline (:func:`perceive`):
 2. **Segmentation.** Per pixel the ratio to the table ``rho = I / B`` (free of the
    illumination gain and gradient) with level ``m = mean(rho)``; the score
    ``||rho - m|| + max(m - 1, 0) + max(shadow_level - m, 0)`` counts chromatic change,
-   brightening and strong darkening but not a mild uniform darkening (shadows); it is
+   brightening and strong darkening but not a mild uniform darkening (shadows); on a
+   patterned table (gingham, tiles) it is taken against the nearest of the table's colours
+   (:func:`table_colours`: the ratios clustered, clusters of at least a fifth of the image
+   that differ from the smooth model), so the pattern is table; it is
    thresholded at ``max(min_contrast, median + k * 1.4826 * MAD)``; an opening and a closing
    remove grain and fill small holes; external contours (``CHAIN_APPROX_NONE``) smaller than
    ``min_area`` are dropped, and so are grey regions only a little brighter than the table
