@@ -77,7 +77,7 @@ def test_learn_verbs_reports_six_verbs():
     from mirrorsim.sim.table_world import TableWorld
 
     body = learn_body(TableWorld(()), np.random.default_rng(0), n_babble=500, max_iter=20)
-    r = learn_verbs(body, 0, per_verb=3)
+    r = learn_verbs(body, np.random.default_rng([0, 4]), per_verb=3)
     assert r["demonstrations"] == 18 and r["of"] == 6
     assert set(r["verbs"]) == set(VERBS)
     assert r["grounded_right"] == sum(v["right"] for v in r["verbs"].values())

@@ -335,12 +335,17 @@ def run_episodes(
         from mirrorsim.robot.mirror import compare_observers
 
         report["mirror"] = compare_observers(
-            robot.body, seed, n_tables=2 if quick else 5, reaches=3 if quick else 6
+            robot.body,
+            np.random.default_rng([seed, 12]),
+            n_tables=2 if quick else 5,
+            reaches=3 if quick else 6,
         )
     if verbs:
         from mirrorsim.robot.verbs import learn_verbs
 
-        report["verbs"] = learn_verbs(robot.body, seed, per_verb=3 if quick else 6)
+        report["verbs"] = learn_verbs(
+            robot.body, np.random.default_rng([seed, 4]), per_verb=3 if quick else 6
+        )
     report["seed"] = seed
     report["quick"] = quick
     report["seconds"] = {

@@ -554,7 +554,7 @@ def _learned_repertoire(
 
 def compare_observers(
     body: BodyModel,
-    seed: int,
+    rng: np.random.Generator,
     *,
     n_tables: int = 5,
     reaches: int = 6,
@@ -566,7 +566,7 @@ def compare_observers(
 ) -> dict[str, Any]:
     """The partner's reaches recognised by the three observers, side by side.
 
-    For each of ``n_tables`` tables (seeds ``seed * 1000 + k``): ``n_objects`` objects; for
+    For each of ``n_tables`` tables (one generator each, spawned from ``rng``): ``n_objects`` objects; for
     each partner a repertoire learned from ``3 * demos_per_label`` of that partner's own
     demonstrations per object (the kinect-card ones from every other recording, the tests
     from the others), then ``reaches`` test reaches of the partner (objects in turn) seen by
@@ -576,7 +576,8 @@ def compare_observers(
     ----------
     body : BodyModel
         The robot's learned body (babbling).
-    seed : int
+    rng : numpy.random.Generator
+        Tables, partners' reaches, noise and the filters' draws.
     n_tables, reaches, n_objects, n_particles, demos_per_label : int
     kinect_folder : Path, optional
         Where ``kinect-card`` is (default: the shared data folder).
@@ -605,9 +606,8 @@ def compare_observers(
     learn_cpu = 0.0
     n_demos = 0
     c_all = time.process_time()
-    for k in range(n_tables):
-        rng = np.random.default_rng(seed * 1000 + k)
-        objs, start = partner_table(spec, rng, n_objects)
+    for k, table_rng in enumerate(rng.spawn(n_tables)):
+        objs, start = partner_table(spec, table_rng, n_objects)
         world = TableWorld(objs, spec)
         scene = _scene(objs, world, start)
         goals = [(tg.id, tg.position) for tg in scene.targets]
@@ -620,15 +620,15 @@ def compare_observers(
         for partner in partners:
             # the learned observer watched this partner's own demonstrations on this table
             reps["learned"], nd, cpu = _learned_repertoire(
-                partner, scene, world, start, rng, 3 * demos_per_label, train
+                partner, scene, world, start, table_rng, 3 * demos_per_label, train
             )
             learn_cpu += cpu
             n_demos += nd
             for j in range(reaches):
                 tgt = scene.targets[j % len(scene.targets)]
-                t, x, noise, how, _ = _partner_reach(partner, scene, start, tgt, rng, test)
-                z = _observe(world, x, rng, noise)
-                fseed = int(rng.integers(2**31))
+                t, x, noise, how, _ = _partner_reach(partner, scene, start, tgt, table_rng, test)
+                z = _observe(world, x, table_rng, noise)
+                fseed = int(table_rng.integers(2**31))
                 for obs in OBSERVERS:
                     rec = _recognise(reps[obs], z, t, tgt.id, n_particles, fseed)
                     records.append(

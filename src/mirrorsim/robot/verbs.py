@@ -195,12 +195,20 @@ def ground_verbs(
 
 def learn_verbs(
     body: BodyModel,
-    seed: int,
+    rng: np.random.Generator,
     *,
     per_verb: int = 4,
     n_particles: int = 500,
 ) -> dict[str, Any]:
     """The partner shows every verb ``per_verb`` times on fresh tables; the robot grounds them.
+
+    Parameters
+    ----------
+    body : BodyModel
+        The robot's learned body.
+    rng : numpy.random.Generator
+        Tables, the partner's paths, noise and the filter's draws.
+    per_verb, n_particles : int
 
     Returns
     -------
@@ -216,7 +224,6 @@ def learn_verbs(
     if per_verb < 2:
         raise ValueError(f"learn_verbs needs per_verb >= 2, found {per_verb}")
     spec = WorldSpec()
-    rng = np.random.default_rng([seed, 4])
     utterances, channels = [], []
     c0 = time.process_time()
     order = [v for _ in range(per_verb) for v in VERBS]
