@@ -10,6 +10,7 @@ test items) are records, one a line, and carry no stamp.
 from __future__ import annotations
 
 import json
+import pickle
 from pathlib import Path
 
 import pytest
@@ -79,6 +80,8 @@ def test_the_teacher_styles_truth_is_stamped_by_their_caller(style, tmp_path):
 
     module = teachers.load(style)
     st = Style.from_module(module, development=True)
+    # the experiment sends styles to worker processes: the stamping wrapper must pickle
+    st = pickle.loads(pickle.dumps(st))
     paths = st.write_corpus(tmp_path / "train", n=4, seed=0)
     assert Path(paths["truth"]).name == "truth.json"
     _assert_stamped(tmp_path)

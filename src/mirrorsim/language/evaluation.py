@@ -366,29 +366,36 @@ class Style:
         return cls(
             str(module.NAME),
             str(module.DESCRIPTION),
-            _stamping_truth(module.write_corpus),
+            _StampingTruth(module.write_corpus),
             module.write_tests,
             module.listen,
             development,
         )
 
 
-def _stamping_truth(
-    write_corpus: Callable[..., Mapping[str, Path]],
-) -> Callable[..., Mapping[str, Path]]:
+class _StampingTruth:
     """``write_corpus`` of a style, then its ``truth.json`` stamped with the version
-    (:func:`mirrorsim.io.stamp_json_file`: the styles import nothing from mirrorsim)."""
+    (:func:`mirrorsim.io.stamp_json_file`: the styles import nothing from mirrorsim).
 
-    @functools.wraps(write_corpus)
-    def write(*args: Any, **kwargs: Any) -> Mapping[str, Path]:
+    A class rather than a closure so that a :class:`Style` still pickles (the
+    teacher-transfer experiment sends styles to worker processes): the wrapped function
+    pickles by its module and name.
+    """
+
+    def __init__(self, write_corpus: Callable[..., Mapping[str, Path]]) -> None:
+        self.write_corpus = write_corpus
+        functools.update_wrapper(self, write_corpus)
+
+    def __reduce__(self) -> tuple[Any, ...]:
+        return (_StampingTruth, (self.write_corpus,))
+
+    def __call__(self, *args: Any, **kwargs: Any) -> Mapping[str, Path]:
         from mirrorsim.io import stamp_json_file
 
-        paths = write_corpus(*args, **kwargs)
+        paths = self.write_corpus(*args, **kwargs)
         if "truth" in paths:
             stamp_json_file(paths["truth"])
         return paths
-
-    return write
 
 
 #: The describer's margin in the experiments that measure descriptions (describing, gre3d3,
