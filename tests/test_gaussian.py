@@ -325,8 +325,12 @@ def test_psd_solve_in_the_one_thread_range_is_exact_and_restores_blas_threads(mo
     caller's setting; the caller's setting is back afterwards."""
     threadpoolctl = pytest.importorskip("threadpoolctl")
 
-    def threads():
-        return [lib["num_threads"] for lib in threadpoolctl.threadpool_info()]
+    def threads():  # the BLAS libraries only: an OpenMP runtime others loaded keeps its own
+        return [
+            lib["num_threads"]
+            for lib in threadpoolctl.threadpool_info()
+            if lib["user_api"] == "blas"
+        ]
 
     before = threads()
     seen = []

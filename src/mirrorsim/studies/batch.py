@@ -50,11 +50,15 @@ def _key(path: Path, settings: dict[str, Any]) -> str:
 
 
 def recognize_one(path: str, out_dir: str, key: str, settings: dict[str, Any]) -> dict[str, Any]:
-    """Recognise one recording (on a worker); returns ``{"name", "key", "error" | "summary"}``."""
-    from mirrorsim.studies.executor import worker_setup
+    """Recognise one recording; returns ``{"name", "key", "error" | "summary"}``.
+
+    The workers of :func:`~mirrorsim.studies.executor.connect` are set to one thread when
+    they start; a serial batch runs this in the caller's process, whose threads it leaves
+    alone (setting them here limited BLAS for the rest of the process and made numba refuse
+    its thread count).
+    """
     from mirrorsim.understand.cli_recognize import recognition_document
 
-    worker_setup()
     src = Path(path)
     opts = dict(settings)
     for k in ("scene", "repertoire"):
