@@ -18,7 +18,9 @@ __all__ = ["DEVELOPMENT", "HELD_OUT", "RETIRED", "STYLES", "load"]
 DEVELOPMENT: tuple[str, ...] = ("formal_edge", "casual_hand")
 #: Held out until its round of work ended, measured once then, open to development since.
 RETIRED: tuple[str, ...] = ("heldout",)
-#: The style nobody developing the learner has opened or run.
+#: The style nobody developing the learner has opened or run. ``heldout_2`` was run once, at
+#: the end of session 4 (docs/teacher-transfer.md); the next round of work on the learner
+#: needs a new held-out style, and ``heldout_2`` then joins :data:`RETIRED`.
 HELD_OUT: str = "heldout_2"
 STYLES: tuple[str, ...] = (*DEVELOPMENT, *RETIRED, HELD_OUT)
 
