@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import sys
 from collections.abc import Iterable, Iterator
+from contextlib import contextmanager
 from typing import TypeVar
 
 from rich.progress import (
@@ -18,7 +19,7 @@ from rich.progress import (
 
 T = TypeVar("T")
 
-__all__ = ["track", "progress_enabled"]
+__all__ = ["quiet", "track", "progress_enabled"]
 
 
 def progress_enabled() -> bool:
@@ -27,6 +28,21 @@ def progress_enabled() -> bool:
     if flag is not None:
         return flag not in ("0", "false", "no", "")
     return sys.stderr.isatty()
+
+
+@contextmanager
+def quiet() -> Iterator[None]:
+    """No bars inside the block (work nested in another bar's loop: rich draws one live
+    display at a time); the caller's setting is back afterwards."""
+    before = os.environ.get("MIRRORSIM_PROGRESS")
+    os.environ["MIRRORSIM_PROGRESS"] = "0"
+    try:
+        yield
+    finally:
+        if before is None:
+            del os.environ["MIRRORSIM_PROGRESS"]
+        else:
+            os.environ["MIRRORSIM_PROGRESS"] = before
 
 
 def track(iterable: Iterable[T], description: str, total: int | None = None) -> Iterator[T]:

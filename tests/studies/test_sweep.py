@@ -81,7 +81,11 @@ def test_task_key_depends_on_every_input():
 
 def test_serial_sweep_resumes(tiny, tmp_path):
     tasks = plan(tiny, range(4), {"quick": [True]})
+    environ = dict(os.environ)
     first = sweep(tasks, tmp_path)
+    # run here, a task leaves the caller's threads alone (it once set NUMBA_NUM_THREADS=1 and
+    # OMP_NUM_THREADS=1 in this process: numba then refused its next compilation)
+    assert dict(os.environ) == environ
     assert first.resumed == 0 and len(first.results) == 4
     stored = sorted(p.name for p in (tmp_path / "tasks").glob("*.json"))
     assert stored == sorted(f"{t.key}.json" for t in tasks)
@@ -130,6 +134,7 @@ def test_cluster_equals_serial_and_survives_a_dying_worker(tiny, tmp_path, monke
     flag = tmp_path / "die-once"
     flag.write_text("")
     monkeypatch.setenv("MIRRORSIM_TEST_DIE", str(flag))
+    environ = dict(os.environ)
     with connect(workers=2) as client:
         assert len(client.scheduler_info()["workers"]) == 2
         assert client.scheduler.address.startswith("tcp://127.0.0.1:")
@@ -137,6 +142,8 @@ def test_cluster_equals_serial_and_survives_a_dying_worker(tiny, tmp_path, monke
     assert not flag.exists(), "the task of seed 3 did not kill its worker"
     assert res.resumed == 0 and len(res.results) == 6
     assert _figures(res.results) == _figures(serial.results)
+    # Dask's nannies write OMP_NUM_THREADS=1 and the like into this process before each spawn
+    assert dict(os.environ) == environ
 
 
 def test_cli_bad_input_exit_2_before_work(tmp_path, monkeypatch, capsys):

@@ -57,6 +57,7 @@ def recognize_one(path: str, out_dir: str, key: str, settings: dict[str, Any]) -
     alone (setting them here limited BLAS for the rest of the process and made numba refuse
     its thread count).
     """
+    from mirrorsim.progress import quiet
     from mirrorsim.understand.cli_recognize import recognition_document
 
     src = Path(path)
@@ -64,7 +65,8 @@ def recognize_one(path: str, out_dir: str, key: str, settings: dict[str, Any]) -
     for k in ("scene", "repertoire"):
         opts[k] = None if opts.get(k) is None else Path(opts[k])
     try:
-        doc, _, _ = recognition_document(src, **opts)
+        with quiet():
+            doc, _, _ = recognition_document(src, **opts)
     except InputError as exc:
         return {"name": src.name, "key": key, "error": str(exc)}
     doc["source"] = {"file": src.name, "key": key}

@@ -91,6 +91,9 @@ def connect(
     # workers inherit the configuration of this process when the cluster starts them.
     import dask
 
+    # Dask's nannies write their pre-spawn environment (OMP_NUM_THREADS=1, ...) into this
+    # process's os.environ before each spawn: it is put back as it was when the block ends.
+    saved = dict(os.environ)
     with dask.config.set({"distributed.worker.profile.enabled": False}):
         cluster = LocalCluster(
             n_workers=n,
@@ -109,6 +112,9 @@ def connect(
             client.close()
     finally:
         cluster.close()
+        for key in set(os.environ) - set(saved):
+            del os.environ[key]
+        os.environ.update(saved)
 
 
 def run_tasks(

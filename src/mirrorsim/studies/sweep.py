@@ -231,22 +231,27 @@ def _task_path(root: Path, task: Task) -> Path:
 
 
 def run_task(task: Task, root: str) -> dict[str, Any]:
-    """Run one task (on a worker) and store its result under its key; returns the document."""
-    from mirrorsim.experiments import run as run_experiment
-    from mirrorsim.studies.executor import worker_setup
+    """Run one task and store its result under its key; returns the document.
 
-    worker_setup()
+    On a worker (set to one thread when it starts, :func:`~mirrorsim.studies.executor.connect`)
+    or, for a serial sweep, in the caller's process, whose threads it leaves alone; the
+    experiment draws no bars of its own inside the sweep's.
+    """
+    from mirrorsim.experiments import run as run_experiment
+    from mirrorsim.progress import quiet
+
     root_path = Path(root)
     folder = root_path / "tasks" / task.key
     start = time.perf_counter()
     mod = experiment_module(task.experiment)
-    result = run_experiment(
-        getattr(mod, "NAME", task.experiment),
-        seed=task.seed,
-        out=folder,
-        module=mod,
-        **dict(task.settings),
-    )
+    with quiet():
+        result = run_experiment(
+            getattr(mod, "NAME", task.experiment),
+            seed=task.seed,
+            out=folder,
+            module=mod,
+            **dict(task.settings),
+        )
     doc = {
         "key": task.key,
         "task": task.to_json(),
