@@ -65,6 +65,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import linalg
 
+from mirrorsim._checks import check_square, check_vector
 from mirrorsim.gaussian import Moment, cholesky, condition_linear, symmetrize
 from mirrorsim.models.base import ForwardModel
 from mirrorsim.models.inverse import LinearFeedback
@@ -81,26 +82,6 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
-
-
-def _sq(a: ArrayLike | None, d: int, name: str, default: float = 0.0) -> Array:
-    if a is None:
-        return default * np.eye(d)
-    m = np.asarray(a, dtype=float)
-    if m.ndim == 0:
-        return float(m) * np.eye(d)
-    if m.shape != (d, d):
-        raise ValueError(f"{name} must have shape ({d}, {d}) or be a scalar, found {m.shape}")
-    return m
-
-
-def _check_vec(v: ArrayLike, d: int, name: str) -> Array:
-    a = np.atleast_1d(np.asarray(v, dtype=float))
-    if a.shape != (d,):
-        raise ValueError(f"{name} must have shape ({d},), found {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ValueError(f"{name} must be finite")
-    return a
 
 
 # --------------------------------------------------------------------------- single slice
@@ -162,11 +143,11 @@ def single_slice_control(
         Asymmetry of the control prior (zeros by default).
     """
     n, m, p = model.state_dim, model.control_dim, model.output_dim
-    w = _check_vec(w, model.param_dim, "w")
-    x_prev = _check_vec(x_prev, n, "x_prev")
-    u_prev = _check_vec(u_prev, m, "u_prev")
-    y_star = _check_vec(y_star, p, "y_star")
-    Cm, Qm, Km = _sq(C, n, "C"), _sq(Q, p, "Q"), _sq(K, m, "K")
+    w = check_vector(w, model.param_dim, "w")
+    x_prev = check_vector(x_prev, n, "x_prev")
+    u_prev = check_vector(u_prev, m, "u_prev")
+    y_star = check_vector(y_star, p, "y_star")
+    Cm, Qm, Km = check_square(C, n, "C"), check_square(Q, p, "Q"), check_square(K, m, "K")
     kv = np.zeros(m) if k is None else np.atleast_1d(np.asarray(k, dtype=float))
     x_hat = np.asarray(model.step(x_prev, u_prev, w), dtype=float)  # Eq. 2.17
     J_u = np.asarray(model.jac_u(x_prev, u_prev, w), dtype=float)
@@ -398,9 +379,9 @@ def plan_lq(
     Cs = _per_step(np.eye(n) if Cout is None else Cout, T, (p, n), "Cout")
     cv = _per_step(np.zeros(p) if c is None else c, T, (p,), "c")
     ub = _per_step(np.zeros(m) if u_bar is None else u_bar, T, (m,), "u_bar")
-    Qm = _sq(Qs, p, "Qs")
-    Km = _sq(K, m, "K")
-    Cn = _sq(C, n, "C")
+    Qm = check_square(Qs, p, "Qs")
+    Km = check_square(K, m, "K")
+    Cn = check_square(C, n, "C")
     R, target = _task_precision(y_star, Qm)
     Ki = linalg.cho_solve((cholesky(Km), True), np.eye(m))
     I_n = np.eye(n)
@@ -562,7 +543,7 @@ def plan_lq_random_walk(
     az = np.concatenate([av, np.zeros((T, m))], axis=1)
     Cz = np.concatenate([Cs, np.zeros((T, p, m))], axis=2)
     Cn = np.zeros((n + m, n + m))
-    Cn[:n, :n] = _sq(C, n, "C")
+    Cn[:n, :n] = check_square(C, n, "C")
     aug = plan_lq(
         Az, Bz, np.concatenate([x0, u0]), y_star, Qs, K, a=az, Cout=Cz, c=c,
         u_bar=np.zeros(m) if k is None else k, C=Cn, marginals=marginals,
