@@ -1,6 +1,6 @@
 """The voice's closed loop (issue 13): espeak-ng speaks, PocketSphinx hears.
 
-    python benchmarks/faces_speech.py [--set issue|dev|heldout|heldout2] [--quick] [--commands 4]
+    python benchmarks/faces_speech.py [--set issue|dev|heldout|heldout2|heldout3] [--quick] [--commands 4]
                                       [--no-peer] [--no-floor] [--no-reject] [--warps 1.0]
 
 espeak-ng says "yes", "no", commands over the demo lexicon's words (seeded, as
@@ -30,6 +30,13 @@ failures). ``heldout2`` was chosen in session 5 before any change to the decoder
 once after the last one: voices and accents none of the other sets use (the Scottish,
 Lancaster, West Midlands and New York City accents, the US voice with the female3 and male4
 variants), the issue's rates and pitches, commands seed 23, its own distractors.
+
+Since session 6 every set above is development data (session 6 looked at ``heldout2``'s
+failures). ``heldout3`` was written in session 6 before any change: each accent espeak-ng
+has here with a variant none of the other sets use (en-gb + female5, Caribbean + male2,
+RP + male7, Scottish + klatt3, West Midlands + male6, New York City + Annie; the mbrola
+voices are not installed), the issue's rates and pitches, commands seed 41, its own
+distractors; it is to be run once, after the last change to the hearing.
 
 Rates: answers heard right / wrong / as nothing; command words right / wrong / in commands
 heard as nothing (1 - (S + D + I) / N counts those deleted); whole commands; distractors
@@ -96,6 +103,27 @@ SETS = {
             "switch off the radio",
             "see you later",
             "how are you",
+        ),
+    },
+    # chosen in session 6 before any change (every other set is development data now): each
+    # accent with a variant no other set uses; to be run once, after the last change
+    "heldout3": {
+        "voices": (
+            "en-gb+f5",
+            "en-029+m2",
+            "en-gb-x-rp+m7",
+            "en-gb-scotland+klatt3",
+            "en-gb-x-gbcwmd+m6",
+            "en-us-nyc+Annie",
+        ),
+        "rates": ISSUE["rates"],
+        "pitches": ISSUE["pitches"],
+        "seed": 41,
+        "distractors": (
+            "what is your name",
+            "bring me a cup of tea",
+            "it is very cold in here",
+            "goodbye",
         ),
     },
 }
