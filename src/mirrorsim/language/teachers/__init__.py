@@ -17,12 +17,14 @@ __all__ = ["DEVELOPMENT", "HELD_OUT", "RETIRED", "STYLES", "load"]
 #: Styles the learner is developed on; they run by default.
 DEVELOPMENT: tuple[str, ...] = ("formal_edge", "casual_hand")
 #: Held out until its round of work ended, measured once then, open to development since:
-#: ``heldout`` (run at the end of session 3) and ``heldout_2`` (run at the end of session 4).
-RETIRED: tuple[str, ...] = ("heldout", "heldout_2")
-#: The style nobody developing the learner has opened or run: ``heldout_3``, written in
-#: session 5 by an engineer who read only docs/teacher-styles.md, issue 8 and the thesis. It
-#: runs once, at the end of a round of work, and then joins :data:`RETIRED`.
-HELD_OUT: str = "heldout_3"
+#: ``heldout`` (run at the end of session 3), ``heldout_2`` (run at the end of session 4) and
+#: ``heldout_3`` (run at the end of session 5).
+RETIRED: tuple[str, ...] = ("heldout", "heldout_2", "heldout_3")
+#: The style nobody developing the learner has opened or run: ``heldout_4``, written in
+#: session 6 by an engineer who read only docs/teacher-styles.md, issue 8, thesis sections
+#: 4.3-4.5 and this registry. It runs once, at the end of a round of work, and then joins
+#: :data:`RETIRED`.
+HELD_OUT: str = "heldout_4"
 STYLES: tuple[str, ...] = (*DEVELOPMENT, *RETIRED, HELD_OUT)
 
 
