@@ -15,9 +15,11 @@ written by someone other than its own demonstrator (issue 12, item 4):
 
 >>> from mirrorsim.robot import partners
 >>> partners.available()
-('ines',)
+('bruno', 'ines')
 >>> partners.load("ines").NAME
 'ines'
+>>> partners.load("bruno").NAME
+'bruno'
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ import importlib
 from types import ModuleType
 
 #: Registry name -> module under ``mirrorsim.robot.partners``.
-_PARTNERS = {"ines": "ines"}
+_PARTNERS = {"ines": "ines", "bruno": "bruno"}
 
 #: What every partner module provides.
 INTERFACE = ("NAME", "DESCRIPTION", "VERB_WORDS", "demonstrate")
