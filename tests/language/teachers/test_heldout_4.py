@@ -166,3 +166,10 @@ def test_listen_reads_other_programs_word_order():
     assert listen(objects, "next to the lime arrow, there's a kite") == 1
     assert listen(objects, "the kite, not the navy one") == 2
     assert listen(objects, "the green square") is None
+
+
+def test_bad_input_is_named():
+    with pytest.raises(ValueError, match=r"objects\[1\].*'xy'"):
+        heldout_4.listen([{"xy": [1, 2], "colour": "lime"}, {"colour": "navy"}], "the lime one")
+    with pytest.raises(ValueError, match="n must be an integer >= 1"):
+        heldout_4.write_tests("unused-folder", n=0)

@@ -372,7 +372,22 @@ def listen(objects: list[dict], utterance: str) -> int | None:
         The index into ``objects`` of the one object that fits every stated attribute (and the
         relation to a landmark that fits the landmark's attributes), or None when none or
         several do.
+
+    Raises
+    ------
+    TypeError, ValueError
+        When ``utterance`` is not a string or an object has no ``xy`` of two numbers.
     """
+    if not isinstance(utterance, str):
+        raise TypeError(
+            f"heldout_4.listen: utterance must be a str, got {type(utterance).__name__}"
+        )
+    for k, obj in enumerate(objects):
+        xy = obj.get("xy") if isinstance(obj, dict) else None
+        if xy is None or len(xy) != 2:
+            raise ValueError(
+                f"heldout_4.listen: objects[{k}] needs an 'xy' of two numbers, got {obj!r}"
+            )
     found = _candidates(objects, utterance)
     return next(iter(found)) if len(found) == 1 else None
 
@@ -861,6 +876,38 @@ def write_corpus(out, n: int = DEFAULT_N, seed: int = 0) -> dict[str, pathlib.Pa
     return {"corpus": corpus, "truth": truth, "images": out / "img"}
 
 
+def _test_item(rng: np.random.Generator, objs: list[dict], i: int, kind: str) -> dict | None:
+    """One test item of ``kind`` about object ``i``, or None when ``i`` does not allow one."""
+    public = _public(objs)
+    landmark_xy = None
+    if kind == "simple":
+        text = _simple(rng, objs, i, typos=True, negate=rng.random() < 0.04)
+    elif kind == "complex":
+        made = _complex(rng, objs, i, typos=True)
+        if made is None:
+            return None
+        text, landmark_xy = made[0], objs[made[1]]["xy"]
+    else:
+        attrs = {c: objs[i][c] for c in ("colour", "shape", "size") if rng.random() < 0.45}
+        attrs = attrs or {"colour": objs[i]["colour"]}
+        text = _pick(rng, _COMMAND_FRAMES).format(
+            the=_noun_phrase(rng, attrs, "the", False), a=_noun_phrase(rng, attrs, "a", False)
+        )
+    if text is None:
+        return None
+    matching = sorted(_candidates(public, text))
+    if kind != "command" and matching != [i]:
+        return None
+    return {
+        "kind": kind,
+        "utterance": text,
+        "target_xy": objs[i]["xy"],
+        "landmark_xy": landmark_xy,
+        "objects": public,
+        "matching": matching,
+    }
+
+
 def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
     """Write ``n`` test items on new scenes under the folder ``out``.
 
@@ -885,49 +932,21 @@ def write_tests(out, n: int = 200, seed: int = 1) -> pathlib.Path:
     n_scenes = 0
     while len(items) < n:
         objs = _new_scene(rng, int(rng.integers(3, 7)))
-        public = _public(objs)
         n_scenes += 1
         image = f"img/t{n_scenes:04d}.png"
         made_here = 0
-        for _ in range(8):
-            if made_here == 2 or len(items) == n:
-                break
-            i = int(rng.integers(len(objs)))
+        for _ in range(min(2, n - len(items))):
             u = rng.random()
-            landmark_xy = None
-            if u < 0.4:
-                kind, text = "simple", _simple(rng, objs, i, typos=True, negate=rng.random() < 0.04)
-            elif u < 0.8:
-                made = _complex(rng, objs, i, typos=True)
-                kind, text = "complex", made and made[0]
-                landmark_xy = made and objs[made[1]]["xy"]
-            else:
-                kind = "command"
-                attrs = {c: objs[i][c] for c in ("colour", "shape", "size") if rng.random() < 0.45}
-                if not attrs:
-                    attrs = {"colour": objs[i]["colour"]}
-                frame = _pick(rng, _COMMAND_FRAMES)
-                text = frame.format(
-                    the=_noun_phrase(rng, attrs, "the", False),
-                    a=_noun_phrase(rng, attrs, "a", False),
-                )
-            if not text:
+            kind = "simple" if u < 0.4 else "complex" if u < 0.8 else "command"
+            item = None
+            for _ in range(6):  # not every target allows every kind; try others
+                item = _test_item(rng, objs, int(rng.integers(len(objs))), kind)
+                if item is not None:
+                    break
+            if item is None:
                 continue
-            matching = sorted(_candidates(public, text))
-            if kind != "command" and matching != [i]:
-                continue
-            _check_words(text, vocabulary)
-            items.append(
-                {
-                    "image": image,
-                    "kind": kind,
-                    "utterance": text,
-                    "target_xy": objs[i]["xy"],
-                    "landmark_xy": landmark_xy or None,
-                    "objects": public,
-                    "matching": matching,
-                }
-            )
+            _check_words(item["utterance"], vocabulary)
+            items.append({"image": image, **item})
             made_here += 1
         if made_here:
             _save(out / image, _render(_scene_picture(objs, rng), rng))
