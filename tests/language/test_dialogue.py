@@ -18,6 +18,7 @@ from mirrorsim.language.dialogue import (
     parse_command,
     respond,
     run_jsonl,
+    worth_asking,
 )
 
 WORDS = {"red", "blue", "yellow", "circle", "rectangle", "object", "one", "the"}
@@ -102,7 +103,8 @@ def test_unique_referent_is_acted_on_at_once(lang):
 
 def test_ambiguous_command_asks_most_likely_first_then_acts(lang):
     state = DialogueState(lang)
-    pointing = {"origin": [300.0, 400.0], "direction": [0.0, -1.0]}  # at the red circle
+    # between the two circles, nearer the red one (salience 0.59 red, 0.41 blue)
+    pointing = {"origin": [260.0, 400.0], "direction": [0.0, -1.0]}
     state, replies = respond(state, {"say": "grasp the circle", "pointing": pointing})
     assert replies == [{"ask": "Is it the red circle?", "points_at": [300.0, 100.0]}]
     state, replies = respond(state, {"answer": "no"})
@@ -110,6 +112,60 @@ def test_ambiguous_command_asks_most_likely_first_then_acts(lang):
     # acting updated the scene: the blue circle is held, so only the red one is a circle now
     state, replies = respond(state, {"say": "point at the circle"})
     assert replies == [{"act": "point", "target": [300.0, 100.0]}]
+
+
+def test_a_pointing_that_singles_one_out_gets_no_question(lang):
+    # at the red circle: salience 0.85 red, 0.15 blue; asking could raise the chance of
+    # grasping the right one by 0.15 only, less than a question's cost (1 - sure = 0.25)
+    pointing = {"origin": [300.0, 400.0], "direction": [0.0, -1.0]}
+    _, replies = respond(DialogueState(lang), {"say": "grasp the circle", "pointing": pointing})
+    assert replies == [{"act": "grasp", "target": [300.0, 100.0]}]
+    # a robot for which a question costs less (sure 0.9) asks about the same command
+    _, replies = respond(
+        DialogueState(lang, sure=0.9), {"say": "grasp the circle", "pointing": pointing}
+    )
+    assert replies == [{"ask": "Is it the red circle?", "points_at": [300.0, 100.0]}]
+
+
+@pytest.mark.parametrize(
+    ("p", "asks"),
+    [
+        ((1.0,), False),
+        ((0.5, 0.5), True),
+        ((0.6, 0.1, 0.1, 0.1, 0.1), False),  # best only 0.6, but no answer changes much
+        ((0.4, 0.3, 0.3), True),
+        ((0.8, 0.2), False),
+        ((0.25,) * 4, True),  # one question gains 0.25 = its cost, two gain 0.75 for 0.5
+        ((0.0, 0.0), True),  # nothing singles one out
+    ],
+)
+def test_worth_asking_is_the_gain_against_the_cost(p, asks):
+    assert worth_asking(p, 0.75) is asks
+
+
+def _best_gain(p, k):
+    """Brute force: the most the chance of acting right can rise with k yes/no questions
+    (every way of sorting the candidates into 2**k answers, acting on each answer's best)."""
+    n = len(p)
+    best = 0.0
+    for labels in np.ndindex(*([2**k] * n)):
+        groups = {}
+        for i, g in enumerate(labels):
+            groups[g] = max(groups.get(g, 0.0), p[i])
+        best = max(best, sum(groups.values()))
+    return best - max(p)
+
+
+def test_worth_asking_equals_the_best_plan_by_brute_force():
+    rng = np.random.default_rng(0)
+    for _ in range(60):
+        p = rng.dirichlet(np.ones(rng.integers(2, 5)))
+        ks = range(1, int(np.ceil(np.log2(len(p)))) + 1)
+        gains = {k: _best_gain(p, k) for k in ks}
+        np.testing.assert_allclose(gains[1], np.sort(p)[-2], atol=1e-12)
+        for sure in (0.6, 0.75, 0.9):
+            expect = any(g - k * (1 - sure) > 1e-12 for k, g in gains.items())
+            assert worth_asking(p, sure) is expect
 
 
 def test_yes_answer_acts_on_the_asked_candidate(lang):

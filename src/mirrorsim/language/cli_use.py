@@ -252,7 +252,11 @@ def dialogue_command(
         ),
     ] = False,
     sure: Annotated[
-        float, typer.Option("--sure", help="Probability above which the robot acts at once.")
+        float,
+        typer.Option(
+            "--sure",
+            help="Acts at once above this probability; a question costs 1 - sure wrong actions.",
+        ),
     ] = 0.75,
     save: Annotated[
         bool,

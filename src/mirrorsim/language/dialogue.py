@@ -26,6 +26,13 @@ first reply then lists them (``"unknown_words"``); when it has to ask, it also s
 words it did not know. A command of unknown words only gets a message that names them, and
 the session goes on.
 
+**When to ask.** The robot asks only where a question is worth its cost
+(:func:`worth_asking`): ``k`` yes/no questions raise the chance of acting on the right object
+to at most the sum of the ``2**k`` most probable candidates (one question: by the runner-up's
+probability), and a question costs ``1 - sure`` wrong actions. So a command whose words
+single out one object gets no question, however the rest of the probability is spread;
+after each answer the robot decides anew on the candidates left.
+
 **Questions** (4.4). When several candidates remain, the robot asks the questions of a
 :func:`~mirrorsim.language.disambiguation.build_tree` tree with the ``"balanced"`` rule:
 "is it this one?" while pointing at a candidate (``{"ask", "points_at"}``) and, when the
@@ -83,6 +90,7 @@ __all__ = [
     "run_jsonl",
     "pointing_note",
     "Speaker",
+    "worth_asking",
 ]
 
 VERBS: Mapping[str, str] = {
@@ -135,7 +143,8 @@ class Understanding(NamedTuple):
     query : str
         The logic query of the description, e.g. ``"rect(X), above(X, Y), red(Y)"``.
     ambiguous : bool
-        Whether the best candidates are too close to call.
+        Whether the best candidates are too close to call, as the language judges it (for
+        display; the dialogue decides from the probabilities, :func:`worth_asking`).
     unknown_words : tuple of str
         Words the lexicon does not know (skipped; the robot says so when it must ask).
     notes : tuple of str
@@ -173,10 +182,10 @@ class SceneLanguage(Protocol):
         ...
 
 
-#: The default probability above which the robot acts at once (when the description is
-#: not ambiguous). 0.75: on formal_edge's commands (seed 0, 270 utterances) every command
-#: whose words fit one object had its referent first with p >= 0.78, and every one whose
-#: words fit two was ambiguous; at 0.9 the robot asked about 6 of 33 clear commands.
+#: The default ``sure``: the robot asks only where a question raises its chance of acting on
+#: the right object by more than ``1 - sure`` (the cost of a question, counted in wrong
+#: actions: a wrong action costs the person a correction and the robot an undo and a redo,
+#: about four exchanges where a question is one). See :func:`worth_asking`.
 SURE = 0.75
 
 
@@ -203,7 +212,10 @@ class DialogueState(NamedTuple):
     pending : object or None
         The command being resolved, with the candidates still possible.
     sure : float
-        The probability above which the robot acts without asking.
+        The robot asks only where a question raises its chance of acting on the right
+        object by more than ``1 - sure`` (:func:`worth_asking`); so it acts at once when
+        the best candidate's probability is at least ``sure``, and also when the rest of
+        the probability is spread so thin that no answer could change its choice much.
     last : int or None
         The object just acted on ("crimson is a colour" is then about it).
     teaching : object or None
@@ -407,15 +419,53 @@ def _questions(lang: SceneLanguage, cands: Sequence[Candidate]):
     return qs, about
 
 
+def worth_asking(probabilities: Sequence[float], sure: float = SURE) -> bool:
+    """Whether yes/no questions are worth their cost before acting (the value of information).
+
+    Acting on the most probable object now is right with probability ``p1``. After ``k``
+    questions there are at most ``2**k`` answers, each followed by acting on one object, so
+    the chance of acting right is at most ``S_k``, the sum of the ``2**k`` largest
+    probabilities, and asking about groups ("is it one of these?", most probable first)
+    reaches it. For ``k = 1`` the gain ``S_1 - p1`` is the runner-up's probability ``p2``.
+    Each question costs ``1 - sure`` wrong actions, so questions are worth asking when some
+    ``k`` has ``S_k - p1 > k (1 - sure)``. A command that fits one object (the rest of the
+    probability small) gets no question however that rest is spread; one that fits several
+    about equally does.
+
+    Parameters
+    ----------
+    probabilities : sequence of float, length n
+        The candidates' probabilities (any order; normalised here; negatives count as 0).
+    sure : float
+        In (0, 1]; a question costs ``1 - sure`` wrong actions.
+
+    Returns
+    -------
+    bool
+        True iff ``max_k (S_k - p1 - k (1 - sure)) > 0``, ``k = 1 .. ceil(log2 n)``.
+    """
+    p = np.clip(np.asarray(probabilities, dtype=float), 0.0, None)
+    if p.size < 2:
+        return False
+    total = p.sum()
+    if not np.isfinite(total) or total <= 0:
+        return True  # nothing singles one out
+    top = np.cumsum(np.sort(p / total)[::-1])
+    cost = 1.0 - sure
+    ks = np.arange(1, math.ceil(math.log2(p.size)) + 1)
+    gain = top[np.minimum(2**ks, p.size) - 1] - top[0] - ks * cost
+    return bool(gain.max() > 1e-12)
+
+
 def _next(
     state: DialogueState,
     verb: str,
     cands: tuple[Candidate, ...],
-    ambiguous: bool,
     extra: Mapping[str, Any] | None = None,
     unknown: Sequence[str] = (),
 ):
-    """Act when sure, otherwise ask the first question of a balanced tree."""
+    """Act unless a question is worth asking (:func:`worth_asking`), else ask the first
+    question of a balanced tree."""
     lang = state.language
     extra = dict(extra or {})
     if not cands:
@@ -423,7 +473,7 @@ def _next(
             {"say": "Then I do not know which object you mean.", **extra}
         ]
     best = cands[0]
-    if len(cands) == 1 or (best.probability >= state.sure and not ambiguous):
+    if not worth_asking([c.probability for c in cands], state.sure):
         return _act(state, verb, best.index, extra)
     plausible = tuple(c for c in cands if c.probability >= PLAUSIBLE * best.probability)
     plausible = plausible[:MAX_ASKED]
@@ -454,8 +504,10 @@ def _next(
 def _answer(state: DialogueState, yes: bool):
     pend = state.pending
     node = pend.node.yes if yes else pend.node.no
-    if isinstance(node, Leaf):
-        chosen = [c for c in pend.candidates if c.index in node.objects]
+    left = {o for leaf in leaves(node) for o in leaf.objects}
+    chosen = [c for c in pend.candidates if c.index in left]
+    # each answer is decided anew: once the candidates left single one out, act
+    if isinstance(node, Leaf) or not worth_asking([c.probability for c in chosen], state.sure):
         return _act(state, pend.verb, chosen[0].index, {})
     return _ask(state, pend._replace(node=node, asked_so_far=pend.asked_so_far + 1), {})
 
@@ -578,9 +630,7 @@ def respond(
         extra = {"unknown_words": list(unknown)} if unknown else {}
         pre = [{"say": "I did not know that command; I will point at what you describe."}]
         pre += [{"say": n[0].upper() + n[1:] + "."} for n in und.notes]
-        state, replies = _next(
-            state, verb, _normalise(und.candidates), und.ambiguous, extra, unknown
-        )
+        state, replies = _next(state, verb, _normalise(und.candidates), extra, unknown)
         return state, pre + replies
     state = state._replace(teaching=None)
     if not description:
@@ -604,7 +654,7 @@ def respond(
         return state, [{"say": "Nothing here fits that description."}]
     extra: dict[str, Any] = {"unknown_words": list(unknown)} if unknown else {}
     pre = [{"say": n[0].upper() + n[1:] + "."} for n in und.notes]
-    state, replies = _next(state, verb, _normalise(und.candidates), und.ambiguous, extra, unknown)
+    state, replies = _next(state, verb, _normalise(und.candidates), extra, unknown)
     return state, pre + replies
 
 
