@@ -16,7 +16,7 @@ stroke's speed peaks at :math:`t - t_{0,i} = e^{\\mu_i - \\sigma_i^2}` with the 
 :math:`|d_i| e^{\\sigma_i^2 / 2 - \\mu_i} / (\\sigma_i \\sqrt{2 \\pi})` (for a straight stroke), so
 :math:`\\mu_i` is chosen from the peak speed wanted. A wrong start, an overshoot or a hesitation
 is one more stroke whose displacement corrects the earlier ones; physiological tremor (8-12 Hz,
-under a millimetre) rides on every frame, and where the hand ends is scattered by 1-2 cm.
+up to a millimetre an axis) rides on every frame, and where the hand ends is scattered by 1-2 cm.
 
 The module imports only numpy and the standard library.
 """
@@ -554,7 +554,7 @@ def demonstrate(
     path : ndarray, shape (T, 2)
         The hand every 0.04 s, 10 <= T <= 150, frame-to-frame speed at most 1.6 m/s. "reach" ends
         within about 2 cm of the object, "point" at least 9 cm short of it (before a tremor under
-        2 mm), "push" 5-13 cm beyond it away from ``start``, "take" and "come" within about
+        2 mm), "push" about 4-13 cm beyond its centre away from ``start``, "take" and "come" within about
         3.5 cm and 1.5 cm of ``start``; "stop" halts part of the way and holds still 1.2-2.2 s.
     utterance : str
         What he says, with one of ``VERB_WORDS[verb]`` and, for the object verbs, the target's
@@ -567,6 +567,9 @@ def demonstrate(
         that is not an index into ``objects``, or a target too close or too far.
     TypeError
         ``rng`` is not a numpy Generator.
+    RuntimeError
+        The motion did not fit in 150 frames under the speed cap even after eight ever brisker
+        tries (not seen for objects up to 1.2 m away).
     """
     start, target = _check(verb, start, objects, target, rng)
     vigour = float(rng.lognormal(0.0, 0.2))  # quicker or slower today
