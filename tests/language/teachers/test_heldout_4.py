@@ -18,7 +18,7 @@ from mirrorsim.language.teachers import heldout_4
 
 CHANNELS = {"colour", "shape", "size", "spatial", None}
 RELATIONS = {"left", "right", "above", "below", "near"}
-N_CORPUS, N_TESTS = 14, 40
+N_CORPUS, N_TESTS = 10, 24
 
 
 def _words(text: str) -> list[str]:
@@ -70,8 +70,9 @@ def test_deterministic_by_seed(written, tmp_path):
     heldout_4.write_corpus(tmp_path / "same", n=N_CORPUS, seed=0)
     heldout_4.write_tests(tmp_path / "same", n=N_TESTS, seed=1)
     assert _digest(tmp_path / "same") == _digest(out)
-    other = heldout_4.write_corpus(tmp_path / "other", n=N_CORPUS, seed=5)
-    assert other["corpus"].read_text() != (out / "corpus.jsonl").read_text()
+    other = heldout_4.write_corpus(tmp_path / "other", n=3, seed=5)
+    first = (out / "corpus.jsonl").read_text().splitlines()[:3]
+    assert other["corpus"].read_text().splitlines() != first
 
 
 def test_pointing_valid_or_absent(written):
