@@ -434,6 +434,7 @@ def _say(verb: str, objects: list[dict], target: int | None, rng: np.random.Gene
         return str(rng.choice(_STOP_LINES)).format(x=opener, c=closer)
     if verb == "come":
         return str(rng.choice(_COME_LINES)).format(x=opener, c=closer)
+    assert target is not None  # _check gave every object verb its target
     phrase = str(rng.choice(_VERB_PHRASES[verb]))
     line = str(rng.choice(_FRAMES_OBJ)).format(v=phrase, o=_describe(objects, target, rng))
     return opener + line + closer
