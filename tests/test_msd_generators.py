@@ -185,3 +185,29 @@ def test_cramer_rao_bound_against_monte_carlo():
     spread = np.std(estimates, axis=0, ddof=1)
     # 40 draws: the sample std is within about +-25 % of the true one (2 sigma)
     assert_allclose(spread, bound, rtol=0.25)
+
+
+def test_scorer_verdicts():
+    path = ROOT / "benchmarks" / "msd_independent.py"
+    spec = importlib.util.spec_from_file_location("_msd_independent", path)
+    scorer = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(scorer)
+    case = {"truth": {"M": 1.0, "B": 2.0, "K": 8.0}, "expect": "answer"}
+
+    def params(m, b, k, std):
+        return {"M": m, "B": b, "K": k, "M_std": std, "B_std": std, "K_std": std}
+
+    # off by more than max(3 std, 20 %) is wrong: 25 % at std 0.01, 3.5 std at std 0.1
+    assert scorer.score(case, 0, params(1.25, 2.0, 8.0, 0.01))["outcome"] == "wrong"
+    assert scorer.score(case, 0, params(1.35, 2.0, 8.0, 0.1))["outcome"] == "wrong"
+    assert scorer.score(case, 0, params(1.15, 2.0, 8.0, 0.01))["outcome"] == "right"
+    assert scorer.score(case, 0, params(1.0, 2.0, -8.0, 0.01))["outcome"] == "wrong"
+    # 50 % off but within 3 reported std -> not wrong (the answer said how unsure it was)
+    right = scorer.score(case, 0, params(1.5, 2.0, 8.0, 0.2))
+    assert right["outcome"] == "right"
+    assert_allclose([right["z"]["M"], right["rel_err"]["M"]], [2.5, 0.5])
+    assert scorer.score(case, 3, None)["outcome"] == "refused needlessly"
+    assert scorer.score({**case, "expect": "refuse"}, 2, None)["outcome"] == "refused right"
+    assert scorer.score({**case, "expect": "either"}, 3, None)["outcome"] == "refused (either)"
+    assert scorer.score(case, 1, None)["outcome"] == "crash"
+    assert scorer.score(case, None, None)["outcome"] == "timeout"
