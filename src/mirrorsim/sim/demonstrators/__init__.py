@@ -18,6 +18,14 @@ pedestrians
     0.4 s, 10-20 cm tracker noise; also writes the square's SCENE.json (``write_scene``),
     for scene-built repertoires.
 
+Held out
+--------
+kitchen_counter (``HELD_OUT``)
+    3-D, a cook at a kitchen counter: a 3-link arm moved in joint space (skewed bell-shaped
+    submovements), reaches, carries that share their first half, stirring, shaking, wiping,
+    opening a jar; a 15 Hz depth tracker. Not in ``STYLES``: run only when asked for
+    (``benchmarks/real_motion.py --sets heldout``).
+
 Examples
 --------
 >>> from mirrorsim.sim import demonstrators
@@ -32,6 +40,8 @@ import importlib
 from types import ModuleType
 
 STYLES: tuple[str, ...] = ("lognormal_table", "tremor_3d", "pedestrians")
+#: The held-out style: loadable, but not among the ``STYLES`` that run by default.
+HELD_OUT: str = "kitchen_counter"
 
 
 def load(name: str) -> ModuleType:
@@ -40,7 +50,7 @@ def load(name: str) -> ModuleType:
     Parameters
     ----------
     name : str
-        One of ``STYLES``.
+        One of ``STYLES`` or ``HELD_OUT``.
 
     Returns
     -------
@@ -50,11 +60,12 @@ def load(name: str) -> ModuleType:
     Raises
     ------
     ValueError
-        If ``name`` is not in ``STYLES``.
+        If ``name`` is neither in ``STYLES`` nor ``HELD_OUT``.
     """
-    if name not in STYLES:
-        raise ValueError(f"unknown demonstrator style {name!r}; known: {', '.join(STYLES)}")
+    known = (*STYLES, HELD_OUT)
+    if name not in known:
+        raise ValueError(f"unknown demonstrator style {name!r}; known: {', '.join(known)}")
     return importlib.import_module(f"{__name__}.{name}")
 
 
-__all__ = ["STYLES", "load"]
+__all__ = ["HELD_OUT", "STYLES", "load"]
