@@ -41,8 +41,8 @@ always start at their place).
 Tracker
 -------
 A depth camera over the cook's right shoulder at (0.60, -0.60, 0.75) m, looking at the counter.
-Nominal 15 Hz, the clock 3 % off per recording, frame times jittered by up to 6 ms, and 4 % of
-the frames lost (no row: uneven time steps). A frame is the mean of the hand over a 1/60 s
+Nominal 15 Hz, the clock up to 3 % off per recording, frame times jittered by up to 6 ms, and
+4 % of the frames lost (no row: uneven time steps). A frame is the mean of the hand over a 1/60 s
 exposure, plus noise in the camera's frame: AR(1) (rho 0.6) of 3 mm plus 0.012 s times the hand
 speed, 2.5 times larger along the viewing axis. The hand is not seen (empty ``x, y, z`` cells)
 in bursts (mean 3 frames, starting with probability 1.2 % per frame, 6.2 % when the hand is
