@@ -9,6 +9,8 @@ Side by side in one run, on every test set:
   trials 1-544, recognise 545-604) and 5 folds over recordings (seeded shuffle);
 * **every simulated demonstrator style** of :mod:`mirrorsim.sim.demonstrators` (learn on
   seed 0's recordings, recognise seed 1's): test sets only, nothing here is tuned to them.
+* **the held-out style** (``--sets heldout``, not run by default):
+  ``demonstrators.HELD_OUT`` (``kitchen_counter``), the same pipeline as the styles above;
 * **scene-built** (``--sets scene``): on every style that writes a scene of its world
   (``pedestrians``), the repertoire built from SCENE.json alone against the heading
   baseline (the goal best aligned with the last 2 s of motion), on seed 2's recordings.
@@ -418,6 +420,23 @@ def kinect_splits(recs: list[Recording], k: int, seed: int, quick: bool):
         )
 
 
+def style_sets(styles, n_per: int, methods) -> dict[str, dict[str, dict[str, Any]]]:
+    """Every named demonstrator style: learn on seed 0's recordings, recognise seed 1's."""
+    from mirrorsim.sim.demonstrators import load
+
+    out = {}
+    with tempfile.TemporaryDirectory() as tmp:
+        for style in styles:
+            mod = load(style)
+            a = mod.write_recordings(Path(tmp) / f"{style}-0.csv", n_per_label=n_per, seed=0)
+            b = mod.write_recordings(Path(tmp) / f"{style}-1.csv", n_per_label=n_per, seed=1)
+            train = recordings_of(read_demos(a))
+            test = recordings_of(read_demos(b))
+            print(f"{style}: {len(train)} training, {len(test)} test recordings")
+            out[f"style {style}"] = run_split(style, train, test, methods)
+    return out
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="one fold, 4 recordings per style label")
@@ -426,7 +445,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--methods", default=",".join(METHODS))
     ap.add_argument("--folds", type=int, default=5)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--sets", default="kinect-card,styles,scene")
+    ap.add_argument(
+        "--sets",
+        default="kinect-card,styles,scene",
+        help="comma-separated: kinect-card, styles, heldout (demonstrators.HELD_OUT), scene",
+    )
     args = ap.parse_args(argv)
     import numba
 
@@ -448,19 +471,13 @@ def main(argv: list[str] | None = None) -> int:
             table["kinect-card folds pooled"] = {m: _pool([f[m] for f in folds]) for m in methods}
         else:
             print(f"kinect-card: skipped ({kinect} not found)")
-    if "styles" in sets:
-        from mirrorsim.sim.demonstrators import STYLES, load
+    from mirrorsim.sim.demonstrators import HELD_OUT, STYLES
 
-        n_per = 4 if args.quick else 20
-        with tempfile.TemporaryDirectory() as tmp:
-            for style in STYLES:
-                mod = load(style)
-                a = mod.write_recordings(Path(tmp) / f"{style}-0.csv", n_per_label=n_per, seed=0)
-                b = mod.write_recordings(Path(tmp) / f"{style}-1.csv", n_per_label=n_per, seed=1)
-                train = recordings_of(read_demos(a))
-                test = recordings_of(read_demos(b))
-                print(f"{style}: {len(train)} training, {len(test)} test recordings")
-                table[f"style {style}"] = run_split(style, train, test, methods)
+    n_per = 4 if args.quick else 20
+    if "styles" in sets:
+        table.update(style_sets(STYLES, n_per, methods))
+    if "heldout" in sets:
+        table.update(style_sets((HELD_OUT,), n_per, methods))
     if "scene" in sets:
         table.update(scene_sets(args.quick))
     report(table, methods, args.out)
