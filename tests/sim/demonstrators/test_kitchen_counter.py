@@ -136,16 +136,30 @@ def test_kinematics_round_trip():
     )
 
 
-def test_pairs_share_their_first_half():
-    """oil-to-pan and oil-to-bowl both pass the oil bottle, then part."""
+@pytest.mark.parametrize(
+    ("first", "pair"),
+    [
+        ("oil", (("oil-to-pan", "pan"), ("oil-to-bowl", "bowl"))),
+        ("plate", (("plate-to-rack", "rack"), ("plate-to-sink", "sink"))),
+    ],
+)
+def test_pairs_share_their_first_half(first, pair):
+    """Both carries of a pair pass the same item (unless cut mid-way), then part."""
     rng = np.random.default_rng(4)
     person = kc.draw_person(rng)
-    for lab, end in (("oil-to-pan", "pan"), ("oil-to-bowl", "bowl")):
-        tr = kc.simulate_trial(lab, person, rng)
-        d_oil = np.linalg.norm(tr.hand - np.asarray(kc.PLACES["oil"]), axis=1).min()
-        assert d_oil < 0.06, (lab, d_oil)
-        d_end = np.linalg.norm(tr.hand[-1, :2] - np.asarray(kc.PLACES[end][:2]))
-        assert d_end < 0.08, (lab, d_end)
+    ends = {}
+    for lab, end in pair:
+        ends[lab] = []
+        for _ in range(5):
+            tr = kc.simulate_trial(lab, person, rng)
+            if tr.info["midway"] == 0.0:
+                d_first = np.linalg.norm(tr.hand - np.asarray(kc.PLACES[first]), axis=1).min()
+                assert d_first < 0.06, (lab, d_first)
+            d_end = np.linalg.norm(tr.hand[-1, :2] - np.asarray(kc.PLACES[end][:2]))
+            assert d_end < 0.08, (lab, d_end)
+            ends[lab].append(tr.hand[-1])
+    (a, ea), (b, eb) = ends.items()
+    assert np.linalg.norm(np.mean(ea, axis=0) - np.mean(eb, axis=0)) > 0.15, (a, b)
 
 
 def test_bad_arguments():
