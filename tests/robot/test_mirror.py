@@ -200,3 +200,33 @@ def test_observe_partner_reads_or_sees_the_same_path():
     assert lc == [] and ec.max() < 0.01 and np.allclose(zc, path, atol=0.01)
     with pytest.raises(ValueError, match="seeing must be one of"):
         observe_partner(w, path, np.random.default_rng(0), 0.0, "telepathy")
+
+
+def test_own_point_family_stops_at_each_fraction_with_one_models_prior(body):
+    spec = WorldSpec()
+    start, goal = np.array([0.0, 0.15]), np.array([0.1, 0.45])
+    rep = own_repertoire(
+        body,
+        [("cup", goal)],
+        start,
+        spec.chain,
+        kinds=("reach", "point"),
+        point_fraction=(0.2, 0.6),
+    )
+    assert rep.labels == ("cup/reach", "cup/point@0.20", "cup/point@0.60", "stop", "down")
+    assert rep.action == ("reach", "point", "point", "stop", "down")
+    # the family shares one model's prior: the point of the cup is as likely as its reach
+    assert np.allclose(rep.prior, [0.25, 0.125, 0.125, 0.25, 0.25])
+    pairs = dict(rep.pairs)
+    for k, f in ((1, 0.2), (2, 0.6)):
+        end = start + f * (goal - start)
+        x = np.tile(end, (1, 1))
+        x1 = pairs[k].forward(x, pairs[k].inverse(x), 0.04)
+        assert np.linalg.norm(x1 - end) < 0.005  # held where this member stops
+        x = start[None]
+        x1 = pairs[k].forward(x, pairs[k].inverse(x), 0.04)
+        assert np.linalg.norm(x1 - end) < np.linalg.norm(x - end) - 0.005  # heads there
+    one = own_repertoire(body, [("cup", goal)], start, spec.chain, kinds=("point",))
+    assert one.labels == ("cup/point", "stop", "down") and np.allclose(one.prior, 1 / 3)
+    with pytest.raises(ValueError, match="point_fraction must be in"):
+        own_repertoire(body, [("cup", goal)], start, spec.chain, point_fraction=(0.4, 1.2))

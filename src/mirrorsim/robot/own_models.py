@@ -165,7 +165,7 @@ def own_repertoire(
     kinds: Sequence[str] = ("reach",),
     x0: ArrayLike | None = None,
     push_beyond: float = 0.12,
-    point_fraction: float = 0.4,
+    point_fraction: float | Sequence[float] = 0.4,
 ):
     """The repertoire of the robot's own learned models in the partner's frame.
 
@@ -185,6 +185,11 @@ def own_repertoire(
         :class:`~mirrorsim.understand.repertoire.FieldParams`, as the hand-written
         approaches), ``push`` goes ``push_beyond`` m past it (away from ``start``), ``point``
         stops at ``point_fraction`` of the way from ``start`` to it.
+    point_fraction : float or sequence of float
+        Where ``point`` stops (0-1 of the way). A sequence makes ``point`` a **family**: one
+        model a fraction (``"<id>/point@0.40"``, kind ``point``), the object's point prior
+        shared among them, so how far short the hand stops is a latent the filter infers
+        with the model, as the goal is.
     x0 : array_like, shape (2,), optional
         Where the filter's state starts (``p(x_0)``); ``start`` by default.
     chain : PlanarChain
@@ -199,7 +204,8 @@ def own_repertoire(
     Returns
     -------
     Repertoire
-        With ``len(goals) * len(kinds) + 2`` Python pairs (:func:`repertoire_from_pairs`).
+        With ``len(goals) * len(kinds) + 2`` Python pairs (:func:`repertoire_from_pairs`),
+        ``len(point_fraction) - 1`` more a goal for a point family.
     """
     from mirrorsim.models.inverse import KinematicReach
     from mirrorsim.models.network import NetworkModel, NetworkOutput
@@ -242,30 +248,48 @@ def own_repertoire(
         if kind == "push":
             return g + push_beyond * (g - s) / max(float(np.linalg.norm(g - s)), 1e-9)
         if kind == "point":
-            return s + point_fraction * (g - s)
+            return s + float(family[0]) * (g - s)
         raise ValueError(
             f"own_repertoire kinds must be reach, reach-left, reach-right, push or point, found {kind!r}"
         )
 
-    labels, pairs, target, action = [], [], [], []
+    family = np.atleast_1d(np.asarray(point_fraction, dtype=float))
+    if family.ndim != 1 or family.size == 0 or not np.all((family > 0) & (family < 1)):
+        raise ValueError(
+            f"own_repertoire: point_fraction must be in (0, 1), found {point_fraction!r}"
+        )
+    labels, pairs, target, action, weight = [], [], [], [], []
     for tid, pos in goals:
+        g = np.asarray(pos, dtype=float)
         for kind in kinds:
+            if kind == "point" and not np.isscalar(point_fraction):
+                for f in family:  # the family: one model a fraction, one model's prior
+                    labels.append(f"{tid}/point@{f:.2f}")
+                    pairs.append(pair(s + f * (g - s), gain))
+                    target.append(tid)
+                    action.append(kind)
+                    weight.append(1.0 / family.size)
+                continue
             labels.append(f"{tid}/{kind}")
             side = kind[6:] if kind.startswith("reach-") else None
-            pairs.append(pair(kind_goal(kind, np.asarray(pos, dtype=float)), gain, side))
+            pairs.append(pair(kind_goal(kind, g), gain, side))
             target.append(tid)
             action.append(kind)
+            weight.append(1.0)
     for act, g in (("stop", 0.0), ("down", gain)):
         labels.append(act)
         pairs.append(pair(s, g))
         target.append(None)
         action.append(act)
+        weight.append(1.0)
+    w = np.asarray(weight)
     return repertoire_from_pairs(
         labels,
         pairs,
         start=s if x0 is None else np.asarray(x0, dtype=float).reshape(2),
         sigma_o=sigma_o,
         start_std=start_std,
+        prior=None if np.all(w == 1.0) else w / w.sum(),
         target=target,
         action=action,
     )
