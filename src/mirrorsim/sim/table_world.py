@@ -21,7 +21,14 @@ The world, built as MJCF in code (:func:`build_world_mjcf`):
 * an **overhead camera** ``"overhead"``: perspective (``fovy`` :data:`FOVY`), 1.2 m above the
   table, looking straight down; :meth:`TableWorld.pixel_to_table` and
   :meth:`TableWorld.table_to_pixel` map between its pixels and table coordinates with the
-  pinhole model of that camera.
+  pinhole model of that camera;
+* a **body camera** :data:`BODY_CAMERA` (``"body"``), the robot's view of its own arm: the
+  same lens, straight down from 1.7 m over the middle of the arm's reachable workspace
+  (``(0, -0.30)``), so that a :data:`BODY_VIEW` (4:3) image holds every place the finger can
+  reach (world ``x`` within +-0.70 m, ``y`` from -0.85 to 0.25 m: past the overhead view's
+  sides and behind its near edge, beyond the table's near edge). Only babbling looks
+  through it; the objects and the partner are seen in the overhead camera. The mappings
+  take ``camera=``.
 
 Coordinates: world metres, ``x`` to the robot's right, ``y`` away from the robot, ``z`` up.
 The arm's own frame (what its joints and its learned model speak about) is centimetres with
@@ -61,6 +68,9 @@ __all__ = [
     "COLOURS",
     "SIZES",
     "FOVY",
+    "CAMERAS",
+    "BODY_CAMERA",
+    "BODY_VIEW",
     "ROBOT_GROUP",
     "TableObject",
     "WorldSpec",
@@ -89,6 +99,12 @@ COLOURS: Mapping[str, tuple[float, float, float]] = MappingProxyType(
 SIZES: Mapping[str, float] = MappingProxyType({"small": 0.03, "large": 0.05})
 #: Vertical field of view of the overhead camera, degrees.
 FOVY = 45.0
+#: The camera that sees the arm's whole reachable workspace (babbling watches the hand in it).
+BODY_CAMERA = "body"
+#: The world's cameras, by name.
+CAMERAS: tuple[str, ...] = ("overhead", BODY_CAMERA)
+#: Image size for the body camera, pixels (width, height): 4.9 mm a pixel at the raised finger.
+BODY_VIEW = (320, 240)
 #: Geom group of the robot's arm and the partner's hand (hidden in the robot's view).
 ROBOT_GROUP = 3
 
@@ -225,7 +241,8 @@ def build_world_mjcf(objects: Sequence[TableObject], spec: WorldSpec | None = No
     """The MJCF XML of the table world with ``objects`` on it.
 
     Names: joints ``q1..q3`` and ``lift``, actuators ``a1..a3`` and ``alift``, the finger's
-    tip site ``"hand"``, the partner's mocap body ``"partner"``, camera ``"overhead"``,
+    tip site ``"hand"``, the partner's mocap body ``"partner"``, cameras ``"overhead"`` and
+    ``"body"`` (:data:`BODY_CAMERA`),
     object bodies by their :attr:`TableObject.name`, and one inactive weld equality
     ``"grasp_<name>"`` from the finger to each object (the grasp, :meth:`TableWorld.grasp`).
     """
@@ -282,6 +299,7 @@ def build_world_mjcf(objects: Sequence[TableObject], spec: WorldSpec | None = No
   <worldbody>
     <light name="spot" pos="0.3 -0.2 2.0" dir="-0.15 0.1 -1" castshadow="true" diffuse="0.55 0.55 0.55" specular="0.05 0.05 0.05" cutoff="60"/>
     <camera name="overhead" pos="0 0.05 {cam_h:g}" xyaxes="1 0 0 0 1 0" fovy="{FOVY:g}"/>
+    <camera name="{BODY_CAMERA}" pos="0 -0.3 1.7" xyaxes="1 0 0 0 1 0" fovy="{FOVY:g}"/>
     <geom name="table" type="box" pos="0 0.05 -0.02" size="0.8 0.7 0.02" rgba="0.82 0.82 0.8 1" friction="{spec.friction:g} 0.005 0.0001"/>
     <body name="base" pos="{bx:g} {by:g} {_LINK_Z:g}" quat="0.70710678 0 0 0.70710678">
       <geom type="cylinder" size="0.04 {_LINK_Z / 2:g}" pos="0 0 -{_LINK_Z / 2:g}" rgba="0.2 0.2 0.25 1" group="{g}" contype="0" conaffinity="0"/>
@@ -353,7 +371,7 @@ class TableWorld:
         self._bodies = {
             o.name: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, o.name) for o in self.objects
         }
-        self._cam = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, "overhead")
+        self._cams = {c: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_CAMERA, c) for c in CAMERAS}
         self._partner = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "partner")
         self._finger_body = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "finger")
         self._welds = {
@@ -625,17 +643,24 @@ class TableWorld:
         return self._renderers[key]
 
     def render(
-        self, *, width: int = 480, height: int = 480, robot: bool = True
+        self,
+        *,
+        width: int = 480,
+        height: int = 480,
+        robot: bool = True,
+        camera: str = "overhead",
     ) -> NDArray[np.uint8]:
-        """The overhead camera's RGB image, shape (height, width, 3).
+        """A camera's RGB image, shape (height, width, 3).
 
-        ``robot=False`` hides the arm and the partner's hand (the robot's view of the table).
+        ``robot=False`` hides the arm and the partner's hand (the robot's view of the table);
+        ``camera`` is one of :data:`CAMERAS`.
         """
+        self._cam_id(camera)
         r = self._renderer(width, height)
         opt = mujoco.MjvOption()
         opt.geomgroup[ROBOT_GROUP] = 1 if robot else 0
         opt.sitegroup[ROBOT_GROUP] = 0
-        r.update_scene(self.data, camera="overhead", scene_option=opt)
+        r.update_scene(self.data, camera=camera, scene_option=opt)
         return r.render().copy()
 
     def close(self) -> None:
@@ -643,23 +668,32 @@ class TableWorld:
             r.close()
         self._renderers.clear()
 
-    def _camera(self, width: int, height: int) -> tuple[Array, Array, float]:
-        pos = self.data.cam_xpos[self._cam].copy()
-        rot = self.data.cam_xmat[self._cam].reshape(3, 3).copy()
-        f = 0.5 * height / math.tan(math.radians(self.model.cam_fovy[self._cam]) / 2)
+    def _cam_id(self, camera: str) -> int:
+        if camera not in self._cams:
+            raise ValueError(f"camera must be one of {CAMERAS}, found {camera!r}")
+        return int(self._cams[camera])
+
+    def _camera(self, width: int, height: int, camera: str) -> tuple[Array, Array, float]:
+        c = self._cam_id(camera)
+        pos = self.data.cam_xpos[c].copy()
+        rot = self.data.cam_xmat[c].reshape(3, 3).copy()
+        f = 0.5 * height / math.tan(math.radians(self.model.cam_fovy[c]) / 2)
         return pos, rot, f
 
-    def pixel_to_table(self, uv: ArrayLike, width: int, height: int, z: float = 0.0) -> Array:
+    def pixel_to_table(
+        self, uv: ArrayLike, width: int, height: int, z: float = 0.0, camera: str = "overhead"
+    ) -> Array:
         """Pixels ``(u right, v down)`` -> the point of the plane at height ``z`` seen there (m).
 
-        Pinhole model of the overhead camera (MuJoCo: the camera looks along its ``-z``,
-        ``x`` right, ``y`` up; focal length ``(H / 2) / tan(fovy / 2)`` pixels).
+        Pinhole model of ``camera`` (one of :data:`CAMERAS`; MuJoCo: the camera looks along
+        its ``-z``, ``x`` right, ``y`` up; focal length ``(H / 2) / tan(fovy / 2)`` pixels,
+        square pixels).
 
         Returns
         -------
         ndarray, shape (..., 2)
         """
-        pos, rot, f = self._camera(width, height)
+        pos, rot, f = self._camera(width, height, camera)
         uv = np.asarray(uv, dtype=float)
         d_cam = np.stack(
             [(uv[..., 0] - width / 2) / f, -(uv[..., 1] - height / 2) / f, -np.ones(uv.shape[:-1])],
@@ -669,9 +703,14 @@ class TableWorld:
         t = (z - pos[2]) / d[..., 2]
         return pos[:2] + t[..., None] * d[..., :2]
 
-    def table_to_pixel(self, xyz: ArrayLike, width: int, height: int) -> Array:
-        """World points (m, shape (..., 3), or (..., 2) on the table top) -> pixels (u, v)."""
-        pos, rot, f = self._camera(width, height)
+    def table_to_pixel(
+        self, xyz: ArrayLike, width: int, height: int, camera: str = "overhead"
+    ) -> Array:
+        """World points (m, shape (..., 3), or (..., 2) on the table top) -> pixels (u, v).
+
+        Through ``camera`` (one of :data:`CAMERAS`); returns shape (..., 2).
+        """
+        pos, rot, f = self._camera(width, height, camera)
         p = np.asarray(xyz, dtype=float)
         if p.shape[-1] == 2:
             p = np.concatenate([p, np.zeros(p.shape[:-1] + (1,))], axis=-1)
