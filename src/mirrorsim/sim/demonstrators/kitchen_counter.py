@@ -472,7 +472,7 @@ def _track(t_true: np.ndarray, hand: np.ndarray, rng: np.random.Generator):
     obs = blur + cam @ basis
     # outliers: the other hand, or a flying depth pixel
     out = rng.random(tf.size) < 0.015
-    for k in np.flatnonzero(out):
+    for k in np.flatnonzero(out).tolist():
         if rng.random() < 0.5:
             obs[k] = np.array([-0.05, -0.02, 0.08]) + rng.normal(0.0, 0.03, 3)
         else:
