@@ -96,7 +96,7 @@ def test_take_is_grounded_only_in_its_order():
         "reach",
     ]
     assert verb_right("take", m["take"]) and verb_right("push", m["push"])
-    assert verb_right("come", m["back"]) and not verb_right("take", m["push"])
+    assert verb_right("come", m["come back"]) and not verb_right("take", m["push"])
     backwards = dict(m["take"], sequence=[["down"], ["reach"]])
     assert not verb_right("take", backwards)
     assert not verb_right("take", {"kinds": ["down"], "sequence": [[], ["down"]]})  # the old error
@@ -120,7 +120,8 @@ def test_ground_verbs_finds_single_models_and_families():
             ch.append(0.9 * v + 0.1 * rng.dirichlet(np.ones(len(KINDS))))
     m = ground_verbs(utt, ch)
     assert m["push"]["kinds"] == ["push"]
-    assert m["point"]["kinds"] == ["point"] and m["at"]["kinds"] == ["point"]
+    assert m["point at"]["kinds"] == ["point"]  # said only together: one unit
+    assert ground_verbs(utt, ch, units=False)["at"]["kinds"] == ["point"]
     assert m["take"]["kinds"] == ["down", "reach"]
     assert m["stop"]["kinds"] == ["stop"]
     # "cup" is said with push and take: it lifts push, reach and down by 0.2-0.4 only
@@ -183,3 +184,61 @@ def test_learn_verbs_from_an_independent_partner_scores_its_own_words():
             not ok and bool(m["kinds"]) for ok, m in zip(got, v["words"].values(), strict=True)
         ]
         assert v["right"] == (any(got) and not any(wrong))
+
+
+def test_verb_channel_decides_after_the_hand_leaves_its_start():
+    """At the rest every move shares, down (whose goal it is) and stop explain a still hand."""
+    rep = SimpleNamespace(action=("reach", "push", "point", "stop", "down"), sigma_o=0.01)
+    post = np.zeros((40, 5))
+    post[:12] = [0.0, 0.0, 0.0, 0.2, 0.8]  # still at the rest: down decided at frame 4
+    post[12:] = [0.9, 0.05, 0.0, 0.05, 0.0]  # the reach, decided at frame 12 + 4
+    z = np.zeros((40, 2))
+    z[12:] = np.linspace(0.0, 0.3, 28)[:, None] * [0.0, 1.0]
+    z[12:, 0] += 0.001
+    z[0] = np.nan  # a lost first frame: the start is where the hand is first seen
+    assert np.allclose(verb_channel(rep, post), mass_channel(rep, post[4:]))  # without z
+    left = int(np.flatnonzero(np.linalg.norm(z - z[1], axis=1) > 0.03)[0])
+    ch = verb_channel(rep, post, z=z)
+    assert np.allclose(ch, mass_channel(rep, post[left + 4 :]))  # the reach's decision
+    assert ch[KINDS.index("down")] == 0.0
+    # a hand that never leaves (the project's "stop") is taken from its first decision
+    assert np.allclose(verb_channel(rep, post, z=np.zeros((40, 2))), verb_channel(rep, post))
+    with pytest.raises(ValueError, match="z must be of shape"):
+        verb_channel(rep, post, z=z[:5])
+
+
+def test_a_family_decides_as_one_model():
+    """Three points of one object at 0.3 each: the family is above 0.7, no member is."""
+    rep = SimpleNamespace(
+        action=("reach", "point", "point", "point", "stop", "down"),
+        labels=("cup/reach", "cup/point@0.20", "cup/point@0.40", "cup/point@0.60", "stop", "down"),
+    )
+    post = np.zeros((20, 6))
+    post[:6] = [0.4, 0.1, 0.1, 0.1, 0.2, 0.1]
+    post[6:] = [0.05, 0.3, 0.3, 0.3, 0.05, 0.0]
+    assert np.allclose(verb_channel(rep, post), mass_channel(rep, post[10:]))
+    alone = SimpleNamespace(action=rep.action)  # one model a family: never decides
+    assert np.allclose(verb_channel(alone, post), mass_channel(rep, post))
+
+
+def test_words_said_only_together_are_one_unit():
+    from mirrorsim.robot.verbs import score_verbs, word_units
+
+    utt = ["i pick up the cup", "pick up the box", "take the cup", "hold still", "hold still now"]
+    assert word_units(utt) == [
+        ["i", "pick up", "the", "cup"],
+        ["pick up", "the", "box"],
+        ["take", "the", "cup"],
+        ["hold still"],
+        ["hold still", "now"],
+    ]
+    # "up" said alone once: the evidence no longer joins it to "pick"
+    assert word_units([*utt, "up"])[0] == ["i", "pick", "up", "the", "cup"]
+    assert word_units(["the red", "the blue"]) == [["the", "red"], ["the", "blue"]]
+    m = {"pick up": {"kinds": ["down"], "sequence": [[], ["down"]]}}
+    vw = {v: (v,) for v in VERBS} | {"take": ("take", "pick up")}
+    assert score_verbs(m, vw)["take"]["words"] == {"pick up": m["pick up"]}  # take's unit
+    assert not score_verbs(m, vw)["take"]["right"]  # {down} alone: come's meaning
+    point = {"point at": {"kinds": ["point"], "sequence": [["point"], []]}}
+    got = score_verbs(point)["point"]  # the project's "point at" is read by its first word
+    assert got["word"] == "point at" and got["right"]

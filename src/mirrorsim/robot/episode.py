@@ -442,8 +442,12 @@ def run_episodes(
 
 def verb_meanings(learned: dict[str, Any] | None) -> dict[str, frozenset[str]]:
     """Verb -> the kinds it means: from :func:`~mirrorsim.robot.verbs.learn_verbs`'s result
-    (every taught verb's learned kinds, empty when it learned none), or the fixed meanings."""
+    (every taught verb's learned kinds, of its word or the unit it is said in, "point at";
+    empty when it learned none), or the fixed meanings."""
     if learned is None:
         return dict(FIXED_MEANINGS)
     words = learned.get("words", {})
-    return {v: frozenset(words.get(v, {}).get("kinds", ())) for v in learned["verbs"]}
+    return {
+        v: frozenset(words.get(x.get("word", v), {}).get("kinds", ()))
+        for v, x in learned["verbs"].items()
+    }

@@ -126,7 +126,8 @@ def verb_lines(v: dict[str, Any]) -> list[str]:
             f"| {verb} | {', '.join(r['names'])} | {', '.join(r['learned']) or '-'} | "
             f"{'yes' if r['right'] else 'NO'} |"
         )
-    other = {w: m["kinds"] for w, m in v["words"].items() if m["kinds"] and w not in v["verbs"]}
+    said = {r.get("word", k) for k, r in v["verbs"].items()}  # "point at": the verb's unit
+    other = {w: m["kinds"] for w, m in v["words"].items() if m["kinds"] and w not in said}
     lines += ["", f"- other words with a meaning on the verb channel: {other or 'none'}"]
     return lines
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import re
 import time
+from collections import Counter
 from collections.abc import Mapping, Sequence
 from types import ModuleType
 from typing import Any
@@ -55,8 +56,11 @@ __all__ = [
     "PARTS",
     "DECISION_THRESHOLD",
     "DECISION_HOLD",
+    "LEAVE",
     "CHANNELS",
+    "channel_of",
     "ORDER",
+    "POINT_FRACTIONS",
     "act_path",
     "verb_channel",
     "mass_channel",
@@ -85,8 +89,14 @@ PARTS = 2
 #: The decision rule (3.4.1) from whose first decision the verb channel averages the frames.
 DECISION_THRESHOLD = 0.7
 DECISION_HOLD = 5
+#: The hand has left its start this many observation noises from where it was first seen.
+LEAVE = 3.0
 #: Families of models in their order (the kinds named early to late).
 ORDER: Mapping[str, tuple[str, ...]] = {"take": ("reach", "down")}
+#: The robot's point model is a family (session 6): it stops at one of these fractions of the
+#: way from the start to the object, a latent the filter infers with the model as it infers
+#: the goal (:func:`mirrorsim.robot.own_models.own_repertoire`); 0.4 alone until session 6.
+POINT_FRACTIONS = (0.2, 0.4, 0.6)
 #: The lift of a kind's mean mass over the background that puts it in a word's meaning.
 LIFT = 0.2
 #: Family-wise level of the test that a word's lift is more than chance.
@@ -156,8 +166,10 @@ def verb_channel(
     posterior: Array,
     parts: int = PARTS,
     *,
+    z: ArrayLike | None = None,
     threshold: float = DECISION_THRESHOLD,
     hold: int = DECISION_HOLD,
+    leave: float = LEAVE,
 ) -> Array:
     """The posterior summed per kind, averaged over each part of the frames from the decision.
 
@@ -167,20 +179,34 @@ def verb_channel(
     starting hand shares the mass, so those frames say where the hand started, not what it
     did ("come back" starts held at the object, and its reach mass there was lifted over the
     other verbs'; "take"'s early reach was spread over the push and the point of the same
-    object). The frames from the decision on are cut into ``parts`` equal parts (early to
-    late), and the channel is each part's mean mass of each kind of :data:`KINDS`, part after
-    part: it carries the order of the models ("take" is a reach, then a return). All frames
-    are used when the filter never decides.
+    object). With the observations ``z``, the decision is the first one made after the
+    hand has left where it was first seen (``leave`` times the repertoire's observation
+    noise away): every move starts there, and there ``down``, whose goal it is, and ``stop``
+    explain the still hand alike, so a decision on ``down`` before the hand moves is a
+    decision on the start every move shares, not on the move (a hand that never leaves its
+    start is taken from its first decision). The models of a family (:data:`POINT_FRACTIONS`'
+    points of one object, ``"<id>/point@<fraction>"``) decide together, as one model whose
+    latent the filter infers. The frames from the decision on are cut into ``parts`` equal
+    parts (early to late), and the channel is each part's mean mass of each kind of
+    :data:`KINDS`, part after part: it carries the order of the models ("take" is a reach,
+    then a return). All the frames (from the hand's leaving) are used when the filter never
+    decides.
 
     Parameters
     ----------
     rep : Repertoire
-        Its ``action`` names each model's kind.
+        Its ``action`` names each model's kind, its ``labels`` (optional) the families, its
+        ``sigma_o`` (optional, 0.01 m otherwise) the observation noise.
     posterior : ndarray, shape (T, M)
         The filter's posterior over the models, one row a frame (T >= ``parts``).
     parts : int
+    z : array_like, shape (T, 2), optional
+        The observed hand (partner frame, m; NaN rows where it was lost).
     threshold, hold : float, int
         The decision rule (0.7 and 5 frames in the thesis).
+    leave : float
+        How far from where it was first seen the hand has left its start, in observation
+        noises.
 
     Returns
     -------
@@ -195,10 +221,37 @@ def verb_channel(
             f"verb_channel needs a posterior of shape (T >= {parts}, M = {len(rep.action)}), "
             f"found {post.shape}"
         )
-    labels = [f"{i}:{a}" for i, a in enumerate(rep.action)]
-    d = decide(post, np.arange(post.shape[0]) * _DT, labels, threshold=threshold, hold=hold)
-    first = 0 if d is None else min(d.frame, post.shape[0] - parts)
-    return mass_channel(rep, post[first:], parts)
+    groups = _families(rep)
+    fam = np.stack([post[:, g].sum(axis=1) for g in groups.values()], axis=1)
+    t = np.arange(post.shape[0]) * _DT
+    moved = 0
+    if z is not None:
+        zz = np.asarray(z, dtype=float)
+        if zz.shape != (post.shape[0], 2):
+            raise ValueError(
+                f"verb_channel: z must be of shape ({post.shape[0]}, 2) like the posterior's "
+                f"frames, found {zz.shape}"
+            )
+        seen = np.flatnonzero(np.isfinite(zz).all(axis=1))
+        if seen.size:
+            away = np.linalg.norm(zz[seen] - zz[seen[0]], axis=1)
+            out = seen[away > leave * float(getattr(rep, "sigma_o", 0.01))]
+            moved = int(out[0]) if out.size else 0
+    d = decide(fam[moved:], t[moved:], list(groups), threshold=threshold, hold=hold)
+    first = moved if d is None else moved + d.frame
+    return mass_channel(rep, post[min(first, post.shape[0] - parts) :], parts)
+
+
+def _families(rep) -> dict[str, list[int]]:
+    """The models of each family (``"cup/point@0.40"`` is of ``"cup/point"``), in order.
+
+    A repertoire without ``labels`` (a trace of session 5) has one model a family.
+    """
+    labels = getattr(rep, "labels", None) or [f"{i}:{a}" for i, a in enumerate(rep.action)]
+    out: dict[str, list[int]] = {}
+    for i, lab in enumerate(labels):
+        out.setdefault(lab.split("@")[0], []).append(i)
+    return out
 
 
 def mass_channel(rep, posterior: Array, parts: int = 2) -> Array:
@@ -241,7 +294,8 @@ CHANNELS = {
         verb_channel,
         "the filter's posterior over the robot's own models, summed per kind and averaged "
         f"over each of {PARTS} parts of the frames from its first decision "
-        f"({DECISION_THRESHOLD} for {DECISION_HOLD} frames), early to late",
+        f"({DECISION_THRESHOLD} for {DECISION_HOLD} frames; a point family deciding as one) "
+        f"after the hand has left its start ({LEAVE:g} observation noises), early to late",
     ),
     "mass": (
         mass_channel,
@@ -251,8 +305,76 @@ CHANNELS = {
 }
 
 
+def channel_of(channel: str, rep, posterior: Array, z: ArrayLike | None = None) -> Array:
+    """The verb channel ``channel`` of :data:`CHANNELS` of one demonstration.
+
+    Parameters
+    ----------
+    channel : {"decided", "mass"}
+    rep : Repertoire
+        Or anything with its ``action`` (and ``labels``, ``sigma_o``).
+    posterior : ndarray, shape (T, M)
+    z : array_like, shape (T, 2), optional
+        The observed hand: the decided channel starts after the hand has left its start.
+
+    Returns
+    -------
+    ndarray, shape (PARTS * len(KINDS),)
+    """
+    if channel not in CHANNELS:
+        raise ValueError(f"channel must be one of {tuple(CHANNELS)}, found {channel!r}")
+    if channel == "decided":
+        return verb_channel(rep, posterior, z=z)
+    return CHANNELS[channel][0](rep, posterior)
+
+
+def word_units(utterances: Sequence[str]) -> list[list[str]]:
+    """Each utterance's words, the words that are only ever said together joined as one unit.
+
+    Two words are one unit ("pick up", "hold still") where the evidence says so: every time
+    the first is said the second follows, the second is never said without the first before
+    it, and the pair is said at least twice. The most frequent such pair is joined first, and
+    so on until none is left (a unit can grow: "i'm going").
+
+    Parameters
+    ----------
+    utterances : sequence of str
+        Words separated by spaces.
+
+    Returns
+    -------
+    list of list of str
+        One list of units an utterance (``["now", "i", "pick up", "the", "cup"]``).
+    """
+    words = [u.split() for u in utterances]
+    while True:
+        said = Counter(w for ws in words for w in ws)
+        pairs = Counter(p for ws in words for p in zip(ws, ws[1:], strict=False))
+        joint = [
+            (n, p)
+            for p, n in pairs.items()
+            if p[0] != p[1] and n >= 2 and said[p[0]] == n == said[p[1]]
+        ]
+        if not joint:
+            return words
+        a, b = max(joint)[1]
+        for k, ws in enumerate(words):
+            out: list[str] = []
+            for w in ws:
+                if out and out[-1] == a and w == b:
+                    out[-1] = f"{a} {b}"
+                else:
+                    out.append(w)
+            words[k] = out
+
+
 def ground_verbs(
-    utterances: Sequence[str], channels: ArrayLike, *, lift: float = LIFT, alpha: float = ALPHA
+    utterances: Sequence[str],
+    channels: ArrayLike,
+    *,
+    lift: float = LIFT,
+    alpha: float = ALPHA,
+    units: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """What each word means on the verb channel (multiple-instance learner, one instance a bag).
 
@@ -267,11 +389,14 @@ def ground_verbs(
         the word's meaning.
     alpha : float
         Family-wise level of the one-sided Welch z test of that lift (Bonferroni).
+    units : bool
+        Learn the words said only together as one unit (:func:`word_units`: "pick up"), not
+        each of them (until session 6).
 
     Returns
     -------
     dict
-        For each word said at least twice and not in every utterance: ``kinds`` (its
+        For each word (or unit) said at least twice and not in every utterance: ``kinds`` (its
         meaning, the kinds of every part, possibly empty: no verb), ``sequence`` (the kinds
         of each part, early to late), ``positive`` and ``background`` (the means per channel
         dimension), ``z`` (the tests' statistics) and ``z_bound``.
@@ -287,7 +412,7 @@ def ground_verbs(
             f"found {X.shape}"
         )
     parts = X.shape[1] // len(KINDS)
-    words = [u.split() for u in utterances]
+    words = word_units(utterances) if units else [u.split() for u in utterances]
     vocab = sorted({w for ws in words for w in ws})
     tested = [w for w in vocab if 2 <= sum(w in ws for ws in words) < len(words)]
     bound = float(norm.isf(alpha / max(1, len(tested) * X.shape[1])))
@@ -348,27 +473,38 @@ def score_verbs(
         A partner's ``VERB_WORDS``: each verb is then scored through its own words
         (:func:`own_words`): right when at least one of them is learned right
         (:func:`verb_right`) and none is learned as another meaning. Without it, the verb's
-        own word (the key of :data:`VERBS`) is scored.
+        own word (the key of :data:`VERBS`) is scored. A unit of words (:func:`word_units`:
+        "pick up", "point at") is one of a verb's words when one of its words is and none is
+        another verb's.
 
     Returns
     -------
     dict
         For each verb: ``names``, ``order``, ``learned``, ``right`` (and ``words`` with
-        ``verb_words``; ``sequence`` without).
+        ``verb_words``; ``word`` and ``sequence`` without).
     """
     own = own_words(verb_words) if verb_words is not None else None
     verbs: dict[str, dict[str, Any]] = {}
     for verb, (_phrase, names) in VERBS.items():
         base = {"names": sorted(names), "order": list(ORDER.get(verb, ()))}
         if own is None:
-            m = meanings.get(verb)
+            key = (
+                verb if verb in meanings else next((w for w in meanings if verb in w.split()), verb)
+            )
+            m = meanings.get(key)
             verbs[verb] = base | {
+                "word": key,
                 "learned": m["kinds"] if m else [],
                 "sequence": m["sequence"] if m else [],
                 "right": verb_right(verb, m),
             }
             continue
-        said = {w: meanings[w] for w in own[verb] if w in meanings}
+        others = {w for u in VERBS if u != verb for w in own[u]}
+        said = {
+            w: meanings[w]
+            for w in sorted(meanings)
+            if set(w.split()) & set(own[verb]) and not set(w.split()) & others
+        }
         right = [w for w, mw in said.items() if verb_right(verb, mw)]
         wrong = [w for w, mw in said.items() if mw["kinds"] and w not in right]
         verbs[verb] = base | {
@@ -418,6 +554,7 @@ def learn_verbs(
     seeing: str = "camera",
     partner: ModuleType | None = None,
     channel: str = "decided",
+    point_fractions: float | Sequence[float] = POINT_FRACTIONS,
 ) -> dict[str, Any]:
     """The partner shows every verb ``per_verb`` times on fresh tables; the robot grounds them.
 
@@ -444,6 +581,9 @@ def learn_verbs(
         The verb channel: the masses from the filter's first decision on
         (:func:`verb_channel`), or those of all the frames (:func:`mass_channel`, the
         channel until session 5).
+    point_fractions : float or sequence of float
+        Where the robot's point model stops (fractions of the way to the object): a family by
+        default (:data:`POINT_FRACTIONS`); 0.4 is the one point model of session 5.
 
     Returns
     -------
@@ -500,18 +640,26 @@ def learn_verbs(
             continue
         goals = [(t.id, t.position) for t in scene.targets]
         rep = own_repertoire(
-            body, goals, start, spec.chain, kinds=("reach", "push", "point"), x0=z[seen[0]]
+            body,
+            goals,
+            start,
+            spec.chain,
+            kinds=("reach", "push", "point"),
+            x0=z[seen[0]],
+            point_fraction=point_fractions,
         )
         t = np.arange(len(z)) * _DT
         res = recognize(rep, z, t, FilterConfig(n_particles=n_particles), rng=rng)
         utterances.append(words)
-        channels.append(CHANNELS[channel][0](rep, res.posterior))
+        channels.append(channel_of(channel, rep, res.posterior, z))
         traces.append(
             {
                 "verb": verb,
                 "words": words,
                 "action": list(rep.action),
+                "labels": list(rep.labels),
                 "posterior": np.round(res.posterior, 3).tolist(),
+                "z": np.round(z, 4).tolist(),
             }
         )
     meanings = ground_verbs(utterances, channels)
