@@ -15,10 +15,12 @@ verb), once for each ``--seeing`` mode; the two modes see the same reaches. Each
 written to ``OUT/<part>-<seeing>-s<S>.json``. ``--summary`` pools mirror files (over seeds) and
 prints :func:`mirrorsim.robot.mirror.summarise_mirror` of them. ``--part seeing`` measures
 the hands seen in still images against the simulator (:func:`seeing_accuracy`).
-``--channel`` picks the verb channel (:data:`mirrorsim.robot.verbs.CHANNELS`) and
-``--per-verb`` the demonstrations a verb. ``--regrade`` grounds the verbs of verbs files again
+``--channel`` picks the verb channel (:data:`mirrorsim.robot.verbs.CHANNELS`),
+``--per-verb`` the demonstrations a verb and ``--point-fractions`` the robot's point family
+(:data:`mirrorsim.robot.verbs.POINT_FRACTIONS` by default; ``0.4`` is session 5's one point). ``--regrade`` grounds the verbs of verbs files again
 from the filter's posteriors they keep (``traces``) with ``--channel`` (:func:`regrade`): the
-demonstrations and the filter runs are the same, only the channel differs.
+demonstrations and the filter runs are the same, only the channel differs (``--no-units``:
+each word alone, as until session 6).
 """
 
 from __future__ import annotations
@@ -81,20 +83,30 @@ def seeing_accuracy(seed: int, n: int = 60) -> dict:
     return out
 
 
-def regrade(result: dict, channel: str) -> dict:
+def regrade(result: dict, channel: str, units: bool = True) -> dict:
     """Ground the verbs of a :func:`~mirrorsim.robot.verbs.learn_verbs` result again.
 
     The same demonstrations and filter posteriors (the result's ``traces``), another
-    channel; the partner's own words score its verbs as in ``learn_verbs``.
+    channel (:func:`~mirrorsim.robot.verbs.channel_of`; the decided channel starts after the
+    hand left its start where the traces keep the observations, ``z``, since session 6),
+    with or without word units; the partner's own words score its verbs as in
+    ``learn_verbs``.
     """
     from types import SimpleNamespace
 
-    from mirrorsim.robot.verbs import CHANNELS, ground_verbs, score_verbs
+    from mirrorsim.robot.verbs import channel_of, ground_verbs, score_verbs
 
-    fn = CHANNELS[channel][0]
     traces = result["traces"]
-    X = [fn(SimpleNamespace(action=tr["action"]), np.array(tr["posterior"])) for tr in traces]
-    meanings = ground_verbs([tr["words"] for tr in traces], X)
+    X = [
+        channel_of(
+            channel,
+            SimpleNamespace(action=tr["action"], labels=tr.get("labels")),
+            np.array(tr["posterior"]),
+            np.array(tr["z"], dtype=float) if "z" in tr else None,
+        )
+        for tr in traces
+    ]
+    meanings = ground_verbs([tr["words"] for tr in traces], X, units=units)
     vw = None
     if not result["partner"].startswith("the project"):
         from mirrorsim.robot.partners import load
@@ -134,10 +146,18 @@ def main(argv: list[str]) -> int:
     ap.add_argument("--channel", default="decided", help="verbs: decided or mass")
     ap.add_argument("--per-verb", type=int, default=10, help="verbs: demonstrations a verb")
     ap.add_argument("--regrade", nargs="*", type=Path, help="verbs files to ground again")
+    ap.add_argument(
+        "--no-units", action="store_true", help="regrade: each word alone, no units ('pick up')"
+    )
+    ap.add_argument(
+        "--point-fractions",
+        default=None,
+        help="verbs: the point family's fractions, comma-separated (0.4: session 5's one point)",
+    )
     a = ap.parse_args(argv)
     if a.regrade:
         for f in a.regrade:
-            r = regrade(json.loads(f.read_text()), a.channel)
+            r = regrade(json.loads(f.read_text()), a.channel, units=not a.no_units)
             print(f, a.channel, r["grounded_right"], "wrong:", json.dumps(r["wrong"]))
         return 0
     from mirrorsim.robot.mirror import SEEING, summarise_mirror
@@ -171,6 +191,9 @@ def main(argv: list[str]) -> int:
             from mirrorsim.robot.verbs import learn_verbs
 
             kw = {}
+            if a.point_fractions:
+                fr = [float(v) for v in a.point_fractions.split(",")]
+                kw["point_fractions"] = fr[0] if len(fr) == 1 else fr
             if a.partner:
                 import importlib
 
@@ -187,6 +210,8 @@ def main(argv: list[str]) -> int:
         tag = f"-{a.partner}" if a.partner else (f"-t{a.tables}" if a.part == "mirror" else "")
         if a.part == "verbs" and a.per_verb != 10:
             tag += f"-v{a.per_verb}"
+        if a.part == "verbs" and a.point_fractions:
+            tag += f"-p{a.point_fractions.replace(',', '_')}"
         f = a.out / f"{a.part}{tag}-{m}-s{a.seed}.json"
         f.write_text(json.dumps(r, indent=1, default=str))
         print(f, r["wall_s"], "s wall", flush=True)
