@@ -2,6 +2,7 @@
 
     python benchmarks/faces_speech.py [--set issue|dev|heldout|heldout2|heldout3] [--quick] [--commands 4]
                                       [--no-peer] [--no-floor] [--no-reject] [--warps 1.0]
+                                      [--no-ask] [--no-accents]
 
 espeak-ng says "yes", "no", commands over the demo lexicon's words (seeded, as
 :func:`mirrorsim.faces.speech.commands_of` draws them) and sentences outside the grammar
@@ -13,6 +14,10 @@ set; the WAVs (16 kHz mono) are heard by
   confidence against the phone loop (``--no-floor`` / ``--no-reject`` turn them off), heard
   at the frequency warp whose phone loop scores best (``--warps``, default
   :data:`~mirrorsim.faces.speech.WARPS`; ``--warps 1.0`` hears unwarped, as session 4 did);
+  commands heard unsurely are asked back ("Did you say: ...?", the person's truthful yes or
+  no said by espeak-ng in the same voice and heard as an answer; ``--no-ask`` drops them as
+  before session 6), and the grammar's words have the pronunciations of espeak-ng's English
+  accents besides the dictionary's (``--no-accents``: the dictionary's alone);
 * peer "open vocabulary": the same decoder with the package's general English language
   model (``en-us.lm.bin``), no grammar.
 
@@ -162,6 +167,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--no-floor", action="store_true", help="hear without the noise floor")
     ap.add_argument("--no-reject", action="store_true", help="take every hypothesis")
     ap.add_argument("--wrong", action="store_true", help="list what was not heard right")
+    ap.add_argument("--no-ask", action="store_true", help="drop unsure commands (not asked back)")
+    ap.add_argument(
+        "--no-accents", action="store_true", help="the dictionary's pronunciations alone"
+    )
     ap.add_argument(
         "--warps", default=None, help="frequency warps, comma-separated (default: WARPS)"
     )
@@ -187,10 +196,12 @@ def main(argv: list[str] | None = None) -> int:
         options["reject_below"] = float("-inf")
     if args.warps:
         options["warps"] = tuple(float(a) for a in args.warps.split(","))
+    if args.no_accents:
+        options["accents"] = ()
     print(f"warps {options.get('warps', WARPS)}")
     print(
         f"{'hearer':16s} {'voice':13s} {'answers right/wrong/none':>25s} "
-        f"{'cmd words right/wrong/none':>27s} {'commands':>8s} {'refused':>7s}"
+        f"{'cmd words right/wrong/none':>27s} {'commands':>8s} {'refused':>7s} {'asked':>6s}"
     )
     rows = []
     hearers = [("mirrorsim", lambda: Hearing(lex, **options)), ("open vocabulary", _OpenVocabulary)]
@@ -205,6 +216,7 @@ def main(argv: list[str] | None = None) -> int:
             seed=spec["seed"],
             hearing=make(),
             distractors=spec["distractors"],
+            ask_back=not args.no_ask,
         )
         rows.append((name, res))
         for voice in (*spec["voices"], "all"):
@@ -213,8 +225,16 @@ def main(argv: list[str] | None = None) -> int:
                 f"{name:16s} {voice:13s} {_pct(r.answers_right)} {_pct(r.answers_wrong)} "
                 f"{_pct(r.answers_unheard)}    {_pct(r.command_words_right)} "
                 f"{_pct(r.command_words_wrong)} {_pct(r.command_words_unheard)}   "
-                f"{_pct(r.commands_right)} {_pct(r.distractors_refused)}"
+                f"{_pct(r.commands_right)} {_pct(r.distractors_refused)} "
+                f"{_pct(r.commands_asked)}"
             )
+        first = loop_rates(res.utterances, ask_back=False)
+        print(
+            f"{name:16s} first hearing (before asking back): answers {_pct(first.answers_right)} "
+            f"right; command words {_pct(first.command_words_right)} right / "
+            f"{_pct(first.command_words_wrong)} wrong / {_pct(first.command_words_unheard)} "
+            f"unheard; distractors refused {_pct(first.distractors_refused)}"
+        )
         n = {
             k: sum(u.kind == k for u in res.utterances) for k in ("answer", "command", "distractor")
         }
@@ -234,7 +254,7 @@ def main(argv: list[str] | None = None) -> int:
                     or u.kind == "distractor"
                     and u.heard
                 ):
-                    tag = "rejected" if u.rejected else ""
+                    tag = ("asked " if u.asked else "") + ("rejected" if u.rejected else "")
                     print(
                         f"  {u.voice} {u.rate} {u.pitch} {u.said!r} -> {u.heard!r} {tag} "
                         f"{u.confidence:.2f}"

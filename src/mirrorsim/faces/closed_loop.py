@@ -37,6 +37,9 @@ class Utterance(NamedTuple):
     ``kind`` is ``"answer"``, ``"command"`` or ``"distractor"`` (a sentence outside the
     grammar, which should be rejected); ``heard`` is "" when nothing was taken, and
     ``rejected`` tells whether a hypothesis was found and refused for its confidence.
+    ``asked``: the command was heard unsurely and asked back (:attr:`Heard.ask
+    <mirrorsim.faces.speech.Heard.ask>`); ``heard`` is then the sentence asked about when
+    the person's answer was heard as yes, else "".
     """
 
     kind: str
@@ -47,6 +50,7 @@ class Utterance(NamedTuple):
     pitch: int
     confidence: float = math.nan
     rejected: bool = False
+    asked: bool = False
 
 
 class LoopResult(NamedTuple):
@@ -70,6 +74,8 @@ class LoopResult(NamedTuple):
         commands heard as nothing over ``N``; the three command-word shares add up to 1.
     distractors_refused : float
         Share of out-of-grammar sentences heard as nothing (nan without any).
+    commands_asked : float
+        Share of commands (and distractors) asked back (:attr:`Utterance.asked`).
     """
 
     utterances: tuple[Utterance, ...]
@@ -81,10 +87,17 @@ class LoopResult(NamedTuple):
     command_words_wrong: float = math.nan
     command_words_unheard: float = math.nan
     distractors_refused: float = math.nan
+    commands_asked: float = math.nan
 
 
-def loop_rates(utterances: Sequence[Utterance]) -> LoopResult:
-    """The rates of :class:`LoopResult` over some utterances (e.g. one voice's)."""
+def loop_rates(utterances: Sequence[Utterance], *, ask_back: bool = True) -> LoopResult:
+    """The rates of :class:`LoopResult` over some utterances (e.g. one voice's).
+
+    ``ask_back=False``: the rates of the first hearing, every utterance asked back counted
+    as heard as nothing (what it was before it was asked back).
+    """
+    if not ask_back:
+        utterances = [u._replace(heard="") if u.asked else u for u in utterances]
     answers = [u for u in utterances if u.kind == "answer"]
     cmds = [u for u in utterances if u.kind == "command"]
     others = [u for u in utterances if u.kind == "distractor"]
@@ -102,6 +115,7 @@ def loop_rates(utterances: Sequence[Utterance]) -> LoopResult:
         wrong / n_words,
         unheard / n_words,
         sum(not u.heard for u in others) / len(others) if others else math.nan,
+        sum(u.asked for u in [*cmds, *others]) / max(len(cmds) + len(others), 1),
     )
 
 
@@ -132,13 +146,18 @@ def closed_loop(
     seed: int = 0,
     hearing: Any = None,
     distractors: Sequence[str] = (),
+    ask_back: bool = True,
 ) -> LoopResult:
     """espeak-ng says yes, no, ``commands`` commands and the ``distractors`` (sentences
     outside the grammar) in every voice, rate and pitch; PocketSphinx hears them. Returns
     the rates (see :class:`LoopResult`).
 
     The answers are heard as while a question is pending (yes / no only), the commands and
-    distractors as while none is.
+    distractors as while none is. With ``ask_back``, a command heard unsurely
+    (:attr:`Heard.ask <mirrorsim.faces.speech.Heard.ask>`) is asked back as the dialogue
+    asks it: the person answers truthfully ("yes" when the sentence asked about is what
+    they said, else "no"), espeak-ng says it in the same voice, rate and pitch, and it is
+    heard as an answer; a yes takes the sentence, anything else takes nothing.
 
     Raises
     ------
@@ -162,8 +181,14 @@ def closed_loop(
                     name = f"<{voice} {rate} {pitch}>"
                     if isinstance(hearing, Hearing):
                         h = hearing.listen(wav, name=name, expect=expect)
+                        taken, asked = h.text, ask_back and h.ask
+                        if asked:
+                            reply = "yes" if h.hypothesis == text else "no"
+                            wav = speak(reply, rate=rate, pitch=pitch, voice=voice)
+                            yes = hearing.hear(wav, name=name, expect="answer") == "yes"
+                            taken = h.hypothesis if yes else ""
                         utt = Utterance(
-                            kind, text, h.text, voice, rate, pitch, h.confidence, h.rejected
+                            kind, text, taken, voice, rate, pitch, h.confidence, h.rejected, asked
                         )
                     else:  # any object with hear(wav, name, expect) -> str (a peer)
                         utt = Utterance(

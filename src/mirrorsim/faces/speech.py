@@ -51,6 +51,7 @@ from mirrorsim.faces.grammar import (
     lexicon_words,
     sentences,
 )
+from mirrorsim.faces.pronounce import ACCENTS
 from mirrorsim.io import InputError
 
 _sentences = sentences  # the name the tests and earlier callers use
@@ -65,6 +66,7 @@ __all__ = [
     "Heard",
     "NOISE_FLOOR",
     "REJECT_BELOW",
+    "ASK_ABOVE",
     "WARPS",
     "Utterance",
     "LoopResult",
@@ -88,6 +90,13 @@ NOISE_FLOOR = 8.0
 #: it rejected 2 of its 144 utterances in the grammar (both heard right) and 10 of the 32
 #: out-of-grammar ones that had a path (16 more had none).
 REJECT_BELOW = -4.6
+#: A command whose confidence is under :data:`REJECT_BELOW` but not under this is asked
+#: back ("Did you say: grasp the red circle?") rather than dropped: :attr:`Heard.ask`. The
+#: person's yes or no is heard with the answer grammar, which hears yes / no more surely
+#: than a whole command (session 6: on the development sets the right sentence was the
+#: grammar's path for most commands rejected at -4.6..-6.5, and few distractors reached a
+#: whole sentence at all).
+ASK_ABOVE = -6.5
 #: Frequency warps (PocketSphinx's ``inverse_linear`` front end: a warp ``a`` maps a
 #: frequency f to f / a) tried on every utterance: vocal-tract-length normalisation. The
 #: warp whose unconstrained phone loop scores best is the one the grammar is heard at
@@ -206,12 +215,17 @@ class Heard(NamedTuple):
         it is one before its last word (then that sentence is taken).
     warp : float
         The frequency warp the utterance was heard at (see :data:`WARPS`).
+    ask : bool
+        The hypothesis is a whole command rejected but not by much (its confidence in
+        [:data:`ASK_ABOVE`, :data:`REJECT_BELOW`)): ask the person whether it is what they
+        said rather than drop it (:func:`speech_lines`, :func:`closed_loop`).
     """
 
     text: str
     confidence: float
     hypothesis: str
     warp: float = 1.0
+    ask: bool = False
 
     @property
     def rejected(self) -> bool:
@@ -238,6 +252,14 @@ class Hearing:
     warps : sequence of float
         The frequency warps tried on each utterance (:data:`WARPS`; one decoder each, each
         decoding the utterance's phone loop: the cost grows with their number).
+    ask_above : float
+        Commands rejected with a confidence not under this are asked back
+        (:attr:`Heard.ask`; ``inf`` asks none back). See :data:`ASK_ABOVE`.
+    accents : sequence of str
+        espeak-ng accents whose pronunciations of the grammar's words are added to the
+        dictionary's (:func:`~mirrorsim.faces.pronounce.accent_pronunciations`; empty: the
+        dictionary's alone, as before session 6). Without espeak-ng none are added; the
+        ones added are :attr:`variants` (``("grasp", "G R AA S P")``, ...).
     """
 
     def __init__(
@@ -248,6 +270,8 @@ class Hearing:
         reject_below: float = REJECT_BELOW,
         seed: int = 0,
         warps: Sequence[float] = WARPS,
+        ask_above: float = ASK_ABOVE,
+        accents: Sequence[str] = ACCENTS,
     ) -> None:
         import os
 
@@ -260,6 +284,7 @@ class Hearing:
             raise ValueError(f"warps must be one or more numbers in [0.5, 2], not {warps!r}")
         self.noise_floor = float(noise_floor)
         self.reject_below = float(reject_below)
+        self.ask_above = float(ask_above)
         self.seed = int(seed)
         ps.set_loglevel("FATAL")
         lookup = ps.Decoder(samprate=RATE, lm=None, loglevel="FATAL")  # the dictionary
@@ -271,6 +296,7 @@ class Hearing:
         words |= {w for ps_ in RELATIONS.values() for p in ps_ for w in p.split()}
         words |= {"the", "one", "object"}
         known = {w for w in words if lookup.lookup_word(w) is not None}
+        self.variants = _variants(lookup, known, accents)
         del lookup
         text, self.unheard = grammar(lexicon, known)
         self.grammar = text
@@ -299,6 +325,8 @@ class Hearing:
                 warp_type="inverse_linear",
                 warp_params=repr(a),
             )
+            for word, phones in self.variants:
+                d.add_word(_word_variant(d, word), phones, False)
             for name, jsgf in searches.items():
                 d.add_jsgf_string(name, jsgf)
             d.add_allphone_file("phones", phones)
@@ -365,7 +393,10 @@ class Hearing:
             return Heard("", -math.inf, text, warp)
         frames = max(d.n_frames(), 1)
         confidence = (ascr - (ascr if free is None else free)) / frames
-        return Heard("" if confidence < self.reject_below else text, confidence, text, warp)
+        if confidence >= self.reject_below:
+            return Heard(text, confidence, text, warp)
+        ask = expect != "answer" and confidence >= self.ask_above and text not in YES_NO
+        return Heard("", confidence, text, warp, ask)
 
     def hear(self, source: Path | bytes, name: str | None = None, expect: str = "any") -> str:
         """The words heard in a 16 kHz mono WAV ("" when nothing in the grammar was heard, or
@@ -377,11 +408,39 @@ class Hearing:
         return self.listen(source, name, expect).text
 
 
+def _variants(lookup: Any, words: Iterable[str], accents: Sequence[str]) -> tuple:
+    """The accents' pronunciations of ``words`` that the dictionary does not hold."""
+    from mirrorsim.faces.pronounce import accent_pronunciations
+
+    if not accents or espeak_path() is None:
+        return ()
+    out = []
+    for word, prons in accent_pronunciations(sorted(words), accents=accents).items():
+        have = _pronunciations(lookup, word)
+        out.extend((word, p) for p in prons if p not in have)
+    return tuple(out)
+
+
+def _pronunciations(d: Any, word: str) -> list[str]:
+    """The dictionary's pronunciations of a word (``word``, ``word(2)``, ...)."""
+    out, k = [], 1
+    while (p := d.lookup_word(word if k == 1 else f"{word}({k})")) is not None:
+        out.append(p)
+        k += 1
+    return out
+
+
+def _word_variant(d: Any, word: str) -> str:
+    """The name of a word's next alternative pronunciation in a decoder (``grasp(2)``)."""
+    return f"{word}({len(_pronunciations(d, word)) + 1})"
+
+
 def speech_lines(
     lines: Iterable[str],
     hearing: Hearing,
     pending: Callable[[], bool],
     emit: Callable[[dict[str, Any]], None],
+    say: Callable[[dict[str, Any]], None] | None = None,
 ) -> Iterator[str]:
     """The dialogue's JSON Lines from spoken input: each line a WAV file's path (or text).
 
@@ -389,26 +448,60 @@ def speech_lines(
     command) and ``{"heard": ..., "wav": ...}`` is emitted first; a line that is already a
     JSON message passes unchanged; other text is taken as typed. A bad WAV is emitted as
     ``{"error": ...}`` and the session goes on.
+
+    A command heard unsurely (:attr:`Heard.ask`) is asked back: ``{"say": "Did you say:
+    ...?", "confirm": sentence}`` is emitted (and given to ``say``, which speaks it), and
+    the next line is heard as yes or no (a WAV or typed): yes passes the command on, no or
+    anything else asks to say it again; a JSON line passes unchanged and drops the question.
     """
+    again = {"say": "I did not catch that. Please say it again."}
+
+    def robot(reply: dict[str, Any]) -> None:
+        emit(reply)
+        if say is not None:
+            say(reply)
+
+    confirm: str | None = None
     for lineno, raw in enumerate(lines, start=1):
         text = raw.strip()
         if not text:
             continue
         if text.startswith("{"):
+            confirm = None
             yield text
             continue
-        if text.lower().endswith(".wav"):
+        wav = text.lower().endswith(".wav")
+        if confirm is not None:
+            answer = text.lower()
+            if wav:
+                try:
+                    answer = hearing.hear(Path(text), expect="answer")
+                except InputError as exc:
+                    emit({"error": f"line {lineno}: {exc}"})
+                    continue
+                emit({"heard": answer, "wav": text})
+            command, confirm = confirm, None
+            if answer == "yes":
+                yield json.dumps({"say": command})
+            else:
+                robot(again)
+            continue
+        if wav:
             expect = "answer" if pending() else "command"
             try:
-                heard = hearing.hear(Path(text), expect=expect)
+                heard = hearing.listen(Path(text), expect=expect)
             except InputError as exc:
                 emit({"error": f"line {lineno}: {exc}"})
                 continue
-            emit({"heard": heard, "wav": text})
-            if not heard:
-                emit({"say": "I did not catch that. Please say it again."})
+            emit({"heard": heard.text, "wav": text})
+            if heard.ask:
+                confirm = heard.hypothesis
+                robot({"say": f"Did you say: {confirm}?", "confirm": confirm})
                 continue
-            text = heard
+            if not heard.text:
+                robot(again)
+                continue
+            text = heard.text
         yield json.dumps({"answer": text} if pending() else {"say": text})
 
 
@@ -444,7 +537,7 @@ def speech_dialogue(
 
     return run_jsonl(
         language,
-        speech_lines(lines, hearing, lambda: asked[0], emit),
+        speech_lines(lines, hearing, lambda: asked[0], emit, say),
         emit,
         sure=sure,
         on_reply=on_reply,
