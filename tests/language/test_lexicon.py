@@ -289,6 +289,42 @@ def test_a_word_that_always_follows_a_stronger_word_of_its_class_yields():
     ]
 
 
+def test_a_word_said_with_a_stronger_word_of_its_class_anywhere_in_a_simple_sample_yields():
+    """Within the description of one object each channel is named once: "see" of "see that
+    medium hexagon? that one" gathers a shape concept from the shapes said after it, never
+    next to it; only the whole-utterance comparison makes it yield."""
+    from types import SimpleNamespace
+
+    from mirrorsim.language.lexicon_learning import LearnParams, WordModels, _exclusive_neighbours
+
+    words = ("see", "hexagon", "star", "medium")
+    texts = [
+        "see that medium hexagon ? that one",
+        "see the star ? that one",
+        "see a hexagon ? that one",
+        "see the white one ? that one",
+        "the medium star",
+    ]
+    samples = [SimpleNamespace(words=tuple(t.split())) for t in texts]
+    z = np.array([[0.0, 3.6], [0.0, 5.7], [0.0, 7.3], [4.3, 0.0]])  # size, shape
+    models = WordModels(words, ("size", "shape"), {}, {}, {}, {}, z, {}, z, z)
+    classes = np.array([1, 1, 1, 0])
+    rows = np.arange(len(samples))
+    p = LearnParams()
+    assert _exclusive_neighbours(samples, rows, models, classes, p).tolist() == [1, 1, 1, 0]
+    whole = _exclusive_neighbours(samples, rows, models, classes, p, whole=True)
+    assert whole.tolist() == [2, 1, 1, 0]  # 3 of its 4 uses with a stronger shape word
+    # "medium" shares no utterance with a stronger size word: it keeps its class; and
+    # below the share (1 of 3 uses) "see" keeps its class too
+    few = [samples[0], samples[3], SimpleNamespace(words=("see", "it"))]
+    assert _exclusive_neighbours(few, np.arange(3), models, classes, p, whole=True).tolist() == [
+        1,
+        1,
+        1,
+        0,
+    ]
+
+
 def test_relation_words_are_over_represented_in_complex_samples_allowing_for_length():
     from mirrorsim.language.lexicon_learning import _over_represented
 

@@ -213,6 +213,12 @@ class LearnParams(NamedTuple):
         class is also the class of the word next to it, with more evidence there, in at
         least this share of its uses is not grounded in that class ("one" of "the yellow
         one" against "yellow"). None: no such test.
+    exclusive_utterance : bool
+        In round 2 (the simple samples, each about one object, which has one category per
+        channel), the mutual exclusion counts every other word of the utterance, not only
+        the neighbours: heldout_3's "see" ("see that medium hexagon? that one") was grounded
+        in shape (distance 1.68) from the hexagons of a third of its uses, never next to it.
+        False: the neighbours only, as before session 6.
     """
 
     min_count: int = 3
@@ -242,6 +248,7 @@ class LearnParams(NamedTuple):
     evidence_alpha: float | None = 0.05
     spatial_rayleigh: float = 4.0
     neighbour_share: float | None = 0.5
+    exclusive_utterance: bool = True
     marker_alpha: float | None = 0.05
     spatial_passes: int = 2
     synonym_posterior: float | None = 0.95
@@ -869,7 +876,9 @@ def _round_two(samples, simple_rows, markers, banks, p: LearnParams, progress: b
         # an object class needs the evidence of this pass (a gated distance of 0 has none)
         held = models.distances[np.arange(len(words)), np.minimum(final, len(chan) - 1)] > 0
         final = np.where((final < len(chan)) & ~held, len(chan), final)
-    final = _exclusive_neighbours(samples, simple_rows, models, final, p)
+    final = _exclusive_neighbours(
+        samples, simple_rows, models, final, p, whole=p.exclusive_utterance
+    )
     return models, scores, known, referents, bw, after, final, cache
 
 
@@ -937,6 +946,7 @@ def _exclusive_neighbours(
     models: WordModels,
     classes: np.ndarray,
     p: LearnParams,
+    whole: bool = False,
 ) -> np.ndarray:
     """Mutual exclusion between neighbouring words: ``classes`` with the words that yield made
     ungrounded (``len(models.channels)``).
@@ -948,7 +958,9 @@ def _exclusive_neighbours(
     its neighbours. For every grounded word, over its uses in the samples ``rows``, the share
     in which the word before or after it has the same class and more evidence in it (the
     held-out z, else the distance); a word at ``p.neighbour_share`` or more yields. This
-    holds whatever the words are; it needs no list of them.
+    holds whatever the words are; it needs no list of them. With ``whole`` every other word
+    of the utterance counts, not only the neighbours (for samples about one object, whose
+    description names each channel once: "see" of "see that medium hexagon? that one").
 
     Parameters
     ----------
@@ -958,6 +970,8 @@ def _exclusive_neighbours(
     models : WordModels
     classes : ndarray of int, shape (W,)
         Class per word of ``models.words`` (``len(models.channels)``: ungrounded).
+    whole : bool
+        Compare with every other word of the utterance (True) or the neighbours (False).
 
     Returns
     -------
@@ -978,7 +992,7 @@ def _exclusive_neighbours(
                 continue
             c = classes[i]
             uses[i] += 1
-            for u in (t - 1, t + 1):
+            for u in range(len(idx)) if whole else (t - 1, t + 1):
                 if 0 <= u < len(idx) and idx[u] >= 0 and idx[u] != i and classes[idx[u]] == c:
                     if strength[idx[u], c] > strength[i, c]:
                         clash[i] += 1
