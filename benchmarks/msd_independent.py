@@ -235,13 +235,22 @@ def summary_table(by_family: dict[str, list[dict]], summary: dict) -> str:
             f"{family:<22} {len(rows):>3} {c[0]:>5} {c[1]:>5} {c[2]:>6} {c[3]:>12} {c[4]:>10} {bad:>13}"
         )
     lines.append("")
+    lines += _summary_lines(summary, "")
+    return "\n".join(lines)
+
+
+def _summary_lines(summary: dict, indent: str) -> list[str]:
+    lines = []
     for key, value in summary.items():
         if key == "std of z":
             value = ", ".join(f"{p} {_num(v, '.2f')}" for p, v in value.items())
+        elif isinstance(value, dict):
+            lines += [f"{indent}{key}:", *_summary_lines(value, indent + "  ")]
+            continue
         elif isinstance(value, float):
             value = f"{value:.3f}"
-        lines.append(f"{key}: {value}")
-    return "\n".join(lines)
+        lines.append(f"{indent}{key}: {value}")
+    return lines
 
 
 def _clean(x):
@@ -310,6 +319,19 @@ def main(argv: list[str] | None = None) -> int:
                 by_family.setdefault(family, []).append(r)
             print(family_table(family, by_family[family]), "\n", flush=True)
     summary = summarise(results)
+    # the same on the cases recorded as documented and determined (expect "answer") alone
+    summary["on the cases expected to be answered"] = {
+        k: v
+        for k, v in summarise([r for r in results if r["expect"] == "answer"]).items()
+        if k
+        in (
+            "cases",
+            "answered",
+            "wrong with exit 0",
+            f"coverage of +-{COVER_STD:g} std",
+            "std of z",
+        )
+    }
     print(summary_table(by_family, summary))
     args.out.mkdir(parents=True, exist_ok=True)
     report = {
