@@ -122,7 +122,10 @@ def test_ground_verbs_finds_single_models_and_families():
     assert m["push"]["kinds"] == ["push"]
     assert m["point at"]["kinds"] == ["point"]  # said only together: one unit
     assert ground_verbs(utt, ch, units=False)["at"]["kinds"] == ["point"]
-    assert m["take"]["kinds"] == ["down", "reach"]
+    # take's reach and return in the one part: both lifted, one kind a part kept
+    assert m["take"]["lifted"] == [["down", "reach"]]
+    assert len(m["take"]["kinds"]) == 1
+    assert ground_verbs(utt, ch, one_per_part=False)["take"]["kinds"] == ["down", "reach"]
     assert m["stop"]["kinds"] == ["stop"]
     # "cup" is said with push and take: it lifts push, reach and down by 0.2-0.4 only
     assert set(m["cup"]["kinds"]) <= {"push", "reach", "down"}
@@ -242,3 +245,26 @@ def test_words_said_only_together_are_one_unit():
     point = {"point at": {"kinds": ["point"], "sequence": [["point"], []]}}
     got = score_verbs(point)["point"]  # the project's "point at" is read by its first word
     assert got["word"] == "point at" and got["right"]
+
+
+def test_one_kind_a_part_the_most_lifted():
+    """A push that starts as a reach lifts both early: the meaning keeps the push."""
+    rng = np.random.default_rng(5)
+    e = np.eye(len(KINDS))
+    r, d, p, pt, s_ = (e[KINDS.index(k)] for k in ("reach", "down", "push", "point", "stop"))
+    shows = {
+        "shove the cup": (0.35 * r + 0.65 * p, p),
+        "point at the cup": (pt, pt),
+        "stop": (s_, s_),
+        "come back": (d, d),
+    }
+    utt, ch = [], []
+    for _ in range(6):
+        for words, (early, late) in shows.items():
+            utt.append(words)
+            ch.append(np.r_[early, late] * 0.9 + 0.1 * rng.dirichlet(np.ones(2 * len(KINDS))))
+    m = ground_verbs(utt, ch)
+    assert m["shove"]["lifted"][0] == ["push", "reach"]  # both pass the tests early
+    assert m["shove"]["sequence"] == [["push"], ["push"]] and verb_right("push", m["shove"])
+    both = ground_verbs(utt, ch, one_per_part=False)["shove"]
+    assert both["kinds"] == ["push", "reach"] and not verb_right("push", both)

@@ -375,6 +375,7 @@ def ground_verbs(
     lift: float = LIFT,
     alpha: float = ALPHA,
     units: bool = True,
+    one_per_part: bool = True,
 ) -> dict[str, dict[str, Any]]:
     """What each word means on the verb channel (multiple-instance learner, one instance a bag).
 
@@ -392,13 +393,20 @@ def ground_verbs(
     units : bool
         Learn the words said only together as one unit (:func:`word_units`: "pick up"), not
         each of them (until session 6).
+    one_per_part : bool
+        In each part, only the kind most lifted (of those that pass both tests) is in the
+        meaning: the filter follows one model at a time, and two kinds lifted in one part are
+        models that share its frames (Ines's push starts with a reach to the near side, which
+        the own reach explains as well as the push), not a family (a family's kinds come in
+        different parts: "take" is a reach, then a return). Until session 6 every kind lifted.
 
     Returns
     -------
     dict
         For each word (or unit) said at least twice and not in every utterance: ``kinds`` (its
         meaning, the kinds of every part, possibly empty: no verb), ``sequence`` (the kinds
-        of each part, early to late), ``positive`` and ``background`` (the means per channel
+        of each part, early to late), ``lifted`` (every kind that passed both tests, part by
+        part), ``positive`` and ``background`` (the means per channel
         dimension), ``z`` (the tests' statistics) and ``z_bound``.
     """
     from scipy.stats import norm
@@ -426,13 +434,21 @@ def ground_verbs(
         vp, vn = np.diag(fit.positive.cov), np.diag(background.cov)
         z = (mp - mn) / np.sqrt(vp / len(pos) + vn / len(neg))
         keep = np.flatnonzero((mp - mn >= lift) & (z >= bound))
-        seq = [
+        lifted = [
             sorted(KINDS[k % len(KINDS)] for k in keep if k // len(KINDS) == p)
             for p in range(parts)
         ]
+        seq = lifted
+        if one_per_part:  # the kind most lifted in each part: one model at a time
+            gain = mp - mn
+            seq = []
+            for p in range(parts):
+                ks = [int(k) for k in keep if k // len(KINDS) == p]
+                seq.append([KINDS[max(ks, key=lambda k: gain[k]) % len(KINDS)]] if ks else [])
         out[w] = {
             "kinds": sorted({k for part in seq for k in part}),
             "sequence": seq,
+            "lifted": lifted,
             "positive": [round(float(v), 3) for v in mp],
             "background": [round(float(v), 3) for v in mn],
             "z": [round(float(v), 2) for v in z],
