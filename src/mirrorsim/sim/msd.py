@@ -31,6 +31,8 @@ __all__ = [
     "Simulation",
     "simulate",
     "euler_responses",
+    "zoh_matrices",
+    "zoh_responses",
     "OBJECTS",
     "make_object",
     "random_object",
@@ -111,13 +113,8 @@ class MassSpringDamper:
             A = np.array([[1.0, dt], [-K / M * dt, 1.0 - Bd / M * dt]])
             Bm = np.array([[0.0], [dt / M]])
             return A, Bm
-        Ac = np.array([[0.0, 1.0], [-K / M, -Bd / M]])
-        Bc = np.array([[0.0], [1.0 / M]])
-        big = np.zeros((3, 3))
-        big[:2, :2] = Ac
-        big[:2, 2:] = Bc
-        E = linalg.expm(big * dt)
-        return E[:2, :2], E[:2, 2:]
+        A, b = zoh_matrices(M, Bd, K, dt)
+        return A, b[:, None]
 
     def weights(self) -> Array:
         """The true weights ``[-K/M dt, 1 - B/M dt, dt/M]`` (3,) of the Euler forward model."""
@@ -256,6 +253,74 @@ def euler_responses(a: float, c: float, v: ArrayLike, dt: float) -> tuple[Array,
         return np.stack([pos[..., :-1], np.diff(pos, axis=-1) / dt], axis=-1)
 
     return states(x1), states(g1)
+
+
+def zoh_matrices(M: float, B: float, K: float, dt: float) -> tuple[Array, Array]:
+    """The zero-order-hold discretisation ``(A, b)``, shapes (2, 2) and (2,), of
+    ``M x'' + B x' + K x = u`` with ``u`` held constant from ``t`` to ``t + dt``.
+
+    ``[[A, b], [0, 1]] = expm([[Ac, bc], [0, 0]] dt)`` with ``Ac = [[0, 1], [-K/M, -B/M]]``,
+    ``bc = [0, 1/M]`` (:func:`scipy.linalg.expm`): the exact sampled states of the
+    continuous object, ``x_{t+1} = A x_t + b u_t``.
+    """
+    big = np.zeros((3, 3))
+    big[0, 1] = 1.0
+    big[1, 0] = -K / M
+    big[1, 1] = -B / M
+    big[1, 2] = 1.0 / M
+    E = linalg.expm(big * dt)
+    return E[:2, :2], E[:2, 2].copy()
+
+
+def zoh_responses(M: float, B: float, K: float, u: ArrayLike, dt: float) -> tuple[Array, Array]:
+    """States of the zero-order-hold object (:func:`zoh_matrices`), by IIR filters.
+
+    The counterpart of :func:`euler_responses` for the continuous object sampled exactly:
+    ``x_{t+1} = A x_t + b u_t`` is linear in its initial state and its input, so its states
+    are a forced response (from rest, :func:`scipy.signal.lfilter` of the transfer functions
+    ``(zI - A)^-1 b``) plus the free responses ``A^t e_j`` (the same denominator,
+    ``det(zI - A)``, by Cayley-Hamilton). No Python loop over time steps.
+
+    Parameters
+    ----------
+    M, B, K : float
+    u : array_like, shape (..., T)
+        Forces ``u_0 .. u_{T-1}``; leading axes are independent sequences.
+    dt : float
+
+    Returns
+    -------
+    forced : ndarray, shape (..., T + 1, 2)
+        ``x_t`` for ``t = 0 .. T`` from ``x_0 = 0``.
+    free : ndarray, shape (2, T + 1, 2)
+        The unforced states from ``x_0 = (1, 0)`` and from ``x_0 = (0, 1)``.
+    """
+    u = np.asarray(u, dtype=float)
+    T = u.shape[-1]
+    A, b = zoh_matrices(M, B, K, dt)
+    den = np.array([1.0, -np.trace(A), np.linalg.det(A)])
+    # (zI - A)^-1 b = adj(zI - A) b / den: numerators z^-1 (b_i) + z^-2 (adj part)
+    adj0 = np.array([b[0], -A[1, 1] * b[0] + A[0, 1] * b[1]])
+    adj1 = np.array([b[1], A[1, 0] * b[0] - A[0, 0] * b[1]])
+    drive = np.zeros(u.shape[:-1] + (T + 1,))
+    drive[..., :T] = u
+    forced = np.stack(
+        [
+            signal.lfilter(np.array([0.0, adj0[0], adj0[1]]), den, drive, axis=-1),
+            signal.lfilter(np.array([0.0, adj1[0], adj1[1]]), den, drive, axis=-1),
+        ],
+        axis=-1,
+    )
+    # free: s_t = (A^t)_{ij} obeys s_t - tr(A) s_{t-1} + det(A) s_{t-2} = 0 from s_0, s_1
+    s0 = np.eye(2).reshape(4, 1)
+    s1 = A.reshape(4, 1)
+    imp = np.zeros((4, T + 1))
+    imp[:, :1] = s0
+    if T >= 1:
+        imp[:, 1:2] = s1 - np.trace(A) * s0
+    powers = signal.lfilter([1.0], den, imp, axis=-1).reshape(2, 2, T + 1)  # (i, j, t)
+    free = np.transpose(powers, (1, 2, 0))  # (j, t, i): x_t from e_j
+    return forced, free
 
 
 def _register(
