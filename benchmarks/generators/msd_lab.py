@@ -379,7 +379,8 @@ def make_case(family: str, seed: int) -> dict:
         the units the CSV's force implies, ``units``, ``f0_hz``, ``sensor_delay_s``,
         ``velocity_lag_s``), ``noise_var`` (``[var_y, var_ydot]``), ``expect``
         (``"answer" | "refuse" | "either"``), ``notes``, ``crb_relative_std``
-        (``{"M", "B", "K"}``), ``n_trials``, ``n_steps`` (total samples).
+        (``{"M", "B", "K"}``), ``n_trials``, ``n_steps`` (total samples), ``force_unit_N``
+        (the CSV's force unit in N: 1e-3 for mN).
     """
     if family not in FAMILIES:
         raise ValueError(f"unknown family {family!r}; known: {', '.join(CASES)}")
@@ -514,4 +515,5 @@ def make_case(family: str, seed: int) -> dict:
         "crb_relative_std": crb_d,
         "n_trials": len(trials),
         "n_steps": int(sum(lengths)),
+        "force_unit_N": 1.0 / unit,
     }
