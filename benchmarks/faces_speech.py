@@ -2,7 +2,7 @@
 
     python benchmarks/faces_speech.py [--set issue|dev|heldout|heldout2|heldout3] [--quick] [--commands 4]
                                       [--no-peer] [--no-floor] [--no-reject] [--warps 1.0]
-                                      [--no-ask] [--no-accents]
+                                      [--no-ask] [--no-accents] [--answer-reject -4.6]
 
 espeak-ng says "yes", "no", commands over the demo lexicon's words (seeded, as
 :func:`mirrorsim.faces.speech.commands_of` draws them) and sentences outside the grammar
@@ -172,6 +172,12 @@ def main(argv: list[str] | None = None) -> int:
         "--no-accents", action="store_true", help="the dictionary's pronunciations alone"
     )
     ap.add_argument(
+        "--answer-reject",
+        type=float,
+        default=None,
+        help="the answers' threshold (default ANSWER_REJECT_BELOW; -4.6 as before session 6)",
+    )
+    ap.add_argument(
         "--warps", default=None, help="frequency warps, comma-separated (default: WARPS)"
     )
     args = ap.parse_args(argv)
@@ -193,11 +199,13 @@ def main(argv: list[str] | None = None) -> int:
     )
     options = {"noise_floor": 0.0} if args.no_floor else {}
     if args.no_reject:
-        options["reject_below"] = float("-inf")
+        options["reject_below"] = options["answer_reject_below"] = float("-inf")
     if args.warps:
         options["warps"] = tuple(float(a) for a in args.warps.split(","))
     if args.no_accents:
         options["accents"] = ()
+    if args.answer_reject is not None:
+        options["answer_reject_below"] = args.answer_reject
     print(f"warps {options.get('warps', WARPS)}")
     print(
         f"{'hearer':16s} {'voice':13s} {'answers right/wrong/none':>25s} "

@@ -53,7 +53,9 @@ def test_an_unsure_command_is_asked_back_and_an_answer_never(world):
     lex = world.language.lexicon
     wav = speech.speak("point at the red circle", voice="en-us", rate=160)
     # every hypothesis under the threshold: a whole command is asked back
-    unsure = speech.Hearing(lex, warps=(1.0,), reject_below=math.inf, ask_above=-math.inf)
+    unsure = speech.Hearing(
+        lex, warps=(1.0,), reject_below=math.inf, answer_reject_below=math.inf, ask_above=-math.inf
+    )
     h = unsure.listen(wav, expect="command")
     assert h.text == "" and h.ask and h.hypothesis == "point at the red circle"
     yes = speech.speak("yes", voice="en-us", rate=160)

@@ -66,6 +66,7 @@ __all__ = [
     "Heard",
     "NOISE_FLOOR",
     "REJECT_BELOW",
+    "ANSWER_REJECT_BELOW",
     "ASK_ABOVE",
     "WARPS",
     "Utterance",
@@ -90,6 +91,13 @@ NOISE_FLOOR = 8.0
 #: it rejected 2 of its 144 utterances in the grammar (both heard right) and 10 of the 32
 #: out-of-grammar ones that had a path (16 more had none).
 REJECT_BELOW = -4.6
+#: The threshold for answers (heard with the yes / no grammar while a question is pending,
+#: and the person's reply to a command asked back). Session 6: on the development voices the
+#: answers rejected at -4.6 were all at 220 words/min, with confidences -4.65..-4.83; no
+#: answer of any development run was heard as the other one. Lower than a command's, so it
+#: takes more of what is not an answer: see docs/faces.md (in the yes / no grammar, 21 of 55
+#: out-of-grammar sentences were taken as yes or no at -4.6, 23 at -5.0).
+ANSWER_REJECT_BELOW = -5.0
 #: A command whose confidence is under :data:`REJECT_BELOW` but not under this is asked
 #: back ("Did you say: grasp the red circle?") rather than dropped: :attr:`Heard.ask`. The
 #: person's yes or no is heard with the answer grammar, which hears yes / no more surely
@@ -243,7 +251,9 @@ class Hearing:
         Standard deviation of the Gaussian noise added to the samples before decoding
         (16-bit steps; 0 adds none). See :data:`NOISE_FLOOR`.
     reject_below : float
-        Confidence under which a hypothesis is rejected (``-inf`` takes every one).
+        Confidence under which a command is rejected (``-inf`` takes every one).
+    answer_reject_below : float
+        The same for answers (``expect="answer"``; :data:`ANSWER_REJECT_BELOW`).
     seed : int
         Seeds the noise floor: each utterance draws from ``default_rng(seed)``, so two new
         Hearings hear a WAV alike. The decoder's cepstral mean adapts over the utterances it
@@ -268,6 +278,7 @@ class Hearing:
         *,
         noise_floor: float = NOISE_FLOOR,
         reject_below: float = REJECT_BELOW,
+        answer_reject_below: float = ANSWER_REJECT_BELOW,
         seed: int = 0,
         warps: Sequence[float] = WARPS,
         ask_above: float = ASK_ABOVE,
@@ -284,6 +295,7 @@ class Hearing:
             raise ValueError(f"warps must be one or more numbers in [0.5, 2], not {warps!r}")
         self.noise_floor = float(noise_floor)
         self.reject_below = float(reject_below)
+        self.answer_reject_below = float(answer_reject_below)
         self.ask_above = float(ask_above)
         self.seed = int(seed)
         ps.set_loglevel("FATAL")
@@ -393,7 +405,8 @@ class Hearing:
             return Heard("", -math.inf, text, warp)
         frames = max(d.n_frames(), 1)
         confidence = (ascr - (ascr if free is None else free)) / frames
-        if confidence >= self.reject_below:
+        floor = self.answer_reject_below if expect == "answer" else self.reject_below
+        if confidence >= floor:
             return Heard(text, confidence, text, warp)
         ask = expect != "answer" and confidence >= self.ask_above and text not in YES_NO
         return Heard("", confidence, text, warp, ask)
