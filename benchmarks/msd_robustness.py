@@ -1,6 +1,13 @@
 """`mirrorsim learn object` over the range a user brings: right, or refused (issue 10, part 3).
 
     python benchmarks/msd_robustness.py [--quick] [--seeds N] [--ref-seeds R] [--cells "A;B"]
+        [--world euler|exact] [--model zoh|euler]
+
+The world (``--world``): ``euler`` simulates the object with Eq. 2.75 itself (the thesis's
+model, which the Euler learner assumes exactly); ``exact`` (the default) samples the
+continuous object exactly (zero-order hold, :func:`mirrorsim.sim.msd.zoh_matrices`), as a
+real object recorded at 100 Hz is. The Cramer-Rao bound and the output-error fit use the
+world's true model. ``--model`` is the model ``learn object`` fits (its ``--model``).
 
 Cells: the base cell (object M, B, K = 1, 2, 8; multisine forces of 3-5 sinusoids in
 0.2-3 Hz, 5 N std; 3 trials of 500 steps at 100 Hz; noise variance 0.1 on y and on ydot),
@@ -20,6 +27,8 @@ Per cell and each of M, B, K:
   seed (accepted, refused with exit 2 or 3; ``unc``: refused for a relative posterior std
   above 20 %), the std of the accepted estimates in units of each seed's own bound, its
   95 % confidence bounds, and |bias| / std;
+* ``post std/bnd``: the fit's own relative posterior std over the seed's bound (median of
+  the accepted fits): whether the std ``learn object`` reports is the bound;
 * OLS of the velocity row on the noisy outputs (errors in variables) and the output-error
   maximum-likelihood fit (``scipy.optimize.least_squares`` on the simulated output error,
   weighted by the true noise, initial states solved for at each weight, started at the
@@ -35,7 +44,7 @@ the output (neither undetermined nor poorly determined) and off by more than 3x 
 or more than 50 %. The report also sets the refusal rule of ``learn object`` (relative
 posterior std above 20 %, which a user can apply without knowing the bound) against the
 goal's split by the bound: fits refused for their std where the bound is below 20 %, fits
-accepted where it is not. The heat map ``msd_robustness.png`` shows per cell the worst over
+accepted where it is not. The heat map ``msd_robustness_WORLD_MODEL.png`` shows per cell the worst over
 M, B, K of std / bound (determined cells) or the refusals and wrong numbers (the others).
 The wrong numbers are counted in every cell; in the determined cells (where a 3x-bound
 error is a tail event of an estimator at the bound) they are reported but not part of the
@@ -55,6 +64,7 @@ import numpy as np
 from scipy import optimize, stats
 
 from mirrorsim.learn.closed_loop import closed_loop
+from mirrorsim.learn.continuous import zoh_cramer_rao
 from mirrorsim.learn.identification import UNCERTAIN_KINDS, NotExcited, identify_object, verdict
 from mirrorsim.models.linear import mbk_jacobian, mbk_to_params, params_to_mbk
 from mirrorsim.sim.msd import (
@@ -63,6 +73,7 @@ from mirrorsim.sim.msd import (
     make_force,
     simulate,
     sum_of_sinusoids,
+    zoh_responses,
 )
 
 DT = 0.01
@@ -103,8 +114,8 @@ CELLS = [
 QUICK = ["base", "1 trial x 100", "M B K 10 0.05 0.5", "white", "force in mN"]
 
 
-def make_data(cell: Cell, rng: np.random.Generator):
-    plant = MassSpringDamper(*cell.mbk, dt=DT)
+def make_data(cell: Cell, rng: np.random.Generator, world: str = "euler"):
+    plant = MassSpringDamper(*cell.mbk, dt=DT, discretisation=world)
     us, ys = [], []
     q = np.asarray(cell.noise)
     for _ in range(cell.trials):
@@ -129,25 +140,36 @@ def truth(cell: Cell) -> np.ndarray:
     return np.asarray(cell.mbk) * cell.unit
 
 
-def crb(cell: Cell, us, ys) -> np.ndarray:
+def _schur_info(sens, free, qi) -> np.ndarray:
+    """Information (s, s) of the parameters with the initial state a nuisance (Schur)."""
+    Iww = np.einsum("jti,i,kti->jk", sens, qi, sens)
+    Iwx = np.einsum("jti,i,kti->jk", sens, qi, free)
+    Ixx = np.einsum("jti,i,kti->jk", free, qi, free)
+    return Iww - Iwx @ np.linalg.solve(Ixx, Iwx.T)
+
+
+def crb(cell: Cell, us, ys, world: str = "euler") -> np.ndarray:
     """Relative Cramer-Rao std (3,) of (M, B, K), initial states unknown (nuisance).
 
-    The output sensitivities to the weights are the object's own responses to the inputs
-    ``x1_t``, ``x2_t``, ``u_t`` of its velocity row (:func:`mirrorsim.sim.msd.euler_responses`),
-    those to the initial state its free responses; the information of the weights is the
-    Schur complement of the initial states'.
+    Euler world: the output sensitivities to the weights are the object's own responses to
+    the inputs ``x1_t``, ``x2_t``, ``u_t`` of its velocity row
+    (:func:`mirrorsim.sim.msd.euler_responses`), those to the initial state its free
+    responses; the information of the weights is the Schur complement of the initial
+    states'. Exact world: the sensitivities of the zero-order-hold states
+    (:func:`mirrorsim.sim.msd.zoh_responses`) to ``log M, log B, log K`` by central
+    differences (:func:`mirrorsim.learn.continuous.zoh_cramer_rao`), the same Schur
+    complement; the std of a log is the relative std.
     """
     true = truth(cell)
-    w = mbk_to_params(*true, dt=DT)
     qi = 1.0 / np.asarray(cell.noise)
+    if world == "exact":
+        return zoh_cramer_rao(true, us, cell.noise, DT)
+    w = mbk_to_params(*true, dt=DT)
     info = np.zeros((3, 3))
     for u, _ in zip(us, ys, strict=True):
         forced, free = euler_responses(w[0], w[1], w[2] * u, DT)
         sens = euler_responses(w[0], w[1], np.stack([forced[:-1, 0], forced[:-1, 1], u]), DT)[0]
-        Iww = np.einsum("jti,i,kti->jk", sens, qi, sens)
-        Iwx = np.einsum("jti,i,kti->jk", sens, qi, free)
-        Ixx = np.einsum("jti,i,kti->jk", free, qi, free)
-        info += Iww - Iwx @ np.linalg.solve(Ixx, Iwx.T)
+        info += _schur_info(sens, free, qi)
     G = mbk_jacobian(w, DT)
     try:
         cov = G @ np.linalg.inv(info) @ G.T
@@ -167,18 +189,23 @@ def fit_ols(us, ys) -> np.ndarray:
     return to_mbk(np.linalg.lstsq(X, target, rcond=None)[0])
 
 
-def fit_oe(cell: Cell, us, ys) -> np.ndarray:
-    """Output-error ML: Eq. 2.75 from a free x0 per trial, least squares weighted by the true
-    noise, started at the truth. The initial states enter linearly and are solved for at
-    every weight (variable projection: the same minimum as over weights and states
-    together), the weights by ``scipy.optimize.least_squares``."""
+def fit_oe(cell: Cell, us, ys, world: str = "euler") -> np.ndarray:
+    """Output-error ML: the world's model (Eq. 2.75, or the zero-order hold over
+    ``log M, log B, log K`` in the exact world) from a free x0 per trial, least squares
+    weighted by the true noise, started at the truth. The initial states enter linearly and
+    are solved for at every weight (variable projection: the same minimum as over weights
+    and states together), the weights by ``scipy.optimize.least_squares``."""
     sq = 1.0 / np.sqrt(np.asarray(cell.noise))
-    w_true = mbk_to_params(*truth(cell), dt=DT)
+    exact = world == "exact"
+    w_true = np.log(truth(cell)) if exact else mbk_to_params(*truth(cell), dt=DT)
 
     def resid(w):
         out = []
         for u, y in zip(us, ys, strict=True):
-            forced, free = euler_responses(w[0], w[1], w[2] * u, DT)
+            if exact:
+                forced, free = zoh_responses(*np.exp(w), u, DT)
+            else:
+                forced, free = euler_responses(w[0], w[1], w[2] * u, DT)
             G = (free * sq).reshape(2, -1).T
             r = ((forced - y) * sq).ravel()
             x0 = np.linalg.lstsq(G, -r, rcond=None)[0]
@@ -188,9 +215,12 @@ def fit_oe(cell: Cell, us, ys) -> np.ndarray:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         res = optimize.least_squares(
-            resid, w_true, x_scale=np.maximum(np.abs(w_true), 1e-6), max_nfev=200
+            resid,
+            w_true,
+            x_scale=1.0 if exact else np.maximum(np.abs(w_true), 1e-6),
+            max_nfev=200,
         )
-    return to_mbk(res.x)
+    return np.exp(res.x) if exact else to_mbk(res.x)
 
 
 class Outcome(NamedTuple):
@@ -200,12 +230,13 @@ class Outcome(NamedTuple):
     reason: str
     seconds: float
     uncertain: bool = False  # refused (exit 3) for its relative std (alone or with others)
+    rel_std: np.ndarray = np.full(3, np.nan)  # (3,) the fit's own relative posterior std
 
 
-def fit_ours(us, ys) -> Outcome:
+def fit_ours(us, ys, model: str = "zoh") -> Outcome:
     t0 = time.perf_counter()
     try:
-        fit = identify_object(us, ys, DT)
+        fit = identify_object(us, ys, DT, model=model)
     except NotExcited as exc:
         return Outcome(2, np.full(3, np.nan), np.ones(3, bool), str(exc), time.perf_counter() - t0)
     code, reasons = verdict(fit.problems)
@@ -226,6 +257,7 @@ def fit_ours(us, ys) -> Outcome:
         "; ".join(f"{p.kind}: {p.message}" for p in reasons),
         time.perf_counter() - t0,
         any(p.kind in UNCERTAIN_KINDS for p in reasons),
+        np.asarray(fit.relative_std, float),
     )
 
 
@@ -344,7 +376,14 @@ def judge(z_ours: np.ndarray, z_oe_paired: np.ndarray, z_oe_ref: np.ndarray) -> 
     }
 
 
-def run_cell(cell: Cell, seeds: int, seed0: int, ref_seeds: int = 0) -> dict:
+def run_cell(
+    cell: Cell,
+    seeds: int,
+    seed0: int,
+    ref_seeds: int = 0,
+    world: str = "euler",
+    model: str = "zoh",
+) -> dict:
     """Run the four methods on ``seeds`` data sets of a cell, and, where the bound is below
     20 % (a determined cell), the output-error fit and the bound alone on ``ref_seeds`` in
     all (the first ``seeds`` shared) for the confidence bounds of :func:`judge`."""
@@ -358,13 +397,13 @@ def run_cell(cell: Cell, seeds: int, seed0: int, ref_seeds: int = 0) -> dict:
             if s >= ref_seeds or not np.all(rms < 0.2):
                 break
         rng = np.random.default_rng([seed0, s, zlib.crc32(cell.name.encode())])
-        us, ys = make_data(cell, rng)
-        bounds.append(crb(cell, us, ys))
+        us, ys = make_data(cell, rng, world)
+        bounds.append(crb(cell, us, ys, world))
         if s < seeds:
-            outs.append(fit_ours(us, ys))
+            outs.append(fit_ours(us, ys, model))
             ols.append(fit_ols(us, ys))
         t0 = time.perf_counter()
-        oe.append(fit_oe(cell, us, ys))
+        oe.append(fit_oe(cell, us, ys, world))
         t_oe += time.perf_counter() - t0
         s += 1
     bounds_all = np.array(bounds)
@@ -404,6 +443,12 @@ def run_cell(cell: Cell, seeds: int, seed0: int, ref_seeds: int = 0) -> dict:
         "wrong": int(wrong.any(axis=1).sum()),
         "met": met,
         "sec_ours": float(np.mean([o.seconds for o in outs])),
+        # the fit's own posterior std against the seed's bound (median over accepted fits)
+        "post_bound": (
+            np.median(np.array([o.rel_std for o in outs])[accepted] / bounds[accepted], axis=0)
+            if accepted.any()
+            else np.full(3, np.nan)
+        ),
         "sec_oe": t_oe / n_ref,
     }
 
@@ -461,6 +506,19 @@ def main(argv=None) -> int:
         "--out", type=Path, default=Path("out/benchmarks"), help="where the heat map goes"
     )
     p.add_argument("--cells", default=None, help="cell names separated by ';' (default: all)")
+    p.add_argument(
+        "--world",
+        choices=("euler", "exact"),
+        default="exact",
+        help="how the object is simulated: Eq. 2.75 itself (euler) or the continuous object "
+        "sampled exactly (exact, zero-order hold; the default)",
+    )
+    p.add_argument(
+        "--model",
+        choices=("zoh", "euler"),
+        default="zoh",
+        help="the model learn object fits (its --model; default zoh)",
+    )
     a = p.parse_args(argv)
     seeds = a.seeds or (3 if a.quick else 8)
     ref_seeds = a.ref_seeds if a.ref_seeds is not None else (30 if a.quick else 100)
@@ -474,6 +532,7 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     cpu0 = time.process_time()
     rows = []
+    print(f"world {a.world}, learn object --model {a.model}")
     print(
         f"{len(cells)} cells x {seeds} seeds (output-error fit and bound on {ref_seeds} seeds "
         "where the bound is below 20 %); std / bound and |bias| / std for M/B/K; 'ours std/bnd "
@@ -484,11 +543,11 @@ def main(argv=None) -> int:
         f"{'cell':28s} {'bound %':>17s} {'acc/2/3':>8s} {'unc':>3s} {'ours std/bnd':>17s} "
         f"{'ours 95 % upper':>17s} {'ours 95 % lower':>17s} {'ours |bias|/std':>17s} "
         f"{'OE-ML std/bnd':>17s} {'OE-ML upper':>17s} {'OLS std/bnd':>17s} "
-        f"{'wrong':>5s} {'goal':>9s} {'s ours/OE':>10s}"
+        f"{'wrong':>5s} {'goal':>9s} {'s ours/OE':>10s} {'post std/bnd':>17s}"
     )
     print(head)
     for cell in cells:
-        r = run_cell(cell, seeds, a.seed, ref_seeds)
+        r = run_cell(cell, seeds, a.seed, ref_seeds, a.world, a.model)
         rows.append(r)
         c = r["codes"]
         ci = r["ci"]
@@ -504,11 +563,11 @@ def main(argv=None) -> int:
             f"{_fmt(r['oe']['std_ratio']):>17s} {_fmt(r['oe_ref']):>17s} "
             f"{_fmt(r['ols']['std_ratio']):>17s} {r['wrong']:5d} "
             f"{r['met']:>9s} "
-            f"{r['sec_ours']:5.2f}/{r['sec_oe']:4.2f}",
+            f"{r['sec_ours']:5.2f}/{r['sec_oe']:4.2f} {_fmt(r['post_bound']):>17s}",
             flush=True,
         )
     a.out.mkdir(parents=True, exist_ok=True)
-    png = a.out / "msd_robustness.png"
+    png = a.out / f"msd_robustness_{a.world}_{a.model}.png"
     heat_map(rows, png)
     print("\nrefusal reasons (first per cell):")
     for r in rows:

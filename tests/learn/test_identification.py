@@ -186,7 +186,7 @@ def test_a_single_sinusoid_does_not_excite_the_object():
 def test_negative_damping_is_reported_nonphysical():
     rng = np.random.default_rng(5)
     us, ys = _active(1.0, -0.3, 8.0, 0.01, rng)
-    fit = identify_object(us, ys, DT)
+    fit = identify_object(us, ys, DT, model="euler")  # the data obey Eq. 2.75
     assert not fit.physical
     assert fit.B < 0
     kinds = [p.kind for p in fit.problems]

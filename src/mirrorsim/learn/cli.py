@@ -2,17 +2,21 @@
 
 Commands
 --------
-``mirrorsim learn object --data TRIALS.csv --dt DT [--out PARAMS.json]``
-    Learn the mass-spring-damper forward model of Eq. 2.75 (weights
-    ``w = [-K/M dt, 1 - B/M dt, dt/M]``) from recorded trials with the trajectory learner
-    of 2.4 and print M, B, K with their posterior standard deviations, whether the learner
-    converged and how well the model explains the data (innovation whiteness and NIS).
+``mirrorsim learn object --data TRIALS.csv --dt DT [--out PARAMS.json] [--model zoh|euler]``
+    Learn the physical M, B, K of a mass-spring-damper from recorded trials and print them
+    with their posterior standard deviations, whether the fit converged and how well the
+    model explains the data (innovation whiteness and NIS). ``--model zoh`` (the default):
+    the continuous object sampled exactly with ``u`` held from ``t`` to ``t + dt``, by
+    maximum likelihood (:mod:`mirrorsim.learn.continuous`); ``--model euler``: the thesis's
+    Eq. 2.75 (weights ``w = [-K/M dt, 1 - B/M dt, dt/M]``) with the trajectory learner of 2.4.
     Exit code 2 for bad input or data that do not excite the object, 3 for an estimate it
     refuses (non-physical unless ``--allow-nonphysical``; M, B or K with a relative std
     above 20 % unless ``--allow-uncertain``; not converged); see
     :mod:`mirrorsim.learn.identification` and docs/object-learning.md.
-``mirrorsim learn simulate-object --out TRIALS.csv``
-    Write an example TRIALS.csv from the simulated object, to try the command above.
+``mirrorsim learn simulate-object --out TRIALS.csv [--discretisation exact|euler]``
+    Write an example TRIALS.csv from the simulated object, to try the command above; by
+    default the continuous object sampled exactly (a physical object is continuous),
+    ``--discretisation euler`` for the thesis's Eq. 2.75.
 
 TRIALS.csv has the header ``trial,t,u,y,ydot``: one row per step; ``u`` is the force
 applied from ``t`` to ``t + dt``; ``y`` and ``ydot`` are the noisy observed position and
@@ -122,8 +126,9 @@ def learn_object(
     output_var: np.ndarray | None = None,
     state_var: float = 1e-6,
     max_iter: int = 100,
+    model: str = "zoh",
 ) -> dict[str, Any]:
-    """Learn M, B, K from recorded trials with the trajectory learner (thesis 2.4, Eq. 2.75).
+    """Learn M, B, K from recorded trials (the exact model, or the thesis's Eq. 2.75).
 
     The checks of :func:`mirrorsim.learn.identification.identify_object` decide whether the
     answer can be believed: a consistent start, several starts when the first answer is
@@ -138,7 +143,9 @@ def learn_object(
     state_var : float
         Forward-model covariance ``C`` (times the identity).
     max_iter : int
-        Passes of the learner per start.
+        Passes of the learner (BFGS iterations for ``"zoh"``) per start.
+    model : {"zoh", "euler"}
+        See :func:`mirrorsim.learn.identification.identify_object`.
 
     Returns
     -------
@@ -163,8 +170,10 @@ def learn_object(
         output_var=output_var,
         state_var=state_var,
         max_iter=max_iter,
+        model=model,
     )
     d = fit.diagnostics
+    euler = fit.model == "euler"
     return {
         "M": fit.M,
         "B": fit.B,
@@ -175,7 +184,7 @@ def learn_object(
         "std": {"M": float(fit.std[0]), "B": float(fit.std[1]), "K": float(fit.std[2])},
         "mbk_cov": fit.cov,
         "weights": fit.weights,
-        "weights_names": list(msd_model(dt).names),
+        "weights_names": list(msd_model(dt).names) if euler else ["M", "B", "K"],
         "weights_cov": fit.weights_cov,
         "dt": dt,
         "output_noise_var": fit.output_noise_var,
@@ -207,7 +216,13 @@ def learn_object(
             {"kind": p.kind, "message": p.message, "parameters": list(p.parameters)}
             for p in fit.problems
         ],
-        "model": "mass-spring-damper, thesis Eq. 2.75-2.76; learner: mirrorsim.learn.trajectory",
+        "model": fit.model,
+        "model_description": (
+            "mass-spring-damper, thesis Eq. 2.75-2.76 (Euler); learner: mirrorsim.learn.trajectory"
+            if euler
+            else "mass-spring-damper M x'' + B x' + K x = u sampled exactly, u held from t to "
+            "t + dt (zero-order hold); maximum likelihood: mirrorsim.learn.continuous"
+        ),
     }
 
 
@@ -247,8 +262,16 @@ def object_command(
             "100 %: undetermined) anyway, flagged.",
         ),
     ] = False,
+    model: Annotated[
+        str,
+        typer.Option(
+            "--model",
+            help="zoh: the physical M, B, K of the continuous object, u held from t to t + dt "
+            "(default); euler: the thesis's Eq. 2.75 with the trajectory learner.",
+        ),
+    ] = "zoh",
 ) -> None:
-    """Learn an object's M, B, K (Eq. 2.75) from recorded trials and print them.
+    """Learn an object's physical M, B, K from recorded trials and print them.
 
     Exit codes: 0 the estimate is accepted; 2 bad input, or data that do not excite the
     object (the message says what is missing); 3 the estimate is refused: non-physical
@@ -270,18 +293,22 @@ def object_command(
         raise InputError(f"--noise-var must be positive, found {noise_var}", field="--noise-var")
     if not (state_var > 0 and np.isfinite(state_var)):
         raise InputError(f"--state-var must be positive, found {state_var}", field="--state-var")
+    if model not in ("zoh", "euler"):
+        raise InputError(f"--model must be zoh or euler, found {model!r}", field="--model")
     try:
         result = learn_object(
             trials,
             dt,
             output_var=None if noise_var is None else np.array([noise_var, noise_var]),
             state_var=state_var,
+            model=model,
         )
     except (NotExcited, ValueError) as exc:
         raise InputError(str(exc), path=data) from None
     q = result["output_noise_var"]
     typer.echo(
-        f"{result['n_trials']} trial(s), {result['n_steps']} steps; output noise var {q[0]:.3g} (y), {q[1]:.3g} (ydot)"
+        f"{result['n_trials']} trial(s), {result['n_steps']} steps; output noise var {q[0]:.3g} (y), "
+        f"{q[1]:.3g} (ydot); model {result['model']}"
     )
     flags = {n: "" for n in "MBK"}
     for p in result["problems"]:
@@ -349,15 +376,31 @@ def simulate_object_command(
     seconds: Annotated[float, typer.Option("--seconds", help="Length of a trial (s).")] = 5.0,
     dt: Annotated[float, typer.Option("--dt", help="Time step (s).")] = 0.01,
     seed: Annotated[int, typer.Option("--seed", help="Random seed.")] = 0,
+    discretisation: Annotated[
+        str,
+        typer.Option(
+            "--discretisation",
+            help="exact: the continuous object sampled exactly, the force held over each step "
+            "(default: a physical object); euler: the thesis's Eq. 2.75.",
+        ),
+    ] = "exact",
 ) -> None:
-    """Write an example TRIALS.csv: the object of Eq. 2.75 pushed by random smooth forces."""
+    """Write an example TRIALS.csv: the object pushed by random smooth forces.
+
+    By default the continuous object ``M x'' + B x' + K x = u`` sampled exactly (zero-order
+    hold: the force of a row held until the next), which is what a recording of a physical
+    object is and what ``learn object`` assumes by default; ``--discretisation euler``
+    writes the thesis's Eq. 2.75 instead (learn it with ``learn object --model euler``).
+    """
     from mirrorsim.io import atomic_write_text
     from mirrorsim.sim.msd import MassSpringDamper, simulate, sum_of_sinusoids
 
     if trials < 1 or seconds <= 0 or dt <= 0:
         raise InputError("--trials must be >= 1 and --seconds, --dt positive", field="--trials")
     try:
-        plant = MassSpringDamper(M, B, K, dt=dt, output_noise_var=noise_var)
+        plant = MassSpringDamper(
+            M, B, K, dt=dt, output_noise_var=noise_var, discretisation=discretisation
+        )
     except ValueError as exc:
         raise InputError(str(exc)) from None
     rng = np.random.default_rng(seed)
@@ -379,9 +422,11 @@ def simulate_object_command(
             )
     atomic_write_text(out, "\n".join(lines) + "\n")
     typer.echo(
-        f"wrote {out}: {trials} trial(s) of {n} steps, M={M}, B={B}, K={K}, noise var {noise_var}"
+        f"wrote {out}: {trials} trial(s) of {n} steps, M={M}, B={B}, K={K}, noise var "
+        f"{noise_var}, {discretisation} discretisation"
     )
-    typer.echo(f"try: mirrorsim learn object --data {out} --dt {dt}")
+    model = "" if discretisation == "exact" else " --model euler"
+    typer.echo(f"try: mirrorsim learn object --data {out} --dt {dt}{model}")
 
 
 def register(app: typer.Typer) -> None:

@@ -47,6 +47,7 @@ from mirrorsim.learn.object_checks import (
     excitation,
     excitation_order,
     innovation_diagnostics,
+    judge_estimate,
     problems_of,
     verdict,
 )
@@ -64,6 +65,7 @@ __all__ = [
     "excitation_order",
     "problems_of",
     "identify_object",
+    "MODELS",
     "EXCITATION_MAX_COND",
     "MIN_EQUATIONS_PER_UNKNOWN",
     "POOR_REL_STD",
@@ -72,6 +74,10 @@ __all__ = [
 ]
 
 Array = NDArray[np.float64]
+
+#: The models ``identify_object`` fits: the zero-order-hold discretisation of the
+#: continuous object (the default) and the thesis's Euler model of Eq. 2.75.
+MODELS = ("zoh", "euler")
 
 
 @dataclass(frozen=True)
@@ -107,6 +113,9 @@ class ObjectFit:
     relative_std : ndarray, shape (3,)
         ``std / |estimate|``.
     problems : tuple of Problem
+    model : str
+        ``"euler"`` (Eq. 2.75, the trajectory learner) or ``"zoh"`` (the continuous object
+        sampled exactly, :mod:`mirrorsim.learn.continuous`; then ``weights`` are M, B, K).
     """
 
     M: float
@@ -127,6 +136,7 @@ class ObjectFit:
     relative_cond: float
     relative_std: Array
     problems: tuple[Problem, ...]
+    model: str = "euler"
 
     def __post_init__(self) -> None:
         for name in ("std", "cov", "weights", "weights_cov", "output_noise_var", "relative_std"):
@@ -166,6 +176,28 @@ def _as_trials(
     if not out:
         raise ValueError("at least one trial is needed")
     return out
+
+
+def _prepared(
+    controls: Sequence[ArrayLike],
+    outputs: Sequence[ArrayLike],
+    dt: float,
+    output_var: ArrayLike | None,
+) -> tuple[list[tuple[Array, Array]], Array, bool]:
+    """Checked trials, the noise variances (2,) (given, or estimated) and whether given.
+
+    Raises :class:`NotExcited` (:func:`check_data`) or ``ValueError`` (malformed input).
+    """
+    trials = _as_trials(controls, outputs)
+    if not (dt > 0 and np.isfinite(dt)):
+        raise ValueError(f"dt must be a positive number of seconds, found {dt}")
+    check_data(trials, dt)
+    if output_var is None:
+        return trials, estimate_output_noise(trials, dt), False
+    q = np.broadcast_to(np.asarray(output_var, dtype=float), (2,)).copy()
+    if not np.all(q > 0):
+        raise ValueError(f"output_var must be positive, found {q}")
+    return trials, q, True
 
 
 def estimate_output_noise(trials: Sequence[tuple[Array, Array]], dt: float) -> Array:
@@ -324,6 +356,7 @@ def identify_object(
     max_iter: int = 100,
     multistart: bool | None = None,
     noise_updates: int = 3,
+    model: str = "zoh",
 ) -> ObjectFit:
     """Learn M, B, K of Eq. 2.75 from recorded trials, with the checks of this module.
 
@@ -346,6 +379,13 @@ def identify_object(
         Always (True) or never (False) try every start; by default (None) the other starts
         are tried only when the first answer is suspicious.
     noise_updates : int
+    model : {"zoh", "euler"}
+        ``"zoh"`` (the default): the physical, continuous-time M, B, K of the object sampled
+        exactly with the force held from ``t`` to ``t + dt`` (zero-order hold), fitted by
+        maximum likelihood (:func:`mirrorsim.learn.continuous.identify_zoh`, started from
+        this function's consistent starts). ``"euler"``: the thesis's model, Eq. 2.75, fitted
+        by the trajectory learner (2.4.3); its weights map to M, B, K exactly only when the
+        data obey Eq. 2.75.
 
     Returns
     -------
@@ -361,17 +401,15 @@ def identify_object(
     from mirrorsim.learn.trajectory import Noise, learn_trajectory, make_trial
     from mirrorsim.models.linear import msd_model
 
-    trials = _as_trials(controls, outputs)
-    if not (dt > 0 and np.isfinite(dt)):
-        raise ValueError(f"dt must be a positive number of seconds, found {dt}")
-    check_data(trials, dt)
-    fixed_q = output_var is not None
-    if fixed_q:
-        q = np.broadcast_to(np.asarray(output_var, dtype=float), (2,)).copy()
-        if not np.all(q > 0):
-            raise ValueError(f"output_var must be positive, found {q}")
-    else:
-        q = estimate_output_noise(trials, dt)
+    if model not in MODELS:
+        raise ValueError(f"model must be one of {', '.join(MODELS)}, found {model!r}")
+    if model == "zoh":
+        from mirrorsim.learn.continuous import identify_zoh
+
+        return identify_zoh(
+            controls, outputs, dt, output_var=output_var, state_var=state_var, max_iter=max_iter
+        )
+    trials, q, fixed_q = _prepared(controls, outputs, dt, output_var)
     model = msd_model(dt)
     starts = consistent_starts(trials, q)
     if not starts:
@@ -436,12 +474,9 @@ def identify_object(
             runs.append(fit_from("physical", phys, q))
     best = max(runs, key=lambda r: r.log_post if np.isfinite(r.log_post) else -np.inf)
     mbk, std, cov = _mbk(best.w, dt, best.W)
-    problems = list(problems_of(mbk, std, best.fit.converged, best.fit.n_iter))
-    cond, _, reason = excitation(mbk, cov, trials, dt)
-    if reason is not None:
-        raise NotExcited(reason)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        rel = std / np.abs(mbk)
+    problems, cond, rel = judge_estimate(
+        mbk, std, cov, bool(best.fit.converged), int(best.fit.n_iter), trials, dt
+    )
     return ObjectFit(
         float(mbk[0]),
         float(mbk[1]),

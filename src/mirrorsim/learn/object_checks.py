@@ -38,6 +38,7 @@ __all__ = [
     "excitation",
     "excitation_order",
     "problems_of",
+    "judge_estimate",
     "verdict",
     "EXCITATION_MAX_COND",
     "MIN_EQUATIONS_PER_UNKNOWN",
@@ -432,6 +433,49 @@ def problems_of(mbk: Array, std: Array, converged: bool, n_iter: int) -> tuple[P
             )
         )
     return tuple(out)
+
+
+def judge_estimate(
+    mbk: Array,
+    std: Array,
+    cov: Array,
+    converged: bool,
+    n_iter: int,
+    trials: Sequence[tuple[Array, Array]],
+    dt: float,
+) -> tuple[tuple[Problem, ...], float, Array]:
+    """The checks of a fitted estimate, whichever model fitted it.
+
+    Parameters
+    ----------
+    mbk, std : ndarrays, shape (3,)
+    cov : ndarray, shape (3, 3)
+    converged : bool
+    n_iter : int
+    trials : sequence of (u, y)
+    dt : float
+
+    Returns
+    -------
+    problems : tuple of Problem
+        :func:`problems_of`.
+    cond : float
+        :func:`excitation`'s condition number.
+    relative_std : ndarray, shape (3,)
+        ``std / |mbk|``.
+
+    Raises
+    ------
+    NotExcited
+        :func:`excitation` finds the data do not excite the object.
+    """
+    problems = problems_of(mbk, std, converged, n_iter)
+    cond, _, reason = excitation(mbk, cov, trials, dt)
+    if reason is not None:
+        raise NotExcited(reason)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        rel = std / np.abs(mbk)
+    return problems, cond, rel
 
 
 #: Problems about how well the data determine the estimate (refused unless
