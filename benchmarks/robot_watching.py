@@ -19,8 +19,9 @@ the hands seen in still images against the simulator (:func:`seeing_accuracy`).
 ``--per-verb`` the demonstrations a verb and ``--point-fractions`` the robot's point family
 (:data:`mirrorsim.robot.verbs.POINT_FRACTIONS` by default; ``0.4`` is session 5's one point). ``--regrade`` grounds the verbs of verbs files again
 from the filter's posteriors they keep (``traces``) with ``--channel`` (:func:`regrade`): the
-demonstrations and the filter runs are the same, only the channel differs (``--no-units``:
-each word alone, as until session 6).
+demonstrations and the filter runs are the same, only the channel differs (``--no-units``,
+``--all-lifted``, ``--from-start``: each word alone, every lifted kind, the decision from the
+first frame, as until session 6).
 """
 
 from __future__ import annotations
@@ -83,13 +84,16 @@ def seeing_accuracy(seed: int, n: int = 60) -> dict:
     return out
 
 
-def regrade(result: dict, channel: str, units: bool = True) -> dict:
+def regrade(
+    result: dict, channel: str, units: bool = True, one_per_part: bool = True, leave: bool = True
+) -> dict:
     """Ground the verbs of a :func:`~mirrorsim.robot.verbs.learn_verbs` result again.
 
     The same demonstrations and filter posteriors (the result's ``traces``), another
     channel (:func:`~mirrorsim.robot.verbs.channel_of`; the decided channel starts after the
     hand left its start where the traces keep the observations, ``z``, since session 6),
-    with or without word units; the partner's own words score its verbs as in
+    with or without word units and one kind a part, the decided channel from the hand's
+    leaving its start or not (``leave``); the partner's own words score its verbs as in
     ``learn_verbs``.
     """
     from types import SimpleNamespace
@@ -102,11 +106,13 @@ def regrade(result: dict, channel: str, units: bool = True) -> dict:
             channel,
             SimpleNamespace(action=tr["action"], labels=tr.get("labels")),
             np.array(tr["posterior"]),
-            np.array(tr["z"], dtype=float) if "z" in tr else None,
+            np.array(tr["z"], dtype=float) if leave and "z" in tr else None,
         )
         for tr in traces
     ]
-    meanings = ground_verbs([tr["words"] for tr in traces], X, units=units)
+    meanings = ground_verbs(
+        [tr["words"] for tr in traces], X, units=units, one_per_part=one_per_part
+    )
     vw = None
     if not result["partner"].startswith("the project"):
         from mirrorsim.robot.partners import load
@@ -150,6 +156,14 @@ def main(argv: list[str]) -> int:
         "--no-units", action="store_true", help="regrade: each word alone, no units ('pick up')"
     )
     ap.add_argument(
+        "--all-lifted", action="store_true", help="regrade: every lifted kind, not one a part"
+    )
+    ap.add_argument(
+        "--from-start",
+        action="store_true",
+        help="regrade: the first decision from the first frame, not from the hand's leaving",
+    )
+    ap.add_argument(
         "--point-fractions",
         default=None,
         help="verbs: the point family's fractions, comma-separated (0.4: session 5's one point)",
@@ -157,7 +171,13 @@ def main(argv: list[str]) -> int:
     a = ap.parse_args(argv)
     if a.regrade:
         for f in a.regrade:
-            r = regrade(json.loads(f.read_text()), a.channel, units=not a.no_units)
+            r = regrade(
+                json.loads(f.read_text()),
+                a.channel,
+                units=not a.no_units,
+                one_per_part=not a.all_lifted,
+                leave=not a.from_start,
+            )
             print(f, a.channel, r["grounded_right"], "wrong:", json.dumps(r["wrong"]))
         return 0
     from mirrorsim.robot.mirror import SEEING, summarise_mirror
