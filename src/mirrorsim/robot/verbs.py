@@ -3,12 +3,15 @@
 The partner shows an action on the table and says what it does ("push the red cup",
 "point at the blue box", "stop", "come back"); the robot watches with its own learned
 models (:func:`mirrorsim.robot.own_models.own_repertoire`: for each object ``reach``, ``push``
-and ``point``, and ``stop`` and ``down``) and the particle filter of chapter 3. The
+and the ``point`` family, which stops at one of :data:`POINT_FRACTIONS` of the way, a latent
+the filter infers like the goal; and ``stop`` and ``down``) and the particle filter of
+chapter 3. The
 **verb channel** of a demonstration (:func:`verb_channel`) is the filter's posterior over
 the internal models, summed over the objects (one mass per kind: :data:`KINDS`) and
 averaged over each of :data:`PARTS` parts of the frames **from the filter's first
 decision** (3.4.1: one model above :data:`DECISION_THRESHOLD` for :data:`DECISION_HOLD`
-frames), early to late, as separate dimensions: it carries the order of the models ("take"
+frames, a family as one model) after the hand has left its start (:data:`LEAVE`), early to
+late, as separate dimensions: it carries the order of the models ("take"
 is a reach, then a return: :data:`ORDER`), and not the frames before the decision, in which
 every model that fits a still or slowly starting hand shares the mass (:func:`mass_channel`
 over all the frames was the channel until session 5: "come back", which starts held at the
@@ -16,10 +19,11 @@ object, got its reach, and "take"'s early reach was spread over the push and the
 the same object). The words are learned from these channels with the
 multiple-instance learner of chapter 4 (:func:`mirrorsim.language.mil.fit_background` on
 the demonstrations without the word, :func:`mirrorsim.language.mil.fit_positive` on those
-with it; one instance a bag, as the robot watches one hand): a word means the kinds whose
-mean mass in some part under the word's positive Gaussian exceeds the background's by at
-least :data:`LIFT` (a family of models where several do: "take" is a reach and a return,
-in that order: :func:`verb_right`), and
+with it; one instance a bag, as the robot watches one hand; words only ever said together
+are one unit, :func:`word_units`): a word means, in each part, the kind whose mean mass
+under the word's positive Gaussian exceeds the background's most, by at least :data:`LIFT`
+(a family of models where parts differ: "take" is a reach and a return, in that order:
+:func:`verb_right`), and
 by more than chance: Welch's z of the two means above the one-sided Bonferroni bound at
 :data:`ALPHA` over all (word, kind) tests (colour and object words said with a few
 demonstrations otherwise pick up a kind by chance).
@@ -32,6 +36,11 @@ hand in the overhead camera image (:mod:`mirrorsim.robot.see`), or, with
 learned family with the kinds the verb names (:data:`VERBS`); this was written by the
 engineer who wrote the models, so it shows the channel works, not that it holds for a
 partner who shows these verbs in another way.
+
+Why this module is above 600 lines (issue 11): it is one learner, the channel, the word units,
+the grounding and the scoring that ``learn_verbs`` and the benchmark's regrade use together
+on the same traces; more than a third of it is the docstrings that say what each rule does and why
+(what it got wrong before), which a split would not shorten.
 """
 
 from __future__ import annotations
