@@ -181,7 +181,9 @@ def test_learn_verbs_from_an_independent_partner_scores_its_own_words():
     assert r["partner"] == "ines" and r["demonstrations"] == 12
     own = own_words(ines.VERB_WORDS)
     for verb, v in r["verbs"].items():
-        assert set(v["words"]) <= set(own[verb])  # scored through its own words only
+        others = {w for u in own if u != verb for w in own[u]}
+        for w in v["words"]:  # scored through its own words (or units of them) only
+            assert set(w.split()) & set(own[verb]) and not set(w.split()) & others
         got = [verb_right(verb, m) for m in v["words"].values()]
         wrong = [
             not ok and bool(m["kinds"]) for ok, m in zip(got, v["words"].values(), strict=True)

@@ -37,10 +37,10 @@ learned family with the kinds the verb names (:data:`VERBS`); this was written b
 engineer who wrote the models, so it shows the channel works, not that it holds for a
 partner who shows these verbs in another way.
 
-Why this module is above 600 lines (issue 11): it is one learner, the channel, the word units,
-the grounding and the scoring that ``learn_verbs`` and the benchmark's regrade use together
-on the same traces; more than a third of it is the docstrings that say what each rule does and why
-(what it got wrong before), which a split would not shorten.
+Why this module is above 600 lines (issue 11): it is one learner, the channel, the word
+units, the grounding and the scoring that ``learn_verbs`` and the benchmark's regrade use
+together on the same traces; more than a third of it is the docstrings that say what each
+rule does and why (what it got wrong before), which a split would not shorten.
 """
 
 from __future__ import annotations
