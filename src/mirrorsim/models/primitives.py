@@ -87,6 +87,14 @@ class PrimitiveModel(NamedTuple):
     candidates : dict
         ``"kind/K" -> held-out log-likelihood per frame`` of every candidate tried.
     n_trials, n_frames : int
+    q_scale : ndarray, shape (P,), or None
+        The deviation's diffusion along the phase, as a factor of ``dev_q`` (the per-phase
+        spread of a ProMP, on the motor noise): ``q(s) = dev_q q_scale(s)``. None: constant
+        (files before session 6).
+    progress : ndarray, shape (K, P), or None
+        ``b_c(s)`` learned from the recordings (how much of the start offset has given way
+        to the goal offset at each phase point); None: the fraction of the mean path's
+        length covered (:func:`progress_of`, files before session 6).
     """
 
     label: str
@@ -105,6 +113,8 @@ class PrimitiveModel(NamedTuple):
     candidates: Mapping[str, float] = {}
     n_trials: int = 0
     n_frames: int = 0
+    q_scale: Array | None = None
+    progress: Array | None = None
 
     def to_dict(self) -> dict[str, Any]:
         """The model as a REPERTOIRE.json (version 2) ``models`` entry (means rounded to 1 um)."""
@@ -119,9 +129,15 @@ class PrimitiveModel(NamedTuple):
                     "log_rate_mean": float(lm),
                     "log_rate_std": float(ls),
                     "mean": np.round(mu, 6).tolist(),
+                    **({} if self.progress is None else {"progress": np.round(b, 4).tolist()}),
                 }
-                for w, lm, ls, mu in zip(
-                    self.weights, self.log_rate_mean, self.log_rate_std, self.means, strict=True
+                for w, lm, ls, mu, b in zip(
+                    self.weights,
+                    self.log_rate_mean,
+                    self.log_rate_std,
+                    self.means,
+                    self.progress if self.progress is not None else self.means,
+                    strict=True,
                 )
             ],
             "deviation": {
@@ -129,6 +145,11 @@ class PrimitiveModel(NamedTuple):
                 "q": float(self.dev_q),
                 "initial_std": float(self.dev_init),
                 "goal_std": float(self.goal_std),
+                **(
+                    {}
+                    if self.q_scale is None
+                    else {"q_scale": np.round(np.asarray(self.q_scale), 4).tolist()}
+                ),
             },
             "heldout_loglik": None
             if not math.isfinite(self.heldout_loglik)
@@ -219,6 +240,8 @@ class PrimitiveParams(NamedTuple):
     log_rate_mean, log_rate_std : ndarray, shape (K,)
     dev_gain, dev_q, dev_init, goal_std : ndarray, shape (K,)
         The model's deviation process, one entry per component.
+    q_scale : ndarray, shape (K, P)
+        ``q(s) / dev_q`` on the phase grid (ones where the model has none).
     """
 
     means: Array
@@ -231,6 +254,7 @@ class PrimitiveParams(NamedTuple):
     dev_q: Array
     dev_init: Array
     goal_std: Array
+    q_scale: Array
 
 
 def stack_primitive_params(params: Sequence[PrimitiveParams]) -> PrimitiveParams:
@@ -327,6 +351,8 @@ class PrimitivePair:
         m = self.model
         if m.kind == "in-place":
             return np.zeros(m.means.shape[:2])
+        if m.progress is not None:
+            return np.asarray(m.progress, dtype=float)
         return np.stack([progress_of(mu) for mu in m.means])
 
     def hand(self, x: Array) -> Array:
@@ -384,9 +410,13 @@ class PrimitivePair:
                 )
             means.append(mu)
         mus = np.stack(means)
-        prog = (
-            np.zeros((K, P)) if m.kind == "in-place" else np.stack([progress_of(mu) for mu in mus])
-        )
+        if m.kind == "in-place":
+            prog = np.zeros((K, P))
+        elif m.progress is not None:
+            s0 = np.linspace(0, 1, np.shape(m.progress)[1])
+            prog = np.stack([np.interp(np.linspace(0, 1, P), s0, b) for b in m.progress])
+        else:
+            prog = np.stack([progress_of(mu) for mu in mus])
 
         def each(v: float) -> Array:
             return np.full(K, v, dtype=float)
@@ -402,4 +432,12 @@ class PrimitivePair:
             each(m.dev_q),
             each(m.dev_init),
             each(m.goal_std),
+            np.ones((K, P))
+            if m.q_scale is None
+            else np.broadcast_to(
+                np.interp(
+                    np.linspace(0, 1, P), np.linspace(0, 1, len(m.q_scale)), np.asarray(m.q_scale)
+                ),
+                (K, P),
+            ).copy(),
         )

@@ -17,6 +17,14 @@ chooses ``tau`` on held-out recordings by the mean Brier score of the tempered p
 proper score, bounded, so a few confident errors do not decide it alone as they do the log
 score) at fixed fractions of each recording; the learner calls it on cross-validation folds
 of the training demonstrations only.
+
+One temperature cannot serve a whole recording where the models' misfit early on (an
+ambiguous start) is worth less than their agreement late: :func:`scheduled_temperature`
+lets ``tau`` move from an early value (up to ``SCHEDULE_FRAMES[0]`` frames) to a late one
+(from ``SCHEDULE_FRAMES[1]`` frames), linearly in the log of the frames seen, and
+:func:`fit_temperature_schedule` chooses both the same way (the constant schedules are
+among the candidates). The frames seen are known online, the fraction of a recording is
+not.
 """
 
 from __future__ import annotations
@@ -38,6 +46,9 @@ __all__ = [
     "CALIBRATION_FRACTIONS",
     "tempered_posterior",
     "fit_temperature",
+    "SCHEDULE_FRAMES",
+    "scheduled_temperature",
+    "fit_temperature_schedule",
 ]
 
 Array = NDArray[np.float64]
@@ -158,11 +169,35 @@ def tempered_posterior(
     a = ev / float(temperature)
     if log_prior is not None:
         a = a + np.asarray(log_prior, dtype=float)[None, :]
+    return _softmax_rows(a)
+
+
+def _softmax_rows(a: Array) -> Array:
+    """Rows of log weights normalised (a row of ``-inf`` only: uniform)."""
     mx = np.max(a, axis=1, keepdims=True)
-    mx = np.where(np.isfinite(mx), mx, 0.0)
-    p = np.exp(a - mx)
+    p = np.exp(a - np.where(np.isfinite(mx), mx, 0.0))
     tot = p.sum(axis=1, keepdims=True)
-    return np.where(tot > 0, p / np.where(tot > 0, tot, 1.0), 1.0 / ev.shape[1])
+    out: Array = np.where(tot > 0, p / np.where(tot > 0, tot, 1.0), 1.0 / a.shape[1])
+    return out
+
+
+def _scored_rows(
+    log_evidences: Sequence[ArrayLike], true_index: ArrayLike, fractions: Sequence[float]
+) -> tuple[Array, Array, Array]:
+    """The frames ``ceil(f T) - 1`` of every recording: evidence (R, M), frames seen (R,)
+    and true index (R,)."""
+    y = np.asarray(true_index, dtype=np.int64)
+    evs = [np.asarray(e, dtype=float) for e in log_evidences]
+    if not evs or y.shape != (len(evs),):
+        raise ValueError(f"expected one true index per recording, found {y.shape} for {len(evs)}")
+    rows, frames, truth = [], [], []
+    for e, k in zip(evs, y, strict=True):
+        T = e.shape[0]
+        idx = sorted({max(int(math.ceil(f * T)) - 1, 0) for f in fractions})
+        rows.append(e[idx])
+        frames.append(np.asarray(idx, dtype=float) + 1.0)
+        truth.append(np.full(len(idx), int(k)))
+    return np.concatenate(rows), np.concatenate(frames), np.concatenate(truth)
 
 
 def fit_temperature(
@@ -205,17 +240,7 @@ def fit_temperature(
     """
     if score not in ("brier", "log"):
         raise ValueError(f"score must be 'brier' or 'log', found {score!r}")
-    y = np.asarray(true_index, dtype=np.int64)
-    evs = [np.asarray(e, dtype=float) for e in log_evidences]
-    if not evs or y.shape != (len(evs),):
-        raise ValueError(f"expected one true index per recording, found {y.shape} for {len(evs)}")
-    frames, truth = [], []
-    for e, k in zip(evs, y, strict=True):
-        T = e.shape[0]
-        idx = sorted({max(int(math.ceil(f * T)) - 1, 0) for f in fractions})
-        frames.append(e[idx])
-        truth.append(np.full(len(idx), int(k)))
-    ev, yy = np.concatenate(frames), np.concatenate(truth)
+    ev, _, yy = _scored_rows(log_evidences, true_index, fractions)
     rows = np.arange(len(yy))
     scores: dict[float, float] = {}
     for tau in temperatures:
@@ -251,3 +276,74 @@ def plot_reliability(curves: dict[str, Reliability], path: str | Path, title: st
     if title:
         fig.suptitle(title, fontsize=9)
     return save_figure(fig, path)
+
+
+#: Frames up to which a temperature schedule keeps its early value, and from which its late.
+SCHEDULE_FRAMES = (10, 100)
+
+
+def scheduled_temperature(
+    n_frames: ArrayLike, temperature: float, early: float | None = None
+) -> Array:
+    """``tau`` after ``n`` frames: ``early`` up to 10, ``temperature`` from 100 frames.
+
+    Parameters
+    ----------
+    n_frames : array_like of int, shape (T,)
+        Frames filtered so far (1 after the first).
+    temperature : float
+        The late value (> 0).
+    early : float, optional
+        The early value (> 0); None: ``temperature`` throughout.
+
+    Returns
+    -------
+    ndarray, shape (T,)
+        Log-linear in ``log n`` between ``SCHEDULE_FRAMES``.
+    """
+    n = np.asarray(n_frames, dtype=float)
+    if early is None:
+        return np.full(n.shape, float(temperature))
+    if not (temperature > 0 and early > 0):
+        raise ValueError(f"temperatures must be > 0, found {temperature!r}, {early!r}")
+    a, b = SCHEDULE_FRAMES
+    w = np.clip(np.log(np.maximum(n, 1.0) / a) / math.log(b / a), 0.0, 1.0)
+    out: Array = np.exp((1.0 - w) * math.log(early) + w * math.log(temperature))
+    return out
+
+
+def fit_temperature_schedule(
+    log_evidences: Sequence[ArrayLike],
+    true_index: ArrayLike,
+    log_prior: ArrayLike | None = None,
+    *,
+    temperatures: Sequence[float] = TEMPERATURES,
+    fractions: Sequence[float] = CALIBRATION_FRACTIONS,
+) -> tuple[float, float, dict[tuple[float, float], float]]:
+    """The (late, early) temperatures whose schedule has the best mean Brier score.
+
+    As :func:`fit_temperature` (the same recordings, fractions and score), over every pair
+    of ``temperatures``; the frame ``k`` of a recording (0-based) has seen ``k + 1`` frames.
+    Ties go to the constant schedule, then to the least tempering.
+
+    Returns
+    -------
+    temperature : float
+        The late value.
+    early : float
+    scores : dict
+        ``(late, early) -> mean Brier score``.
+    """
+    ev, n, yy = _scored_rows(log_evidences, true_index, fractions)
+    lp = 0.0 if log_prior is None else np.asarray(log_prior, dtype=float)[None, :]
+    at = np.arange(len(yy))
+    scores: dict[tuple[float, float], float] = {}
+    for late in temperatures:
+        for early in temperatures:
+            p = _softmax_rows(ev / scheduled_temperature(n, late, early)[:, None] + lp)
+            s = np.sum(p * p, axis=1) - 2.0 * p[at, yy] + 1.0
+            scores[(float(late), float(early))] = float(np.mean(s))
+    best = min(scores.values())
+    ok = [k for k, v in scores.items() if v <= best + 1e-12]
+    late, early = min(ok, key=lambda k: (k[0] != k[1], k[0], k[1]))
+    return late, early, scores

@@ -91,7 +91,9 @@ def learn_command(
             )
         typer.echo(
             f"sigma_o {rep.sigma_o * 1000:.1f} mm, dt {rep.dt * 1000:.0f} ms, posterior "
-            f"temperature {rep.temperature:.3g}; wrote {out}"
+            f"temperature {rep.temperature:.3g}"
+            + ("" if rep.temperature_early is None else f" (early {rep.temperature_early:.3g})")
+            + f"; wrote {out}"
         )
         return
     for m in rep.models:

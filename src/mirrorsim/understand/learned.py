@@ -164,6 +164,11 @@ class LearnConfig:
         Version 2: choose the label posterior's temperature by 3-fold cross-validation
         over the demonstrations (:func:`~mirrorsim.understand.primitive_learning.
         cross_validated_temperature`); off: temperature 1 (plain Bayes).
+    schedule : bool
+        With ``calibrate``: an early temperature too (up to 10 frames, to the late at 100).
+    register, per_phase : bool
+        Registration in time and the deviation's diffusion along the phase
+        (``fit_component_model``); off by default (docs/real-motion.md, session 6).
     """
 
     refine: bool = True
@@ -176,6 +181,9 @@ class LearnConfig:
     kinds: tuple[str, ...] = PHASE_KINDS
     seed: int = 0
     calibrate: bool = True
+    schedule: bool = True
+    register: bool = False
+    per_phase: bool = False
 
 
 # ---------------------------------------------------------------------------- reading
@@ -551,8 +559,10 @@ def _learn_phase_indexed(demos: Demonstrations, config: LearnConfig) -> LearnedR
     jit = np.concatenate(jitter) if jitter else np.zeros((1, demos.dim))
     sigma_o = max(float(np.sqrt(np.median(jit**2) / 0.4549)), 1e-3)
     order = sorted(by_label, key=lambda lab: "/" not in lab)
+    options = {"register": config.register, "per_phase": config.per_phase}
     models = tuple(
-        fit_label(lab, by_label[lab], sigma_o=sigma_o, rng=rng, kinds=config.kinds) for lab in order
+        fit_label(lab, by_label[lab], sigma_o=sigma_o, rng=rng, kinds=config.kinds, options=options)
+        for lab in order
     )
     counts = np.array([m.n_trials for m in models], dtype=float)
     prior = (
@@ -560,13 +570,16 @@ def _learn_phase_indexed(demos: Demonstrations, config: LearnConfig) -> LearnedR
         if config.prior == "counts"
         else np.full(len(models), 1.0 / len(models))
     )
-    temperature = 1.0
+    temperature, early = 1.0, None
     if config.calibrate:
         from mirrorsim.understand.primitive_learning import cross_validated_temperature
 
-        temperature, _ = cross_validated_temperature(
-            by_label, models, sigma_o=sigma_o, prior=prior, rng=rng
-        )
+        fitted = cross_validated_temperature(
+            by_label, models, sigma_o=sigma_o, prior=prior, rng=rng, schedule=config.schedule,
+            options=options,
+        )  # fmt: skip
+        temperature, early = float(fitted[0]), (fitted[1] if config.schedule else None)
+        early = None if early == temperature else early
     firsts = [z[np.all(np.isfinite(z), axis=1)][0] for lab in order for _, z in by_label[lab]]
     starts = np.stack(firsts)
     start_std = max(float(np.sqrt(np.mean(np.var(starts, axis=0)))), 0.005)
@@ -581,4 +594,5 @@ def _learn_phase_indexed(demos: Demonstrations, config: LearnConfig) -> LearnedR
         float(np.median(dts)),
         source,
         temperature,
+        early,
     )

@@ -25,6 +25,7 @@ import math
 from collections.abc import Mapping, Sequence
 
 import numpy as np
+from numba import njit
 from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.models.primitives import (
@@ -35,7 +36,7 @@ from mirrorsim.models.primitives import (
     progress_at,
     progress_of,
 )
-from mirrorsim.understand.calibration import fit_temperature
+from mirrorsim.understand.calibration import fit_temperature, fit_temperature_schedule
 from mirrorsim.understand.primitives import (
     PrimitiveConfig,
     label_log_evidence,
@@ -47,6 +48,9 @@ __all__ = [
     "COMPONENTS",
     "fit_component_model",
     "fit_label",
+    "register_paths",
+    "phase_profile",
+    "fade_profile",
     "cross_validated_temperature",
 ]
 
@@ -69,7 +73,9 @@ def cross_validated_temperature(
     n_folds: int = 3,
     max_scored: int = 6,
     n_particles: int = 500,
-) -> tuple[float, dict[float, float]]:
+    schedule: bool = False,
+    options: Mapping[str, bool] | None = None,
+) -> tuple[float, dict[float, float]] | tuple[float, float, dict[tuple[float, float], float]]:
     """The label posterior's temperature, by cross-validation over the demonstrations.
 
     The recordings of every label are dealt into ``n_folds`` folds (seeded shuffle); for
@@ -89,18 +95,28 @@ def cross_validated_temperature(
     prior : array_like, shape (M,), or None (uniform)
     rng : numpy.random.Generator
 
+    options : mapping, optional
+        ``register``, ``per_phase``, ``fade`` of :func:`fit_component_model` for the refits
+        (as the models were fitted).
+    schedule : bool
+        Also choose an early temperature (up to 10 frames, moving to the late one at 100:
+        :func:`mirrorsim.understand.calibration.fit_temperature_schedule`).
+
     Returns
     -------
     temperature : float
         1.0 when a label has fewer than ``n_folds`` recordings (nothing to hold out).
+    early : float
+        Only with ``schedule``: the early temperature (the late one when not fitted).
     scores : dict
-        ``tau -> mean Brier score of the tempered posterior`` (empty when not fitted).
+        ``tau -> mean Brier score of the tempered posterior`` (with ``schedule``:
+        ``(late, early) -> score``; empty when not fitted).
     """
     models = list(models)
     labels = [m.label for m in models]
     recs = {lab: list(recordings[lab]) for lab in labels}
     if n_folds < 2 or any(len(r) < n_folds for r in recs.values()):
-        return 1.0, {}
+        return (1.0, 1.0, {}) if schedule else (1.0, {})
     fold_of = {lab: rng.permutation(len(r)) % n_folds for lab, r in recs.items()}
     cfg = PrimitiveConfig(n_particles=max(int(n_particles), len(models)))
     evs, truth = [], []
@@ -112,6 +128,7 @@ def cross_validated_temperature(
                 m.kind,
                 len(m.weights),
                 rng,
+                **dict(options or {}),
             )
             for m in models
         ]
@@ -123,6 +140,8 @@ def cross_validated_temperature(
                 truth.append(i)
     with np.errstate(divide="ignore"):
         log_prior = np.log(primitive_repertoire(models, prior, sigma_o=sigma_o).prior)
+    if schedule:
+        return fit_temperature_schedule(evs, np.asarray(truth), log_prior)
     return fit_temperature(evs, np.asarray(truth), log_prior)
 
 
@@ -133,6 +152,185 @@ def _resample_path(t: Array, z: Array, P: int) -> Array:
     s = (tt - t[0]) / max(t[-1] - t[0], 1e-9)
     grid = np.linspace(0.0, 1.0, P)
     return np.stack([np.interp(grid, s, zz[:, j]) for j in range(z.shape[1])], axis=1)
+
+
+@njit(cache=True)
+def _dtw_match(x, m, band):  # pragma: no cover - compiled
+    """DTW of ``x`` (n, d) against ``m`` (P, d), squared Euclidean cost, steps (1,0), (0,1),
+    (1,1), within a band ``|i/(n-1) - k/(P-1)| <= band``: the matched template index of every
+    row of ``x`` (the mean over the path's cells), shape (n,)."""
+    n, P = x.shape[0], m.shape[0]
+    D = np.full((n, P), np.inf)
+    for i in range(n):
+        for k in range(P):
+            if abs(i / (n - 1) - k / (P - 1)) > band:
+                continue
+            c = 0.0
+            for j in range(x.shape[1]):
+                dd = x[i, j] - m[k, j]
+                c += dd * dd
+            if i == 0 and k == 0:
+                D[i, k] = c
+                continue
+            best = np.inf
+            if i > 0:
+                best = min(best, D[i - 1, k])
+            if k > 0:
+                best = min(best, D[i, k - 1])
+            if i > 0 and k > 0:
+                best = min(best, D[i - 1, k - 1])
+            D[i, k] = c + best
+    tot = np.zeros(n)
+    cnt = np.zeros(n)
+    i, k = n - 1, P - 1
+    while True:
+        tot[i] += k
+        cnt[i] += 1.0
+        if i == 0 and k == 0:
+            break
+        if i == 0:
+            k -= 1
+        elif k == 0:
+            i -= 1
+        else:
+            a, b, c = D[i - 1, k - 1], D[i - 1, k], D[i, k - 1]
+            if a <= b and a <= c:
+                i, k = i - 1, k - 1
+            elif b <= c:
+                i -= 1
+            else:
+                k -= 1
+    return tot / cnt
+
+
+def register_paths(
+    paths: Array, template: Array, *, iters: int = 2, band: float = 0.25
+) -> tuple[Array, Array]:
+    """Align recordings in time to their mean path (dynamic time warping, thesis 3.3.2).
+
+    People do the parts of one action at different relative times (a pick-and-place's reach
+    ends at 35-60 % of the recording); averaged in normalised time the mean path smears each
+    part over the others, and the deviation process has to explain the smear. Each
+    recording is matched to the template by DTW (within a band), the template replaced by
+    the mean of the matched points, ``iters`` times: the mean path of the registered
+    recordings, and each recording's phase at each of its phase points.
+
+    Parameters
+    ----------
+    paths : ndarray, shape (n, P, d)
+        The recordings on ``P`` points of their normalised time.
+    template : ndarray, shape (P, d)
+        Starting template (e.g. the mean of ``paths``).
+    iters : int
+    band : float
+        Largest ``|normalised time - phase|`` of a match.
+
+    Returns
+    -------
+    mean : ndarray, shape (P, d)
+        The registered mean path.
+    phase : ndarray, shape (n, P)
+        Phase in [0, 1] of each recording's points (non-decreasing, 0 first, 1 last).
+    """
+    n, P, _ = paths.shape
+    mean = np.asarray(template, dtype=float).copy()
+    phase = np.broadcast_to(np.linspace(0.0, 1.0, P), (n, P)).copy()
+    for _ in range(max(int(iters), 0)):
+        for j in range(n):
+            phase[j] = _dtw_match(paths[j], mean, band) / (P - 1)
+        phase[:, 0], phase[:, -1] = 0.0, 1.0
+        mean = _warped(paths, phase).mean(axis=0)
+    return mean, phase
+
+
+def _warped(paths: Array, phase: Array) -> Array:
+    """Each path (``P`` points of normalised time) read at the phase grid: (n, P, d)."""
+    grid = np.linspace(0.0, 1.0, paths.shape[1])
+    return np.stack(
+        [
+            np.stack([np.interp(grid, ph, x[:, k]) for k in range(x.shape[1])], axis=1)
+            for ph, x in zip(_strict(phase), paths, strict=True)
+        ]
+    )
+
+
+def _strict(phase: Array) -> Array:
+    """Phases made strictly increasing (for interpolation), endpoints 0 and 1."""
+    P = phase.shape[1]
+    eps = 1e-6 * np.arange(P)
+    out = np.maximum.accumulate(phase, axis=1) + eps
+    out = (out - out[:, :1]) / (out[:, -1:] - out[:, :1])
+    return out
+
+
+def fade_profile(offsets: Array, fallback: Array) -> Array:
+    """``b(s)``: how far each phase point has moved from the start offset to the goal offset.
+
+    A person who starts 10 cm to the left of the typical start and ends 1 cm to the right
+    of the typical end is, part way, somewhere between: ``e(s) = (1 - b(s)) d + b(s) f``
+    with ``d = e(0)``, ``f = e(1)``. ``b`` is fitted by least squares at every phase point
+    over the recordings (a pick-and-place whose grasp is at the item forgets its start
+    there, long before it has covered half of its path's length), clipped to [0, 1] and
+    made non-decreasing, ``b(0) = 0`` and ``b(1) = 1``.
+
+    Parameters
+    ----------
+    offsets : ndarray, shape (n, P, d)
+        The recordings about their mean path, on the phase grid.
+    fallback : ndarray, shape (P,)
+        Returned when the recordings' start and goal offsets hardly differ (under 1 mm
+        RMS) or there are fewer than 3 recordings.
+
+    Returns
+    -------
+    ndarray, shape (P,)
+    """
+    n = offsets.shape[0]
+    d0, f0 = offsets[:, :1, :], offsets[:, -1:, :]
+    span = f0 - d0
+    den = float(np.sum(span * span))
+    if n < 3 or den < n * 1e-6:
+        return np.asarray(fallback, dtype=float)
+    b = np.sum((offsets - d0) * span, axis=(0, 2)) / den
+    b = np.maximum.accumulate(np.clip(b, 0.0, 1.0))
+    b[0], b[-1] = 0.0, 1.0
+    out: Array = b
+    return out
+
+
+def phase_profile(
+    phase: Array, sq: Array, pooled: float, n_phase: int, *, n_bins: int = 10, prior: int = 20
+) -> Array:
+    """The deviation's innovation variance along the phase, as a factor of its pooled value.
+
+    Parameters
+    ----------
+    phase : ndarray, shape (n,)
+        Phase of each innovation (the frame it leads to).
+    sq : ndarray, shape (n,)
+        Its square (mean over the coordinates).
+    pooled : float
+        The pooled mean square (> 0).
+    n_phase : int
+        Points of the returned profile.
+    n_bins : int
+        Equal phase bins.
+    prior : int
+        Innovations' worth of the pooled value added to every bin (shrinkage: a bin with
+        few frames keeps about the pooled value).
+
+    Returns
+    -------
+    ndarray, shape (n_phase,)
+        ``sqrt(bin variance / pooled)``, linear between the bins' centres.
+    """
+    b = np.minimum((np.clip(phase, 0.0, 1.0) * n_bins).astype(np.int64), n_bins - 1)
+    cnt = np.bincount(b, minlength=n_bins)
+    tot = np.bincount(b, weights=sq, minlength=n_bins)
+    v = (tot + prior * pooled) / (cnt + prior)
+    centres = (np.arange(n_bins) + 0.5) / n_bins
+    out: Array = np.interp(np.linspace(0.0, 1.0, n_phase), centres, np.sqrt(v / pooled))
+    return out
 
 
 def _kmeans(X: Array, K: int, rng: np.random.Generator, iters: int = 30) -> IntArray:
@@ -165,6 +363,9 @@ def fit_component_model(
     n_phase: int = N_PHASE,
     target: str | None = None,
     action: str | None = None,
+    register: bool = False,
+    per_phase: bool = False,
+    fade: bool = False,
 ) -> PrimitiveModel:
     """Fit one label's model of the given kind and number of components.
 
@@ -178,6 +379,21 @@ def fit_component_model(
         ``K`` (capped by the number of recordings); 1 for "in-place".
     rng : numpy.random.Generator
         For the k-means start.
+    register : bool
+        Align the recordings in time to their mean before clustering and averaging
+        (:func:`register_paths`; a "primitive" only), and take each frame's residual at
+        its registered phase; off (the default): normalised time.
+    per_phase : bool
+        Learn the deviation's diffusion along the phase (``q_scale``, :func:`phase_profile`;
+        a "primitive" only): where the recordings of a label agree (the reach of a
+        pick-and-place) its model is as sharp as that of a label that is only that part.
+        Off by default (see :class:`~mirrorsim.understand.learned.LearnConfig`).
+    fade : bool
+        Learn ``b_c(s)``, how the start offset gives way to the goal offset along the
+        phase (:func:`fade_profile`; a "primitive" only); off (the default): the fraction
+        of the mean path's length covered. Session 6 on tremor_3d: it halved the
+        pick-and-places' early deficit but made complete reaches look like the start of a
+        pick-and-place (accuracy at 75-100 % 0.97 to 0.91-0.93), so it is not the default.
 
     Returns
     -------
@@ -194,6 +410,7 @@ def fit_component_model(
     d = recs[0][1].shape[1]
     paths = np.stack([_resample_path(t, z, n_phase) for t, z in recs])  # (n, P, d)
     n = len(recs)
+    rphase: Array | None = None
     if kind == "in-place":
         K = 1
         allpos = np.concatenate([z[np.all(np.isfinite(z), axis=1)] for _, z in recs])
@@ -205,11 +422,20 @@ def fit_component_model(
         fade0 = 1.0 - progress_of(mean0)
         aligned = paths - fade0[None, :, None] * (paths[:, :1, :] - mean0[0])
         K = max(1, min(int(n_components), n))
-        assign = _kmeans(aligned.reshape(n, -1), K, rng) if K > 1 else np.zeros(n, np.int64)
+        if register:  # registered to the label's mean first, so k-means sees shapes
+            _, rphase = register_paths(aligned, aligned.mean(axis=0))
+            feats = _warped(aligned, rphase)
+        else:
+            feats = aligned
+        assign = _kmeans(feats.reshape(n, -1), K, rng) if K > 1 else np.zeros(n, np.int64)
         used = np.unique(assign)
         assign = np.searchsorted(used, assign)
         K = len(used)
-        means = np.stack([aligned[assign == k].mean(axis=0) for k in range(K)])
+        means = np.stack([feats[assign == k].mean(axis=0) for k in range(K)])
+        if register:  # and each component to its own mean
+            for k in range(K):
+                sel = assign == k
+                means[k], rphase[sel] = register_paths(aligned[sel], means[k], iters=1)
     weights = np.bincount(assign, minlength=K) / n
     lrate = np.array([-math.log(max(t[-1] - t[0], 1e-3)) for t, _ in recs])
     pooled_std = float(np.std(lrate)) if n > 1 else 0.3
@@ -221,14 +447,22 @@ def fit_component_model(
     # residuals about the component's path: the start offset d (the first seen frame's;
     # for a motion in place the recording's mean offset), the goal offset f (the last seen
     # frame's, faded in along the path) and the deviation r_t, AR(1)
-    prog = (
-        np.zeros((K, n_phase))
-        if kind == "in-place"
-        else np.stack([progress_of(mu) for mu in means])
-    )
-    e_prev, e_next, dts, firsts, lasts = [], [], [], [], []
-    for (t, z), c in zip(recs, assign, strict=True):
+    learned_prog = None
+    if kind == "in-place":
+        prog = np.zeros((K, n_phase))
+    else:
+        prog = np.stack([progress_of(mu) for mu in means])
+        if fade:
+            seen = _warped(paths, rphase) if rphase is not None else paths
+            learned_prog = prog = np.stack(
+                [fade_profile(seen[assign == k] - means[k], prog[k]) for k in range(K)]
+            )
+    e_prev, e_next, s_next, dts, firsts, lasts = [], [], [], [], [], []
+    grid = np.linspace(0.0, 1.0, n_phase)
+    for j, ((t, z), c) in enumerate(zip(recs, assign, strict=True)):
         s = (t - t[0]) / max(t[-1] - t[0], 1e-9)
+        if rphase is not None:  # each frame at its registered phase
+            s = np.interp(s, grid, _strict(rphase[j : j + 1])[0])
         cc = np.full(len(t), c)
         e = z - path_at(means, cc, s)
         ok = np.all(np.isfinite(e), axis=1)
@@ -241,6 +475,7 @@ def fit_component_model(
         both = ok[1:] & ok[:-1]
         e_prev.append(e[:-1][both])
         e_next.append(e[1:][both])
+        s_next.append(s[1:][both])
         dts.append(np.diff(t)[both])
     ep, en = np.concatenate(e_prev), np.concatenate(e_next)
     dt = float(np.median(np.concatenate(dts))) if len(ep) else 0.05
@@ -252,6 +487,10 @@ def fit_component_model(
         a, innov = math.exp(-1.0 * dt), float(np.mean(np.concatenate([f for f in firsts])) ** 2)
     g = -math.log(a) / dt
     q = math.sqrt(max(innov, 1e-10) * 2.0 * g / (1.0 - a * a))
+    q_scale = None
+    if per_phase and kind != "in-place" and len(ep) >= 3:
+        w2 = np.mean((en - a * ep) ** 2, axis=1)
+        q_scale = phase_profile(np.concatenate(s_next), w2, max(innov, 1e-10), n_phase)
     e0 = float(np.sqrt(np.mean(np.square(firsts)))) if firsts else q / math.sqrt(2 * g)
     gstd = 0.0 if kind == "in-place" else float(np.sqrt(np.mean(np.square(lasts))))
     tgt, act = (label.partition("/")[0], label.partition("/")[2]) if "/" in label else (None, label)
@@ -270,6 +509,8 @@ def fit_component_model(
         gstd,
         n_trials=n,
         n_frames=int(sum(len(t) for t, _ in recs)),
+        q_scale=q_scale,
+        progress=learned_prog,
     )
 
 
@@ -283,6 +524,7 @@ def fit_label(
     components: Sequence[int] = COMPONENTS,
     n_particles: int = 64,
     max_scored: int = 8,
+    options: Mapping[str, bool] | None = None,
 ) -> PrimitiveModel:
     """The label's model, its kind and number of components chosen by held-out likelihood.
 
@@ -292,7 +534,9 @@ def fit_label(
     round; at most ``max_scored`` recordings of each half are scored, with ``n_particles``);
     the best mean log-likelihood per frame wins and is refitted on all recordings.
     With fewer than 4 recordings the one-component primitive is taken unscored.
+    ``options`` (``register``, ``per_phase``, ``fade``) go to :func:`fit_component_model`.
     """
+    opts = dict(options or {})
     recs = list(recordings)
     n = len(recs)
     cands: list[tuple[str, int]] = []
@@ -305,7 +549,7 @@ def fit_label(
             raise ValueError(f"kind must be one of {KINDS}, found {kind!r}")
     if n < 4 or len(cands) == 1:
         kind, K = cands[0] if cands else ("primitive", 1)
-        return fit_component_model(label, recs, kind, K, rng)
+        return fit_component_model(label, recs, kind, K, rng, **opts)
     order = rng.permutation(n)
     halves = (order[::2], order[1::2])
     cfg = PrimitiveConfig(n_particles=n_particles)
@@ -313,7 +557,7 @@ def fit_label(
     for kind, K in cands:
         total, frames = 0.0, 0
         for a, b in (halves, halves[::-1]):
-            model = fit_component_model(label, [recs[i] for i in a], kind, K, rng)
+            model = fit_component_model(label, [recs[i] for i in a], kind, K, rng, **opts)
             rep = primitive_repertoire([model], sigma_o=sigma_o)
             for i in b[:max_scored]:
                 t, z = recs[i]
@@ -323,5 +567,5 @@ def fit_label(
         scores[f"{kind}/{K}"] = total / max(frames, 1)
     best = max(scores, key=scores.get)
     kind, _, k = best.partition("/")
-    model = fit_component_model(label, recs, kind, int(k), rng)
+    model = fit_component_model(label, recs, kind, int(k), rng, **opts)
     return model._replace(heldout_loglik=scores[best], candidates=scores)

@@ -95,6 +95,11 @@ class PrimitiveRepertoire(NamedTuple):
         :func:`~mirrorsim.understand.primitive_learning.cross_validated_temperature` on the
         training demonstrations (1: plain Bayes).
         It changes how sure the posterior is, never which label leads under a uniform prior.
+    q_scale : ndarray, shape (C, P), or None
+        The deviation's diffusion along the phase as a factor of ``dev_q`` (None: ones).
+    temperature_early : float or None
+        The temperature up to 10 frames, moving to ``temperature`` at 100
+        (:func:`~mirrorsim.understand.calibration.scheduled_temperature`); None: constant.
     """
 
     models: tuple[PrimitiveModel, ...]
@@ -112,6 +117,8 @@ class PrimitiveRepertoire(NamedTuple):
     goal_std: Array
     progress: Array
     temperature: float = 1.0
+    q_scale: Array | None = None
+    temperature_early: float | None = None
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -148,10 +155,13 @@ def primitive_repertoire(
     sigma_o: float,
     start: ArrayLike | None = None,
     temperature: float = 1.0,
+    temperature_early: float | None = None,
 ) -> PrimitiveRepertoire:
     """Pack phase-indexed models for the filter (prior normalised; uniform if omitted).
 
-    ``temperature`` (> 0) tempers the label posterior (see :class:`PrimitiveRepertoire`).
+    ``temperature`` (> 0) tempers the label posterior, from its early value
+    ``temperature_early`` (> 0; None: constant) over the first 100 frames (see
+    :class:`PrimitiveRepertoire`).
     """
     models = tuple(models)
     if not models:
@@ -171,6 +181,12 @@ def primitive_repertoire(
         raise ValueError("sigma_o must be > 0")
     if not (math.isfinite(temperature) and temperature > 0):
         raise ValueError(f"temperature must be a finite number > 0, found {temperature!r}")
+    if temperature_early is not None and not (
+        math.isfinite(temperature_early) and temperature_early > 0
+    ):
+        raise ValueError(
+            f"temperature_early must be a finite number > 0, found {temperature_early!r}"
+        )
     P = max(m.means.shape[1] for m in models)
     arr = stack_primitive_params([PrimitivePair(m).kernel_params(P) for m in models])
     cp = p[arr.comp_model] * arr.weights
@@ -191,6 +207,8 @@ def primitive_repertoire(
         arr.goal_std,
         arr.progress,
         float(temperature),
+        None if np.all(arr.q_scale == 1.0) else arr.q_scale,
+        None if temperature_early is None else float(temperature_early),
     )
 
 
@@ -261,8 +279,12 @@ class PrimitiveState(NamedTuple):
     logw : ndarray, shape (N,)
         Log weights, normalised within each model's particles.
     log_evidence : ndarray, shape (M,)
-        ``log p(i) + log p(z_1:t | i) / tau``: the unnormalised log posterior over the
-        models (``tau`` the repertoire's temperature, 1 by default).
+        ``log p(i) + log p(z_1:t | i) / tau_t``: the unnormalised log posterior over the
+        models (``tau_t`` the repertoire's temperature after ``t`` frames, 1 by default).
+    raw_evidence : ndarray, shape (M,)
+        ``log p(z_1:t | i)``, untempered.
+    n_frames : int
+        Frames filtered (seen or not).
     """
 
     comp: IntArray
@@ -272,6 +294,8 @@ class PrimitiveState(NamedTuple):
     dev_cov: Array
     logw: Array
     log_evidence: Array
+    raw_evidence: Array
+    n_frames: int = 0
 
 
 def _systematic(w: Array, n: int, rng: np.random.Generator) -> IntArray:
@@ -336,6 +360,8 @@ def init_primitive_state(
         cov,
         -np.log(counts[rep.comp_model[comp]]),
         log_prior,
+        np.zeros(M),
+        0,
     )
 
 
@@ -374,17 +400,21 @@ def primitive_step(
     lab = rep.comp_model[comp]
     counts = np.bincount(lab, minlength=M)
     log_ev = state.log_evidence
+    raw = state.raw_evidence
     if dt > 0:
         lr = lr + config.rate_walk * math.sqrt(dt) * rng.standard_normal(N)
         phase = np.minimum(phase + dt * np.exp(lr), 1.0)
         g = rep.dev_gain[comp]
+        qd = rep.dev_q[comp]
+        if rep.q_scale is not None:
+            qd = qd * progress_at(rep.q_scale, comp, phase)
         a = np.exp(-g * dt)
         m = m.copy()
         m[:, :, 2] *= a[:, None]  # d and f stay, r decays
         C = C.copy()
         C[:, 2, :2] *= a[:, None]
         C[:, :2, 2] *= a[:, None]
-        C[:, 2, 2] = a * a * C[:, 2, 2] + rep.dev_q[comp] ** 2 * (1.0 - a * a) / (2.0 * g)
+        C[:, 2, 2] = a * a * C[:, 2, 2] + qd**2 * (1.0 - a * a) / (2.0 * g)
     mu = path_at(rep.means, comp, phase)
     b = progress_at(rep.progress, comp, phase)
     h = np.stack([1.0 - b, b, np.ones(N)], axis=1)  # (N, 3): x = mu + h . (d, f, r)
@@ -418,6 +448,7 @@ def primitive_step(
         lw = logw + ll
         if not np.isfinite(lw).any():  # every particle lost: start again from the prior here
             fresh = init_primitive_state(rep, config._replace(start="anywhere"), rng)
+            fresh = fresh._replace(n_frames=state.n_frames)
             return primitive_step(rep, config, fresh, z, 0.0, rng)
         # per model: log p(z_t | z_1:t-1, i), the increment of its evidence
         mx = np.full(M, -np.inf)
@@ -429,10 +460,13 @@ def primitive_step(
             lse = np.where(ok, shift + np.log(np.maximum(sums, 1e-300)), -np.inf)
         old = _logsumexp(log_ev)
         loglik = _logsumexp(log_ev + lse) - old
-        log_ev = log_ev + lse / rep.temperature
+        raw = raw + lse
         # a model whose particles all underflowed keeps them, evenly weighted (its
         # evidence is -inf, its posterior 0)
         logw = np.where(ok[lab], lw - np.where(ok, lse, 0.0)[lab], -np.log(counts[lab]))
+    n_frames = state.n_frames + 1
+    with np.errstate(divide="ignore"):
+        log_ev = np.log(rep.prior) + raw / _temperature(rep, n_frames)
     post = np.exp(log_ev - _logsumexp(log_ev))
     w_in = np.exp(logw)
     w = post[lab] * w_in
@@ -450,7 +484,17 @@ def primitive_step(
             take[sel] = sel[_systematic(w_in[sel], sel.size, rng)]
             logw[sel] = -math.log(sel.size)
         comp, phase, lr, m, C = comp[take], phase[take], lr[take], m[take], C[take]
-    return PrimitiveState(comp, phase, lr, m, C, logw, log_ev), post, mean, ess, loglik
+    out = PrimitiveState(comp, phase, lr, m, C, logw, log_ev, raw, n_frames)
+    return out, post, mean, ess, loglik
+
+
+def _temperature(rep: PrimitiveRepertoire, n_frames: int) -> float:
+    """The repertoire's temperature after ``n_frames`` frames."""
+    if rep.temperature_early is None:
+        return rep.temperature
+    from mirrorsim.understand.calibration import scheduled_temperature
+
+    return float(scheduled_temperature([n_frames], rep.temperature, rep.temperature_early)[0])
 
 
 def _logsumexp(a: Array) -> float:
@@ -529,6 +573,6 @@ def label_log_evidence(
         log_prior = np.log(rep.prior)
     out = np.empty((z.shape[0], rep.n_models))
     for f, (state, *_) in enumerate(_steps(rep, z, t, config, rng)):
-        out[f] = (state.log_evidence - log_prior) * rep.temperature
+        out[f] = state.raw_evidence
     out[:, ~np.isfinite(log_prior)] = -np.inf  # models of prior 0 (never weighed)
     return out

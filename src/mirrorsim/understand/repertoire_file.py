@@ -21,8 +21,9 @@ Written atomically::
 ``max_speed: null`` means no saturation; ``target`` is null for labels without a ``/``
 (``stop``, ``down`` or any user label). A version-2 model is
 ``{"label", "target", "action", "kind", "components": [{"weight", "log_rate_mean",
-"log_rate_std", "mean": [[x, y], ...]}, ...], "deviation": {"gain", "q", "initial_std",
-"goal_std"}, "heldout_loglik", "candidates", "n_trials", "n_frames"}``
+"log_rate_std", "mean": [[x, y], ...], "progress" (optional)}, ...], "deviation": {"gain", "q", "initial_std",
+"goal_std", "q_scale" (optional: the diffusion along the phase, a factor of q)},
+"heldout_loglik", "candidates", "n_trials", "n_frames"}``
 (:meth:`~mirrorsim.models.primitives.PrimitiveModel.to_dict`). Bad input raises
 :class:`~mirrorsim.io.InputError` naming the file and the field.
 """
@@ -151,6 +152,9 @@ class LearnedRepertoire:
     temperature : float
         Version 2: the label posterior's temperature (1 = plain Bayes; REPERTOIRE.json's
         optional ``"temperature"``, 1 when absent).
+    temperature_early : float or None
+        Version 2: the temperature up to 10 frames, moving to ``temperature`` at 100
+        (optional ``"temperature_early"``; absent: constant).
     """
 
     models: tuple[Any, ...]
@@ -161,6 +165,7 @@ class LearnedRepertoire:
     dt: float
     source: Mapping[str, Any] = field(default_factory=dict)
     temperature: float = 1.0
+    temperature_early: float | None = None
 
     @property
     def labels(self) -> tuple[str, ...]:
@@ -172,7 +177,11 @@ class LearnedRepertoire:
         return 1 if all(isinstance(m, LearnedModel) for m in self.models) else 2
 
     def to_dict(self) -> dict[str, Any]:
-        extra = {"temperature": float(self.temperature)} if self.version == 2 else {}
+        extra: dict[str, Any] = {}
+        if self.version == 2:
+            extra["temperature"] = float(self.temperature)
+            if self.temperature_early is not None:
+                extra["temperature_early"] = float(self.temperature_early)
         return {
             "format": FORMAT,
             "version": self.version,
@@ -364,6 +373,9 @@ def learned_from_dict(d: Any, path: Any = None) -> LearnedRepertoire:
         _num(d, "dt", path, "", positive=True),
         dict(d.get("source") or {}),
         _num(d, "temperature", path, "", positive=True) if "temperature" in d else 1.0,
+        _num(d, "temperature_early", path, "", positive=True)
+        if d.get("temperature_early") is not None
+        else None,
     )
 
 
@@ -393,6 +405,7 @@ def to_repertoire(learned: LearnedRepertoire) -> Any:
             sigma_o=learned.sigma_o,
             start=learned.start,
             temperature=learned.temperature,
+            temperature_early=learned.temperature_early,
         )
     ms = learned.models
     pairs = [
@@ -475,7 +488,7 @@ def model_from_dict(m: Mapping[str, Any], dim: int, path: Any, where: str) -> Pr
         raise InputError(
             "expected a non-empty list of components", path=path, field=f"{where}.components"
         )
-    means, w, lm, ls = [], [], [], []
+    means, w, lm, ls, progress = [], [], [], [], []
     for k, c in enumerate(comps):
         cw = f"{where}.components[{k}]"
         if not isinstance(c, Mapping):
@@ -495,6 +508,24 @@ def model_from_dict(m: Mapping[str, Any], dim: int, path: Any, where: str) -> Pr
                 field=f"{cw}.mean",
             )
         means.append(arr)
+        if c.get("progress") is not None:
+            try:
+                b = np.asarray(c["progress"], dtype=float)
+            except (TypeError, ValueError):
+                b = np.zeros(0)
+            if b.shape != arr.shape[:1] or not np.all(np.isfinite(b) & (b >= 0) & (b <= 1)):
+                raise InputError(
+                    f"expected a list of {arr.shape[0]} numbers in [0, 1] (one per phase point)",
+                    path=path,
+                    field=f"{cw}.progress",
+                )
+            progress.append(b)
+    if progress and len(progress) != len(means):
+        raise InputError(
+            "either every component has a progress or none",
+            path=path,
+            field=f"{where}.components",
+        )
     if len({a.shape[0] for a in means}) != 1:
         raise InputError(
             "every component needs the same number of phase points",
@@ -504,6 +535,22 @@ def model_from_dict(m: Mapping[str, Any], dim: int, path: Any, where: str) -> Pr
     dev = m.get("deviation")
     if not isinstance(dev, Mapping):
         raise InputError("expected an object", path=path, field=f"{where}.deviation")
+    q_scale = None
+    if dev.get("q_scale") is not None:
+        try:
+            q_scale = np.asarray(dev["q_scale"], dtype=float)
+        except (TypeError, ValueError):
+            q_scale = np.zeros(0)
+        if (
+            q_scale.ndim != 1
+            or q_scale.size < 2
+            or not np.all(np.isfinite(q_scale) & (q_scale > 0))
+        ):
+            raise InputError(
+                "expected a list of 2 or more positive numbers",
+                path=path,
+                field=f"{where}.deviation.q_scale",
+            )
     weights = np.asarray(w)
     label = m["label"]
     tgt, act = (label.partition("/")[0], label.partition("/")[2]) if "/" in label else (None, label)
@@ -527,4 +574,6 @@ def model_from_dict(m: Mapping[str, Any], dim: int, path: Any, where: str) -> Pr
         dict(m.get("candidates") or {}),
         int(m.get("n_trials", 0) or 0),
         int(m.get("n_frames", 0) or 0),
+        q_scale,
+        np.stack(progress) if progress else None,
     )
