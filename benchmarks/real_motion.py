@@ -399,19 +399,32 @@ def run_split(name: str, train, test, methods) -> dict[str, dict[str, Any]]:
             f"  {name:<14} {m:<13} "
             + " ".join(f"{out[m]['at'][f].accuracy_total:5.2f}" for f in FRACTIONS)
             + f"  ({time.perf_counter() - t0:.1f} s)"
-            + (f"  tau {out[m]['temperature']:.2f}" if m.startswith("mirrorsim") else ""),
+            + (f"  tau {out[m]['temperature']:.2f}" if m.startswith("mirrorsim") else "")
+            + (f" (early {method.rep.temperature_early:.2f})" if _early(method) else ""),
             flush=True,
         )
     return out
 
 
-def kinect_splits(recs: list[Recording], k: int, seed: int, quick: bool):
-    train = [r for r in recs if r.trial <= 544]
-    test = [r for r in recs if r.trial > 544]
-    yield "source", train, test
+def _early(method) -> bool:
+    """Whether ``method`` is mirrorsim with a temperature schedule (an early value)."""
+    return getattr(getattr(method, "rep", None), "temperature_early", None) is not None
+
+
+def kinect_splits(
+    recs: list[Recording], k: int, seed: int, quick: bool, only: set[str] | None = None
+):
+    """The source split and ``k`` folds (``quick``: the first fold); ``only``: just these
+    (``source``, ``1`` .. ``k``)."""
+    if only is None or "source" in only:
+        train = [r for r in recs if r.trial <= 544]
+        test = [r for r in recs if r.trial > 544]
+        yield "source", train, test
     order = np.random.default_rng(seed).permutation(len(recs))
     folds = np.array_split(order, k)
     for j, idx in enumerate(folds[: (1 if quick else k)]):
+        if only is not None and str(j + 1) not in only:
+            continue
         held = set(idx.tolist())
         yield (
             f"fold{j + 1}/{k}",
@@ -450,6 +463,16 @@ def main(argv: list[str] | None = None) -> int:
         default="kinect-card,styles,scene",
         help="comma-separated: kinect-card, styles, heldout (demonstrators.HELD_OUT), scene",
     )
+    ap.add_argument(
+        "--splits",
+        default=None,
+        help="kinect-card splits to run, e.g. 'source,4,5' (default: all; folds by number)",
+    )
+    ap.add_argument(
+        "--styles",
+        default=None,
+        help="with --sets styles: these styles only, e.g. 'tremor_3d' (default: STYLES)",
+    )
     args = ap.parse_args(argv)
     import numba
 
@@ -463,19 +486,26 @@ def main(argv: list[str] | None = None) -> int:
             recs = recordings_of(read_demos(kinect))
             print(f"kinect-card: {len(recs)} recordings")
             folds = []
-            for name, train, test in kinect_splits(recs, args.folds, args.seed, args.quick):
+            only = None if args.splits is None else set(args.splits.split(","))
+            for name, train, test in kinect_splits(recs, args.folds, args.seed, args.quick, only):
                 res = run_split(name, train, test, methods)
                 table[f"kinect-card {name}"] = res
                 if name != "source":
                     folds.append(res)
-            table["kinect-card folds pooled"] = {m: _pool([f[m] for f in folds]) for m in methods}
+            if folds:
+                table["kinect-card folds pooled"] = {
+                    m: _pool([f[m] for f in folds]) for m in methods
+                }
         else:
             print(f"kinect-card: skipped ({kinect} not found)")
     from mirrorsim.sim.demonstrators import HELD_OUT, STYLES
 
     n_per = 4 if args.quick else 20
     if "styles" in sets:
-        table.update(style_sets(STYLES, n_per, methods))
+        chosen = STYLES if args.styles is None else tuple(args.styles.split(","))
+        if any(st not in STYLES for st in chosen):
+            ap.error(f"--styles: choose from {', '.join(STYLES)}")
+        table.update(style_sets(chosen, n_per, methods))
     if "heldout" in sets:
         table.update(style_sets((HELD_OUT,), n_per, methods))
     if "scene" in sets:
