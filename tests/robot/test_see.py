@@ -136,3 +136,27 @@ def test_the_robots_own_finger_is_seen_when_in_view():
             err.append(100 * np.linalg.norm(s.xy - w.hand()))
     assert lost <= 2
     assert np.mean(err) < 0.5 and np.max(err) < 1.5, (np.mean(err), np.max(err))
+
+
+def test_the_robots_own_finger_is_seen_everywhere_in_the_body_camera():
+    """Uniform poses over the whole workspace, not only where the overhead camera looks."""
+    from mirrorsim.sim.table_world import BODY_CAMERA, BODY_VIEW
+
+    w = TableWorld(())
+    bg = w.render(width=BODY_VIEW[0], height=BODY_VIEW[1], robot=False, camera=BODY_CAMERA)
+    rng = np.random.default_rng(5)
+    err, lost, outside = [], 0, 0
+    for _ in range(30):
+        w.pose_kinematic(rng.uniform(w.chain.lower_array, w.chain.upper_array))
+        uv = w.table_to_pixel(np.r_[w.hand(), 0.275], *VIEW)
+        outside += not np.all((uv >= 0) & (uv < VIEW[0]))
+        s = see_robot_hand(w, 0.12, view=BODY_VIEW, background=bg, camera=BODY_CAMERA)
+        if s.xy is None:
+            lost += 1
+        else:
+            err.append(100 * np.linalg.norm(s.xy - w.hand()))
+    assert outside >= 10  # poses the overhead camera cannot see are among them
+    assert lost <= 1
+    assert np.mean(err) < 0.4 and np.max(err) < 1.0, (np.mean(err), np.max(err))
+    with pytest.raises(ValueError, match="background must be 240 x 320 x 3"):
+        see_robot_hand(w, 0.12, view=BODY_VIEW, background=bg[:10], camera=BODY_CAMERA)

@@ -28,8 +28,10 @@ the particle filter takes a prediction-only step (:func:`mirrorsim.understand.fi
 
 The robot's own hand is seen the same way (:func:`see_robot_hand`): the white finger at the
 tip of the grey arm, found as the bright region that is not in the robot's view of the bare
-table (rendered without the arm, :meth:`TableWorld.render` ``robot=False``), back-projected
-to the height of the finger's top, which the robot knows from its own slide joint.
+table (rendered without the arm, :meth:`TableWorld.render` ``robot=False``), its centre to
+a fraction of a pixel, back-projected to the height of the finger's top, which the robot
+knows from its own slide joint. Babbling watches it in the body camera
+(:data:`mirrorsim.sim.table_world.BODY_CAMERA`), which sees the arm's whole workspace.
 """
 
 from __future__ import annotations
@@ -204,9 +206,9 @@ def find_hand(
     return HandSight(xy, int(near.sum()))
 
 
-def _pixel_m(world, width: int, height: int, z: float) -> float:
+def _pixel_m(world, width: int, height: int, z: float, camera: str = "overhead") -> float:
     a = world.pixel_to_table(
-        np.array([[width / 2, height / 2], [width / 2 + 1, height / 2]]), width, height, z
+        np.array([[width / 2, height / 2], [width / 2 + 1, height / 2]]), width, height, z, camera
     )
     return float(np.linalg.norm(a[1] - a[0]))
 
@@ -282,14 +284,20 @@ def see_robot_hand(
     *,
     view: tuple[int, int] = VIEW,
     background: ArrayLike | None = None,
+    camera: str = "overhead",
 ) -> HandSight:
-    """The robot's own finger in the overhead image.
+    """The robot's own finger in a camera's image (the overhead one, or the body camera).
 
     The finger is white; the table near the spot light is nearly as bright, so the finger is
-    the grey (channels within 20 levels), bright (mean >= 200) pixels that are at least 6
+    the grey (channels within 20 levels), bright (mean >= 150) pixels that are at least 6
     levels brighter than the bare table (``background``: the robot's view without its arm,
-    rendered once), opened with a 2 x 2 square;
-    the largest such region's centroid is back-projected to the finger's top.
+    rendered once), opened with a 2 x 2 square. 150, not brighter: beyond the table's near
+    edge, far from the spot light, the white finger is at 170-207 and the grey links at
+    most about 130. The largest such region, grown by one pixel, is the finger (lost if it
+    holds less than 0.3 of the finger's disk); its centre is found to a fraction of a
+    pixel, each pixel weighted by how much brighter than the bare table it is (the
+    anti-aliased rim counts by how much of the finger it holds), and back-projected to the
+    finger's top.
 
     Parameters
     ----------
@@ -297,8 +305,13 @@ def see_robot_hand(
     lift : float
         The finger's slide, m (the robot feels it): its top is ``0.155 + lift`` above the
         table.
+    view : (int, int)
+        Image width and height, pixels.
     background : array_like, shape (height, width, 3), optional
         The bare table seen from the camera (rendered now with ``robot=False`` if absent).
+    camera : str
+        One of :data:`mirrorsim.sim.table_world.CAMERAS`: ``"overhead"`` (the table's view)
+        or ``"body"`` (the arm's whole workspace, :data:`~mirrorsim.sim.table_world.BODY_VIEW`).
 
     Returns
     -------
@@ -308,25 +321,27 @@ def see_robot_hand(
     from scipy import ndimage
 
     w, h = view
-    im = world.render(width=w, height=h, robot=True).astype(float)
+    im = world.render(width=w, height=h, robot=True, camera=camera).astype(float)
     bg = (
-        world.render(width=w, height=h, robot=False)
+        world.render(width=w, height=h, robot=False, camera=camera)
         if background is None
         else np.asarray(background)
     ).astype(float)
+    if bg.shape != im.shape:
+        raise ValueError(f"background must be {h} x {w} x 3 (the view), found {bg.shape}")
     grey = im.max(axis=2) - im.min(axis=2) < 20
     level, level_bg = im.mean(axis=2), bg.mean(axis=2)
-    bright = grey & (level >= 200) & (level - level_bg >= 6)
+    bright = grey & (level >= 150) & (level - level_bg >= 6)
     bright = ndimage.binary_opening(bright, structure=np.ones((2, 2), bool))
     labels, n = ndimage.label(bright)
     if n == 0:
         return HandSight(None, 0, "not in view (no finger seen)")
-    sizes = np.bincount(labels.ravel())[1:]
-    k = int(np.argmax(sizes)) + 1
+    k = int(np.argmax(np.bincount(labels.ravel())[1:])) + 1
+    vs, us = np.nonzero(ndimage.binary_dilation(labels == k) & grey)
     z = 0.155 + float(lift)
-    r_px = 0.015 / _pixel_m(world, w, h, z)
-    if sizes[k - 1] < 0.3 * np.pi * r_px**2:
-        return HandSight(None, int(sizes[k - 1]), "occluded (too little of the finger seen)")
-    vs, us = np.nonzero(labels == k)
-    c = np.array([[us.mean() + 0.5, vs.mean() + 0.5]])
-    return HandSight(world.pixel_to_table(c, w, h, z)[0], int(sizes[k - 1]))
+    r_px = 0.015 / _pixel_m(world, w, h, z, camera)
+    if len(vs) < 0.3 * np.pi * r_px**2:
+        return HandSight(None, len(vs), "occluded (too little of the finger seen)")
+    weight = np.maximum(level[vs, us] - level_bg[vs, us], 0.0)
+    c = np.array([[us @ weight / weight.sum() + 0.5, vs @ weight / weight.sum() + 0.5]])
+    return HandSight(world.pixel_to_table(c, w, h, z, camera)[0], len(vs))
