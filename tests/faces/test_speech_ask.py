@@ -61,6 +61,10 @@ def test_an_unsure_command_is_asked_back_and_an_answer_never(world):
     yes = speech.speak("yes", voice="en-us", rate=160)
     a = unsure.listen(yes, expect="answer")
     assert a.hypothesis == "yes" and a.text == "" and not a.ask
+    # taken (the page acts on it) and still asked back where the dialogue can ask
+    taken = speech.Hearing(lex, warps=(1.0,), sure_above=math.inf).listen(wav, expect="command")
+    assert taken.text == "point at the red circle" and taken.ask
+    assert not speech.Hearing(lex, warps=(1.0,), sure_above=-math.inf).listen(wav).ask
     # a floor above its confidence: rejected, not asked
     strict = speech.Hearing(lex, warps=(1.0,), reject_below=math.inf, ask_above=h.confidence + 1)
     s = strict.listen(wav, expect="command")

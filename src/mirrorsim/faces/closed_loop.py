@@ -39,7 +39,9 @@ class Utterance(NamedTuple):
     ``rejected`` tells whether a hypothesis was found and refused for its confidence.
     ``asked``: the command was heard unsurely and asked back (:attr:`Heard.ask
     <mirrorsim.faces.speech.Heard.ask>`); ``heard`` is then the sentence asked about when
-    the person's answer was heard as yes, else "".
+    the person's answer was heard as yes, else "", and ``first`` what the first hearing took
+    (:meth:`Hearing.hear <mirrorsim.faces.speech.Hearing.hear>`: the sentence where it was
+    over the rejection threshold, else "").
     """
 
     kind: str
@@ -51,6 +53,7 @@ class Utterance(NamedTuple):
     confidence: float = math.nan
     rejected: bool = False
     asked: bool = False
+    first: str = ""
 
 
 class LoopResult(NamedTuple):
@@ -94,10 +97,10 @@ def loop_rates(utterances: Sequence[Utterance], *, ask_back: bool = True) -> Loo
     """The rates of :class:`LoopResult` over some utterances (e.g. one voice's).
 
     ``ask_back=False``: the rates of the first hearing, every utterance asked back counted
-    as heard as nothing (what it was before it was asked back).
+    as what it was heard as before (:attr:`Utterance.first`).
     """
     if not ask_back:
-        utterances = [u._replace(heard="") if u.asked else u for u in utterances]
+        utterances = [u._replace(heard=u.first) if u.asked else u for u in utterances]
     answers = [u for u in utterances if u.kind == "answer"]
     cmds = [u for u in utterances if u.kind == "command"]
     others = [u for u in utterances if u.kind == "distractor"]
@@ -188,7 +191,16 @@ def closed_loop(
                             yes = hearing.hear(wav, name=name, expect="answer") == "yes"
                             taken = h.hypothesis if yes else ""
                         utt = Utterance(
-                            kind, text, taken, voice, rate, pitch, h.confidence, h.rejected, asked
+                            kind,
+                            text,
+                            taken,
+                            voice,
+                            rate,
+                            pitch,
+                            h.confidence,
+                            h.rejected,
+                            asked,
+                            h.text,
                         )
                     else:  # any object with hear(wav, name, expect) -> str (a peer)
                         utt = Utterance(

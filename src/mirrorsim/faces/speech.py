@@ -68,6 +68,7 @@ __all__ = [
     "REJECT_BELOW",
     "ANSWER_REJECT_BELOW",
     "ASK_ABOVE",
+    "SURE_ABOVE",
     "WARPS",
     "Utterance",
     "LoopResult",
@@ -105,6 +106,11 @@ ANSWER_REJECT_BELOW = -5.0
 #: grammar's path for most commands rejected at -4.6..-6.5, and few distractors reached a
 #: whole sentence at all).
 ASK_ABOVE = -6.5
+#: A command taken (confidence not under :data:`REJECT_BELOW`) but under this is asked back
+#: too where the dialogue can ask (:attr:`Heard.ask`; :meth:`Hearing.hear`, which the page
+#: uses, still takes it). Session 6: with the accents' pronunciations more wrong commands
+#: passed -4.6 on ``heldout2`` (23 of 216 taken wrong against 13), 16 of the 23 under -4.0.
+SURE_ABOVE = -4.0
 #: Frequency warps (PocketSphinx's ``inverse_linear`` front end: a warp ``a`` maps a
 #: frequency f to f / a) tried on every utterance: vocal-tract-length normalisation. The
 #: warp whose unconstrained phone loop scores best is the one the grammar is heard at
@@ -224,9 +230,11 @@ class Heard(NamedTuple):
     warp : float
         The frequency warp the utterance was heard at (see :data:`WARPS`).
     ask : bool
-        The hypothesis is a whole command rejected but not by much (its confidence in
-        [:data:`ASK_ABOVE`, :data:`REJECT_BELOW`)): ask the person whether it is what they
-        said rather than drop it (:func:`speech_lines`, :func:`closed_loop`).
+        The hypothesis is a whole command heard unsurely (its confidence in
+        [:data:`ASK_ABOVE`, :data:`SURE_ABOVE`)): ask the person whether it is what they said
+        (:func:`speech_lines`, :func:`closed_loop`) rather than drop it (under
+        :data:`REJECT_BELOW`) or act on it (above; ``text`` holds it there, as
+        :meth:`Hearing.hear` takes it).
     """
 
     text: str
@@ -262,9 +270,10 @@ class Hearing:
     warps : sequence of float
         The frequency warps tried on each utterance (:data:`WARPS`; one decoder each, each
         decoding the utterance's phone loop: the cost grows with their number).
-    ask_above : float
-        Commands rejected with a confidence not under this are asked back
-        (:attr:`Heard.ask`; ``inf`` asks none back). See :data:`ASK_ABOVE`.
+    ask_above, sure_above : float
+        Commands with a confidence in [ask_above, sure_above) are asked back
+        (:attr:`Heard.ask`; ``ask_above=inf`` asks none back). See :data:`ASK_ABOVE`,
+        :data:`SURE_ABOVE`.
     accents : sequence of str
         espeak-ng accents whose pronunciations of the grammar's words are added to the
         dictionary's (:func:`~mirrorsim.faces.pronounce.accent_pronunciations`; empty: the
@@ -282,6 +291,7 @@ class Hearing:
         seed: int = 0,
         warps: Sequence[float] = WARPS,
         ask_above: float = ASK_ABOVE,
+        sure_above: float = SURE_ABOVE,
         accents: Sequence[str] = ACCENTS,
     ) -> None:
         import os
@@ -297,6 +307,7 @@ class Hearing:
         self.reject_below = float(reject_below)
         self.answer_reject_below = float(answer_reject_below)
         self.ask_above = float(ask_above)
+        self.sure_above = float(sure_above)
         self.seed = int(seed)
         ps.set_loglevel("FATAL")
         lookup = ps.Decoder(samprate=RATE, lm=None, loglevel="FATAL")  # the dictionary
@@ -406,10 +417,13 @@ class Hearing:
         frames = max(d.n_frames(), 1)
         confidence = (ascr - (ascr if free is None else free)) / frames
         floor = self.answer_reject_below if expect == "answer" else self.reject_below
-        if confidence >= floor:
-            return Heard(text, confidence, text, warp)
-        ask = expect != "answer" and confidence >= self.ask_above and text not in YES_NO
-        return Heard("", confidence, text, warp, ask)
+        taken = text if confidence >= floor else ""
+        ask = (
+            expect != "answer"
+            and text not in YES_NO
+            and self.ask_above <= confidence < max(self.sure_above, floor)
+        )
+        return Heard(taken, confidence, text, warp, ask)
 
     def hear(self, source: Path | bytes, name: str | None = None, expect: str = "any") -> str:
         """The words heard in a 16 kHz mono WAV ("" when nothing in the grammar was heard, or
