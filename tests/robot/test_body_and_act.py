@@ -27,7 +27,9 @@ def body():
 
 def test_babbling_learns_the_forward_kinematics(body):
     assert body.heldout_rms < FK_GOAL_CM
-    assert body.memory.shape == (400, 3)
+    # the hand watched in the body camera (the default): only poses it saw are remembered
+    assert body.seeing == "camera" and len(body.lost) <= 8, body.lost
+    assert body.memory.shape == (400 - len(body.lost), 3)
 
 
 def test_reaching_with_the_learned_model(body):

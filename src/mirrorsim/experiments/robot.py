@@ -1,7 +1,7 @@
 """The robot: one loop from motor babbling to spoken commands, in a MuJoCo table top (issue 12).
 
 The robot babbles (random joint configurations of the chapter-2 arm in the table world, its
-hand read from the simulator as a stand-in for seeing it) and learns its forward kinematics
+hand watched in the body camera's image) and learns its forward kinematics
 with the chapter-2 network learner; a teacher points at objects on rendered table scenes and
 names them, and the robot learns the words from what its overhead camera perceives; then it
 carries out scripted spoken commands ("push the small red box", "touch the cylinder") with

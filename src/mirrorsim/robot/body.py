@@ -2,20 +2,21 @@
 
 **Babbling** (thesis 2.6.2). The arm is put at joint configurations drawn uniformly from its
 limits (kinematically, as :func:`mirrorsim.learn.babbling.babble` does on the bare arm); at
-each it feels its joints and sees its hand. With ``seeing="camera"`` it *watches* its hand:
-MuJoCo renders the overhead camera at the pose and
-:func:`mirrorsim.robot.see.see_robot_hand` finds the white finger in the image (the bare
-table rendered once as the background), back-projected to the finger's top, whose height
-the robot feels in its slide joint. Poses where the finger is lost (out of the camera's
-view, or too little of it seen) are dropped and counted (:attr:`BodyModel.lost`). With
-``seeing="simulator"`` (the default: the camera sees only part of the arm's workspace,
-docs/robot.md, Measured) the finger tip's site is read from the simulator, a stand-in for
-seeing. The chapter-2 learner
+each it feels its joints and sees its hand. With ``seeing="camera"`` (the default) it
+*watches* its hand: MuJoCo renders the body camera
+(:data:`~mirrorsim.sim.table_world.BODY_CAMERA`, which sees the arm's whole reachable
+workspace; ``camera="overhead"``: the table's view, which sees about half of it) at the
+pose and :func:`mirrorsim.robot.see.see_robot_hand` finds the white finger in the image (the
+bare table rendered once as the background) to a fraction of a pixel, back-projected to the
+finger's top, whose height the robot feels in its slide joint. Poses where the finger is
+lost (out of the camera's view, or too little of it seen) are dropped and counted
+(:attr:`BodyModel.lost`). With ``seeing="simulator"`` the finger tip's site is read from the
+simulator, a stand-in for seeing (docs/robot.md, Measured: "Session 6"). The chapter-2 learner
 (:func:`mirrorsim.learn.kinematics.fit_forward_kinematics`, 50 sigmoid units, iterated
 Bayesian MAP updates) fits the forward kinematics ``x = g(q)`` in the arm's frame (cm) to the
 seen (or read) positions; its error is measured against the simulator's truth on held-out
 configurations the learner never saw: all of them, and those whose finger is in the
-camera's view.
+overhead camera's view.
 
 **Reaching** (thesis Fig. 2.4). A straight hand path from where the model believes the hand
 is to the goal, and the joint path from :func:`mirrorsim.learn.kinematics.infer_joint_trajectory`
@@ -33,7 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from mirrorsim.robot.see import VIEW, see_robot_hand
-from mirrorsim.sim.table_world import TableWorld
+from mirrorsim.sim.table_world import BODY_CAMERA, BODY_VIEW, CAMERAS, TableWorld
 
 __all__ = [
     "HIDDEN",
@@ -77,9 +78,13 @@ class BodyModel(NamedTuple):
     lost : tuple of str
         One ``"pose k: why"`` for each babbled pose whose hand was not seen (dropped).
     heldout_view_rms : float
-        RMS error (cm) on the held-out configurations whose finger is in the camera's view.
+        RMS error (cm) on the held-out configurations whose finger is in the overhead
+        camera's view (where the objects are seen).
     n_heldout_view : int
         How many of the held-out configurations that is.
+    camera : str
+        The camera the hand was watched in (one of
+        :data:`~mirrorsim.sim.table_world.CAMERAS`; ``seeing="camera"`` only).
     """
 
     spec: object
@@ -91,10 +96,11 @@ class BodyModel(NamedTuple):
     n_iter: int
     seconds: float
     memory: Array
-    seeing: str = "simulator"
+    seeing: str = "camera"
     lost: tuple[str, ...] = ()
     heldout_view_rms: float = float("nan")
     n_heldout_view: int = 0
+    camera: str = BODY_CAMERA
 
     def summary(self) -> dict[str, object]:
         """The body as the report gives it: errors (cm), counts, how the hand was seen."""
@@ -103,9 +109,9 @@ class BodyModel(NamedTuple):
         why = Counter(w.split(": ", 1)[1] for w in self.lost)
         seen = self.n_babble - len(self.lost)
         vision = (
-            f"finger seen in the overhead camera image (robot/see.py) at {seen} of "
+            f"finger seen in the {self.camera} camera's image (robot/see.py) at {seen} of "
             f"{self.n_babble} poses, {len(self.lost)} lost and dropped; held-out RMS "
-            f"{self.heldout_view_rms:.4f} cm where the finger is in view"
+            f"{self.heldout_view_rms:.4f} cm where the finger is in the overhead view"
             if self.seeing == "camera"
             else "hand site read from the simulator (a stand-in for seeing the hand)"
         )
@@ -123,6 +129,7 @@ class BodyModel(NamedTuple):
             "heldout_in_view": self.n_heldout_view,
             "iterations": self.n_iter,
             "seeing": self.seeing,
+            "camera": self.camera if self.seeing == "camera" else None,
             "vision": vision,
         }
 
@@ -155,9 +162,18 @@ class Babbled(NamedTuple):
     lost: tuple[str, ...]
 
 
-def _check_seeing(seeing: str) -> None:
+def _check_seeing(seeing: str, camera: str = BODY_CAMERA) -> None:
     if seeing not in SEEING:
         raise ValueError(f"seeing must be one of {SEEING}, found {seeing!r}")
+    if camera not in CAMERAS:
+        raise ValueError(f"camera must be one of {CAMERAS}, found {camera!r}")
+
+
+def _view(camera: str, view: tuple[int, int] | None) -> tuple[int, int]:
+    """The image size: as given, else the body camera's or the overhead one's."""
+    if view is not None:
+        return (int(view[0]), int(view[1]))
+    return BODY_VIEW if camera == BODY_CAMERA else VIEW
 
 
 def babble(
@@ -165,8 +181,9 @@ def babble(
     n: int,
     rng: np.random.Generator,
     *,
-    seeing: str = "simulator",
-    view: tuple[int, int] = VIEW,
+    seeing: str = "camera",
+    view: tuple[int, int] | None = None,
+    camera: str = BODY_CAMERA,
 ) -> Babbled:
     """``n`` random configurations and where the hand was seen there (arm frame, cm).
 
@@ -177,12 +194,18 @@ def babble(
     n : int
         Poses to babble, >= 1.
     rng : numpy.random.Generator
-    seeing : {"simulator", "camera"}
-        ``"camera"``: the finger is watched in the overhead image rendered at each pose
+    seeing : {"camera", "simulator"}
+        ``"camera"`` (the default): the finger is watched in ``camera``'s image rendered at each pose
         (:func:`~mirrorsim.robot.see.see_robot_hand`), poses where it is lost are dropped;
         ``"simulator"``: the hand's site is read (nothing is lost).
-    view : (int, int)
-        Image width and height, pixels (``"camera"`` only).
+    view : (int, int), optional
+        Image width and height, pixels (``"camera"`` only); by default
+        :data:`~mirrorsim.sim.table_world.BODY_VIEW` for the body camera,
+        :data:`~mirrorsim.robot.see.VIEW` for the overhead one.
+    camera : str
+        ``"body"`` (:data:`~mirrorsim.sim.table_world.BODY_CAMERA`, the default: it sees the
+        arm's whole workspace) or ``"overhead"`` (the table's view: the finger is out of it
+        at about half the poses).
 
     Returns
     -------
@@ -193,19 +216,20 @@ def babble(
 
     if n < 1:
         raise ValueError(f"babble needs n >= 1, found {n}")
-    _check_seeing(seeing)
+    _check_seeing(seeing, camera)
+    view = _view(camera, view)
     q = sample_configurations(world.chain, n, rng)
     keep = world.joints()
     if seeing == "simulator":
         x = np.array([world.pose_kinematic(qk) for qk in q])
         world.pose_kinematic(keep)
         return Babbled(q, x, ())
-    background = world.render(width=view[0], height=view[1], robot=False)
+    background = world.render(width=view[0], height=view[1], robot=False, camera=camera)
     lift = float(world.data.joint("lift").qpos[0])  # felt in the slide joint
     seen, xs, lost = [], [], []
     for k, qk in enumerate(q):
         world.pose_kinematic(qk)
-        s = see_robot_hand(world, lift, view=view, background=background)
+        s = see_robot_hand(world, lift, view=view, background=background, camera=camera)
         if s.xy is None:
             lost.append(f"pose {k}: {s.why}")
         else:
@@ -232,8 +256,9 @@ def learn_body(
     n_heldout: int = 500,
     max_iter: int = 20,
     target_rms: float = 0.003,
-    seeing: str = "simulator",
-    view: tuple[int, int] = VIEW,
+    seeing: str = "camera",
+    view: tuple[int, int] | None = None,
+    camera: str = BODY_CAMERA,
 ) -> BodyModel:
     """Babble, learn the forward kinematics, and measure it on held-out configurations.
 
@@ -246,11 +271,14 @@ def learn_body(
         Poses babbled (seen or lost) and held-out configurations.
     max_iter, target_rms : int, float
         The learner's stopping rule (:class:`~mirrorsim.learn.kinematics.LearnerConfig`).
-    seeing : {"simulator", "camera"}
-        How the hand is known while babbling (:func:`babble`). The held-out error is always
-        against the simulator's truth.
-    view : (int, int)
-        Image width and height, pixels.
+    seeing : {"camera", "simulator"}
+        How the hand is known while babbling (:func:`babble`; the camera by default). The held-out error is always
+        against the simulator's truth, over all held-out poses and over those whose finger
+        is in the overhead camera's :data:`~mirrorsim.robot.see.VIEW`.
+    view : (int, int), optional
+        Image width and height, pixels (:func:`babble`).
+    camera : str
+        The camera the hand is watched in (:func:`babble`).
 
     Returns
     -------
@@ -259,16 +287,17 @@ def learn_body(
     Raises
     ------
     ValueError
-        ``seeing`` is not one of :data:`SEEING`.
+        ``seeing`` is not one of :data:`SEEING` or ``camera`` not one of
+        :data:`~mirrorsim.sim.table_world.CAMERAS`.
     RuntimeError
         The hand was seen at fewer than ``2 * HIDDEN`` poses (too few to learn from).
     """
     from mirrorsim.learn.kinematics import LearnerConfig, fit_forward_kinematics, rms_error
     from mirrorsim.models.network import NetworkSpec, init_weights
 
-    _check_seeing(seeing)
+    _check_seeing(seeing, camera)
     c0 = time.process_time()
-    b = babble(world, n_babble, rng, seeing=seeing, view=view)
+    b = babble(world, n_babble, rng, seeing=seeing, view=view, camera=camera)
     if len(b.q) < 2 * HIDDEN:
         raise RuntimeError(
             f"babbling saw the hand at {len(b.q)} of {n_babble} poses, fewer than "
@@ -281,8 +310,9 @@ def learn_body(
     )
     w = fit.belief.mean
     seconds = time.process_time() - c0
-    qh, xh, _ = babble(world, n_heldout, rng)  # the simulator's truth, for the error only
-    inside = _in_view(world, xh, view)
+    # the simulator's truth, for the error only
+    qh, xh, _ = babble(world, n_heldout, rng, seeing="simulator")
+    inside = _in_view(world, xh, VIEW)
     return BodyModel(
         spec,
         w,
@@ -297,6 +327,7 @@ def learn_body(
         b.lost,
         rms_error(spec, w, qh[inside], xh[inside]) if inside.any() else float("nan"),
         int(inside.sum()),
+        camera,
     )
 
 
