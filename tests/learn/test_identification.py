@@ -183,6 +183,28 @@ def test_a_single_sinusoid_does_not_excite_the_object():
     )
 
 
+def test_a_short_record_of_a_slow_chirp_is_not_a_single_sinusoid():
+    """Seven 1-s pieces of a 0.17-0.34 Hz sweep at 208 Hz: under a period each, so the
+    periodogram's leakage puts the RMS frequency near 9 Hz and at a quarter period of that
+    the force is nearly a ramp; at a longer lag it is not, and a pure sinusoid stays
+    refused at every lag."""
+    from mirrorsim.learn.object_checks import MIN_EXCITATION_RATIO, excitation_order
+
+    dt = 1.0 / 208.0
+    rng = np.random.default_rng(0)
+    f0, f1, T = 0.17, 0.34, 30.0
+    k = np.log(f1 / f0) / T
+    trials = []
+    for _ in range(7):
+        t = rng.uniform(0.0, T - 1.0) + np.arange(200) * dt
+        u = 8.0 * np.sin(2 * np.pi * f0 * (np.exp(k * t) - 1.0) / k)
+        trials.append((u, np.zeros((201, 2))))
+    ratio, f_c = excitation_order(trials, dt)
+    assert f_c > 2.0 and ratio > MIN_EXCITATION_RATIO
+    sine = [(np.sin(2 * np.pi * 0.25 * np.arange(200) * dt + p), None) for p in (0.0, 1.0)]
+    assert excitation_order(sine, dt)[0] < 1e-6
+
+
 def test_negative_damping_is_reported_nonphysical():
     rng = np.random.default_rng(5)
     us, ys = _active(1.0, -0.3, 8.0, 0.01, rng)

@@ -229,7 +229,9 @@ def excitation_order(trials: Sequence[tuple[Array, Array]], dt: float) -> tuple[
     numbers) for three unknowns; a constant part or a second frequency adds the third.
     The test: the smallest over the largest singular value of the matrix of rows
     ``(u_t, u_{t+s}, u_{t+2s})`` (all trials), ``s`` a quarter period of the force's RMS
-    frequency ``f_c``; it is zero exactly when every force is one sinusoid (no offset).
+    frequency ``f_c`` and its doublings ``2s, 4s, ...`` while a trial is longer than
+    ``2s + 3``, the largest over the lags; it is zero exactly when every force is one
+    sinusoid (no offset).
 
     Returns
     -------
@@ -250,15 +252,25 @@ def excitation_order(trials: Sequence[tuple[Array, Array]], dt: float) -> tuple[
         return 1.0, 0.0
     f_c = float(np.sqrt(num / den))
     step = max(1, int(round(1.0 / (4.0 * f_c * dt)))) if f_c > 0 else 1
-    rows = [
-        np.column_stack([u[: -2 * step], u[step:-step], u[2 * step :]])
-        for u, _ in trials
-        if u.shape[0] > 2 * step + 3
-    ]
-    if not rows:
+    ratios = []
+    # a sinusoid obeys u_{t+2s} = 2 cos(2 pi f s dt) u_{t+s} - u_t at every lag s; a slowly
+    # varying force (a short record of a slow chirp, whose leakage puts f_c far above its
+    # band) is nearly a ramp at a short lag but not at a long one: the best of the lags
+    # s, 2s, 4s, ... (while rows remain) is taken
+    while True:
+        rows = [
+            np.column_stack([u[: -2 * step], u[step:-step], u[2 * step :]])
+            for u, _ in trials
+            if u.shape[0] > 2 * step + 3
+        ]
+        if not rows:
+            break
+        sv = np.linalg.svd(np.concatenate(rows), compute_uv=False)
+        ratios.append(float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0)
+        step *= 2
+    if not ratios:
         return 1.0, f_c
-    sv = np.linalg.svd(np.concatenate(rows), compute_uv=False)
-    return float(sv[-1] / sv[0]) if sv[0] > 0 else 0.0, f_c
+    return max(ratios), f_c
 
 
 def _bands(trials: Sequence[tuple[Array, Array]], dt: float, f0: float) -> Array:
