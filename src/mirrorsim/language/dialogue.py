@@ -56,25 +56,40 @@ word on the spot through the language's optional ``learn(word, index, channel)``
                        "learned": {"word": "crimson", "channel": "colour", "inferred": false,
                                    "object": [x, y]}}
 
-Why this module is long (issue 11): the dialogue manager is one state machine (:func:`respond`
-over :class:`DialogueState`); the parsers, the question trees, the teaching of words and the
-JSON Lines protocol (:func:`run_jsonl`) are its private steps and its one driver, and none of
-them is used elsewhere.
+Split by concern (issue 11): reading the person's words and gestures is
+:mod:`~mirrorsim.language.dialogue_parse`, when and what to ask
+:mod:`~mirrorsim.language.dialogue_ask` (both re-exported here); this module is the state
+machine (:func:`respond` over :class:`DialogueState`) and its drivers.
 """
 
 from __future__ import annotations
 
 import json
 import math
-import re
 import shutil
 import subprocess
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from typing import Any, NamedTuple, Protocol, runtime_checkable
 
-import numpy as np
-
-from mirrorsim.language.disambiguation import Leaf, Node, Question, Tree, build_tree, depth, leaves
+from mirrorsim.language.dialogue_ask import (
+    MAX_ASKED,
+    PLAUSIBLE,
+    SURE,
+    candidate_questions,
+    halving_tree,
+    ranked,
+    worth_asking,
+)
+from mirrorsim.language.dialogue_parse import (
+    VERB_WITHIN,
+    VERBS,
+    Teaching,
+    parse_command,
+    parse_pointing,
+    parse_teaching,
+    pointing_note,
+)
+from mirrorsim.language.disambiguation import Leaf, build_tree, depth, leaves
 from mirrorsim.language.features import Pointing
 
 __all__ = [
@@ -91,28 +106,11 @@ __all__ = [
     "pointing_note",
     "Speaker",
     "worth_asking",
+    "SURE",
+    "VERBS",
+    "VERB_WITHIN",
+    "Teaching",
 ]
-
-VERBS: Mapping[str, str] = {
-    "point": "point",
-    "show": "point",
-    "indicate": "point",
-    "grasp": "grasp",
-    "grab": "grasp",
-    "take": "grasp",
-    "pick": "grasp",
-    "get": "grasp",
-    "hand": "grasp",
-    "give": "grasp",
-    "bring": "grasp",
-    "fetch": "grasp",
-    "pass": "grasp",
-    "lift": "grasp",
-}
-_LEADING = {"nao", "robot", "please", "can", "could", "you", "now", "and", "then"}
-_AFTER_VERB = {"at", "to", "up", "me", "out", "over"}
-#: The verb may follow this many other words ("um can you give me ...", "ok so get ...").
-VERB_WITHIN = 5
 
 
 class Candidate(NamedTuple):
@@ -182,13 +180,6 @@ class SceneLanguage(Protocol):
         ...
 
 
-#: The default ``sure``: the robot asks only where a question raises its chance of acting on
-#: the right object by more than ``1 - sure`` (the cost of a question, counted in wrong
-#: actions: a wrong action costs the person a correction and the robot an undo and a redo,
-#: about four exchanges where a question is one). See :func:`worth_asking`.
-SURE = 0.75
-
-
 class _Pending(NamedTuple):
     verb: str
     candidates: tuple[Candidate, ...]
@@ -229,126 +220,9 @@ class DialogueState(NamedTuple):
     teaching: _Teaching | None = None
 
 
-def parse_command(text: str) -> tuple[str | None, str]:
-    """Split a command into its verb (``"point"`` or ``"grasp"``) and the description.
-
-    ``"NAO, grasp the object to the left of the blue one!"`` gives
-    ``("grasp", "the object to the left of the blue one")``; so do "would you hand me the
-    ...", "um can you give me the ...", "ok so get the ...": the first known verb among the
-    first :data:`VERB_WITHIN` + 1 words is the verb, whatever politeness or fillers come
-    before it. The verb is None when there is none; the description is then the whole text.
-    """
-    words = re.findall(r"[A-Za-z0-9']+", text.lower())
-    i = next((k for k, w in enumerate(words[: VERB_WITHIN + 1]) if w in VERBS), len(words))
-    if i < len(words) and words[i] in VERBS:
-        verb = VERBS[words[i]]
-        j = i + 1
-        while j < len(words) and words[j] in _AFTER_VERB:
-            j += 1
-        return verb, " ".join(words[j:])
-    return None, " ".join(words)
-
-
-_TEACH_SUBJECT = {"this", "that", "it", "here", "these"}
-_TEACH_NOUN = {"one", "object", "thing", "item", "piece", "block"}
-_TEACH_FILLER = {"a", "an", "the", "called", "named", "some", "really", "very"}
-_CHANNEL_WORDS = {
-    "colour": "colour",
-    "color": "colour",
-    "shape": "shape",
-    "form": "shape",
-    "size": "size",
-}
-
-
-class Teaching(NamedTuple):
-    """A word the person explains (see :func:`parse_teaching`).
-
-    Attributes
-    ----------
-    words : tuple of str
-        The words that may be the one taught ("crimson"; several when the person said more,
-        "this is a crimson circle": the unknown one among them is taught).
-    channel : str or None
-        The channel the person named ("colour", "shape", "size"), None when not named.
-    """
-
-    words: tuple[str, ...]
-    channel: str | None
-
-
-def parse_teaching(text: str) -> Teaching | None:
-    """Read an explanation of a word, or None when ``text`` is none.
-
-    ``"this is crimson"``, ``"this one is a crimson circle"``, ``"that is called teal"``
-    name the object shown; ``"crimson is a colour"``, ``"the word crimson means a
-    colour"``, ``"teal is the name of a colour"``, ``"this colour is crimson"`` also name
-    the channel.
-    """
-    words = re.findall(r"[A-Za-z0-9']+", text.lower())
-    while words and words[0] in _LEADING:
-        words = words[1:]
-    words = [w[:-2] if w.endswith("'s") and w[:-2] in _TEACH_SUBJECT else w for w in words]
-    if "'s" in text.lower() and words and words[0] in _TEACH_SUBJECT:
-        words = [words[0], "is", *words[1:]]
-    if len(words) < 3:
-        return None
-    if words[0] in _TEACH_SUBJECT:
-        i, channel = 1, None
-        while i < len(words) and (words[i] in _TEACH_NOUN or words[i] in _CHANNEL_WORDS):
-            channel = _CHANNEL_WORDS.get(words[i], channel)
-            i += 1
-        if i >= len(words) or words[i] != "is":
-            return None
-        rest = [w for w in words[i + 1 :] if w not in _TEACH_FILLER]
-        if rest and rest[-1] in _CHANNEL_WORDS:  # "this is crimson coloured" is not read
-            channel = channel or _CHANNEL_WORDS[rest[-1]]
-            rest = rest[:-1]
-        rest = [w for w in rest if w not in _TEACH_NOUN]
-        return Teaching(tuple(rest), channel) if rest else None
-    if words[:2] == ["the", "word"]:
-        words = words[2:]
-    if len(words) >= 3 and words[1] in ("is", "means"):
-        tail = [
-            w
-            for w in words[2:]
-            if w not in _TEACH_FILLER and w not in ("name", "of", "word", "for")
-        ]
-        if len(tail) == 1 and tail[0].rstrip("s") in _CHANNEL_WORDS:
-            return Teaching((words[0],), _CHANNEL_WORDS[tail[0].rstrip("s")])
-    return None
-
-
-def _parse_pointing(value: Any) -> Pointing | None:
-    if value is None:
-        return None
-    if not isinstance(value, Mapping) or "origin" not in value or "direction" not in value:
-        raise ValueError('"pointing" must be {"origin": [x, y], "direction": [dx, dy]}')
-    return Pointing.make(value["origin"], value["direction"])
-
-
 def _point(lang: SceneLanguage, index: int) -> list[float]:
     x, y = lang.position(index)
     return [round(float(x), 2), round(float(y), 2)]
-
-
-def _normalise(cands: Sequence[Candidate]) -> tuple[Candidate, ...]:
-    p = np.array([max(c.probability, 0.0) for c in cands], dtype=float)
-    p = (
-        np.full(len(cands), 1.0 / len(cands))
-        if p.sum() <= 0 or not np.isfinite(p).all()
-        else p / p.sum()
-    )
-    ranked = sorted(zip(cands, p, strict=True), key=lambda cp: -cp[1])
-    return tuple(c._replace(probability=float(q)) for c, q in ranked)
-
-
-#: Candidates less probable than this share of the best one are not asked about (on
-#: formal_edge's ambiguous commands the target had at least 0.25 of the best's probability,
-#: the objects the words do not fit about 0.02).
-PLAUSIBLE = 0.1
-#: The most candidates the question tree is built over (the most probable ones).
-MAX_ASKED = 10
 
 
 def _quote(words: Sequence[str]) -> str:
@@ -385,78 +259,6 @@ def _ask(state: DialogueState, pend: _Pending, extra: Mapping[str, Any]):
     return state._replace(pending=pend), [reply]
 
 
-def _halving(lang: SceneLanguage, cands: Sequence[Candidate]) -> Tree:
-    """A tree of "is it one of these?" questions, each about the more probable half.
-
-    The last resort when no attribute or relation halves the candidates: pointing at a group
-    is a yes/no question about any subset, so ``ceil(log2 n)`` questions always suffice.
-    """
-    if len(cands) == 1:
-        return Leaf((cands[0].index,))
-    half = cands[: (len(cands) + 1) // 2]
-    if len(half) == 1:
-        text = f"Is it {lang.name(half[0].index)}?"
-        atom = f"this({half[0].index})"
-    else:
-        text = "Is it one of these: " + ", ".join(lang.name(c.index) for c in half) + "?"
-        atom = "among(" + ",".join(str(c.index) for c in half) + ")"
-    q = Question(atom, text, frozenset(c.index for c in half), len(text.split()))
-    return Node(q, _halving(lang, half), _halving(lang, cands[len(half) :]))
-
-
-def _questions(lang: SceneLanguage, cands: Sequence[Candidate]):
-    """ "Is it this one?" about each candidate, and the language's own questions."""
-    qs = [
-        Question(f"this({c.index})", f"Is it {lang.name(c.index)}?", frozenset({c.index}), 3)
-        for c in cands
-    ]
-    about: dict[str, Mapping[str, Any]] = {}
-    more = getattr(lang, "questions", None)
-    if callable(more):
-        for q, info in more():
-            qs.append(q)
-            about[q.atom] = info
-    return qs, about
-
-
-def worth_asking(probabilities: Sequence[float], sure: float = SURE) -> bool:
-    """Whether yes/no questions are worth their cost before acting (the value of information).
-
-    Acting on the most probable object now is right with probability ``p1``. After ``k``
-    questions there are at most ``2**k`` answers, each followed by acting on one object, so
-    the chance of acting right is at most ``S_k``, the sum of the ``2**k`` largest
-    probabilities, and asking about groups ("is it one of these?", most probable first)
-    reaches it. For ``k = 1`` the gain ``S_1 - p1`` is the runner-up's probability ``p2``.
-    Each question costs ``1 - sure`` wrong actions, so questions are worth asking when some
-    ``k`` has ``S_k - p1 > k (1 - sure)``. A command that fits one object (the rest of the
-    probability small) gets no question however that rest is spread; one that fits several
-    about equally does.
-
-    Parameters
-    ----------
-    probabilities : sequence of float, length n
-        The candidates' probabilities (any order; normalised here; negatives count as 0).
-    sure : float
-        In (0, 1]; a question costs ``1 - sure`` wrong actions.
-
-    Returns
-    -------
-    bool
-        True iff ``max_k (S_k - p1 - k (1 - sure)) > 0``, ``k = 1 .. ceil(log2 n)``.
-    """
-    p = np.clip(np.asarray(probabilities, dtype=float), 0.0, None)
-    if p.size < 2:
-        return False
-    total = p.sum()
-    if not np.isfinite(total) or total <= 0:
-        return True  # nothing singles one out
-    top = np.cumsum(np.sort(p / total)[::-1])
-    cost = 1.0 - sure
-    ks = np.arange(1, math.ceil(math.log2(p.size)) + 1)
-    gain = top[np.minimum(2**ks, p.size) - 1] - top[0] - ks * cost
-    return bool(gain.max() > 1e-12)
-
-
 def _next(
     state: DialogueState,
     verb: str,
@@ -479,7 +281,7 @@ def _next(
     plausible = plausible[:MAX_ASKED]
     if len(plausible) == 1:
         return _act(state, verb, best.index, extra)
-    qs, about = _questions(lang, plausible)
+    qs, about = candidate_questions(lang, plausible)
     prior = {c.index: c.probability for c in plausible}
     idx = [c.index for c in plausible]
     # relations are asked only where the attributes and pointing cannot halve the candidates
@@ -491,7 +293,7 @@ def _next(
         if depth(full) < depth(tree):
             tree = full
     if depth(tree) > math.ceil(math.log2(len(idx))):
-        tree = _halving(lang, plausible)
+        tree = halving_tree(lang, plausible)
     pre: list[dict[str, Any]] = []
     if unknown:
         s = "s" if len(unknown) > 1 else ""
@@ -594,7 +396,7 @@ def respond(
             }
         ]
     try:
-        pointing = _parse_pointing(message.get("pointing"))
+        pointing = parse_pointing(message.get("pointing"))
     except (ValueError, TypeError) as exc:
         return state, [{"error": f"bad pointing: {exc}"}]
     say = message.get("say")
@@ -630,7 +432,7 @@ def respond(
         extra = {"unknown_words": list(unknown)} if unknown else {}
         pre = [{"say": "I did not know that command; I will point at what you describe."}]
         pre += [{"say": n[0].upper() + n[1:] + "."} for n in und.notes]
-        state, replies = _next(state, verb, _normalise(und.candidates), extra, unknown)
+        state, replies = _next(state, verb, ranked(und.candidates), extra, unknown)
         return state, pre + replies
     state = state._replace(teaching=None)
     if not description:
@@ -654,7 +456,7 @@ def respond(
         return state, [{"say": "Nothing here fits that description."}]
     extra: dict[str, Any] = {"unknown_words": list(unknown)} if unknown else {}
     pre = [{"say": n[0].upper() + n[1:] + "."} for n in und.notes]
-    state, replies = _next(state, verb, _normalise(und.candidates), extra, unknown)
+    state, replies = _next(state, verb, ranked(und.candidates), extra, unknown)
     return state, pre + replies
 
 
@@ -740,24 +542,6 @@ class Speaker:
             subprocess.run([self.path, str(text)], check=False, capture_output=True, timeout=30)
 
 
-def pointing_note(pointing: Pointing | None, size: tuple[int, int] | None) -> str | None:
-    """Why a gesture cannot be one over the table seen (its hand far outside the image).
-
-    A hand at or beyond the image's edge (an arm entering the view) is fine; one farther out
-    than the image's own width or height is not where any person stands. None when fine.
-    """
-    if pointing is None or size is None:
-        return None
-    w, h = size
-    x, y = (float(v) for v in pointing.origin)
-    if -w <= x <= 2 * w and -h <= y <= 2 * h:
-        return None
-    return (
-        f"the pointing's hand at ({x:g}, {y:g}) is far outside the {w}x{h} image: "
-        "expected the hand in or near the picture"
-    )
-
-
 def run_jsonl(
     language: SceneLanguage,
     lines: Iterable[str],
@@ -792,7 +576,7 @@ def run_jsonl(
             far = None
             if isinstance(message, Mapping) and message.get("pointing") is not None:
                 try:
-                    far = pointing_note(_parse_pointing(message["pointing"]), image_size)
+                    far = pointing_note(parse_pointing(message["pointing"]), image_size)
                 except (ValueError, TypeError):
                     far = None  # respond() reports the malformed pointing
             if far is not None:
