@@ -179,3 +179,22 @@ def test_cli_default_learns_the_simulated_exact_object_and_euler_stays(tmp_path)
     res = runner.invoke(app, ["learn", "object", "--data", str(path), "--dt", "0.01", "--model",
                               "rk4"])  # fmt: skip
     assert isinstance(res.exception, InputError) and "--model" in str(res.exception)
+
+
+def test_a_recording_whose_sensors_lag_is_refused_as_a_misfit():
+    """Both outputs read half a sample late (the state at t - dt/2 recorded at t): the
+    innovations are correlated and the estimate is refused (exit 3), not answered."""
+    from mirrorsim.learn.object_checks import verdict
+
+    rng = np.random.default_rng(4)
+    us, ys = [], []
+    for _ in range(3):
+        u = make_force("multisine", 500, DT, rng, 50.0)
+        fine = zoh_responses(0.1, 1.0, 100.0, np.repeat(u, 2), DT / 2)[0]  # at dt/2
+        late = np.vstack([fine[:1], fine[1:-1:2]])  # x(t - dt/2) at t
+        us.append(u)
+        ys.append(late + np.sqrt(0.01) * rng.standard_normal(late.shape))
+    fit = identify_object(us, ys, DT)
+    assert "misfit" in [p.kind for p in fit.problems]
+    assert fit.diagnostics.ljung_box_p < 1e-3
+    assert verdict(fit.problems, allow_uncertain=True, allow_nonphysical=True)[0] == 3

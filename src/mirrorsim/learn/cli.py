@@ -11,7 +11,8 @@ Commands
     Eq. 2.75 (weights ``w = [-K/M dt, 1 - B/M dt, dt/M]``) with the trajectory learner of 2.4.
     Exit code 2 for bad input or data that do not excite the object, 3 for an estimate it
     refuses (non-physical unless ``--allow-nonphysical``; M, B or K with a relative std
-    above 20 % unless ``--allow-uncertain``; not converged); see
+    above 20 % unless ``--allow-uncertain``; not converged; with ``--model zoh``, innovations
+    that are not white: a misfit); see
     :mod:`mirrorsim.learn.identification` and docs/object-learning.md.
 ``mirrorsim learn simulate-object --out TRIALS.csv [--discretisation exact|euler]``
     Write an example TRIALS.csv from the simulated object, to try the command above; by
@@ -276,8 +277,9 @@ def object_command(
     Exit codes: 0 the estimate is accepted; 2 bad input, or data that do not excite the
     object (the message says what is missing); 3 the estimate is refused: non-physical
     (unless --allow-nonphysical), M, B or K with a relative std above 20 % by the fit's
-    own posterior (unless --allow-uncertain; nothing written), or not converged (the JSON,
-    when written, carries the flags).
+    own posterior (unless --allow-uncertain; nothing written), not converged, or (--model
+    zoh) innovations that are not white, Ljung-Box p < 0.001: the model does not explain the
+    data (the JSON, when written, carries the flags).
     """
     from mirrorsim.io import atomic_write_json
     from mirrorsim.learn.identification import (

@@ -24,7 +24,9 @@ M, B, K. :func:`identify_zoh` estimates M, B, K of the exact model:
    differences), the noise's block marginalised; ``converged`` when the Newton step left
    is below 1 % of a posterior std (``g^T H^-1 g < 1e-4``).
 4. **The same checks and verdict** as the Euler learner (:mod:`mirrorsim.learn.object_checks`)
-   with the exact model's innovations; the other starts are refined too when the first
+   with the exact model's innovations, and one more: innovations that are not white
+   (Ljung-Box p below :data:`~mirrorsim.learn.object_checks.MISFIT_P`) are a ``"misfit"``,
+   refused (exit 3); the other starts are refined too when the first
    answer is suspicious, and the fit of largest likelihood is kept.
 """
 
@@ -41,6 +43,7 @@ from scipy import linalg, optimize
 from mirrorsim.learn.object_checks import (
     innovation_diagnostics,
     judge_estimate,
+    misfit_problem,
     problems_of,
 )
 from mirrorsim.sim.msd import zoh_matrices, zoh_responses
@@ -415,6 +418,9 @@ def identify_zoh(
     ll, es, Ss = zoh_log_likelihood(mbk, trials, dt, best.q, state_var, innovations=True)
     diag = innovation_diagnostics(es, Ss)
     problems, cond, rel = judge_estimate(mbk, std, cov, best.converged, best.n_iter, trials, dt)
+    misfit = misfit_problem(diag)
+    if misfit is not None:
+        problems = (*problems, misfit)
     return ObjectFit(
         float(mbk[0]),
         float(mbk[1]),

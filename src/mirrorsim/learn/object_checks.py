@@ -46,6 +46,8 @@ __all__ = [
     "POOR_REL_STD",
     "UNCERTAIN_KINDS",
     "UNDETERMINED_REL_STD",
+    "MISFIT_P",
+    "misfit_problem",
 ]
 
 Array = NDArray[np.float64]
@@ -82,8 +84,8 @@ class Problem(NamedTuple):
     Attributes
     ----------
     kind : str
-        ``"nonphysical"``, ``"undetermined"``, ``"poorly-determined"`` or
-        ``"not-converged"`` (each exit 3, see :func:`verdict`).
+        ``"nonphysical"``, ``"undetermined"``, ``"poorly-determined"``,
+        ``"not-converged"`` or ``"misfit"`` (each exit 3, see :func:`verdict`).
     message : str
     parameters : tuple of str
         The parameters concerned (``"M"``, ``"B"``, ``"K"``).
@@ -490,6 +492,31 @@ def judge_estimate(
     return problems, cond, rel
 
 
+#: Ljung-Box p-value below which the zero-order-hold fit's innovations say the model does not
+#: explain the data (a ``"misfit"``, exit 3): on 14 fits of the benchmark's exact-world cells
+#: the smallest p was 0.055; a recording whose sensors lag (``msd_lab``'s ``sensor_delay``) gave
+#: p = 0 with B 20.7 % off.
+MISFIT_P = 1e-3
+
+
+def misfit_problem(diag: InnovationDiagnostics) -> Problem | None:
+    """A ``"misfit"`` problem when the innovations are not white (p below :data:`MISFIT_P`).
+
+    Used for the zero-order-hold model (:mod:`mirrorsim.learn.continuous`), whose model is
+    the exact sampled object: correlated innovations then mean the recording departs from it
+    (a sensor lag, a force that is not held, unmodelled dynamics) and the estimate is refused.
+    """
+    if diag.ljung_box_p >= MISFIT_P:
+        return None
+    return Problem(
+        "misfit",
+        f"the model does not explain the data: its one-step innovations are correlated "
+        f"(Ljung-Box p = {diag.ljung_box_p:.3g} < {MISFIT_P:g} over {diag.lags} lags); the "
+        "recording departs from a mass-spring-damper with the force held over each step "
+        "(a sensor delay or lag, a force that varies within a step, other dynamics)",
+    )
+
+
 #: Problems about how well the data determine the estimate (refused unless
 #: ``allow_uncertain``).
 UNCERTAIN_KINDS = ("undetermined", "poorly-determined")
@@ -518,7 +545,7 @@ def verdict(
     code : int
         0 accepted; 3 refused: non-physical (unless ``allow_nonphysical``), any of M, B, K
         undetermined or with a relative std above :data:`POOR_REL_STD` (unless
-        ``allow_uncertain``), or not converged. (Exit 2, data that do not excite the
+        ``allow_uncertain``), not converged, or a misfit (:func:`misfit_problem`). (Exit 2, data that do not excite the
         object, is raised earlier as :class:`NotExcited`.)
     reasons : tuple of Problem
         The problems that refuse it.
@@ -527,7 +554,7 @@ def verdict(
         p
         for p in problems
         if (p.kind == "nonphysical" and not allow_nonphysical)
-        or p.kind == "not-converged"
+        or p.kind in ("not-converged", "misfit")
         or (p.kind in UNCERTAIN_KINDS and not allow_uncertain)
     )
     return (3 if reasons else 0), reasons
