@@ -51,6 +51,8 @@ __all__ = [
     "pair_from_forward_model",
     "linearise_pairs",
     "stack_kernel_params",
+    "pair_kernel_row",
+    "check_pair_indices",
     "propagate_pairs",
 ]
 
@@ -188,6 +190,90 @@ def stack_kernel_params(params: Sequence[KernelParams]) -> KernelArrays:
         raise ValueError(f"the models' goals and obstacles must share one shape, found {dims}")
     cols = list(zip(*params, strict=True))
     return KernelArrays(*(np.array(c, dtype=float) for c in cols))
+
+
+def pair_kernel_row(
+    pair: object,
+    start: Array,
+    *,
+    label: str,
+    default_sigma_f: float,
+    sigma_i: float | None = None,
+    sigma_f: float | None = None,
+) -> tuple[KernelParams, bool]:
+    """What one coupled pair hands the filter's compiled kernels, and whether it runs in Python.
+
+    A :class:`FieldPair` hands over its own :meth:`FieldPair.kernel_params` (its field must
+    have the repertoire's dimension). Any other :class:`CoupledPair` gets a placeholder row
+    (no field: goal and obstacle at ``start``, zero gains) with its noises, ``sigma_i`` /
+    ``sigma_f`` as given, else the pair's attributes of those names, else (``sigma_f``
+    only) ``default_sigma_f``; the filter calls such a pair once per step
+    (:func:`propagate_pairs`).
+
+    Parameters
+    ----------
+    pair : CoupledPair
+    start : ndarray, shape (d,)
+        The repertoire's start (its dimension ``d``; the placeholder's goal and obstacle).
+    label : str
+        The model's label, named in the errors.
+    default_sigma_f : float
+        State noise per :data:`DT_REF` frame of a Python pair that carries none [m].
+    sigma_i, sigma_f : float, optional
+        Noises of a Python pair, overriding its attributes (ignored for a field pair).
+
+    Returns
+    -------
+    row : KernelParams
+    is_python : bool
+        True for a pair the filter calls in Python.
+
+    Raises
+    ------
+    ValueError
+        For a pair that is not a :class:`CoupledPair`, a field of another dimension, or a
+        Python pair with no ``sigma_i``.
+    """
+    if isinstance(pair, FieldPair):
+        if pair.field.dim != start.shape[0]:
+            raise ValueError(
+                f"model {label!r}: its field has dimension {pair.field.dim}, "
+                f"the repertoire {start.shape[0]}"
+            )
+        return pair.kernel_params(), False
+    if not isinstance(pair, CoupledPair):
+        raise ValueError(
+            f"model {label!r} must be a CoupledPair (inverse(x), forward(x, u, dt)), "
+            f"found {type(pair).__name__}"
+        )
+    si = getattr(pair, "sigma_i", None) if sigma_i is None else sigma_i
+    sf = getattr(pair, "sigma_f", None) if sigma_f is None else sigma_f
+    if si is None:
+        raise ValueError(f"model {label!r}: sigma_i must be given (or be an attribute of its pair)")
+    sf = default_sigma_f if sf is None else sf
+    return KernelParams(start, 0.0, np.inf, start, 0.0, 1.0, float(si), float(sf)), True
+
+
+def check_pair_indices(pairs: Sequence[tuple[int, object]], n_models: int) -> None:
+    """Check the ``(index, pair)`` entries of a repertoire's Python pairs.
+
+    Parameters
+    ----------
+    pairs : sequence of (int, CoupledPair)
+    n_models : int
+        ``M``, the repertoire's number of models.
+
+    Raises
+    ------
+    ValueError
+        Naming the first entry whose index is outside ``[0, M)`` or whose pair is not a
+        :class:`CoupledPair`.
+    """
+    for idx, pair in pairs:
+        if not 0 <= idx < n_models or not isinstance(pair, CoupledPair):
+            raise ValueError(
+                f"pair for model {idx} must be a CoupledPair with 0 <= index < {n_models}"
+            )
 
 
 @dataclass(frozen=True)

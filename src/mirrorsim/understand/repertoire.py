@@ -25,7 +25,8 @@ read (each pair hands over its :meth:`~mirrorsim.models.pairs.FieldPair.kernel_p
 keeps any other :class:`~mirrorsim.models.pairs.CoupledPair` (a forward model learned in
 chapter 2 with its inverse model, for one) as a pair that the filter calls once per step;
 :func:`build_repertoire`, :func:`goal_directed_repertoire` and :func:`add_pair` all go
-through it.
+through it. What a pair hands the kernels, and its checks, are the hub's
+(:func:`~mirrorsim.models.pairs.pair_kernel_row`).
 
 (Above 600 lines, 270 of them docstrings: the container, its constructors and the table-top
 fields share one array layout and one validation, :func:`_check`, so they stay together.)
@@ -45,7 +46,8 @@ from mirrorsim.models.pairs import (
     CoupledPair,
     FieldPair,
     KernelArrays,
-    KernelParams,
+    check_pair_indices,
+    pair_kernel_row,
     stack_kernel_params,
 )
 from mirrorsim.understand.io import APPROACHES, FIELD_PRESETS, Scene, scene_from_dict
@@ -200,9 +202,7 @@ class Repertoire(NamedTuple):
 
 def _check(rep: Repertoire) -> Repertoire:
     M = len(rep.labels)
-    for idx, pair in rep.pairs:
-        if not 0 <= idx < M or not isinstance(pair, CoupledPair):
-            raise ValueError(f"pair for model {idx} must be a CoupledPair with 0 <= index < {M}")
+    check_pair_indices(rep.pairs, M)
     if M == 0:
         raise ValueError("a repertoire needs at least one model")
     if len(set(rep.labels)) != M:
@@ -488,34 +488,6 @@ def goal_directed_repertoire(
     )
 
 
-def _row(
-    pair: CoupledPair, start: Array, label: str, sigma_i: float | None, sigma_f: float | None
-) -> tuple[KernelParams, bool]:
-    """The kernel row of one model and whether it is a Python pair (see :func:`add_pair`).
-
-    A :class:`~mirrorsim.models.pairs.FieldPair` hands over its own parameters; any other
-    pair gets a placeholder row (no field) with its noises: ``sigma_i`` / ``sigma_f`` as
-    given, else the pair's attributes of those names, else (``sigma_f`` only) the table
-    top's.
-    """
-    if isinstance(pair, FieldPair):
-        if pair.field.dim != start.shape[0]:
-            raise ValueError(
-                f"model {label!r}: its field has dimension {pair.field.dim}, the repertoire {start.shape[0]}"
-            )
-        return pair.kernel_params(), False
-    if not isinstance(pair, CoupledPair):
-        raise ValueError(
-            f"model {label!r} must be a CoupledPair (inverse(x), forward(x, u, dt)), found {type(pair).__name__}"
-        )
-    si = getattr(pair, "sigma_i", None) if sigma_i is None else sigma_i
-    sf = getattr(pair, "sigma_f", None) if sigma_f is None else sigma_f
-    if si is None:
-        raise ValueError(f"model {label!r}: sigma_i must be given (or be an attribute of its pair)")
-    sf = DEFAULT_FIELD.sigma_f if sf is None else sf
-    return KernelParams(start, 0.0, np.inf, start, 0.0, 1.0, float(si), float(sf)), True
-
-
 def repertoire_from_pairs(
     labels: Sequence[str],
     pairs: Sequence[CoupledPair],
@@ -562,7 +534,9 @@ def repertoire_from_pairs(
     x0 = np.asarray(start, dtype=float).reshape(-1)
     rows, python = [], []
     for k, pair in enumerate(pairs):
-        row, is_python = _row(pair, x0, labels[k], None, None)
+        row, is_python = pair_kernel_row(
+            pair, x0, label=labels[k], default_sigma_f=DEFAULT_FIELD.sigma_f
+        )
         rows.append(row)
         if is_python:
             python.append((k, pair))
@@ -647,7 +621,14 @@ def add_pair(
     w = 1.0 / (M + 1) if prior_weight is None else float(prior_weight)
     if not 0 < w < 1:
         raise ValueError("prior_weight must lie in (0, 1)")
-    row, is_python = _row(pair, rep.start, label, sigma_i, sigma_f)
+    row, is_python = pair_kernel_row(
+        pair,
+        rep.start,
+        label=label,
+        default_sigma_f=DEFAULT_FIELD.sigma_f,
+        sigma_i=sigma_i,
+        sigma_f=sigma_f,
+    )
     arr = stack_kernel_params([row])
     return _check(
         rep._replace(
