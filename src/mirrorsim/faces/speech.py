@@ -15,7 +15,10 @@ whole utterances. Each hypothesis gets a confidence (:attr:`Heard.confidence`): 
 likelihood ratio per frame (10 ms) of the grammar's path against an unconstrained phone loop
 (the ``en-us-phone.lm.bin`` the package ships), the "garbage model" of keyword spotting; an
 utterance below :data:`REJECT_BELOW` is rejected (heard as nothing: the dialogue then asks
-to say it again) rather than taken as the grammar's nearest sentence.
+to say it again) rather than taken as the grammar's nearest sentence; a command heard
+unsurely (under :data:`SURE_ABOVE`, not under :data:`ASK_ABOVE`) is asked back instead
+(:attr:`Heard.ask`). The grammar's words also get the pronunciations of espeak-ng's English
+accents (:mod:`mirrorsim.faces.pronounce`).
 
 :func:`closed_loop` is the test of the pair: espeak-ng says answers and commands at several
 rates, pitches and voices, PocketSphinx hears them, and the rates of words heard right are
