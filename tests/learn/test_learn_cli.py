@@ -44,7 +44,9 @@ def test_round_trip_recovers_mbk_and_writes_json(trials_csv, tmp_path):
     # Within 5 posterior standard deviations and 5 % of the simulated object.
     np.testing.assert_array_less(np.abs(est - [1.0, 2.0, 8.0]), 5 * std + 1e-12)
     np.testing.assert_allclose(est, [1.0, 2.0, 8.0], rtol=0.05)
-    np.testing.assert_allclose(params["weights"][2], 0.01 / params["M"], rtol=1e-12)
+    # the default model (zoh) writes M, B, K as its weights; --model euler the weights of Eq. 2.75
+    assert params["model"] == "zoh" and params["weights_names"] == ["M", "B", "K"]
+    np.testing.assert_allclose(params["weights"], est, rtol=1e-12)
 
 
 def _write(path, rows, header="trial,t,u,y,ydot"):
