@@ -13,7 +13,15 @@ import re
 from collections.abc import Iterable, Sequence
 from typing import Any
 
-__all__ = ["YES_NO", "SPOKEN_VERBS", "RELATIONS", "lexicon_words", "grammar", "sentences"]
+__all__ = [
+    "YES_NO",
+    "SPOKEN_VERBS",
+    "RELATIONS",
+    "lexicon_words",
+    "grammar",
+    "grammar_searches",
+    "sentences",
+]
 
 YES_NO = ("yes", "no")
 SPOKEN_VERBS = ("point at", "show me", "grasp", "take", "pick up", "give me", "get")
@@ -92,6 +100,27 @@ def grammar(lexicon: Any, known: Iterable[str] | None = None) -> tuple[str, tupl
         f"<command> = <verb> <np> [{rel} <np>];" if rel else "<command> = <verb> <np>;",
     ]
     return "\n".join(lines) + "\n", tuple(left_out)
+
+
+def grammar_searches(jsgf: str) -> dict[str, str]:
+    """The searches of a grammar :func:`grammar` wrote: ``"any"`` (itself), ``"answer"``
+    (yes / no alone: while a question is pending the dialogue takes only those, and in the
+    full grammar a clipped "no" could end inside a command's path) and ``"command"``.
+
+    Parameters
+    ----------
+    jsgf : str
+
+    Returns
+    -------
+    dict of str to str
+    """
+    both = "public <utterance> = <answer> | <command>;"
+    return {
+        "any": jsgf,
+        "answer": jsgf.replace(both, "public <utterance> = <answer>;"),
+        "command": jsgf.replace(both, "public <utterance> = <command>;"),
+    }
 
 
 def sentences(jsgf: str) -> re.Pattern[str]:

@@ -51,6 +51,7 @@ from mirrorsim.faces.grammar import (
     SPOKEN_VERBS,
     YES_NO,
     grammar,
+    grammar_searches,
     lexicon_words,
     sentences,
 )
@@ -102,6 +103,10 @@ REJECT_BELOW = -4.6
 #: takes more of what is not an answer: see docs/faces.md (in the yes / no grammar, 21 of 55
 #: out-of-grammar sentences were taken as yes or no at -4.6, 23 at -5.0).
 ANSWER_REJECT_BELOW = -5.0
+#: An answer's word covers this share of the phone loop's speech frames (else the rest was
+#: heard as silence). heldout2 --quick: answers 0.91-1.18, other sentences heard 0.08-0.33.
+ANSWER_COVER = 0.6
+_FILLERS = {"<s>", "</s>", "<sil>", "SIL", "[NOISE]", "[SPEECH]", "+NSN+", "+SPN+"}
 #: A command whose confidence is under :data:`REJECT_BELOW` but not under this is asked
 #: back ("Did you say: grasp the red circle?") rather than dropped: :attr:`Heard.ask`. The
 #: person's yes or no is heard with the answer grammar, which hears yes / no more surely
@@ -265,6 +270,9 @@ class Hearing:
         Confidence under which a command is rejected (``-inf`` takes every one).
     answer_reject_below : float
         The same for answers (``expect="answer"``; :data:`ANSWER_REJECT_BELOW`).
+    answer_cover : float
+        The share of the phone loop's speech frames an answer's word must cover
+        (:data:`ANSWER_COVER`; 0 takes an answer however long the sentence).
     seed : int
         Seeds the noise floor: each utterance draws from ``default_rng(seed)``, so two new
         Hearings hear a WAV alike. The decoder's cepstral mean adapts over the utterances it
@@ -291,6 +299,7 @@ class Hearing:
         noise_floor: float = NOISE_FLOOR,
         reject_below: float = REJECT_BELOW,
         answer_reject_below: float = ANSWER_REJECT_BELOW,
+        answer_cover: float = ANSWER_COVER,
         seed: int = 0,
         warps: Sequence[float] = WARPS,
         ask_above: float = ASK_ABOVE,
@@ -309,6 +318,7 @@ class Hearing:
         self.noise_floor = float(noise_floor)
         self.reject_below = float(reject_below)
         self.answer_reject_below = float(answer_reject_below)
+        self.answer_cover = float(answer_cover)
         self.ask_above = float(ask_above)
         self.sure_above = float(sure_above)
         self.seed = int(seed)
@@ -326,22 +336,9 @@ class Hearing:
         del lookup
         text, self.unheard = grammar(lexicon, known)
         self.grammar = text
-        # while a question is pending the dialogue takes only yes or no: a grammar of those
-        # alone (in the full grammar a clipped "no" could end inside a command's path)
-        answers = text.replace(
-            "public <utterance> = <answer> | <command>;", "public <utterance> = <answer>;"
-        )
-        commands = text.replace(
-            "public <utterance> = <answer> | <command>;", "public <utterance> = <command>;"
-        )
-        self._whole = {
-            "any": sentences(text),
-            "answer": sentences(answers),
-            "command": sentences(commands),
-        }
-        # the garbage model: any sequence of phones, against which a grammar path is scored
+        searches = grammar_searches(text)  # the garbage model (phones) below scores a path
+        self._whole = {name: sentences(jsgf) for name, jsgf in searches.items()}
         phones = os.path.join(ps.get_model_path(), "en-us-phone.lm.bin")
-        searches = {"any": text, "answer": answers, "command": commands}
         self._decoders = []
         for a in self.warps:
             d = ps.Decoder(
@@ -401,11 +398,11 @@ class Hearing:
             raise ValueError(f"expect must be 'any', 'answer' or 'command', not {expect!r}")
         pcm = self._samples(source, name)
         # the warp whose phone loop scores best (vocal-tract-length normalisation)
-        free, d, warp = None, self._decoders[0], self.warps[0]
+        free, d, warp, speech = None, self._decoders[0], self.warps[0], 0
         for a, dec in zip(self.warps, self._decoders, strict=True):
             _, score = self._decode("phones", pcm, dec)
             if score is not None and (free is None or score > free):
-                free, d, warp = score, dec, a
+                free, d, warp, speech = score, dec, a, _speech_frames(dec)
         text, ascr = self._decode(expect, pcm, d)
         whole = self._whole[expect]
         if ascr is not None and not whole.fullmatch(text + " "):
@@ -421,6 +418,8 @@ class Hearing:
         confidence = (ascr - (ascr if free is None else free)) / frames
         floor = self.answer_reject_below if expect == "answer" else self.reject_below
         taken = text if confidence >= floor else ""
+        if expect == "answer" and _speech_frames(d) < self.answer_cover * speech:
+            taken = ""  # a longer sentence, its rest heard as silence
         ask = (
             expect != "answer"
             and text not in YES_NO
@@ -436,6 +435,12 @@ class Hearing:
         ``"any"``.
         """
         return self.listen(source, name, expect).text
+
+
+def _speech_frames(d: Any) -> int:
+    """Frames of the decoder's last path in words or phones, not silence or noise fillers."""
+    segs = d.seg() or ()
+    return sum(g.end_frame - g.start_frame + 1 for g in segs if g.word not in _FILLERS)
 
 
 def _variants(lookup: Any, words: Iterable[str], accents: Sequence[str]) -> tuple:
