@@ -198,3 +198,33 @@ def test_a_recording_whose_sensors_lag_is_refused_as_a_misfit():
     assert "misfit" in [p.kind for p in fit.problems]
     assert fit.diagnostics.ljung_box_p < 1e-3
     assert verdict(fit.problems, allow_uncertain=True, allow_nonphysical=True)[0] == 3
+
+
+def test_a_hessian_that_is_not_positive_definite_gives_no_std_not_zero(tmp_path, monkeypatch):
+    """Issue 10: a fit refused as not converged printed and wrote a std of 0 (the clipped
+    negative variances of the inverse of a Hessian that is not positive definite). The
+    Hessian routine is replaced by the negated true Hessian (negative definite: every
+    variance of its inverse is negative), so the fit is at no maximum and has no std."""
+    from mirrorsim.learn import continuous
+
+    true_hessian = continuous._hessian
+    monkeypatch.setattr(continuous, "_hessian", lambda f, x, h: -true_hessian(f, x, h))
+    path = tmp_path / "trials.csv"
+    res = runner.invoke(app, ["learn", "simulate-object", "--out", str(path), "--trials", "2",
+                              "--seconds", "3"])  # fmt: skip
+    assert res.exit_code == 0, res.output
+    out = tmp_path / "params.json"
+    res = runner.invoke(app, ["learn", "object", "--data", str(path), "--dt", "0.01", "--out",
+                              str(out)])  # fmt: skip
+    assert res.exit_code == 3, res.output
+    assert "not positive definite" in res.output and "NOT converged" in res.output
+    assert "+- 0.0000" not in res.output and res.output.count("+- undefined") == 3, res.output
+    p = json.loads(out.read_text())
+    assert p["converged"] is False
+    assert [p[n + "_std"] for n in "MBK"] == [None] * 3 and set(p["std"].values()) == {None}
+    assert {q["kind"] for q in p["problems"]} == {"not-converged"}
+    assert "not positive definite" in p["problems"][0]["message"]
+    us, ys = _data((1.0, 2.0, 8.0), np.random.default_rng(0), n_trials=2, n=300)
+    fit = identify_object(us, ys, DT)
+    assert not fit.converged and np.all(np.isnan(fit.std)) and np.all(np.isnan(fit.cov))
+    assert [p.kind for p in fit.problems] == ["not-converged"]

@@ -317,9 +317,9 @@ def object_command(
         for n in p["parameters"]:
             flags[n] += f"  [{p['kind']}]"
     for name, unit in (("M", "kg"), ("B", "N s/m"), ("K", "N/m")):
-        typer.echo(
-            f"{name} = {result[name]:.4f} +- {result[name + '_std']:.4f} {unit}{flags[name]}"
-        )
+        s = result[name + "_std"]
+        s = f"{s:.4f}" if not np.isnan(s) else "undefined"  # nan: no posterior std
+        typer.echo(f"{name} = {result[name]:.4f} +- {s} {unit}{flags[name]}")
     inn = result["innovations"]
     lo, hi = inn["nis_interval"]
     typer.echo(

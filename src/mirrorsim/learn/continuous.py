@@ -22,7 +22,11 @@ M, B, K. :func:`identify_zoh` estimates M, B, K of the exact model:
    ``log q_y, log q_v`` too.
 3. **Posterior covariance** from the Hessian of the negative log-likelihood (central
    differences), the noise's block marginalised; ``converged`` when the Newton step left
-   is below 1 % of a posterior std (``g^T H^-1 g < 1e-4``).
+   is below 1 % of a posterior std (``g^T H^-1 g < 1e-4``). A Hessian that is not positive
+   definite has no posterior std: the covariance and std are NaN (``null`` in JSON), the
+   fit is ``"not-converged"`` with the smallest eigenvalue named (issue 10's fit that
+   printed a std of 0), and the determination and excitation checks, which need a
+   covariance, are skipped.
 4. **The same checks and verdict** as the Euler learner (:mod:`mirrorsim.learn.object_checks`)
    with the exact model's innovations, and one more: innovations that are not white
    (Ljung-Box p below :data:`~mirrorsim.learn.object_checks.MISFIT_P`) are a ``"misfit"``,
@@ -41,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import linalg, optimize
 
 from mirrorsim.learn.object_checks import (
+    Problem,
     innovation_diagnostics,
     judge_estimate,
     misfit_problem,
@@ -268,9 +273,18 @@ def _gradient(f, x: Array, h: Array) -> Array:
 class _Fit:
     """One maximum-likelihood refinement from a start (internal)."""
 
-    def __init__(self, name, mbk, q, cov, ll, converged, n_iter, monotone):
+    def __init__(self, name, mbk, q, cov, ll, converged, n_iter, monotone, min_eig):
         self.name, self.mbk, self.q, self.cov = name, mbk, q, cov
         self.ll, self.converged, self.n_iter, self.monotone = ll, converged, n_iter, monotone
+        self.min_eig = min_eig  # smallest eigenvalue of the Hessian of the nll at mbk
+
+
+def _std_of(cov: Array) -> Array:
+    """Standard deviations (3,) from a covariance's diagonal; NaN where it is negative
+    (no std: a Hessian that is not positive definite), ``inf`` stays ``inf``."""
+    d = np.diag(cov)
+    with np.errstate(invalid="ignore"):
+        return np.where(d >= 0, np.sqrt(np.abs(d)), np.where(np.isposinf(d), np.inf, np.nan))
 
 
 def _refine(name, start, trials, dt, q0, fixed_q, state_var, max_iter) -> _Fit:
@@ -332,15 +346,39 @@ def _refine(name, start, trials, dt, q0, fixed_q, state_var, max_iter) -> _Fit:
         converged = bool(np.isfinite(dec) and dec < 1e-4 and np.all(np.linalg.eigvalsh(H) > 0))
     except np.linalg.LinAlgError:
         Hi = np.full(H.shape, np.inf)
+    min_eig = float(np.linalg.eigvalsh(H)[0]) if np.all(np.isfinite(H)) else math.nan
     mbk, q = unpack(x)
     J = np.diag([abs(mbk[0]), sB, sK])  # d(M, B, K) / d(x_0..2)
     with np.errstate(invalid="ignore", over="ignore"):
         cov = J @ Hi[:3, :3] @ J
     if not converged:
         cov = np.where(np.isfinite(cov), cov, np.inf)
+    if not min_eig > 0 and np.all(np.isfinite(Hi)):
+        # not a maximum: H^-1 is no covariance (a clipped negative variance read as std 0)
+        cov = np.full((3, 3), np.nan)
     objective = [float(nll(x0)), *trace]
     monotone = bool(np.all(np.diff(objective) <= 1e-9 * max(1.0, abs(objective[0]))))
-    return _Fit(name, mbk, np.asarray(q, float), cov, -nll(x), converged, int(res.nit), monotone)
+    return _Fit(
+        name, mbk, np.asarray(q, float), cov, -nll(x), converged, int(res.nit), monotone, min_eig
+    )
+
+
+def _hessian_problems(fit: _Fit) -> tuple[Problem, ...]:
+    """The problems of a fit whose Hessian is not positive definite (no posterior std).
+
+    The non-physical check of :func:`problems_of` still applies; ``undetermined`` and
+    ``poorly-determined`` need a std and are left out; ``not-converged`` names the Hessian.
+    """
+    return (
+        *problems_of(fit.mbk, np.zeros(3), True, fit.n_iter),  # std 0: only "nonphysical"
+        Problem(
+            "not-converged",
+            f"the learner stopped after {fit.n_iter} passes at a point that is not a maximum "
+            "of the likelihood: the Hessian of the negative log-likelihood there is not "
+            f"positive definite (smallest eigenvalue {fit.min_eig:.3g}), so M, B and K have "
+            "no posterior std (reported as nan; null in JSON)",
+        ),
+    )
 
 
 def identify_zoh(
@@ -401,8 +439,9 @@ def identify_zoh(
     fits = [_refine(order[0], starts[order[0]], trials, dt, q, fixed_q, state_var, max_iter)]
 
     def suspicious(f: _Fit) -> bool:
-        std = np.sqrt(np.clip(np.diag(f.cov), 0, None))
-        bad = [p for p in problems_of(f.mbk, std, True, 0) if p.kind != "poorly-determined"]
+        bad = [
+            p for p in problems_of(f.mbk, _std_of(f.cov), True, 0) if p.kind != "poorly-determined"
+        ]
         return bool(not f.converged or bad)
 
     if suspicious(fits[0]):
@@ -413,11 +452,13 @@ def identify_zoh(
             fits.append(_refine("physical", phys, trials, dt, q, fixed_q, state_var, max_iter))
     best = max(fits, key=lambda f: f.ll if np.isfinite(f.ll) else -np.inf)
     mbk, cov = best.mbk, best.cov
-    std = np.sqrt(np.clip(np.diag(cov), 0, None))
-    std = np.where(np.isfinite(np.diag(cov)), std, np.inf)
+    std = _std_of(cov)
     ll, es, Ss = zoh_log_likelihood(mbk, trials, dt, best.q, state_var, innovations=True)
     diag = innovation_diagnostics(es, Ss)
-    problems, cond, rel = judge_estimate(mbk, std, cov, best.converged, best.n_iter, trials, dt)
+    if np.all(np.isnan(cov)):  # Hessian not positive definite: no covariance to judge
+        problems, cond, rel = _hessian_problems(best), math.nan, np.full(3, np.nan)
+    else:
+        problems, cond, rel = judge_estimate(mbk, std, cov, best.converged, best.n_iter, trials, dt)
     misfit = misfit_problem(diag)
     if misfit is not None:
         problems = (*problems, misfit)

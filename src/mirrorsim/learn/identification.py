@@ -90,7 +90,8 @@ class ObjectFit:
         Estimates (``M = dt / w2``, ``B = (1 - w1) / w2``, ``K = -w0 / w2``; may be
         non-physical, see ``problems``).
     std : ndarray, shape (3,)
-        Posterior standard deviations of (M, B, K) (delta method).
+        Posterior standard deviations of (M, B, K) (delta method); NaN (with ``cov``) where
+        the ``zoh`` fit's Hessian is not positive definite (no maximum, no std).
     cov : ndarray, shape (3, 3)
     weights : ndarray, shape (3,)
         ``w = [-K/M dt, 1 - B/M dt, dt/M]`` of Eq. 2.75.
