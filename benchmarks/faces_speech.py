@@ -3,6 +3,7 @@
     python benchmarks/faces_speech.py [--set issue|dev|heldout|heldout2|heldout3] [--quick] [--commands 4]
                                       [--no-peer] [--no-floor] [--no-reject] [--warps 1.0]
                                       [--no-ask] [--no-accents] [--answer-reject -4.6]
+                                      [--answer-cover 0] [--distractors-as-answers]
 
 espeak-ng says "yes", "no", commands over the demo lexicon's words (seeded, as
 :func:`mirrorsim.faces.speech.commands_of` draws them) and sentences outside the grammar
@@ -46,6 +47,9 @@ distractors; it is to be run once, after the last change to the hearing.
 Rates: answers heard right / wrong / as nothing; command words right / wrong / in commands
 heard as nothing (1 - (S + D + I) / N counts those deleted); whole commands; distractors
 refused. Goals (issue 13): >= 95 % of answers and >= 90 % of command words heard right.
+``--distractors-as-answers`` also hears each distractor as while a question is pending (the
+yes / no grammar) and counts those taken as yes or no; ``--answer-cover 0`` takes an answer
+however long the sentence was (as before session 7, :data:`~mirrorsim.faces.speech.ANSWER_COVER`).
 """
 
 from __future__ import annotations
@@ -178,10 +182,28 @@ def main(argv: list[str] | None = None) -> int:
         help="the answers' threshold (default ANSWER_REJECT_BELOW; -4.6 as before session 6)",
     )
     ap.add_argument(
+        "--answer-cover",
+        type=float,
+        default=None,
+        help="share of the speech an answer's word covers (default ANSWER_COVER; 0 as before)",
+    )
+    ap.add_argument(
+        "--distractors-as-answers",
+        action="store_true",
+        help="count the distractors heard as yes or no while a question is pending",
+    )
+    ap.add_argument(
         "--warps", default=None, help="frequency warps, comma-separated (default: WARPS)"
     )
     args = ap.parse_args(argv)
-    from mirrorsim.faces.speech import WARPS, Hearing, closed_loop, espeak_path, loop_rates
+    from mirrorsim.faces.speech import (
+        WARPS,
+        Hearing,
+        closed_loop,
+        espeak_path,
+        loop_rates,
+        speak,
+    )
     from mirrorsim.faces.world import demo_world
 
     if espeak_path() is None:
@@ -206,6 +228,8 @@ def main(argv: list[str] | None = None) -> int:
         options["accents"] = ()
     if args.answer_reject is not None:
         options["answer_reject_below"] = args.answer_reject
+    if args.answer_cover is not None:
+        options["answer_cover"] = args.answer_cover
     print(f"warps {options.get('warps', WARPS)}")
     print(
         f"{'hearer':16s} {'voice':13s} {'answers right/wrong/none':>25s} "
@@ -267,6 +291,20 @@ def main(argv: list[str] | None = None) -> int:
                         f"  {u.voice} {u.rate} {u.pitch} {u.said!r} -> {u.heard!r} {tag} "
                         f"{u.confidence:.2f}"
                     )
+    if args.distractors_as_answers:
+        hearing, taken, said = Hearing(lex, **options), [], 0
+        for voice in spec["voices"]:
+            for rate in rates:
+                for pitch in pitches:
+                    for text in spec["distractors"]:
+                        wav = speak(text, rate=rate, pitch=pitch, voice=voice)
+                        h = hearing.listen(wav, name=f"<{voice} {rate} {pitch}>", expect="answer")
+                        said += 1
+                        if h.text:
+                            taken.append(f"  {voice} {rate} {pitch} {text!r} -> {h.text!r}")
+        print(f"distractors heard as answers (yes / no grammar): {len(taken)} of {said}")
+        if args.wrong:
+            print("\n".join(taken))
     ours = rows[0][1]
     if not args.no_peer:
         peer = rows[1][1]
