@@ -207,8 +207,13 @@ def test_a_hessian_that_is_not_positive_definite_gives_no_std_not_zero(tmp_path,
     variance of its inverse is negative), so the fit is at no maximum and has no std."""
     from mirrorsim.learn import continuous
 
-    true_hessian = continuous._hessian
-    monkeypatch.setattr(continuous, "_hessian", lambda f, x, h: -true_hessian(f, x, h))
+    true_derivatives = continuous._derivatives
+
+    def negated_hessian(f, x, h):
+        H, g = true_derivatives(f, x, h)
+        return -H, g
+
+    monkeypatch.setattr(continuous, "_derivatives", negated_hessian)
     path = tmp_path / "trials.csv"
     res = runner.invoke(app, ["learn", "simulate-object", "--out", str(path), "--trials", "2",
                               "--seconds", "3"])  # fmt: skip

@@ -243,31 +243,26 @@ def zoh_cramer_rao(mbk: ArrayLike, controls: Sequence[ArrayLike], q: ArrayLike, 
         return np.full(3, np.inf)
 
 
-def _hessian(f, x: Array, h: Array) -> Array:
-    """Central-difference Hessian (n, n) of a scalar function at ``x`` with steps ``h``."""
+def _derivatives(f, x: Array, h: Array) -> tuple[Array, Array]:
+    """Central-difference Hessian (n, n) and gradient (n,) of a scalar function at ``x``
+    with steps ``h``, from the same evaluations."""
     n = x.shape[0]
     H = np.zeros((n, n))
+    g = np.zeros(n)
     f0 = f(x)
     for i in range(n):
         ei = np.zeros(n)
         ei[i] = h[i]
-        H[i, i] = (f(x + ei) - 2 * f0 + f(x - ei)) / (h[i] * h[i])
+        fp, fm = f(x + ei), f(x - ei)
+        g[i] = (fp - fm) / (2 * h[i])
+        H[i, i] = (fp - 2 * f0 + fm) / (h[i] * h[i])
         for j in range(i):
             ej = np.zeros(n)
             ej[j] = h[j]
             H[i, j] = H[j, i] = (
                 f(x + ei + ej) - f(x + ei - ej) - f(x - ei + ej) + f(x - ei - ej)
             ) / (4 * h[i] * h[j])
-    return H
-
-
-def _gradient(f, x: Array, h: Array) -> Array:
-    g = np.zeros_like(x)
-    for i in range(x.shape[0]):
-        e = np.zeros_like(x)
-        e[i] = h[i]
-        g[i] = (f(x + e) - f(x - e)) / (2 * h[i])
-    return g
+    return H, g
 
 
 class _Fit:
@@ -328,8 +323,7 @@ def _refine(name, start, trials, dt, q0, fixed_q, state_var, max_iter) -> _Fit:
         )
     x = res.x
     h = np.full(x.shape[0], 1e-4)
-    H = _hessian(nll, x, h)
-    g = _gradient(nll, x, h)
+    H, g = _derivatives(nll, x, h)
     converged = False
     try:
         Hi = np.linalg.inv(H)
@@ -339,8 +333,7 @@ def _refine(name, start, trials, dt, q0, fixed_q, state_var, max_iter) -> _Fit:
             xn = x - Hi @ g
             if nll(xn) < nll(x):
                 x = xn
-                H = _hessian(nll, x, h)
-                g = _gradient(nll, x, h)
+                H, g = _derivatives(nll, x, h)
                 Hi = np.linalg.inv(H)
                 dec = float(g @ Hi @ g)
         converged = bool(np.isfinite(dec) and dec < 1e-4 and np.all(np.linalg.eigvalsh(H) > 0))

@@ -181,6 +181,12 @@ def _softmax_rows(a: Array) -> Array:
     return out
 
 
+def _brier(p: Array, truth: Array) -> Array:
+    """Brier score ``sum_i (p_i - [i = truth])^2`` of each row of ``p`` (R, M)."""
+    out: Array = np.sum(p * p, axis=1) - 2.0 * p[np.arange(len(truth)), truth] + 1.0
+    return out
+
+
 def _scored_rows(
     log_evidences: Sequence[ArrayLike], true_index: ArrayLike, fractions: Sequence[float]
 ) -> tuple[Array, Array, Array]:
@@ -245,10 +251,7 @@ def fit_temperature(
     scores: dict[float, float] = {}
     for tau in temperatures:
         p = tempered_posterior(ev, tau, log_prior)
-        if score == "log":
-            s = -np.log(np.maximum(p[rows, yy], 1e-12))
-        else:
-            s = np.sum(p * p, axis=1) - 2.0 * p[rows, yy] + 1.0
+        s = -np.log(np.maximum(p[rows, yy], 1e-12)) if score == "log" else _brier(p, yy)
         scores[float(tau)] = float(np.mean(s))
     best = min(scores.values())
     tau = min(t for t, v in scores.items() if v <= best + 1e-12)
@@ -336,13 +339,11 @@ def fit_temperature_schedule(
     """
     ev, n, yy = _scored_rows(log_evidences, true_index, fractions)
     lp = 0.0 if log_prior is None else np.asarray(log_prior, dtype=float)[None, :]
-    at = np.arange(len(yy))
     scores: dict[tuple[float, float], float] = {}
     for late in temperatures:
         for early in temperatures:
             p = _softmax_rows(ev / scheduled_temperature(n, late, early)[:, None] + lp)
-            s = np.sum(p * p, axis=1) - 2.0 * p[at, yy] + 1.0
-            scores[(float(late), float(early))] = float(np.mean(s))
+            scores[(float(late), float(early))] = float(np.mean(_brier(p, yy)))
     best = min(scores.values())
     ok = [k for k, v in scores.items() if v <= best + 1e-12]
     late, early = min(ok, key=lambda k: (k[0] != k[1], k[0], k[1]))
